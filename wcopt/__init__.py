@@ -1,0 +1,39 @@
+"""wcopt: certified worst-case alarm thresholds for residual filter banks.
+
+Stages and the module that owns each (imports point downstream only):
+
+=====================  ===================================================
+stage                  module
+=====================  ===================================================
+errors                 :mod:`wcopt.errors`
+LTI algebra            :mod:`wcopt.lti` (state space, exact transfer matrices)
+plant as data          :mod:`wcopt.plant` (named input groups u, d, f, n)
+residual filter bank   :mod:`wcopt.filters` (Q(s), realizations, internal form R)
+fault signatures       :mod:`wcopt.signatures` (structure matrix, AFSM, isolation)
+model files            :mod:`wcopt.model` (loads ``models/*.py:build``)
+signals                :mod:`wcopt.signals` (commands and faults of time)
+simulation             :mod:`wcopt.simulate` (linear closed loop, batched)
+evaluation, decision   :mod:`wcopt.evaluate` (Narendra theta, eq. 17, eq. 19)
+campaign spec          :mod:`wcopt.spec` (YAML -> frozen pydantic models)
+threshold synthesis    :mod:`wcopt.thresholds` (J^f, J^d, J_th, margins)
+export                 :mod:`wcopt.export` (thresholds.yaml, report)
+command line           :mod:`wcopt.cli`
+=====================  ===================================================
+
+Glossary
+--------
+r_j        residual j, output of the filter bank Q(s) fed with [y; u].
+theta_j    Narendra evaluation of r_j (eq. 16):
+           theta = alpha |r| + beta * int exp(-gamma (t - tau)) |r| dtau.
+J_th,j     threshold of residual j; it fires when theta_j >= J_th,j (eq. 17).
+S-bar      designed fault-signature matrix, shape (n_residuals, n_faults),
+           entries 1 (steady-state response), -1 (transient only), 0 (none).
+j_false    J^f_j: sup of theta_j over scenarios that must not fire r_j.
+j_detect   J^d_j: inf of theta_j over the detection window, over scenarios
+           with a fault that r_j must detect.
+margin     j_detect - j_false; a threshold exists iff margin > 0.
+"""
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__"]
