@@ -62,20 +62,16 @@ def plant(a=5.0, kp=2.0, ka=7.5, kf=1.3) -> Plant:
         Inputs u [mm]; faults fs1 [mm], fs2 [deg], fs3 [mm], fa [mA];
         noise n1 [mm], n2 [deg], n3 [mm]; outputs y1 [mm], y2 [deg], y3 [mm].
     """
-    kp_, ka_, kf_ = rational(kp), rational(ka), rational(kf)
-    k = kp_ * ka_
-    lag = k / (s + k)                 # x/u
-    c = sp.Matrix([1, kf_, 1])        # y = c x + ...
-    Gu = c * lag
-    Gfs1 = -c * lag + sp.Matrix([1, 0, 0])   # the loop sees fs1 through y1
-    Gfa = c * ka_ / (s + k)
-    G = sp.Matrix.hstack(
-        Gu,
-        Gfs1, sp.Matrix([0, 1, 0]), sp.Matrix([0, 0, 1]), Gfa,
-        Gfs1, sp.Matrix([0, 1, 0]), sp.Matrix([0, 0, 1]),   # noise enters like the sensor faults
-    )
-    return Plant.from_transfer(
-        G,
+    k = kp * ka
+    # columns: u | fs1 fs2 fs3 fa | n1 n2 n3 ; the loop sees fs1 and n1 through y1
+    A = [[-k]]
+    B = [[k, -k, 0, 0, ka, -k, 0, 0]]
+    C = [[1.0], [kf], [1.0]]
+    D = [[0, 1, 0, 0, 0, 1, 0, 0],
+         [0, 0, 1, 0, 0, 0, 1, 0],
+         [0, 0, 0, 1, 0, 0, 0, 1]]
+    return Plant.from_state_space(
+        A, B, C, D,
         inputs={"u": ["u"], "f": ["fs1", "fs2", "fs3", "fa"], "n": ["n1", "n2", "n3"]},
         outputs=["y1", "y2", "y3"],
         units={"u": "mm", "fs1": "mm", "fs2": "deg", "fs3": "mm", "fa": "mA",

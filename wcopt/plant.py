@@ -55,8 +55,11 @@ class Plant:
         Names of the measured outputs.
     units : mapping of str to str
         Unit of every input and output, by name (e.g. ``{"u": "mm"}``).
-    tf : sympy.Matrix, shape (n_outputs, n_inputs)
-        Exact transfer matrix, in the same input order as ``ss``.
+    tf_exact : sympy.Matrix, optional
+        Exact transfer matrix, in the same input order as ``ss``. When not
+        given it is computed on first use of :attr:`tf` from the
+        rationalized state space (:func:`wcopt.lti.ss_to_tf`), so that
+        building a plant for simulation costs no symbolic work.
     name : str
         A label for reports.
     """
@@ -65,7 +68,7 @@ class Plant:
     inputs: Mapping[str, tuple[str, ...]]
     outputs: tuple[str, ...]
     units: Mapping[str, str]
-    tf: sp.Matrix = field(repr=False)
+    tf_exact: sp.Matrix | None = field(default=None, repr=False, compare=False)
     name: str = "plant"
 
     def __post_init__(self):
@@ -88,8 +91,8 @@ class Plant:
             raise ModelError(
                 f"state space has {self.ss.n_outputs} outputs but {len(outs)} output names are given"
             )
-        if tuple(self.tf.shape) != (len(outs), len(all_in)):
-            raise ModelError(f"transfer matrix has shape {self.tf.shape}, expected {(len(outs), len(all_in))}")
+        if self.tf_exact is not None and tuple(self.tf_exact.shape) != (len(outs), len(all_in)):
+            raise ModelError(f"transfer matrix has shape {self.tf_exact.shape}, expected {(len(outs), len(all_in))}")
         if not groups["f"]:
             raise ModelError("a plant needs at least one fault input (group 'f')")
         object.__setattr__(self, "inputs", groups)
@@ -124,7 +127,7 @@ class Plant:
         n_in = sum(len(v) for v in inputs.values())
         if ss.n_inputs != n_in:
             raise ModelError(f"B has {ss.n_inputs} columns but {n_in} input names are given")
-        return cls(ss, inputs, tuple(outputs), dict(units or {}), ss_to_tf(ss), name)
+        return cls(ss, inputs, tuple(outputs), dict(units or {}), None, name)
 
     @classmethod
     def from_transfer(cls, G, inputs, outputs, units=None, name="plant") -> "Plant":
@@ -161,6 +164,13 @@ class Plant:
         return cls(tf_to_ss(G), inputs, tuple(outputs), dict(units or {}), G, name)
 
     # ----------------------------------------------------------- accessors
+    @property
+    def tf(self) -> sp.Matrix:
+        """Exact transfer matrix (computed once, then cached)."""
+        if self.tf_exact is None:
+            object.__setattr__(self, "tf_exact", ss_to_tf(self.ss))
+        return self.tf_exact
+
     @property
     def input_names(self) -> tuple[str, ...]:
         """All input names in state-space order (``u, d, f, n``)."""

@@ -1,0 +1,288 @@
+"""Command line: ``wcopt run | signatures | simulate``.
+
+Exit codes: 0 success; 1 the run finished but ``--strict`` found a residual
+without a threshold; 2 bad input (one line on stderr naming the file and
+the field, never a traceback); 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import WcoptError, SpecError
+
+__all__ = ["main", "build_parser"]
+
+
+def _say(msg: str, quiet: bool = False) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------ run
+def _cmd_run(args) -> int:
+    from .campaign import run_campaign
+    from .export import format_report, plot_margins, write_thresholds
+    from .spec import load_campaign
+
+    campaign = load_campaign(args.campaign)
+    out = Path(args.out) if args.out else Path("out") / campaign.name
+    out.mkdir(parents=True, exist_ok=True)
+    ts = run_campaign(campaign, args.campaign, progress=lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
+    yml = write_thresholds(ts, out / "thresholds.yaml")
+    report = format_report(ts)
+    (out / "report.md").write_text(report)
+    png = plot_margins(ts, out / "margins.png")
+    if args.json:
+        print(json.dumps({
+            "out": str(out), "thresholds_file": str(yml), "all_feasible": ts.all_feasible,
+            "residuals": {r.residual: {k: v for k, v in r.to_dict().items() if not k.startswith("witness")}
+                          for r in ts.residuals},
+        }, indent=1))
+    else:
+        print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")
+        for r in ts.residuals:
+            print(f"{r.residual:8} {r.unit:5} {r.j_false:10.4g} {r.j_detect:10.4g} {r.threshold:10.4g} "
+                  f"{r.margin:10.4g}  {'yes' if r.feasible else 'NO: ' + r.note}")
+        print(f"wrote {yml}, {out / 'report.md'}, {png}")
+    return 1 if (args.strict and not ts.all_feasible) else 0
+
+
+# ------------------------------------------------------------------ signatures
+def _cmd_signatures(args) -> int:
+    from .model import load_model
+    from .signatures import analyze
+
+    report = analyze(load_model(args.model))
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=1))
+    else:
+        print(report.format_text())
+    return 0
+
+
+# ------------------------------------------------------------------ simulate
+def _parse_scales(items) -> tuple:
+    scales = {}
+    for it in items or ():
+        name, eq, val = it.partition("=")
+        try:
+            v = float(val)
+        except ValueError:
+            v = math.nan
+        if not eq or not name or not math.isfinite(v) or v <= 0:
+            raise SpecError(f"--scale {it!r}: expected NAME=FACTOR with a finite FACTOR > 0")
+        scales[name] = v
+    return tuple(sorted(scales.items()))
+
+
+def _thresholds_arg(value, n: int, default) -> tuple:
+    if value is None:
+        return tuple(default)
+    p = Path(value)
+    if p.suffix in (".yaml", ".yml"):
+        from .export import read_thresholds
+        ts = read_thresholds(p)
+        th = ts.thresholds
+    else:
+        try:
+            th = tuple(float(x) for x in value.split(","))
+        except ValueError:
+            raise SpecError(f"--thresholds {value!r}: expected a YAML file or comma-separated numbers") from None
+    if len(th) != n or not all(math.isfinite(x) for x in th):
+        raise SpecError(f"--thresholds: need {n} finite values, got {list(th)}")
+    return tuple(th)
+
+
+def _witness_scenario(ref: str):
+    """``FILE.yaml:RESIDUAL:false|detect`` -> (scenario, provenance)."""
+    from .export import read_thresholds
+    parts = ref.rsplit(":", 2)
+    if len(parts) != 3 or parts[2] not in ("false", "detect"):
+        raise SpecError(f"--witness {ref!r}: expected FILE.yaml:RESIDUAL:false|detect")
+    ts = read_thresholds(parts[0])
+    try:
+        res = ts.residual(parts[1])
+    except KeyError as exc:
+        raise SpecError(f"--witness: {exc.args[0]}") from None
+    w = res.witness_false if parts[2] == "false" else res.witness_detect
+    if w is None:
+        raise SpecError(f"--witness: {parts[1]} has no {parts[2]} witness (no fault to detect)")
+    return w, ts
+
+
+def _cmd_simulate(args) -> int:
+    from .evaluate import evaluate
+    from .model import load_model
+    from .simulate import Command, Fault, Scenario, simulate
+
+    model = load_model(args.model)
+    plant, bank = model.plant(), model.filter_bank()
+    faults = plant.inputs["f"]
+    alpha, beta, gamma = model.alpha, model.beta, model.gamma
+    duration, dt = args.duration, args.sample_time
+    thresholds = None
+    witness = None
+    if args.witness:
+        witness, ts = _witness_scenario(args.witness)
+        scenario = witness.scenario
+        ev = ts.provenance.get("evaluation", {})
+        alpha, beta, gamma = ev.get("alpha", alpha), ev.get("beta", beta), ev.get("gamma", gamma)
+        hz = ts.provenance.get("horizon", {})
+        duration, dt = hz.get("duration_s", duration), hz.get("sample_time_s", dt)
+        if args.thresholds is None and all(math.isfinite(x) for x in ts.thresholds):
+            thresholds = ts.thresholds
+    else:
+        scales = dict(_parse_scales(args.scale))
+        if args.ka_scale is not None:
+            scales["ka"] = args.ka_scale
+        for k in scales:
+            if k not in model.parameters:
+                raise SpecError(f"--scale {k}: the model has no parameter {k!r}; it has {sorted(model.parameters)}")
+        flts = ()
+        if args.fault:
+            plant.fault_index(args.fault)  # clear error if unknown
+            amp = args.fault_amplitude
+            if amp is None or not math.isfinite(amp):
+                raise SpecError("--fault-amplitude: a finite amplitude is required with --fault")
+            flts = (Fault(args.fault, args.fault_kind, amp, args.fault_onset),)
+        for name, v in (("--amplitude", args.amplitude), ("--duration", duration), ("--fault-onset", args.fault_onset)):
+            if not math.isfinite(v):
+                raise SpecError(f"{name}: must be finite")
+        scenario = Scenario(tuple(sorted(scales.items())),
+                            Command(args.command, args.amplitude, args.command_onset, args.width),
+                            flts, args.seed, args.noise_scale)
+    if thresholds is None:
+        thresholds = _thresholds_arg(args.thresholds, bank.n_residuals, model.thresholds)
+    S = np.array(model.designed)
+    traj = simulate(model, scenario, duration, dt)
+    ev = evaluate(traj.r, traj.t, alpha, beta, gamma, thresholds, S, bank.residuals, faults)
+    if args.plot:
+        _plot_simulation(traj, ev, thresholds, bank.residuals, model.residual_units, args.plot)
+    out = {
+        "scenario": scenario.to_dict(),
+        "fired": list(ev.fired),
+        "isolated": ev.isolated,
+        "detection_time_s": None if math.isnan(ev.detection_time_s) else ev.detection_time_s,
+        "theta_final": dict(zip(bank.residuals, ev.theta_final)),
+        "theta_max": dict(zip(bank.residuals, ev.theta_max)),
+        "r_final": dict(zip(bank.residuals, map(float, traj.r[:, -1]))),
+        "r_max_abs": dict(zip(bank.residuals, map(float, np.abs(traj.r).max(axis=1)))),
+        "thresholds": dict(zip(bank.residuals, map(float, thresholds))),
+    }
+    if witness is not None:
+        out["witness"] = {"family": witness.family, "value": witness.value, "time_s": witness.time_s}
+    if args.json:
+        print(json.dumps(out, indent=1))
+        return 0
+    print(f"scenario: {scenario.describe()}")
+    print(f"fired: {', '.join(ev.fired) or '(none)'}")
+    print(f"isolated: {ev.isolated}")
+    print("detection time: " + ("(no detection)" if math.isnan(ev.detection_time_s)
+                                else f"{ev.detection_time_s:.3f} s"))
+    print(f"{'residual':8} {'max|r|':>10} {'max theta':>10} {'J_th':>8}")
+    for j, name in enumerate(bank.residuals):
+        print(f"{name:8} {out['r_max_abs'][name]:10.4g} {ev.theta_max[j]:10.4g} {thresholds[j]:8.4g}"
+              + ("  fired" if name in ev.fired else ""))
+    if witness is not None:
+        name = args.witness.rsplit(":", 2)[1]
+        print(f"witness value {witness.value:.6g} at t = {witness.time_s:.3f} s ({witness.family})")
+    return 0
+
+
+def _plot_simulation(traj, ev, thresholds, residuals, units, path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(residuals)
+    fig, axes = plt.subplots(n, 2, figsize=(9, 1.5 * n + 0.8), sharex=True, squeeze=False)
+    for j, name in enumerate(residuals):
+        axes[j, 0].plot(traj.t, traj.r[j], lw=1)
+        axes[j, 0].set_ylabel(f"{name} [{units[j]}]")
+        axes[j, 1].plot(traj.t, ev.theta[j], lw=1, label="theta")
+        axes[j, 1].axhline(thresholds[j], color="tab:red", ls="--", lw=1, label="J_th")
+        axes[j, 1].set_ylabel(f"theta {name}")
+    axes[0, 0].set_title("residual r_j")
+    axes[0, 1].set_title(f"theta_j vs J_th; isolated: {ev.isolated}")
+    axes[0, 1].legend(fontsize=7, loc="upper left")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``wcopt`` command."""
+    p = argparse.ArgumentParser(prog="wcopt", description="Certified worst-case alarm thresholds for residual filters.")
+    p.add_argument("--version", action="version", version=f"wcopt {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    r = sub.add_parser("run", help="run a threshold campaign", description="Compute J^f, J^d, thresholds and margins.")
+    r.add_argument("campaign", help="campaign YAML file")
+    r.add_argument("--out", help="output folder (default: out/<campaign name>)")
+    r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    r.add_argument("--quiet", action="store_true", help="no progress messages")
+    r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
+    r.set_defaults(func=_cmd_run)
+
+    g = sub.add_parser("signatures", help="fault-signature analysis of a model",
+                       description="Structure matrix, AFSM with generators, isolation and designed matrix.")
+    g.add_argument("model", help="model file, path.py[:function]")
+    g.add_argument("--json", action="store_true", help="print one JSON object")
+    g.set_defaults(func=_cmd_signatures)
+
+    s = sub.add_parser("simulate", help="simulate one scenario", description="Simulate one scenario and isolate.")
+    s.add_argument("model", help="model file, path.py[:function]")
+    s.add_argument("--witness", help="replay a witness: THRESHOLDS.yaml:RESIDUAL:false|detect")
+    s.add_argument("--ka-scale", type=float, help="scale factor of the plant's ka (the filter keeps nominal)")
+    s.add_argument("--scale", action="append", metavar="NAME=FACTOR", help="scale any model parameter (repeatable)")
+    s.add_argument("--command", choices=["none", "step", "doublet"], default="step", help="command shape")
+    s.add_argument("--amplitude", type=float, default=1.0, help="command amplitude (command unit, mm)")
+    s.add_argument("--command-onset", type=float, default=1.0, help="command start [s]")
+    s.add_argument("--width", type=float, default=1.0, help="doublet pulse width [s]")
+    s.add_argument("--fault", help="fault input name (e.g. fs1, fa)")
+    s.add_argument("--fault-kind", choices=["bias", "step", "ramp", "drift"], default="bias")
+    s.add_argument("--fault-amplitude", type=float, help="fault amplitude (fault unit; ramp: unit/s)")
+    s.add_argument("--fault-onset", type=float, default=5.0, help="fault onset [s]")
+    s.add_argument("--duration", type=float, default=20.0, help="horizon [s]")
+    s.add_argument("--sample-time", type=float, default=0.01, help="sample time [s]")
+    s.add_argument("--noise-scale", type=float, default=0.0, help="multiplier of the model's sensor noise")
+    s.add_argument("--seed", type=int, default=1, help="noise seed")
+    s.add_argument("--thresholds", help="thresholds.yaml or comma-separated J_th (default: the model's)")
+    s.add_argument("--plot", help="write r_j and theta_j vs J_th to this PNG")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=_cmd_simulate)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except WcoptError as exc:
+        for line in str(exc).splitlines() or ["error"]:
+            print(f"wcopt: error: {line}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("wcopt: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # output piped into `head`: not an error of ours
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

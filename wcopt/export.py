@@ -1,0 +1,146 @@
+"""ThresholdSet <-> ``thresholds.yaml`` (versioned schema), report and plots.
+
+``thresholds.yaml`` schema, version 1::
+
+    schema_version: 1
+    kind: wcopt-thresholds
+    wcopt_version: "0.1.0"
+    provenance: {campaign: {name, file, sha256}, model: {file, function, sha256,
+                 parameters}, evaluation: {alpha, beta, gamma}, horizon: {...},
+                 detection_window: {...}, search: {...}, wall_time_s}
+    faults: [fs1, fs2, fs3, fa]
+    designed_matrix: [[1, 1, 0, 1], ...]
+    residuals:
+      r1: {unit, j_false, j_detect, threshold, margin, feasible, note,
+           witness_false: {family, value, time_s, scenario: {...}},
+           witness_detect: {...} or null}
+
+Infinite values are written as ``.inf``; a missing threshold as ``null``.
+Floats are written with ``repr`` precision, so witnesses replay exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import yaml
+
+from . import __version__
+from .errors import SpecError
+from .thresholds import ResidualThreshold, ThresholdSet
+
+__all__ = ["SCHEMA_VERSION", "thresholds_to_dict", "thresholds_from_dict", "write_thresholds",
+           "read_thresholds", "format_report", "plot_margins"]
+
+SCHEMA_VERSION = 1
+
+
+def thresholds_to_dict(ts: ThresholdSet) -> dict:
+    """The YAML document of a threshold set, as plain data."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "kind": "wcopt-thresholds",
+        "wcopt_version": __version__,
+        "provenance": ts.provenance,
+        "faults": list(ts.faults),
+        "designed_matrix": [list(r) for r in ts.designed],
+        "residuals": {r.residual: r.to_dict() for r in ts.residuals},
+    }
+
+
+def thresholds_from_dict(d: dict, source: str = "thresholds") -> ThresholdSet:
+    """Inverse of :func:`thresholds_to_dict`, with a clear error on bad input."""
+    if not isinstance(d, dict) or d.get("kind") != "wcopt-thresholds":
+        raise SpecError(f"{source}: not a wcopt thresholds file (kind: wcopt-thresholds missing)")
+    if d.get("schema_version") != SCHEMA_VERSION:
+        raise SpecError(f"{source}: schema_version {d.get('schema_version')!r} is not supported "
+                        f"(this wcopt reads {SCHEMA_VERSION})")
+    try:
+        res = tuple(ResidualThreshold.from_dict(k, v) for k, v in d["residuals"].items())
+        return ThresholdSet(res, tuple(d["faults"]), tuple(tuple(r) for r in d["designed_matrix"]),
+                            dict(d.get("provenance", {})))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SpecError(f"{source}: malformed thresholds file: {type(exc).__name__}: {exc}") from None
+
+
+def write_thresholds(ts: ThresholdSet, path) -> Path:
+    """Write ``thresholds.yaml``; returns its path."""
+    path = Path(path)
+    path.write_text(yaml.safe_dump(thresholds_to_dict(ts), sort_keys=False, default_flow_style=None, width=100))
+    return path
+
+
+def read_thresholds(path) -> ThresholdSet:
+    """Read a ``thresholds.yaml`` written by :func:`write_thresholds`."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise SpecError(f"{path}: invalid YAML: {exc}") from None
+    return thresholds_from_dict(data, str(path))
+
+
+def _g(x: float) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4g}"
+
+
+def format_report(ts: ThresholdSet) -> str:
+    """Short human-readable report (Markdown) of a threshold set."""
+    p = ts.provenance
+    lines = [f"# wcopt thresholds: {p.get('campaign', {}).get('name', '?')}", ""]
+    lines += [f"- campaign: `{p.get('campaign', {}).get('file', '?')}` (sha256 {p.get('campaign', {}).get('sha256', '?')[:12]})",
+              f"- model: `{p.get('model', {}).get('file', '?')}:{p.get('model', {}).get('function', '?')}`",
+              f"- wcopt {p.get('wcopt_version', __version__)}, {p.get('search', {}).get('simulations', '?')} simulations, "
+              f"{p.get('wall_time_s', '?')} s", ""]
+    lines += ["| residual | unit | J^f | J^d | J_th | margin | feasible |", "|---|---|---|---|---|---|---|"]
+    for r in ts.residuals:
+        lines.append(f"| {r.residual} | {r.unit} | {_g(r.j_false)} | {_g(r.j_detect)} | {_g(r.threshold)} | "
+                     f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
+    lines += ["", "## Witnesses", ""]
+    for r in ts.residuals:
+        lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s in "
+                     f"`{r.witness_false.family}` {r.witness_false.scenario.describe()}")
+        if r.witness_detect is not None:
+            lines.append(f"  J^d = {_g(r.j_detect)} at t = {r.witness_detect.time_s:.2f} s in "
+                         f"`{r.witness_detect.family}` {r.witness_detect.scenario.describe()}")
+        lines.append(f"  {r.note}")
+    bad = [r for r in ts.residuals if not r.feasible]
+    lines += ["", "## Verdict", ""]
+    lines.append("Every residual has a threshold J^f < J_th <= J^d." if not bad else
+                 f"No threshold exists for {', '.join(r.residual for r in bad)}: "
+                 "a scenario that must not fire it reaches a higher theta than a fault it must detect "
+                 "(see the witnesses above).")
+    return "\n".join(lines) + "\n"
+
+
+def plot_margins(ts: ThresholdSet, path) -> Path:
+    """Bar chart of J^f, J^d and J_th per residual (log scale), as PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    names = [r.residual for r in ts.residuals]
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    jf = [r.j_false for r in ts.residuals]
+    jd = [r.j_detect if math.isfinite(r.j_detect) else np.nan for r in ts.residuals]
+    ax.bar(x - 0.2, jf, 0.4, label="J^f (sup, must not fire)", color="tab:blue")
+    ax.bar(x + 0.2, jd, 0.4, label="J^d (inf, must detect)", color="tab:green")
+    for i, r in enumerate(ts.residuals):
+        if math.isfinite(r.threshold):
+            ax.hlines(r.threshold, i - 0.45, i + 0.45, colors="tab:red", lw=2, label="J_th" if i == 0 else None)
+        if not r.feasible:
+            ax.annotate("infeasible", (i, max(jf[i], 1e-6)), ha="center", va="bottom", color="red")
+    ax.set_xticks(x, [f"{n}\n[{r.unit}]" for n, r in zip(names, ts.residuals)])
+    ax.set_yscale("log")
+    ax.set_ylabel("theta")
+    ax.legend(fontsize=8)
+    ax.set_title("Bounds and thresholds per residual")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,371 @@
+"""Linear closed-loop simulation of plant, filter bank and evaluation inputs.
+
+The plant is built at the scenario's parameters (for example ``ka`` scaled
+by 0.75), the filter bank always at the nominal ones. Both are connected in
+series (:func:`wcopt.filters.connect`) and discretized exactly for inputs
+held over each sample interval (zero-order hold, ``scipy.linalg.expm`` of
+the augmented matrix). Because the connection is discretized as one system,
+an exact continuous-time decoupling (``u -> r`` identically zero) stays zero
+to rounding.
+
+Scenarios are simulated in batches: all scenarios with the same plant
+parameters share one discretized system and one time loop over arrays of
+shape ``(n_scenarios, n_states)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+from .errors import SimulationError, SpecError
+from .filters import connect
+from .model import LinearModel
+from .signals import command_signal, fault_signal
+from .lti import StateSpace
+
+__all__ = ["Command", "Fault", "Scenario", "Trajectory", "BatchResult", "Simulator", "discretize",
+           "simulate", "simulate_batch", "time_grid"]
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Command input of a scenario (see :func:`wcopt.signals.command_signal`).
+
+    Attributes
+    ----------
+    kind : str
+        ``none``, ``step``, ``doublet`` or ``samples``.
+    amplitude : float
+        In the command's unit (mm for the paper's actuator).
+    onset_s : float
+        Start [s].
+    width_s : float
+        Doublet pulse width [s].
+    samples : tuple of float
+        Values for ``kind="samples"``.
+    sample_times_s : tuple of float
+        Their times [s] (empty: one per sample time from 0).
+    """
+
+    kind: str = "none"
+    amplitude: float = 0.0
+    onset_s: float = 0.0
+    width_s: float = 1.0
+    samples: tuple = ()
+    sample_times_s: tuple = ()
+
+    def signal(self, t) -> np.ndarray:
+        """u(t), shape (n_timepts,)."""
+        return command_signal(self.kind, t, self.amplitude, self.onset_s, self.width_s,
+                              self.samples or None, self.sample_times_s or None)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Fault:
+    """One additive fault of a scenario (see :func:`wcopt.signals.fault_signal`).
+
+    Attributes
+    ----------
+    name : str
+        The plant's fault input, e.g. ``fs1`` or ``fa``.
+    kind : str
+        ``bias``, ``step``, ``ramp`` or ``drift``.
+    amplitude : float
+        In the fault's unit (``ramp``: unit/s).
+    onset_s : float
+        Onset time [s].
+    duration_s : float
+        ``bias``/``step``: duration [s] (inf: permanent).
+    time_constant_s : float
+        ``drift``: time constant [s].
+    limit : float
+        ``ramp``: cap on |f| in the fault's unit.
+    """
+
+    name: str
+    kind: str
+    amplitude: float
+    onset_s: float
+    duration_s: float = math.inf
+    time_constant_s: float = 1.0
+    limit: float = math.inf
+
+    def signal(self, t) -> np.ndarray:
+        """f(t), shape (n_timepts,)."""
+        return fault_signal(self.kind, t, self.amplitude, self.onset_s, self.duration_s,
+                            self.time_constant_s, self.limit)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One closed-loop scenario of the linear model.
+
+    Attributes
+    ----------
+    scales : tuple of (str, float)
+        Plant parameter scale factors, e.g. ``(("ka", 1.25),)``; the filter
+        keeps the nominal values.
+    command : Command
+        The command input.
+    faults : tuple of Fault
+        Faults acting (empty: fault-free).
+    noise_seed : int
+        Seed of the sensor noise (``numpy.random.default_rng``).
+    noise_scale : float
+        Multiplier of the model's noise standard deviations (0: no noise).
+    """
+
+    scales: tuple = ()
+    command: Command = field(default_factory=Command)
+    faults: tuple = ()
+    noise_seed: int = 0
+    noise_scale: float = 0.0
+
+    def to_dict(self) -> dict:
+        """JSON/YAML-safe form; :meth:`from_dict` restores it exactly."""
+        d = asdict(self)
+        d["scales"] = {k: float(v) for k, v in self.scales}
+        d["command"]["samples"] = list(self.command.samples)
+        d["command"]["sample_times_s"] = list(self.command.sample_times_s)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Scenario":
+        """Inverse of :meth:`to_dict`."""
+        try:
+            cmd = dict(d.get("command", {}))
+            cmd["samples"] = tuple(cmd.get("samples", ()))
+            cmd["sample_times_s"] = tuple(cmd.get("sample_times_s", ()))
+            return cls(
+                scales=tuple(sorted((str(k), float(v)) for k, v in dict(d.get("scales", {})).items())),
+                command=Command(**cmd),
+                faults=tuple(Fault(**{k: float(v) if k not in ("name", "kind") else v for k, v in f.items()})
+                             for f in d.get("faults", ())),
+                noise_seed=int(d.get("noise_seed", 0)),
+                noise_scale=float(d.get("noise_scale", 0.0)),
+            )
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"invalid scenario: {exc}") from None
+
+    def describe(self) -> str:
+        """One-line description for messages."""
+        sc = ", ".join(f"{k}x{v:g}" for k, v in self.scales) or "nominal"
+        fl = "; ".join(f"{f.name} {f.kind} {f.amplitude:g} @ {f.onset_s:g}s" for f in self.faults) or "fault-free"
+        return f"[{sc}; u {self.command.kind} {self.command.amplitude:g}; {fl}; noise x{self.noise_scale:g} seed {self.noise_seed}]"
+
+
+def time_grid(duration_s: float, sample_time_s: float) -> np.ndarray:
+    """Uniform grid ``0, T, ..., duration_s`` [s]."""
+    if not (duration_s > 0 and sample_time_s > 0 and math.isfinite(duration_s)):
+        raise SpecError(f"duration_s and sample_time_s must be > 0 (got {duration_s}, {sample_time_s})")
+    n = int(round(duration_s / sample_time_s))
+    if n < 1:
+        raise SpecError("duration_s must be at least one sample_time_s")
+    return np.arange(n + 1) * sample_time_s
+
+
+def discretize(sys: StateSpace, sample_time_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization ``(Ad, Bd)`` of ``x' = A x + B w``."""
+    n, m = sys.n_states, sys.n_inputs
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = sys.A
+    M[:n, n:] = sys.B
+    E = expm(M * sample_time_s)
+    return E[:n, :n], E[:n, n:]
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """Signals of one simulated scenario.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_timepts,)
+        Time [s].
+    u : ndarray, shape (n_commands, n_timepts)
+    f : ndarray, shape (n_faults, n_timepts)
+    y : ndarray, shape (n_outputs, n_timepts)
+    r : ndarray, shape (n_residuals, n_timepts)
+    scenario : Scenario
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    f: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+    scenario: Scenario
+
+
+@dataclass(frozen=True, slots=True)
+class BatchResult:
+    """Residuals of a batch of scenarios.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_timepts,)
+    r : ndarray, shape (n_scenarios, n_residuals, n_timepts)
+    y : ndarray, shape (n_scenarios, n_outputs, n_timepts)
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+
+
+class Simulator:
+    """Simulates scenarios of one model; caches plants and discretizations.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The model.
+    sample_time_s : float
+        Sample time [s].
+    """
+
+    def __init__(self, model: LinearModel, sample_time_s: float):
+        self.model = model
+        self.dt = float(sample_time_s)
+        self.bank = model.filter_bank()
+        self._cache: dict = {}
+
+    def system(self, scales: tuple):
+        """Plant, connected system and its discretization at the given scales."""
+        if scales not in self._cache:
+            if len(self._cache) > 64:
+                self._cache.clear()
+            params = dict(self.model.parameters)
+            for k, v in scales:
+                if k not in params:
+                    raise SpecError(f"cannot scale unknown model parameter {k!r}; known: {sorted(params)}")
+                params[k] = params[k] * float(v)
+            plant = self.model.make_plant(**params)
+            y_cols, u_cols = self.bank.check_against(plant)
+            sys = connect(plant.ss, self.bank.ss, y_cols, u_cols, plant.indices("u"))
+            Ad, Bd = discretize(sys, self.dt)
+            self._cache[scales] = (plant, sys, Ad, Bd)
+        return self._cache[scales]
+
+    def inputs(self, plant, scenarios: Sequence[Scenario], t) -> np.ndarray:
+        """Input samples, shape (n_scenarios, n_plant_inputs, n_timepts)."""
+        names = plant.input_names
+        W = np.zeros((len(scenarios), len(names), t.size))
+        iu = plant.indices("u")
+        i_f = plant.indices("f")
+        i_n = plant.indices("n")
+        std = np.array([float(self.model.noise_std.get(n, 0.0)) for n in plant.inputs["n"]])
+        for b, sc in enumerate(scenarios):
+            if iu:
+                W[b, iu[0]] = sc.command.signal(t)
+            for f in sc.faults:
+                W[b, i_f[plant.fault_index(f.name)]] += f.signal(t)
+            if sc.noise_scale and i_n:
+                rng = np.random.default_rng(sc.noise_seed)
+                W[b, i_n] = sc.noise_scale * std[:, None] * rng.standard_normal((len(i_n), t.size))
+        return W
+
+    def run(self, scenarios: Sequence[Scenario], t) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals and outputs, shapes (n_scenarios, n_residuals|n_outputs, n_timepts)."""
+        n_res = self.bank.n_residuals
+        r = np.empty((len(scenarios), n_res, t.size))
+        y = None
+        groups: dict = {}
+        for i, sc in enumerate(scenarios):
+            groups.setdefault(tuple(sorted(sc.scales)), []).append(i)
+        for scales, idx in groups.items():
+            plant, sys, Ad, Bd = self.system(scales)
+            if y is None:
+                y = np.empty((len(scenarios), plant.ss.n_outputs, t.size))
+            W = self.inputs(plant, [scenarios[i] for i in idx], t)
+            out = _lsim_batch(Ad, Bd, sys.C, sys.D, W)
+            r[idx] = out[:, :n_res]
+            y[idx] = out[:, n_res:]
+            bad = ~np.all(np.isfinite(out), axis=(1, 2))
+            if bad.any() or np.abs(out).max(initial=0.0) > 1e12:
+                worst = idx[int(np.argmax(bad | (np.abs(out).max(axis=(1, 2)) > 1e12)))]
+                raise SimulationError(f"simulation diverged or produced NaN for scenario {scenarios[worst].describe()}")
+        return r, y
+
+
+def _lsim_batch(Ad, Bd, C, D, W) -> np.ndarray:
+    """Discrete simulation of a batch, ``W`` shape (n_scenarios, n_inputs, n_timepts)."""
+    N, _, nt = W.shape
+    x = np.zeros((N, Ad.shape[0]))
+    BW = np.einsum("ij,bjt->tbi", Bd, W)          # (nt, N, n)
+    out = np.einsum("ij,bjt->bit", D, W)          # feedthrough part
+    X = np.empty((nt, N, Ad.shape[0]))
+    AdT = Ad.T
+    for k in range(nt):
+        X[k] = x
+        x = x @ AdT + BW[k]
+    out += np.einsum("ij,tbj->bit", C, X)
+    return out
+
+
+def simulate_batch(model: LinearModel, scenarios: Sequence[Scenario], duration_s: float,
+                   sample_time_s: float = 0.01, chunk: int = 256) -> BatchResult:
+    """Simulate many scenarios of a linear model in lock-step.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The model (plant at each scenario's scales, filter at nominal).
+    scenarios : sequence of Scenario
+        The scenarios.
+    duration_s : float
+        Horizon [s].
+    sample_time_s : float
+        Sample time of the discretization and of the filter [s].
+    chunk : int
+        Scenarios per batch (bounds memory).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    SimulationError
+        Naming the scenario, if a simulation diverges or gives NaN.
+    """
+    t = time_grid(duration_s, sample_time_s)
+    sim = Simulator(model, sample_time_s)
+    rs, ys = [], []
+    for k in range(0, len(scenarios), chunk):
+        r, y = sim.run(scenarios[k:k + chunk], t)
+        rs.append(r)
+        ys.append(y)
+    return BatchResult(t, np.concatenate(rs), np.concatenate(ys))
+
+
+def simulate(model: LinearModel, scenario: Scenario, duration_s: float,
+             sample_time_s: float = 0.01) -> Trajectory:
+    """Simulate one scenario and return all its signals.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The model.
+    scenario : Scenario
+        The scenario.
+    duration_s : float
+        Horizon [s].
+    sample_time_s : float
+        Sample time [s].
+
+    Returns
+    -------
+    Trajectory
+    """
+    t = time_grid(duration_s, sample_time_s)
+    sim = Simulator(model, sample_time_s)
+    r, y = sim.run([scenario], t)
+    plant = sim.system(tuple(sorted(scenario.scales)))[0]
+    W = sim.inputs(plant, [scenario], t)[0]
+    return Trajectory(t, W[plant.indices("u")], W[plant.indices("f")], y[0], r[0], scenario)
