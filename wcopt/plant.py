@@ -29,6 +29,14 @@ __all__ = ["INPUT_GROUPS", "Plant"]
 INPUT_GROUPS = ("u", "d", "f", "n")
 
 
+def _normalize_inputs(inputs) -> dict:
+    """Input names per group, every group present; unknown groups rejected."""
+    unknown = set(inputs) - set(INPUT_GROUPS)
+    if unknown:
+        raise ModelError(f"unknown input groups {sorted(unknown)}; allowed: {list(INPUT_GROUPS)}")
+    return {g: tuple(inputs.get(g, ())) for g in INPUT_GROUPS}
+
+
 def _check_names(kind: str, names: Sequence[str]) -> tuple[str, ...]:
     names = tuple(names)
     for n in names:
@@ -123,7 +131,7 @@ class Plant:
         Plant
         """
         ss = StateSpace(A, B, C, D)
-        inputs = {g: tuple(inputs.get(g, ())) for g in INPUT_GROUPS}
+        inputs = _normalize_inputs(inputs)
         n_in = sum(len(v) for v in inputs.values())
         if ss.n_inputs != n_in:
             raise ModelError(f"B has {ss.n_inputs} columns but {n_in} input names are given")
@@ -155,7 +163,7 @@ class Plant:
             extra = e.free_symbols - {s}
             if extra:
                 raise ModelError(f"transfer matrix entry {e} has free symbols {sorted(map(str, extra))}")
-        inputs = {g: tuple(inputs.get(g, ())) for g in INPUT_GROUPS}
+        inputs = _normalize_inputs(inputs)
         n_in = sum(len(v) for v in inputs.values())
         if G.shape[1] != n_in or G.shape[0] != len(outputs):
             raise ModelError(

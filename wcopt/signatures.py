@@ -288,6 +288,11 @@ def structure_matrix_numeric(sys: StateSpace, rtol: float = _NUMERIC_RTOL) -> np
         ``|M_k[j, i]| <= rtol * ||M_k||_2`` (spectral norm of that Markov
         parameter matrix); otherwise -1 if its DC gain (:func:`dc_gain`)
         satisfies ``|R(0)[j, i]| <= rtol * max(1, max |R(0)|)``, else 1.
+
+    Raises
+    ------
+    ModelError
+        If ``sys`` is not stable (its DC gain would be meaningless).
     """
     if sys.n_states and not sys.is_stable():
         raise ModelError("structure_matrix_numeric needs a stable system (DC gain)")
@@ -829,8 +834,12 @@ def compare_with_reference(afsm: AFSM, reference_rows, label: str = "reference")
         ``"not achievable"`` (with the reason); plus the strongest AFSM rows
         the reference misses.
     """
-    ref = [tuple(int(v) for v in r) for r in np.asarray(reference_rows, dtype=int).reshape(-1, len(afsm.faults))]
     f = afsm.faults
+    arr = np.asarray(reference_rows, dtype=int)
+    if arr.ndim != 2 or arr.shape[1] != len(f) or not np.isin(arr, (-1, 0, 1)).all():
+        raise ModelError(f"{label}: reference rows must have {len(f)} entries in {{-1, 0, 1}} "
+                         f"(faults {list(f)}), got shape {arr.shape}")
+    ref = [tuple(int(v) for v in r) for r in arr]
     index = {r: k for k, r in reversed(list(enumerate(afsm.rows)))}
     entries = []
     for r in ref:

@@ -293,18 +293,81 @@ class Simulator:
         return r, y
 
 
-def _lsim_batch(Ad, Bd, C, D, W) -> np.ndarray:
-    """Discrete simulation of a batch, ``W`` shape (n_scenarios, n_inputs, n_timepts)."""
+def _lanes_matmul(M: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``M @ x`` for every lane ``x = X[..., :]``, accumulated column by column.
+
+    Only elementwise multiply-adds in a fixed order (the order of the
+    compiled kernel), so every lane's result is bit-identical whatever the
+    batch size; BLAS kernels are not.
+    """
+    out = np.zeros(X.shape[:-1] + (M.shape[0],))
+    for j in range(M.shape[1]):
+        out += X[..., j:j + 1] * M[:, j]
+    return out
+
+
+def _lsim_numpy(Ad, Bd, C, D, W) -> np.ndarray:
+    """Pure-numpy fallback of :func:`_lsim_kernel`, vectorized across scenarios."""
     N, _, nt = W.shape
+    CD, AB = np.hstack([C, D]), np.hstack([Ad, Bd])
+    out = np.empty((N, C.shape[0], nt))
     x = np.zeros((N, Ad.shape[0]))
-    BW = np.einsum("ij,bjt->tbi", Bd, W)          # (nt, N, n)
-    out = np.einsum("ij,bjt->bit", D, W)          # feedthrough part
-    X = np.empty((nt, N, Ad.shape[0]))
-    AdT = Ad.T
     for k in range(nt):
-        X[k] = x
-        x = x @ AdT + BW[k]
-    out += np.einsum("ij,tbj->bit", C, X)
+        xw = np.hstack([x, W[:, :, k]])
+        out[:, :, k] = _lanes_matmul(CD, xw)
+        x = _lanes_matmul(AB, xw)
+    return out
+
+
+def _lsim_loops(Ad, Bd, C, D, W, out):  # pragma: no cover - compiled by numba
+    N, m, nt = W.shape
+    n, p = Ad.shape[0], C.shape[0]
+    x = np.zeros(n)
+    xn = np.zeros(n)
+    for b in range(N):
+        x[:] = 0.0
+        for k in range(nt):
+            for i in range(p):
+                acc = 0.0
+                for j in range(n):
+                    acc += C[i, j] * x[j]
+                for j in range(m):
+                    acc += D[i, j] * W[b, j, k]
+                out[b, i, k] = acc
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += Ad[i, j] * x[j]
+                for j in range(m):
+                    acc += Bd[i, j] * W[b, j, k]
+                xn[i] = acc
+            x[:] = xn
+
+
+try:  # numba compiles the scenario loop; without it the numpy fallback runs
+    import numba as _numba
+    _lsim_kernel = _numba.njit(cache=True, fastmath=False)(_lsim_loops)
+except ImportError:  # pragma: no cover
+    _lsim_kernel = None
+
+
+def _lsim_batch(Ad, Bd, C, D, W, engine: str = "auto") -> np.ndarray:
+    """Discrete simulation of a batch, ``W`` shape (n_scenarios, n_inputs, n_timepts).
+
+    Both engines accumulate each output as ``((0 + c0 x0) + c1 x1) + ...`` over
+    ``[x; w]`` in the same order, so they agree bit for bit.
+
+    Returns
+    -------
+    ndarray, shape (n_scenarios, n_outputs, n_timepts)
+    """
+    if engine == "numpy" or (engine == "auto" and _lsim_kernel is None):
+        return _lsim_numpy(Ad, Bd, C, D, W)
+    if _lsim_kernel is None:
+        raise SimulationError("engine 'numba' requested but numba is not installed")
+    out = np.empty((W.shape[0], C.shape[0], W.shape[2]))
+    _lsim_kernel(np.ascontiguousarray(Ad), np.ascontiguousarray(Bd), np.ascontiguousarray(C),
+                 np.ascontiguousarray(D), np.ascontiguousarray(W), out)
     return out
 
 
