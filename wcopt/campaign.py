@@ -30,7 +30,8 @@ from .evaluate import narendra
 from .model import LinearModel, load_model, parse_model_ref
 from .scenarios import Family, designed_matrix, expand_families
 from .simulate import Simulator, time_grid
-from .spec import Campaign, campaign_hash
+from .errors import SpecError
+from .spec import Campaign, campaign_hash, locate_error
 from .thresholds import ThresholdSet, Witness, synthesize_thresholds
 
 __all__ = ["Measurements", "measure", "Archive", "run_campaign", "prepare_model"]
@@ -217,11 +218,14 @@ def run_campaign(campaign: Campaign, campaign_path, progress: Callable[[str], No
     """
     t_start = time.perf_counter()
     campaign_path = Path(campaign_path)
-    model = prepare_model(campaign, campaign_path)
-    plant, bank = model.plant(), model.filter_bank()
-    faults = plant.inputs["f"]
-    S = designed_matrix(campaign, model, bank.n_residuals, len(faults))
-    families = expand_families(campaign, model, faults)
+    try:
+        model = prepare_model(campaign, campaign_path)
+        plant, bank = model.plant(), model.filter_bank()
+        faults = plant.inputs["f"]
+        S = designed_matrix(campaign, model, bank.n_residuals, len(faults))
+        families = expand_families(campaign, model, faults)
+    except SpecError as exc:
+        raise SpecError(locate_error(campaign_path, str(exc))) from None
     evaluate = _Evaluator(model, campaign, families)
     archive = Archive(bank.n_residuals)
 
@@ -272,7 +276,8 @@ def run_campaign(campaign: Campaign, campaign_path, progress: Callable[[str], No
     provenance = {
         "campaign": {"name": campaign.name, "file": str(campaign_path), "sha256": campaign_hash(campaign)},
         "model": {"file": str(model_path), "function": model_func,
-                  "sha256": _file_hash(model_path), "parameters": dict(model.parameters)},
+                  "sha256": _file_hash(model_path), "parameters": dict(model.parameters),
+                  "reference_thresholds": [float(x) for x in model.thresholds]},
         "wcopt_version": __version__,
         "python": platform.python_version(),
         "evaluation": campaign.evaluation.model_dump(),

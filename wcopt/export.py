@@ -107,6 +107,13 @@ def format_report(ts: ThresholdSet) -> str:
             lines.append(f"  J^d = {_g(r.j_detect)} at t = {r.witness_detect.time_s:.2f} s in "
                          f"`{r.witness_detect.family}` {r.witness_detect.scenario.describe()}")
         lines.append(f"  {r.note}")
+    ref = p.get("model", {}).get("reference_thresholds")
+    if ref and len(ref) == len(ts.residuals):
+        lines += ["", "## The model's reference thresholds", ""]
+        for r, x in zip(ts.residuals, ref):
+            ok = r.j_false < x <= r.j_detect
+            lines.append(f"- {r.residual}: J_th = {x:g} is {'inside' if ok else '**outside**'} "
+                         f"(J^f, J^d] = ({_g(r.j_false)}, {_g(r.j_detect)}]")
     bad = [r for r in ts.residuals if not r.feasible]
     lines += ["", "## Verdict", ""]
     lines.append("Every residual has a threshold J^f < J_th <= J^d." if not bad else

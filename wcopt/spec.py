@@ -37,6 +37,7 @@ __all__ = [
     "Campaign",
     "load_campaign",
     "campaign_hash",
+    "locate_error",
 ]
 
 
@@ -316,3 +317,25 @@ def campaign_hash(campaign: Campaign) -> str:
     """SHA-256 of the canonical JSON of a campaign (key order and format free)."""
     canon = json.dumps(campaign.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()
+
+
+def locate_error(path, message: str) -> str:
+    """Prefix ``field.path: message`` with ``file:line`` of that field in a campaign.
+
+    Used for errors found after validation (a fault the model lacks, a shape
+    that does not fit the model), so that they read like validation errors.
+    """
+    path = Path(path)
+    field, sep, _ = message.partition(": ")
+    if str(path) in message:
+        return message
+    try:
+        text = path.read_text()
+    except OSError:
+        return f"{path}: {message}"
+    if sep and " " not in field:
+        loc = tuple(int(x) if x.isdigit() else x for x in field.split("."))
+        line = _line_of(text, loc)
+        if line:
+            return f"{path}:{line}: {message}"
+    return f"{path}: {message}"

@@ -195,6 +195,8 @@ def place_threshold(j_false: float, j_detect: float, policy: str = "midpoint",
     if policy == "midpoint":
         return 0.5 * (j_false + j_detect), "midpoint of (J^f, J^d]"
     th = factor * j_false
+    if not th > j_false:  # J^f <= 0: a factor cannot lift it, use the midpoint
+        return 0.5 * (j_false + j_detect), "J^f <= 0: midpoint of (J^f, J^d]"
     if th > j_detect:
         return j_detect, f"{factor:g} x J^f exceeds J^d: capped at J^d"
     return th, f"J_th = {factor:g} x J^f"
