@@ -1,0 +1,27 @@
+import numpy as np
+import pytest
+from scipy import stats
+
+from wcopt.rng import _normal_py, normal_array, normal_scalar
+
+
+def test_numpy_equals_python_reference_and_numba():
+    keys = [(0, 0, 0), (1, 5, 2), (123456789, 2**40, 7), (2**62, 3, 1)]
+    for s, k, c in keys:
+        ref = _normal_py(s, k, c)
+        assert float(normal_array(s, k, c)) == ref
+        if normal_scalar is not None:
+            assert normal_scalar(s, k, c) == ref
+
+
+def test_distribution_is_standard_normal():
+    x = normal_array(7, np.arange(200_000), 3)
+    assert abs(x.mean()) < 0.01 and abs(x.std() - 1) < 0.01
+    assert stats.kstest(x, "norm").pvalue > 1e-3
+
+
+def test_channels_and_seeds_are_independent():
+    k = np.arange(100_000)
+    a, b, c = normal_array(1, k, 0), normal_array(1, k, 1), normal_array(2, k, 0)
+    assert abs(np.corrcoef(a, b)[0, 1]) < 0.02 and abs(np.corrcoef(a, c)[0, 1]) < 0.02
+    assert abs(np.corrcoef(a[:-1], a[1:])[0, 1]) < 0.02       # no serial correlation

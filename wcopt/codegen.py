@@ -1,0 +1,183 @@
+"""Generate Python kernels from casadi SX functions: one source of truth.
+
+The model equations are written once, as casadi ``SX`` expressions. This
+module walks the SX algorithm of a :class:`casadi.Function`
+(``instruction_id``/``instruction_input``/``instruction_output``) and
+emits Python source in one of two dialects:
+
+* ``"scalar"``: straight-line scalar code on floats, for ``numba.njit``;
+  the batched kernel calls it once per scenario and step;
+* ``"numpy"``: the same operations on arrays whose last axis is the
+  scenario, i.e. a numpy simulation vectorized across scenarios.
+
+Both dialects evaluate the same operations in the same order, so they agree
+with each other and with casadi to rounding (tests hold them to 1e-12).
+Inputs and outputs must be dense vectors (column ``SX``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["generate_source", "compile_function", "kernel_cache_dir"]
+
+_OPS = {getattr(ca, k): k[3:] for k in dir(ca) if k.startswith("OP_")}
+
+# (scalar template, numpy template); {0}, {1} are the operands
+_BINARY = {
+    "ADD": ("{0} + {1}", "{0} + {1}"),
+    "SUB": ("{0} - {1}", "{0} - {1}"),
+    "MUL": ("{0} * {1}", "{0} * {1}"),
+    "DIV": ("{0} / {1}", "{0} / {1}"),
+    "POW": ("{0} ** {1}", "np.power({0}, {1})"),
+    "CONSTPOW": ("{0} ** {1}", "np.power({0}, {1})"),
+    "FMIN": ("min({0}, {1})", "np.minimum({0}, {1})"),
+    "FMAX": ("max({0}, {1})", "np.maximum({0}, {1})"),
+    "ATAN2": ("math.atan2({0}, {1})", "np.arctan2({0}, {1})"),
+    "LT": ("1.0 if {0} < {1} else 0.0", "np.where({0} < {1}, 1.0, 0.0)"),
+    "LE": ("1.0 if {0} <= {1} else 0.0", "np.where({0} <= {1}, 1.0, 0.0)"),
+    "EQ": ("1.0 if {0} == {1} else 0.0", "np.where({0} == {1}, 1.0, 0.0)"),
+    "NE": ("1.0 if {0} != {1} else 0.0", "np.where({0} != {1}, 1.0, 0.0)"),
+    "AND": ("1.0 if ({0} != 0.0 and {1} != 0.0) else 0.0", "np.where(({0} != 0.0) & ({1} != 0.0), 1.0, 0.0)"),
+    "OR": ("1.0 if ({0} != 0.0 or {1} != 0.0) else 0.0", "np.where(({0} != 0.0) | ({1} != 0.0), 1.0, 0.0)"),
+    "IF_ELSE_ZERO": ("{1} if {0} != 0.0 else 0.0", "np.where({0} != 0.0, {1}, 0.0)"),
+    "COPYSIGN": ("math.copysign({0}, {1})", "np.copysign({0}, {1})"),
+    "FMOD": ("math.fmod({0}, {1})", "np.fmod({0}, {1})"),
+    "HYPOT": ("math.hypot({0}, {1})", "np.hypot({0}, {1})"),
+}
+_UNARY = {
+    "NEG": ("-{0}", "-{0}"),
+    "SQ": ("{0} * {0}", "{0} * {0}"),
+    "TWICE": ("{0} + {0}", "{0} + {0}"),
+    "INV": ("1.0 / {0}", "1.0 / {0}"),
+    "SQRT": ("math.sqrt({0})", "np.sqrt({0})"),
+    "FABS": ("abs({0})", "np.abs({0})"),
+    "SIGN": ("(1.0 if {0} > 0.0 else (-1.0 if {0} < 0.0 else 0.0))", "np.sign({0})"),
+    "NOT": ("1.0 if {0} == 0.0 else 0.0", "np.where({0} == 0.0, 1.0, 0.0)"),
+    "SIN": ("math.sin({0})", "np.sin({0})"),
+    "COS": ("math.cos({0})", "np.cos({0})"),
+    "TAN": ("math.tan({0})", "np.tan({0})"),
+    "ASIN": ("math.asin({0})", "np.arcsin({0})"),
+    "ACOS": ("math.acos({0})", "np.arccos({0})"),
+    "ATAN": ("math.atan({0})", "np.arctan({0})"),
+    "SINH": ("math.sinh({0})", "np.sinh({0})"),
+    "COSH": ("math.cosh({0})", "np.cosh({0})"),
+    "TANH": ("math.tanh({0})", "np.tanh({0})"),
+    "EXP": ("math.exp({0})", "np.exp({0})"),
+    "EXPM1": ("math.expm1({0})", "np.expm1({0})"),
+    "LOG": ("math.log({0})", "np.log({0})"),
+    "LOG1P": ("math.log1p({0})", "np.log1p({0})"),
+    "FLOOR": ("math.floor({0})", "np.floor({0})"),
+    "CEIL": ("math.ceil({0})", "np.ceil({0})"),
+    "ERF": ("math.erf({0})", "_erf({0})"),
+    "ASSIGN": ("{0}", "{0}"),
+}
+
+
+def generate_source(f: ca.Function, dialect: str = "scalar", name: str | None = None) -> str:
+    """Python source of a casadi SX function.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX function with dense vector inputs and outputs.
+    dialect : {"scalar", "numpy"}
+        ``scalar``: ``def name(in_0, ..., out_0, ...)`` on 1-D float arrays,
+        writing the outputs in place (numba-compilable). ``numpy``: the same
+        on arrays of shape ``(n_elements, n_scenarios)``.
+    name : str, optional
+        Function name (default: ``f.name()``).
+
+    Returns
+    -------
+    str
+    """
+    if not f.is_a("SXFunction"):
+        raise TypeError(f"{f.name()} is not an SX function; expand it first (f.expand())")
+    if dialect not in ("scalar", "numpy"):
+        raise ValueError(f"unknown dialect {dialect!r}")
+    for i in range(f.n_in()):
+        if not f.sparsity_in(i).is_dense() or f.size2_in(i) != 1:
+            raise ValueError(f"input {i} of {f.name()} must be a dense column vector")
+    for i in range(f.n_out()):
+        if not f.sparsity_out(i).is_dense() or f.size2_out(i) != 1:
+            raise ValueError(f"output {i} of {f.name()} must be a dense column vector")
+    k = 0 if dialect == "scalar" else 1
+    name = name or f.name()
+    ins = [f"in_{i}" for i in range(f.n_in())]
+    outs = [f"out_{i}" for i in range(f.n_out())]
+    lines = [f"def {name}({', '.join(ins + outs)}):"]
+    for n in range(f.n_instructions()):
+        op = _OPS[f.instruction_id(n)]
+        i_in = f.instruction_input(n)
+        i_out = f.instruction_output(n)
+        w = [f"w{j}" for j in i_in]
+        if op == "INPUT":
+            lines.append(f"    w{i_out[0]} = in_{i_in[0]}[{i_in[1]}]")
+        elif op == "OUTPUT":
+            lines.append(f"    out_{i_out[0]}[{i_out[1]}] = w{i_in[0]}")
+        elif op == "CONST":
+            c = float(f.instruction_constant(n))
+            lines.append(f"    w{i_out[0]} = {c!r}" if c == c and abs(c) != float("inf")
+                         else f"    w{i_out[0]} = float('{c}')")
+        elif op in _BINARY:
+            lines.append(f"    w{i_out[0]} = " + _BINARY[op][k].format(*w))
+        elif op in _UNARY:
+            lines.append(f"    w{i_out[0]} = " + _UNARY[op][k].format(*w))
+        else:
+            raise NotImplementedError(f"casadi operation OP_{op} is not supported by wcopt.codegen")
+    if len(lines) == 1:
+        lines.append("    pass")
+    return "\n".join(lines) + "\n"
+
+
+def kernel_cache_dir() -> Path:
+    """Folder for generated kernels (``$WCOPT_CACHE`` or the user cache)."""
+    base = os.environ.get("WCOPT_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "wcopt")
+    path = Path(base) / "kernels"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        path = Path(tempfile.gettempdir()) / "wcopt-kernels"
+        path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def compile_function(f: ca.Function, dialect: str = "scalar"):
+    """Generate, write to the kernel cache and import a function's Python twin.
+
+    The file name is the hash of the source, so numba's on-disk cache
+    (``cache=True``) is reused across processes for an unchanged model.
+
+    Returns
+    -------
+    callable
+        A plain Python function (for ``dialect="scalar"``, wrap it with
+        ``numba.njit``).
+    """
+    src = generate_source(f, dialect, name="generated")
+    header = "import math\nimport numpy as np\nfrom math import erf as _erf_scalar\n" \
+             "_erf = np.vectorize(_erf_scalar)\n\n"
+    text = header + src
+    digest = hashlib.sha256(text.encode()).hexdigest()[:20]
+    path = kernel_cache_dir() / f"k_{f.name()}_{dialect}_{digest}.py"
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    mod_name = f"wcopt_kernel_{digest}"
+    if mod_name in sys.modules:
+        return sys.modules[mod_name].generated
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    spec.loader.exec_module(module)
+    return module.generated
