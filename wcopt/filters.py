@@ -30,6 +30,7 @@ __all__ = [
     "FilterBank",
     "InternalForm",
     "first_order_form",
+    "first_order_form_symbolic",
     "internal_form",
     "connect",
 ]
@@ -83,6 +84,40 @@ def first_order_form(Q: sp.Matrix) -> StateSpace:
             Dm[j, k] = float(d)
             Bm[j, k] = float(b)
     return StateSpace(-float(a) * np.eye(q), Bm, np.eye(q), Dm)
+
+
+def first_order_form_symbolic(Q: sp.Matrix, a) -> tuple[sp.Matrix, sp.Matrix]:
+    """``B(theta)`` and ``D(theta)`` of ``Q = D + B/(s + a)`` for a parametric Q.
+
+    The LPV form of the bank: with the parameters of Q left as sympy symbols
+    (for example ka), B and D are exact expressions in them, so the filter
+    can be scheduled on a measured variable. ``A = -a I`` and ``C = I`` stay
+    constant, which is what makes this realization the scheduled one.
+
+    Parameters
+    ----------
+    Q : sympy.Matrix
+        Entries ``(n1 s + n0)/(s + a)`` or constants, with symbolic parameters.
+    a : sympy expression
+        The common pole (> 0).
+
+    Returns
+    -------
+    B, D : sympy.Matrix
+        Same shape as Q.
+    """
+    Q = sp.Matrix(Q)
+    B = sp.zeros(*Q.shape)
+    D = sp.zeros(*Q.shape)
+    for j in range(Q.shape[0]):
+        for k in range(Q.shape[1]):
+            e = sp.cancel(sp.together(Q[j, k]))
+            d = sp.limit(e, s, sp.oo)
+            b = sp.cancel((e - d) * (s + a))
+            if s in b.free_symbols:
+                raise ModelError(f"entry Q[{j},{k}] = {e} is not of the form d + b/(s+a)")
+            B[j, k], D[j, k] = sp.simplify(b), sp.simplify(d)
+    return B, D
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,96 @@
+"""The batched nonlinear engine on a toy casadi model with a closed-form answer."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from wcopt.errors import SimulationError, SpecError
+from wcopt.nonlinear import BatchSimulator, NonlinearModel
+
+
+def rk4(f, x, u, h):
+    k1 = f(x, u)
+    k2 = f(x + h / 2 * k1, u)
+    k3 = f(x + h / 2 * k2, u)
+    k4 = f(x + h * k3, u)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def toy_model(frame_s=0.01, n_sub=10):
+    """x' = -k x + k u with u a step held per frame; r = x; theta = |r| + noise_gain * e."""
+    xc, xd = ca.SX.sym("xc", 1), ca.SX.sym("xd", 1)
+    e, p, t = ca.SX.sym("e", 1), ca.SX.sym("p", 4), ca.SX.sym("t", 1)
+    k, U, t0, sig = p[0], p[1], p[2], p[3]
+    hold = ca.SX.sym("hold", 1)
+    u = ca.if_else(t >= t0, U, 0.0)
+    r = xc[0] + sig * e[0]
+    init = ca.Function("init", [p], [ca.SX.zeros(1), ca.SX.zeros(1)])
+    sample = ca.Function("sample", [xc, xd, e, p, t], [xd + 1, ca.vertcat(u), r, ca.fabs(r)])
+    f = lambda x, uu: -k * x + k * uu
+    h = frame_s / n_sub
+    sub = ca.Function("substep", [xc, hold, p, t], [rk4(f, xc, hold[0], h), ca.if_else(ca.fabs(xc[0]) > 100, 1.0, 0.0)])
+    return NonlinearModel("toy", init, sample, sub, ("k", "U", "t0", "sigma"),
+                          {"k": 15.0, "U": 1.0, "t0": 0.5, "sigma": 0.0}, {"k": "1/s", "U": "mm", "t0": "s", "sigma": "mm"},
+                          ("e",), frame_s, n_sub, ("r",), ("f",), ((1,),), (0.5,), ("mm",))
+
+
+@pytest.fixture(scope="module", params=["numba", "numpy"])
+def sim(request):
+    return BatchSimulator(toy_model(), engine=request.param)
+
+
+def test_step_response_matches_closed_form(sim):
+    m = sim.model
+    P = m.parameters([{"k": 15.0, "U": 2.0}, {"k": 5.0, "U": -1.0}])
+    out = sim.run(P, seeds=[1, 1], duration_s=3.0, traces=True)
+    t = out.t
+    for b, (k, U) in enumerate(((15.0, 2.0), (5.0, -1.0))):
+        # the command switches at the first frame >= t0 and is held over the frame
+        ton = np.ceil(0.5 / 0.01 - 1e-9) * 0.01
+        x = np.where(t >= ton, U * (1 - np.exp(-k * np.maximum(t - ton, 0))), 0.0)
+        np.testing.assert_allclose(out.r[b, 0], x, atol=1e-9)
+        assert out.sup[b, 0] == pytest.approx(abs(x).max(), abs=1e-9)
+    assert out.first_fire_s[0, 0] == pytest.approx(0.5 + np.log(4 / 3) / 15, abs=0.011)   # |x| >= 0.5
+    assert np.isnan(out.first_fire_s[1, 0]) or out.first_fire_s[1, 0] > 0.5
+
+
+def test_engines_agree():
+    m = toy_model()
+    P = m.parameters([{"k": k, "U": U, "sigma": 0.1} for k in (3.0, 15.0) for U in (-2.0, 1.0)])
+    a = BatchSimulator(m, "numba").run(P, [3, 4, 5, 6], 2.0, window_s=np.tile([1.0, 1.5], (4, 1)))
+    b = BatchSimulator(m, "numpy").run(P, [3, 4, 5, 6], 2.0, window_s=np.tile([1.0, 1.5], (4, 1)))
+    for f in ("sup", "window_min", "window_end"):
+        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-12)
+    np.testing.assert_array_equal(a.sup_time_s, b.sup_time_s)
+
+
+def test_scenario_independent_of_batch():
+    m = toy_model()
+    sim = BatchSimulator(m, "numba")
+    P = m.parameters([{"k": k, "sigma": 0.2} for k in (3.0, 7.0, 15.0)])
+    full = sim.run(P, [9, 10, 11], 2.0)
+    one = sim.run(P[1:2], [10], 2.0)
+    assert np.array_equal(full.sup[1], one.sup[0])
+
+
+def test_window_and_bad_input(sim):
+    m = sim.model
+    P = m.parameters([{}])
+    out = sim.run(P, [1], 2.0, window_s=[[1.0, 1.5]])
+    assert out.window_min[0, 0] <= out.window_end[0, 0] <= out.sup[0, 0]
+    with pytest.raises(SpecError, match="starts after the horizon"):
+        sim.run(P, [1], 2.0, window_s=[[5.0, 6.0]])
+    with pytest.raises(SpecError, match="not finite"):
+        m.parameters([{"k": float("nan")}])
+    with pytest.raises(SpecError, match="unknown parameter"):
+        m.parameters([{"kk": 1.0}])
+
+
+def test_divergence_is_flagged_not_dropped(sim):
+    m = sim.model
+    P = m.parameters([{"k": 15.0}, {"k": -400.0}, {"k": 5.0}])   # the second one blows up
+    out = sim.run(P, [1, 1, 1], 5.0)
+    assert out.diverged.tolist() == [False, True, False]
+    assert out.stall_count[1] > 0                 # the toy flags |x| > 100 as "stall"
+    with pytest.raises(SimulationError, match="scenario 1"):
+        sim.check(out)

@@ -1,0 +1,377 @@
+"""Batched nonlinear simulation: casadi model, generated lock-step kernel.
+
+A :class:`NonlinearModel` is written once in casadi as three SX functions:
+
+* ``init(p) -> (xc0, xd0)``: initial continuous and discrete states;
+* ``sample(xc, xd, e, p, t) -> (xd_next, hold, r, theta)``: what the flight
+  computer does every FDI frame at time ``t``: sample the sensors (with
+  the standard normals ``e``), run the residual filter and the Narendra
+  evaluation, run the control law; ``hold`` are the inputs held on the
+  plant until the next frame;
+* ``substep(xc, hold, p, t) -> (xc_next, stall)``: one fixed integration step
+  (RK4) of the continuous plant; ``stall`` counts stalled evaluations.
+
+:class:`BatchSimulator` generates Python from those SX graphs
+(:mod:`wcopt.codegen`) and runs N scenarios through one time loop:
+``n_frames`` frames of ``n_substeps`` substeps each. Two engines run the
+same generated operations:
+
+* ``"numba"``: compiled, parallel over scenarios (``prange``), one scenario's
+  state in registers/stack; the default;
+* ``"numpy"``: vectorized across scenarios (the reference; no numba needed).
+
+Noise is counter-based (:mod:`wcopt.rng`), keyed by (seed, frame, channel):
+nothing grows with the horizon. Only per-scenario summaries are kept unless
+traces are asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from .codegen import compile_function
+from .errors import SimulationError, SpecError
+from .rng import normal_array, normal_scalar
+
+__all__ = ["NonlinearModel", "BatchOutput", "BatchSimulator"]
+
+
+@dataclass(frozen=True)
+class NonlinearModel:
+    """A nonlinear closed-loop model for the batched simulator.
+
+    Attributes
+    ----------
+    name : str
+        Label.
+    init, sample, substep : casadi.Function
+        The SX functions described in the module docstring.
+    param_names : tuple of str
+        Names of the entries of ``p`` (units in ``param_units``).
+    param_defaults : mapping of str to float
+        Default value of every parameter.
+    param_units : mapping of str to str
+        Unit of every parameter.
+    noise_names : tuple of str
+        Channels of ``e`` (standard normals).
+    frame_s : float
+        FDI frame [s].
+    n_substeps : int
+        Plant integration steps per frame.
+    residuals, faults : tuple of str
+        Names.
+    designed : tuple of tuple of int
+        S-bar.
+    thresholds : tuple of float
+        Reference thresholds J_th.
+    residual_units : tuple of str
+        Units of r and theta.
+    """
+
+    name: str
+    init: ca.Function = field(repr=False)
+    sample: ca.Function = field(repr=False)
+    substep: ca.Function = field(repr=False)
+    param_names: tuple
+    param_defaults: Mapping[str, float]
+    param_units: Mapping[str, str]
+    noise_names: tuple
+    frame_s: float
+    n_substeps: int
+    residuals: tuple
+    faults: tuple
+    designed: tuple
+    thresholds: tuple
+    residual_units: tuple
+
+    def parameters(self, overrides: Sequence[Mapping[str, float]]) -> np.ndarray:
+        """Parameter matrix, shape (n_scenarios, n_params), from per-scenario overrides.
+
+        Raises
+        ------
+        SpecError
+            Naming the scenario index and the parameter, for an unknown name
+            or a non-finite value.
+        """
+        base = np.array([float(self.param_defaults[n]) for n in self.param_names])
+        index = {n: i for i, n in enumerate(self.param_names)}
+        P = np.tile(base, (len(overrides), 1))
+        for b, ov in enumerate(overrides):
+            for k, v in ov.items():
+                if k not in index:
+                    raise SpecError(f"scenario {b}: unknown parameter {k!r} of model {self.name}")
+                try:
+                    fv = float(v)
+                except (TypeError, ValueError):
+                    raise SpecError(f"scenario {b}: parameter {k!r} = {v!r} is not a number") from None
+                if not math.isfinite(fv):
+                    raise SpecError(f"scenario {b}: parameter {k!r} = {v!r} is not finite")
+                P[b, index[k]] = fv
+        return P
+
+
+@dataclass(frozen=True, slots=True)
+class BatchOutput:
+    """Per-scenario results of a batch; all arrays have n_scenarios rows.
+
+    Attributes
+    ----------
+    sup : ndarray, shape (n_scenarios, n_residuals)
+        sup over the run of theta_j.
+    sup_time_s : ndarray, shape (n_scenarios, n_residuals)
+        When it is attained [s].
+    window_min : ndarray, shape (n_scenarios, n_residuals)
+        Smallest theta_j in the scenario's detection window (nan if none).
+    window_end : ndarray, shape (n_scenarios, n_residuals)
+        theta_j at the end of the window (nan if none).
+    first_fire_s : ndarray, shape (n_scenarios, n_residuals)
+        First time theta_j >= J_th,j [s] (nan: never).
+    detection_time_s : ndarray, shape (n_scenarios,)
+        First time any residual fired (nan: never).
+    stall_count : ndarray of int, shape (n_scenarios,)
+        Substeps during which the actuator stalled.
+    diverged : ndarray of bool, shape (n_scenarios,)
+        The state became non-finite (the scenario's other results are not
+        valid).
+    r, theta : ndarray, shape (n_scenarios, n_residuals, n_frames)
+        Traces, only when asked for (else shape (0, 0, 0)).
+    t : ndarray, shape (n_frames,)
+        Frame times [s].
+    """
+
+    sup: np.ndarray
+    sup_time_s: np.ndarray
+    window_min: np.ndarray
+    window_end: np.ndarray
+    first_fire_s: np.ndarray
+    detection_time_s: np.ndarray
+    stall_count: np.ndarray
+    diverged: np.ndarray
+    r: np.ndarray
+    theta: np.ndarray
+    t: np.ndarray
+
+
+def _make_numba_kernel(init_f, sample_f, substep_f, dims):
+    import numba
+
+    nc, nd, nh, ne, nr = dims
+    init_j = numba.njit(init_f)
+    sample_j = numba.njit(sample_f)
+    substep_j = numba.njit(substep_f)
+    rng = normal_scalar
+
+    @numba.njit(parallel=True)
+    def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
+               sup, sup_k, wmin, wend, first_k, stall, diverged, tr_r, tr_th):
+        N = P.shape[0]
+        for b in numba.prange(N):
+            p = P[b].copy()
+            xc = np.zeros(nc)
+            xd = np.zeros(nd)
+            xc2 = np.zeros(nc)
+            xd2 = np.zeros(nd)
+            hold = np.zeros(nh)
+            e = np.zeros(ne)
+            r = np.zeros(nr)
+            th = np.zeros(nr)
+            st = np.zeros(1)
+            tt = np.zeros(1)
+            init_j(p, xc, xd)
+            for j in range(nr):
+                sup[b, j] = -np.inf
+                wmin[b, j] = np.inf
+                wend[b, j] = np.nan
+                first_k[b, j] = -1
+            n_stall = 0
+            bad = False
+            for k in range(n_frames):
+                for c in range(ne):
+                    e[c] = rng(seeds[b], k, c)
+                tt[0] = k * dt
+                sample_j(xc, xd, e, p, tt, xd2, hold, r, th)
+                for j in range(nr):
+                    v = th[j]
+                    if v > sup[b, j]:
+                        sup[b, j] = v
+                        sup_k[b, j] = k
+                    if k >= k_win0[b] and k <= k_win1[b]:
+                        if v < wmin[b, j]:
+                            wmin[b, j] = v
+                        if k == k_win1[b]:
+                            wend[b, j] = v
+                    if first_k[b, j] < 0 and v >= thr[b, j]:
+                        first_k[b, j] = k
+                    if traces:
+                        tr_r[b, j, k] = r[j]
+                        tr_th[b, j, k] = v
+                xd[:] = xd2
+                for i in range(n_sub):
+                    tt[0] = k * dt + i * h
+                    substep_j(xc, hold, p, tt, xc2, st)
+                    n_stall += int(st[0])
+                    xc[:] = xc2
+                finite = True
+                for i in range(nc):
+                    if not math.isfinite(xc[i]):
+                        finite = False
+                if not finite:
+                    bad = True
+                    break
+            stall[b] = n_stall
+            diverged[b] = bad
+    return kernel
+
+
+class BatchSimulator:
+    """Runs many scenarios of a :class:`NonlinearModel` in lock-step.
+
+    Parameters
+    ----------
+    model : NonlinearModel
+        The model.
+    engine : {"numba", "numpy"}
+        ``numba`` (compiled, parallel; default when installed) or the numpy
+        reference vectorized across scenarios.
+    """
+
+    def __init__(self, model: NonlinearModel, engine: str | None = None):
+        self.model = model
+        if engine is None:
+            engine = "numba" if normal_scalar is not None else "numpy"
+        if engine not in ("numba", "numpy"):
+            raise SpecError(f"unknown engine {engine!r}; use 'numba' or 'numpy'")
+        if engine == "numba" and normal_scalar is None:
+            raise SpecError("engine 'numba' needs numba installed (pip install numba)")
+        self.engine = engine
+        m = model
+        self.dims = (m.init.size1_out(0), m.init.size1_out(1), m.sample.size1_out(1),
+                     m.sample.size1_in(2), m.sample.size1_out(2))
+        dialect = "scalar" if engine == "numba" else "numpy"
+        self._fns = tuple(compile_function(f, dialect) for f in (m.init, m.sample, m.substep))
+        self._kernel = _make_numba_kernel(*self._fns, self.dims) if engine == "numba" else None
+
+    def run(self, P: np.ndarray, seeds, duration_s: float, window_s=None, thresholds=None,
+            traces: bool = False) -> BatchOutput:
+        """Simulate a batch.
+
+        Parameters
+        ----------
+        P : ndarray, shape (n_scenarios, n_params)
+            Parameters (see :meth:`NonlinearModel.parameters`).
+        seeds : array_like of int, shape (n_scenarios,)
+            Noise seeds (scenarios with the same seed see the same noise).
+        duration_s : float
+            Horizon [s]; ``round(duration_s / frame_s) + 1`` frames.
+        window_s : ndarray, shape (n_scenarios, 2), optional
+            Detection window ``[start, end]`` [s] per scenario (nan: none).
+        thresholds : array_like, shape (n_residuals,) or (n_scenarios, n_residuals)
+            J_th for the first-fire times (default: the model's).
+        traces : bool
+            Keep r(t) and theta(t).
+
+        Returns
+        -------
+        BatchOutput
+        """
+        m = self.model
+        P = np.ascontiguousarray(P, dtype=float)
+        N = P.shape[0]
+        if P.ndim != 2 or P.shape[1] != len(m.param_names):
+            raise SpecError(f"P must have shape (n_scenarios, {len(m.param_names)}), got {P.shape}")
+        bad = ~np.all(np.isfinite(P), axis=1)
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            j = int(np.flatnonzero(~np.isfinite(P[b]))[0])
+            raise SpecError(f"scenario {b}: parameter {m.param_names[j]!r} is not finite")
+        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+        if seeds.size == 1:
+            seeds = np.full(N, seeds[0], dtype=np.int64)
+        if seeds.size != N or np.any(seeds < 0):
+            raise SpecError("seeds: need one non-negative seed per scenario")
+        dt = m.frame_s
+        n_frames = int(round(duration_s / dt)) + 1
+        if not math.isfinite(duration_s) or n_frames < 2:
+            raise SpecError(f"duration_s {duration_s} must be finite and span at least one frame")
+        nr = self.dims[4]
+        thr = np.broadcast_to(np.asarray(m.thresholds if thresholds is None else thresholds, dtype=float),
+                              (N, nr)).copy()
+        if window_s is None:
+            window_s = np.full((N, 2), np.nan)
+        window_s = np.asarray(window_s, dtype=float).reshape(N, 2)
+        k0 = np.where(np.isfinite(window_s[:, 0]), np.ceil(window_s[:, 0] / dt - 1e-9), n_frames + 1).astype(np.int64)
+        k1 = np.where(np.isfinite(window_s[:, 1]), np.floor(window_s[:, 1] / dt + 1e-9), -1).astype(np.int64)
+        k1 = np.minimum(k1, n_frames - 1)
+        late = np.isfinite(window_s[:, 0]) & (k0 > n_frames - 1)
+        if late.any():
+            raise SpecError(f"scenario {int(np.flatnonzero(late)[0])}: detection window starts after the horizon "
+                            f"({window_s[late][0, 0]} s > {duration_s} s)")
+        out = dict(sup=np.empty((N, nr)), sup_k=np.zeros((N, nr), dtype=np.int64), wmin=np.empty((N, nr)),
+                   wend=np.empty((N, nr)), first_k=np.empty((N, nr), dtype=np.int64),
+                   stall=np.zeros(N, dtype=np.int64), diverged=np.zeros(N, dtype=np.bool_))
+        shape = (N, nr, n_frames) if traces else (0, 0, 0)
+        tr_r, tr_th = np.zeros(shape), np.zeros(shape)
+        h = dt / m.n_substeps
+        if self.engine == "numba":
+            self._kernel(P, seeds, n_frames, m.n_substeps, dt, h, k0, k1, thr, traces,
+                         out["sup"], out["sup_k"], out["wmin"], out["wend"], out["first_k"],
+                         out["stall"], out["diverged"], tr_r, tr_th)
+        else:
+            self._run_numpy(P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th)
+        t = np.arange(n_frames) * dt
+        wmin = np.where(np.isfinite(out["wmin"]), out["wmin"], np.nan)
+        first = np.where(out["first_k"] >= 0, out["first_k"] * dt, np.nan)
+        det = np.where(np.isfinite(first).any(axis=1), np.nanmin(np.where(np.isfinite(first), first, np.inf), axis=1),
+                       np.nan)
+        return BatchOutput(out["sup"], out["sup_k"] * dt, wmin, out["wend"], first, det, out["stall"],
+                           out["diverged"], tr_r, tr_th, t)
+
+    def _run_numpy(self, P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th):
+        init_f, sample_f, substep_f = self._fns
+        nc, nd, nh, ne, nr = self.dims
+        N = P.shape[0]
+        PT = np.ascontiguousarray(P.T)
+        xc, xd = np.zeros((nc, N)), np.zeros((nd, N))
+        init_f(PT, xc, xd)
+        xc2, xd2, hold = np.zeros((nc, N)), np.zeros((nd, N)), np.zeros((nh, N))
+        r, th, st = np.zeros((nr, N)), np.zeros((nr, N)), np.zeros((1, N))
+        sup = np.full((N, nr), -np.inf)
+        sup_k = np.zeros((N, nr), dtype=np.int64)
+        wmin = np.full((N, nr), np.inf)
+        wend = np.full((N, nr), np.nan)
+        first = np.full((N, nr), -1, dtype=np.int64)
+        stall = np.zeros(N, dtype=np.int64)
+        alive = np.ones(N, dtype=bool)
+        chan = np.arange(ne, dtype=np.uint64)[:, None]
+        for k in range(n_frames):
+            e = normal_array(seeds[None, :], k, chan)
+            sample_f(xc, xd, e, PT, np.full((1, N), k * dt), xd2, hold, r, th)
+            v = th.T
+            better = (v > sup) & alive[:, None]
+            sup = np.where(better, v, sup)
+            sup_k = np.where(better, k, sup_k)
+            inwin = ((k >= k0) & (k <= k1) & alive)[:, None]
+            wmin = np.where(inwin & (v < wmin), v, wmin)
+            wend = np.where(inwin & (k == k1)[:, None], v, wend)
+            first = np.where((first < 0) & (v >= thr) & alive[:, None], k, first)
+            if traces:
+                tr_r[:, :, k] = r.T
+                tr_th[:, :, k] = v
+            xd, xd2 = xd2.copy(), xd
+            for i in range(self.model.n_substeps):
+                substep_f(xc, hold, PT, np.full((1, N), k * dt + i * h), xc2, st)
+                stall += np.where(alive, st[0].astype(np.int64), 0)
+                xc, xc2 = xc2.copy(), xc
+            alive &= np.all(np.isfinite(xc), axis=0)
+        out.update(sup=sup, sup_k=sup_k, wmin=wmin, wend=wend, first_k=first, stall=stall, diverged=~alive)
+
+    def check(self, output: BatchOutput, describe=lambda b: f"scenario {b}") -> None:
+        """Raise :class:`SimulationError` naming the first diverged scenario."""
+        if output.diverged.any():
+            bad = np.flatnonzero(output.diverged)
+            raise SimulationError(f"{len(bad)} scenario(s) diverged (non-finite state), first: {describe(int(bad[0]))}")
