@@ -23,17 +23,10 @@ from wcopt.filters import FilterBank
 from wcopt.lti import rational, s
 from wcopt.model import LinearModel
 from wcopt.plant import Plant
+from wcopt.signatures import PAPER_EQ13
 
 #: Designed fault-signature matrix S-bar, eq. (13); columns fs1, fs2, fs3, fa.
-DESIGNED = (
-    (1, 1, 0, 1),
-    (1, 0, 1, 1),
-    (1, 1, 0, 0),
-    (1, 0, 1, 0),
-    (1, 1, 1, 0),
-    (0, 1, 1, 0),
-    (0, 0, -1, 1),
-)
+DESIGNED = PAPER_EQ13
 
 #: The paper's thresholds (Sec. VI), in each residual's unit.
 THRESHOLDS = (0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 5.0)

@@ -82,7 +82,7 @@ def test_window_and_bad_input(sim):
         sim.run(P, [1], 2.0, window_s=[[5.0, 6.0]])
     with pytest.raises(SpecError, match="not finite"):
         m.parameters([{"k": float("nan")}])
-    with pytest.raises(SpecError, match="unknown parameter"):
+    with pytest.raises(SpecError, match="unknown model parameter"):
         m.parameters([{"kk": 1.0}])
 
 

@@ -35,7 +35,8 @@ import casadi as ca
 import numpy as np
 
 from .codegen import compile_function
-from .errors import SimulationError, SpecError
+from .errors import ModelError, SimulationError, SpecError
+from .model import check_parameters
 from .rng import normal_array, normal_scalar
 
 __all__ = ["NonlinearModel", "BatchOutput", "BatchSimulator"]
@@ -102,16 +103,12 @@ class NonlinearModel:
         index = {n: i for i, n in enumerate(self.param_names)}
         P = np.tile(base, (len(overrides), 1))
         for b, ov in enumerate(overrides):
+            try:
+                check_parameters(ov, known=index)
+            except ModelError as exc:
+                raise SpecError(f"scenario {b}: {exc}") from None
             for k, v in ov.items():
-                if k not in index:
-                    raise SpecError(f"scenario {b}: unknown parameter {k!r} of model {self.name}")
-                try:
-                    fv = float(v)
-                except (TypeError, ValueError):
-                    raise SpecError(f"scenario {b}: parameter {k!r} = {v!r} is not a number") from None
-                if not math.isfinite(fv):
-                    raise SpecError(f"scenario {b}: parameter {k!r} = {v!r} is not finite")
-                P[b, index[k]] = fv
+                P[b, index[k]] = float(v)
         return P
 
 
