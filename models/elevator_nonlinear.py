@@ -1,0 +1,312 @@
+"""Nonlinear elevator servo-actuator in the loop of a longitudinal RCAM aircraft.
+
+Written once in casadi (``SX``); :mod:`wcopt.nonlinear` generates the
+batched kernel from it. Units: rod mm, surface deg, current mA, time s;
+aircraft SI and rad (see ``models/rcam_aircraft.py``).
+
+Plant, integrated with RK4 at ``frame_s / n_substeps`` (1 ms by default):
+
+* servo-actuator of eq. (1) with the loop closed on the rod sensor y1::
+
+      i_c  = sat(kp (u - y1), +-i_max) [+ fault current]
+      g    = (dP - sgn(i_c) F_aero / S) / dP_ref
+      v    = k_ci i_c sqrt(max(g, 0) / (1 + (k_ci i_c)^2 k_d 1e-6 / (S dP_ref)))
+
+  The damping term k_d v|v| makes eq. (1) implicit in v; with sgn(v) =
+  sgn(i_c) it is solved exactly (v^2 (1 + c^2 h) = c^2 g), so no iteration.
+  When g <= 0 with i_c != 0 the hinge load exceeds what the pressure can
+  hold: the actuator stalls (v = 0) and the substep is counted, never a NaN.
+  Rod travel stops at -23.1/+13.1 mm; a jam forces v = 0.
+* aircraft: RCAM longitudinal, the all-moving tail delta_T = i_h + tau_e delta_e
+  with delta_e = kf x (deg), the THS i_h and the throttle held at trim,
+  Dryden gusts u_g, w_g.
+
+Flight computer, every frame (10 ms):
+
+* sensors y1, y2 = kf x, y3 with noise (counter-based, seeded),
+  quantization and sensor faults; pitch rate q with noise;
+* residual filter bank of eq. (14) in its 7-state first-order form
+  (A = -a I, C = I), discretized exactly for held inputs. Its ka may be
+  scheduled (``schedule = 1``) on the measured hydraulic pressure,
+  ka(dP) = ka sqrt(dP / dP_ref): B(ka), D(ka) are exact expressions in ka
+  derived from Q(s) (this is the realization that is scheduled);
+* Narendra evaluation (eq. 16), exact discretization;
+* pitch-rate PI law turning the manoeuvre's q_c into the rod command u,
+  applied one frame later (``delay_frames = 1``); a direct rod command
+  ``u_step_mm`` can be added (used for the linear comparison).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import math
+from pathlib import Path
+
+import casadi as ca
+import sympy as sp
+
+from wcopt.faults import FAULT_KINDS, apply_fault_to_current, apply_fault_to_sensors, fault_effect
+from wcopt.filters import first_order_form_symbolic
+from wcopt.maneuvers import MANEUVER_KINDS, ManeuverParams, pitch_rate_command
+from wcopt.nonlinear import NonlinearModel
+from wcopt.turbulence import dryden_output, dryden_parameters, dryden_rhs
+
+
+def _load(name):
+    path = Path(__file__).with_name(f"{name}.py")
+    spec = importlib.util.spec_from_file_location(f"wcopt_models_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+rcam = _load("rcam_aircraft")
+paper = _load("paper_linear")
+
+FRAME_S = 0.01
+N_SUBSTEPS = 10
+
+#: (name, default, unit) of every parameter of the kernel.
+PARAMETERS = (
+    # actuator (model-data.md section 1)
+    ("kp_mA_per_mm", 2.0, "mA/mm"), ("kci_mm_per_s_mA", 7.5, "mm/s/mA"), ("ka_scale", 1.0, "-"),
+    ("dP_Pa", 206.8e5, "Pa"), ("dP_ref_Pa", 206.8e5, "Pa"), ("piston_area_m2", 50e-4, "m^2"),
+    ("kd_Ns2_per_m2", 7e6, "N s^2/m^2"), ("i_max_mA", 5.0, "mA"), ("rod_min_mm", -23.1, "mm"),
+    ("rod_max_mm", 13.1, "mm"), ("kf_deg_per_mm", 1.3, "deg/mm"), ("load_scale", 1.0, "-"),
+    # aircraft trim (set by operating_point_parameters)
+    ("mass_kg", rcam.M_NOMINAL_KG, "kg"), ("x_cg", rcam.X_CG_FRAC, "c-bar"), ("rho_kgm3", 1.225, "kg/m^3"),
+    ("u0_mps", 80.0, "m/s"), ("w0_mps", 0.0, "m/s"), ("theta0_rad", 0.0, "rad"), ("i_h_rad", 0.0, "rad"),
+    ("throttle_rad", 0.08, "rad"), ("aircraft_on", 1.0, "-"),
+    # flight control
+    ("law_on", 1.0, "-"), ("Kq_s", 0.8, "s"), ("Ki", 1.2, "-"), ("tau_e", rcam.TAU_E, "-"),
+    ("delay_frames", 1.0, "-"), ("u_step_mm", 0.0, "mm"), ("u_step_onset_s", 1.0, "s"),
+    # manoeuvre (wcopt.maneuvers)
+    ("maneuver_code", 0.0, "-"), ("mv_amplitude_rad_s", 0.02, "rad/s"), ("mv_onset_s", 1.0, "s"),
+    ("mv_width_s", 1.5, "s"), ("mv_dt_s", 0.8, "s"), ("mv_duration_s", 5.0, "s"), ("mv_f0_hz", 0.05, "Hz"),
+    ("mv_f1_hz", 5.0, "Hz"), ("mv_n_z", 1.5, "g"), ("mv_ramp_s", 1.0, "s"),
+    # fault (wcopt.faults)
+    ("fault_code", 0.0, "-"), ("fault_sensor", 0.0, "-"), ("fault_amplitude", 0.0, "sensor unit, unit/s or mA"),
+    ("fault_onset_s", 5.0, "s"), ("fault_duration_s", 1e9, "s"), ("fault_frequency_hz", 1.0, "Hz"),
+    ("fault_value", 0.0, "sensor unit"), ("fault_gain", 1.0, "-"), ("fault_i_runaway_mA", 2.05, "mA"),
+    # sensors
+    ("noise_scale", 1.0, "-"), ("sigma_rod_mm", 0.015, "mm"), ("lsb_rod_mm", 0.005, "mm"),
+    ("sigma_surf_deg", 0.03, "deg"), ("lsb_surf_deg", 0.0, "deg"), ("sigma_q_rad_s", math.radians(0.05), "rad/s"),
+    # turbulence (wcopt.turbulence)
+    ("turb_on", 0.0, "-"), ("sigma_u_mps", 0.0, "m/s"), ("sigma_w_mps", 0.0, "m/s"), ("L_u_m", 533.4, "m"),
+    ("L_w_m", 533.4, "m"),
+    # residual filter (eq. 14) and evaluation (eq. 16)
+    ("a_filter", 5.0, "1/s"), ("kp_filter", 2.0, "mA/mm"), ("ka_filter", 7.5, "mm/s/mA"), ("kf_filter", 1.3, "deg/mm"),
+    ("schedule", 0.0, "-"), ("alpha", 0.2, "-"), ("beta", 0.2, "1/s"), ("gamma", 0.2, "1/s"),
+)
+PARAM_NAMES = tuple(n for n, _, _ in PARAMETERS)
+NOISE_NAMES = ("n_y1", "n_y2", "n_y3", "n_q", "n_gust_u", "n_gust_w")
+
+
+@functools.lru_cache(maxsize=1)
+def _filter_matrices():
+    """Exact B(a, kp, ka, kf), D(...) of the first-order form of eq. (14), as a casadi Function."""
+    a, kp, ka, kf = sp.symbols("a kp ka kf", positive=True)
+    B, D = first_order_form_symbolic(paper.filter_transfer(a, kp, ka, kf), a)
+    sa, skp, ska, skf = (ca.SX.sym(n) for n in ("a", "kp", "ka", "kf"))
+    fB = sp.lambdify((a, kp, ka, kf), B.tolist(), modules="math")
+    fD = sp.lambdify((a, kp, ka, kf), D.tolist(), modules="math")
+    Bc = ca.vertcat(*[ca.horzcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in row])
+                      for row in fB(sa, skp, ska, skf)])
+    Dc = ca.vertcat(*[ca.horzcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in row])
+                      for row in fD(sa, skp, ska, skf)])
+    return ca.Function("filter_BD", [sa, skp, ska, skf], [Bc, Dc])
+
+
+def _params(p):
+    return {n: p[i] for i, n in enumerate(PARAM_NAMES)}
+
+
+def _sat(x, lo, hi):
+    return ca.fmin(ca.fmax(x, lo), hi)
+
+
+def _fault(P, t):
+    return fault_effect(P["fault_code"], P["fault_sensor"], t, {
+        "amplitude": P["fault_amplitude"], "onset_s": P["fault_onset_s"], "duration_s": P["fault_duration_s"],
+        "frequency_hz": P["fault_frequency_hz"], "value": P["fault_value"], "gain": P["fault_gain"],
+        "i_runaway_mA": P["fault_i_runaway_mA"]})
+
+
+def rod_rate(x_mm, i_c_mA, F_N, P):
+    """Rod rate [mm/s] of eq. (1) and the stall flag, branch-free.
+
+    Parameters
+    ----------
+    x_mm : SX
+        Rod position [mm] (for the travel stops).
+    i_c_mA : SX
+        Servo-valve current [mA], after saturation and faults.
+    F_N : SX
+        Hinge load on the rod [N], positive opposing positive motion.
+    P : dict
+        Parameters by name.
+
+    Returns
+    -------
+    v_mm_s, stall : SX
+    """
+    c = P["kci_mm_per_s_mA"] * P["ka_scale"] * i_c_mA                   # no-load rate [mm/s]
+    g = (P["dP_Pa"] - ca.sign(i_c_mA) * F_N / P["piston_area_m2"]) / P["dP_ref_Pa"]
+    h = P["kd_Ns2_per_m2"] * 1e-6 / (P["piston_area_m2"] * P["dP_ref_Pa"])  # (mm/s)^-2
+    v = c * ca.sqrt(ca.fmax(g, 0.0) / (1.0 + c * c * h))
+    stall = ca.if_else((g <= 0) * (i_c_mA != 0), 1.0, 0.0)
+    v = ca.if_else((x_mm >= P["rod_max_mm"]) * (v > 0), 0.0, v)
+    v = ca.if_else((x_mm <= P["rod_min_mm"]) * (v < 0), 0.0, v)
+    return v, stall
+
+
+def _continuous(xc, hold, P, t):
+    """x_c' and the stall flag: actuator, aircraft, gust filters."""
+    x_rod, xa, xg = xc[0], xc[1:5], xc[5:8]
+    u_applied, n_y1, white = hold[0], hold[1], hold[2:4]
+    eff = _fault(P, t)
+    # the servo loop sees the rod sensor y1 (with its fault and the held noise sample)
+    y1 = apply_fault_to_sensors(ca.vertcat(x_rod, 0, 0), ca.vertcat(n_y1, 0, 0), eff)[0]
+    i_c = apply_fault_to_current(_sat(P["kp_mA_per_mm"] * (u_applied - y1), -P["i_max_mA"], P["i_max_mA"]), eff)
+    V0 = ca.sqrt(P["u0_mps"] ** 2 + P["w0_mps"] ** 2)
+    dry = [P["sigma_u_mps"], P["sigma_w_mps"], P["L_u_m"], P["L_w_m"]]
+    u_g, w_g = dryden_output(xg, white, V0, dry)
+    op = rcam.FlightCondition(P["mass_kg"], P["x_cg"], P["rho_kgm3"], P["turb_on"] * u_g, P["turb_on"] * w_g)
+    delta_e = P["kf_deg_per_mm"] * x_rod * (math.pi / 180.0)
+    F = P["load_scale"] * rcam.elevator_hinge_force_N(xa, P["i_h_rad"], delta_e, op)
+    v, stall = rod_rate(x_rod, i_c, F, P)
+    v = v * eff.rod_rate_gain
+    xa_dot = P["aircraft_on"] * rcam.longitudinal_derivatives(
+        xa, rcam.tail_angle_rad(P["i_h_rad"], delta_e), P["throttle_rad"], op)
+    xg_dot = dryden_rhs(xg, white, V0, dry)
+    return ca.vertcat(v, xa_dot, xg_dot), stall
+
+
+def _quantize(y, lsb):
+    step = ca.if_else(lsb > 0, lsb, 1.0)
+    return ca.if_else(lsb > 0, ca.floor(y / step + 0.5) * step, y)
+
+
+@functools.lru_cache(maxsize=2)
+def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
+    """The three SX functions ``init``, ``sample``, ``substep`` and the rhs."""
+    p = ca.SX.sym("p", len(PARAM_NAMES))
+    P = _params(p)
+    xc = ca.SX.sym("xc", 8)
+    xd = ca.SX.sym("xd", 16)        # filter (7), Narendra z (7), PI integrator, previous command
+    e = ca.SX.sym("e", len(NOISE_NAMES))
+    t = ca.SX.sym("t", 1)
+    hold = ca.SX.sym("hold", 4)     # u applied [mm], y1 noise [mm], gust white noise (2)
+
+    init = ca.Function("init", [p], [ca.vertcat(0.0, P["u0_mps"], P["w0_mps"], 0.0, P["theta0_rad"], 0, 0, 0),
+                                     ca.SX.zeros(16)])
+
+    # ---- flight computer at t
+    T = frame_s
+    eff = _fault(P, t[0])
+    x_rod = xc[0]
+    ns = P["noise_scale"]
+    noise = ca.vertcat(ns * P["sigma_rod_mm"] * e[0], ns * P["sigma_surf_deg"] * e[1], ns * P["sigma_rod_mm"] * e[2])
+    y = apply_fault_to_sensors(ca.vertcat(x_rod, P["kf_deg_per_mm"] * x_rod, x_rod), noise, eff)
+    y = ca.vertcat(_quantize(y[0], P["lsb_rod_mm"]), _quantize(y[1], P["lsb_surf_deg"]), _quantize(y[2], P["lsb_rod_mm"]))
+    q_meas = xc[3] + ns * P["sigma_q_rad_s"] * e[3]
+    # pitch-rate law and the rod command
+    mv = ManeuverParams(P["mv_amplitude_rad_s"], P["mv_onset_s"], P["mv_width_s"], P["mv_dt_s"], P["mv_duration_s"],
+                        P["mv_f0_hz"], P["mv_f1_hz"], P["mv_n_z"], ca.sqrt(P["u0_mps"] ** 2 + P["w0_mps"] ** 2),
+                        P["mv_ramp_s"])
+    q_c = pitch_rate_command(P["maneuver_code"], t[0], mv)
+    gains = rcam.PitchRateGains(P["Kq_s"], P["Ki"], P["tau_e"])
+    integ_next, de_cmd = rcam.pitch_law_step(xd[14], q_meas, q_c, T, gains)
+    u_cmd = P["law_on"] * (de_cmd * 180.0 / math.pi) / P["kf_filter"] \
+        + ca.if_else(t[0] >= P["u_step_onset_s"], P["u_step_mm"], 0.0)
+    u_cmd = _sat(u_cmd, P["rod_min_mm"], P["rod_max_mm"])
+    u_applied = P["delay_frames"] * xd[15] + (1 - P["delay_frames"]) * u_cmd
+    # residual filter, first-order form, scheduled ka
+    ka_f = ca.if_else(P["schedule"] > 0, P["ka_filter"] * ca.sqrt(P["dP_Pa"] / P["dP_ref_Pa"]), P["ka_filter"])
+    Bf, Df = _filter_matrices()(P["a_filter"], P["kp_filter"], ka_f, P["kf_filter"])
+    wf = ca.exp(-P["a_filter"] * T)
+    v_in = ca.vertcat(y, u_applied)
+    xf = xd[0:7]
+    r = xf + ca.mtimes(Df, v_in)
+    xf_next = wf * xf + (1 - wf) / P["a_filter"] * ca.mtimes(Bf, v_in)
+    # Narendra evaluation, exact for held |r|
+    z = xd[7:14]
+    wn = ca.exp(-P["gamma"] * T)
+    theta = P["alpha"] * ca.fabs(r) + P["beta"] * z
+    z_next = wn * z + (1 - wn) / P["gamma"] * ca.fabs(r)
+    xd_next = ca.vertcat(xf_next, z_next, integ_next, u_cmd)
+    hold_out = ca.vertcat(u_applied, noise[0] * eff.sensor_noise_gain[0], e[4] / math.sqrt(T), e[5] / math.sqrt(T))
+    sample = ca.Function("sample", [xc, xd, e, p, t], [xd_next, hold_out, r, theta])
+
+    # ---- plant substep: RK4 at h with the holds
+    h = frame_s / n_substeps
+    f = lambda x, tt: _continuous(x, hold, P, tt)
+    k1, stall = f(xc, t[0])
+    k2, _ = f(xc + h / 2 * k1, t[0] + h / 2)
+    k3, _ = f(xc + h / 2 * k2, t[0] + h / 2)
+    k4, _ = f(xc + h * k3, t[0] + h)
+    substep = ca.Function("substep", [xc, hold, p, t], [xc + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), stall])
+    rhs = ca.Function("rhs", [xc, hold, p, t], [f(xc, t[0])[0]])
+    return init, sample, substep, rhs
+
+
+def build(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS) -> NonlinearModel:
+    """The nonlinear model (defaults: approach-like trim at 80 m/s, sea level)."""
+    init, sample, substep, _ = build_functions(frame_s, n_substeps)
+    defaults = {n: v for n, v, _ in PARAMETERS}
+    defaults.update(operating_point_parameters(0.0, 80.0))
+    return NonlinearModel(
+        name="elevator_nonlinear", init=init, sample=sample, substep=substep, param_names=PARAM_NAMES,
+        param_defaults=defaults, param_units={n: u for n, _, u in PARAMETERS}, noise_names=NOISE_NAMES,
+        frame_s=frame_s, n_substeps=n_substeps, residuals=tuple(f"r{j}" for j in range(1, 8)),
+        faults=("fs1", "fs2", "fs3", "fa"), designed=paper.DESIGNED, thresholds=paper.THRESHOLDS,
+        residual_units=("mm", "mm", "deg", "mm", "mm", "deg", "mm/s"))
+
+
+@functools.lru_cache(maxsize=256)
+def operating_point_parameters(altitude_m: float, speed_mps: float, mass_kg: float = rcam.M_NOMINAL_KG,
+                               x_cg: float = rcam.X_CG_FRAC, dP_scale: float = 1.0,
+                               turbulence: str | None = None) -> dict:
+    """Kernel parameters of an operating point: trim, density, pressure, gusts.
+
+    Parameters
+    ----------
+    altitude_m, speed_mps, mass_kg, x_cg : float
+        Operating point (RCAM: 0-3 km, 60-90 m/s).
+    dP_scale : float
+        Hydraulic pressure as a fraction of nominal (206.8 bar).
+    turbulence : {None, "light", "moderate", "severe"}
+        Dryden intensity.
+
+    Returns
+    -------
+    dict of str to float
+    """
+    tr = rcam.trim(altitude_m, speed_mps, mass_kg, x_cg)
+    out = {"mass_kg": mass_kg, "x_cg": x_cg, "rho_kgm3": float(tr.rho_kgm3), "u0_mps": float(tr.u_mps),
+           "w0_mps": float(tr.w_mps), "theta0_rad": float(tr.theta_rad), "i_h_rad": float(tr.i_h_rad),
+           "throttle_rad": float(tr.throttle_rad), "dP_Pa": 206.8e5 * dP_scale, "mv_v_mps": speed_mps}
+    out.pop("mv_v_mps")
+    if turbulence:
+        d = dryden_parameters(altitude_m, turbulence)
+        out.update(turb_on=1.0, sigma_u_mps=d.sigma_u_mps, sigma_w_mps=d.sigma_w_mps, L_u_m=d.L_u_m, L_w_m=d.L_w_m)
+    return out
+
+
+#: Named operating points used by the validation (RCAM's range; see rcam_aircraft.cruise_and_approach).
+OPERATING_POINTS = {"approach": (300.0, 70.0), "cruise": (3000.0, 90.0)}
+
+
+def fault_parameters(kind: str, sensor: int = 0, **kw) -> dict:
+    """Kernel parameters of a fault of ``wcopt.faults.FAULT_KINDS``."""
+    out = {"fault_code": float(FAULT_KINDS.index(kind)), "fault_sensor": float(sensor)}
+    out.update({f"fault_{k}": float(v) for k, v in kw.items()})
+    return out
+
+
+def maneuver_parameters(kind: str, **kw) -> dict:
+    """Kernel parameters of a manoeuvre of ``wcopt.maneuvers.MANEUVER_KINDS``."""
+    out = {"maneuver_code": float(MANEUVER_KINDS.index(kind))}
+    out.update({f"mv_{k}": float(v) for k, v in kw.items()})
+    return out
