@@ -4,7 +4,12 @@ Written once in casadi (``SX``); :mod:`wcopt.nonlinear` generates the
 batched kernel from it. Units: rod mm, surface deg, current mA, time s;
 aircraft SI and rad (see ``models/rcam_aircraft.py``).
 
-Plant, integrated with RK4 at ``frame_s / n_substeps`` (1 ms by default):
+Plant, multirate: the actuator is integrated with RK4 at ``frame_s / n_substeps``
+(1 ms by default); the aircraft (short period ~1.8 rad/s) and the gust filters
+with one RK4 step per frame (10 ms), the elevator held at its sampled
+deflection and the hinge-load inputs (stabilizer angle of attack, dynamic
+pressure) held over the frame. This keeps the aircraft's cost out of the
+1 ms loop (measured: 3x fewer operations per frame than all at 1 ms):
 
 * servo-actuator of eq. (1) with the loop closed on the rod sensor y1::
 
@@ -26,7 +31,11 @@ Flight computer, every frame (10 ms):
 * sensors y1, y2 = kf x, y3 with noise (counter-based, seeded),
   quantization and sensor faults; pitch rate q with noise;
 * residual filter bank of eq. (14) in its 7-state first-order form
-  (A = -a I, C = I), discretized exactly for held inputs. Its ka may be
+  (A = -a I, C = I), discretized exactly for a first-order hold of the
+  sensor samples and a zero-order hold of the command (the actuator holds
+  it): x[k+1] = w x[k] + M0 B v[k] + M1 B_y (v_y[k+1] - v_y[k]) with
+  w = e^(-aT), M0 = (1 - w)/a, M1 = M0 - (1 - (1 + aT) w)/(a^2 T), made causal
+  with xi = x - M1 B_y v_y. Its ka may be
   scheduled (``schedule = 1``) on the measured hydraulic pressure,
   ka(dP) = ka sqrt(dP / dP_ref): B(ka), D(ka) are exact expressions in ka
   derived from Q(s) (this is the realization that is scheduled);
@@ -44,8 +53,10 @@ import math
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 import sympy as sp
 
+from wcopt.errors import SpecError
 from wcopt.faults import FAULT_KINDS, apply_fault_to_current, apply_fault_to_sensors, fault_effect
 from wcopt.filters import first_order_form_symbolic
 from wcopt.maneuvers import MANEUVER_KINDS, ManeuverParams, pitch_rate_command
@@ -161,26 +172,37 @@ def rod_rate(x_mm, i_c_mA, F_N, P):
     return v, stall
 
 
-def _continuous(xc, hold, P, t):
-    """x_c' and the stall flag: actuator, aircraft, gust filters."""
-    x_rod, xa, xg = xc[0], xc[1:5], xc[5:8]
-    u_applied, n_y1, white = hold[0], hold[1], hold[2:4]
-    eff = _fault(P, t)
+def _actuator_rhs(xc, hold, P, eff):
+    """Rod rate and stall flag; hinge inputs held per frame, fault effect per substep."""
+    x_rod = xc[0]
+    u_applied, n_y1, alpha_s, qbar = hold[0], hold[1], hold[2], hold[3]
     # the servo loop sees the rod sensor y1 (with its fault and the held noise sample)
     y1 = apply_fault_to_sensors(ca.vertcat(x_rod, 0, 0), ca.vertcat(n_y1, 0, 0), eff)[0]
     i_c = apply_fault_to_current(_sat(P["kp_mA_per_mm"] * (u_applied - y1), -P["i_max_mA"], P["i_max_mA"]), eff)
+    delta_e = P["kf_deg_per_mm"] * x_rod * (math.pi / 180.0)
+    F = P["load_scale"] * rcam.hinge_force_N(alpha_s, delta_e, qbar)
+    v, stall = rod_rate(x_rod, i_c, F, P)
+    return ca.vertcat(v * eff.rod_rate_gain), stall
+
+
+def _aircraft_rhs(xs, white, delta_e, P):
+    """Aircraft [u, w, q, theta] and Dryden states, at the frame rate."""
+    xa, xg = xs[0:4], xs[4:7]
     V0 = ca.sqrt(P["u0_mps"] ** 2 + P["w0_mps"] ** 2)
     dry = [P["sigma_u_mps"], P["sigma_w_mps"], P["L_u_m"], P["L_w_m"]]
     u_g, w_g = dryden_output(xg, white, V0, dry)
     op = rcam.FlightCondition(P["mass_kg"], P["x_cg"], P["rho_kgm3"], P["turb_on"] * u_g, P["turb_on"] * w_g)
-    delta_e = P["kf_deg_per_mm"] * x_rod * (math.pi / 180.0)
-    F = P["load_scale"] * rcam.elevator_hinge_force_N(xa, P["i_h_rad"], delta_e, op)
-    v, stall = rod_rate(x_rod, i_c, F, P)
-    v = v * eff.rod_rate_gain
-    xa_dot = P["aircraft_on"] * rcam.longitudinal_derivatives(
-        xa, rcam.tail_angle_rad(P["i_h_rad"], delta_e), P["throttle_rad"], op)
-    xg_dot = dryden_rhs(xg, white, V0, dry)
-    return ca.vertcat(v, xa_dot, xg_dot), stall
+    delta_T = rcam.tail_angle_rad(P["i_h_rad"], delta_e)
+    xa_dot = P["aircraft_on"] * rcam.longitudinal_derivatives(xa, delta_T, P["throttle_rad"], op)
+    return ca.vertcat(xa_dot, dryden_rhs(xg, white, V0, dry)), rcam.air_data(xa, delta_T, op)
+
+
+def _rk4(f, x, h):
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _quantize(y, lsb):
@@ -193,61 +215,76 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     """The three SX functions ``init``, ``sample``, ``substep`` and the rhs."""
     p = ca.SX.sym("p", len(PARAM_NAMES))
     P = _params(p)
-    xc = ca.SX.sym("xc", 8)
-    xd = ca.SX.sym("xd", 16)        # filter (7), Narendra z (7), PI integrator, previous command
+    xc = ca.SX.sym("xc", 1)         # rod position [mm]
+    xd = ca.SX.sym("xd", 23)        # aircraft (4), gusts (3), filter (7), Narendra z (7), PI integrator, last command
     e = ca.SX.sym("e", len(NOISE_NAMES))
     t = ca.SX.sym("t", 1)
-    hold = ca.SX.sym("hold", 4)     # u applied [mm], y1 noise [mm], gust white noise (2)
+    hold = ca.SX.sym("hold", 4)     # u applied [mm], y1 noise [mm], stabilizer alpha [rad], qbar [Pa]
 
-    init = ca.Function("init", [p], [ca.vertcat(0.0, P["u0_mps"], P["w0_mps"], 0.0, P["theta0_rad"], 0, 0, 0),
-                                     ca.SX.zeros(16)])
+    xd0 = ca.vertcat(P["u0_mps"], P["w0_mps"], 0.0, P["theta0_rad"], ca.SX.zeros(19))
+    init = ca.Function("init", [p], [ca.SX.zeros(1), xd0])
 
     # ---- flight computer at t
     T = frame_s
     eff = _fault(P, t[0])
     x_rod = xc[0]
+    xa, xs = xd[0:4], xd[0:7]
     ns = P["noise_scale"]
     noise = ca.vertcat(ns * P["sigma_rod_mm"] * e[0], ns * P["sigma_surf_deg"] * e[1], ns * P["sigma_rod_mm"] * e[2])
     y = apply_fault_to_sensors(ca.vertcat(x_rod, P["kf_deg_per_mm"] * x_rod, x_rod), noise, eff)
     y = ca.vertcat(_quantize(y[0], P["lsb_rod_mm"]), _quantize(y[1], P["lsb_surf_deg"]), _quantize(y[2], P["lsb_rod_mm"]))
-    q_meas = xc[3] + ns * P["sigma_q_rad_s"] * e[3]
+    q_meas = xa[2] + ns * P["sigma_q_rad_s"] * e[3]
     # pitch-rate law and the rod command
+    V0 = ca.sqrt(P["u0_mps"] ** 2 + P["w0_mps"] ** 2)
     mv = ManeuverParams(P["mv_amplitude_rad_s"], P["mv_onset_s"], P["mv_width_s"], P["mv_dt_s"], P["mv_duration_s"],
-                        P["mv_f0_hz"], P["mv_f1_hz"], P["mv_n_z"], ca.sqrt(P["u0_mps"] ** 2 + P["w0_mps"] ** 2),
-                        P["mv_ramp_s"])
+                        P["mv_f0_hz"], P["mv_f1_hz"], P["mv_n_z"], V0, P["mv_ramp_s"])
     q_c = pitch_rate_command(P["maneuver_code"], t[0], mv)
     gains = rcam.PitchRateGains(P["Kq_s"], P["Ki"], P["tau_e"])
-    integ_next, de_cmd = rcam.pitch_law_step(xd[14], q_meas, q_c, T, gains)
+    integ_next, de_cmd = rcam.pitch_law_step(xd[21], q_meas, q_c, T, gains)
     u_cmd = P["law_on"] * (de_cmd * 180.0 / math.pi) / P["kf_filter"] \
         + ca.if_else(t[0] >= P["u_step_onset_s"], P["u_step_mm"], 0.0)
     u_cmd = _sat(u_cmd, P["rod_min_mm"], P["rod_max_mm"])
-    u_applied = P["delay_frames"] * xd[15] + (1 - P["delay_frames"]) * u_cmd
+    u_applied = P["delay_frames"] * xd[22] + (1 - P["delay_frames"]) * u_cmd
     # residual filter, first-order form, scheduled ka
     ka_f = ca.if_else(P["schedule"] > 0, P["ka_filter"] * ca.sqrt(P["dP_Pa"] / P["dP_ref_Pa"]), P["ka_filter"])
     Bf, Df = _filter_matrices()(P["a_filter"], P["kp_filter"], ka_f, P["kf_filter"])
-    wf = ca.exp(-P["a_filter"] * T)
+    # exact discretization of x' = -a x + B v: first-order hold on the sensors (smooth
+    # signals, interpolated between samples), zero-order hold on the command (held by
+    # the actuator); causal form xi = x - M1 B_y v (see the module docstring)
+    af = P["a_filter"]
+    wf = ca.exp(-af * T)
+    m0 = (1 - wf) / af
+    m1 = m0 - (1 - (1 + af * T) * wf) / (af * af * T)
+    B1 = ca.horzcat(Bf[:, 0:3] * m1, ca.SX.zeros(7, 1))
     v_in = ca.vertcat(y, u_applied)
-    xf = xd[0:7]
-    r = xf + ca.mtimes(Df, v_in)
-    xf_next = wf * xf + (1 - wf) / P["a_filter"] * ca.mtimes(Bf, v_in)
+    xf = xd[7:14]
+    r = xf + ca.mtimes(B1 + Df, v_in)
+    xf_next = wf * xf + ca.mtimes(m0 * Bf + (wf - 1) * B1, v_in)
     # Narendra evaluation, exact for held |r|
-    z = xd[7:14]
+    z = xd[14:21]
     wn = ca.exp(-P["gamma"] * T)
     theta = P["alpha"] * ca.fabs(r) + P["beta"] * z
     z_next = wn * z + (1 - wn) / P["gamma"] * ca.fabs(r)
-    xd_next = ca.vertcat(xf_next, z_next, integ_next, u_cmd)
-    hold_out = ca.vertcat(u_applied, noise[0] * eff.sensor_noise_gain[0], e[4] / math.sqrt(T), e[5] / math.sqrt(T))
+    # aircraft and gusts: one RK4 step of the frame, elevator held at its sampled deflection
+    white = ca.vertcat(e[4], e[5]) / math.sqrt(T)
+    delta_e = P["kf_deg_per_mm"] * x_rod * (math.pi / 180.0)
+    _, ad = _aircraft_rhs(xs, white, delta_e, P)
+    xs_next = _rk4(lambda x: _aircraft_rhs(x, white, delta_e, P)[0], xs, T)
+    alpha_s = rcam.stabilizer_alpha_rad(ad.alpha_t_rad, delta_e)
+    xd_next = ca.vertcat(xs_next, xf_next, z_next, integ_next, u_cmd)
+    hold_out = ca.vertcat(u_applied, noise[0] * eff.sensor_noise_gain[0], alpha_s, ad.qbar_Pa)
     sample = ca.Function("sample", [xc, xd, e, p, t], [xd_next, hold_out, r, theta])
 
-    # ---- plant substep: RK4 at h with the holds
+    # ---- actuator substep: RK4 at h with the holds
     h = frame_s / n_substeps
-    f = lambda x, tt: _continuous(x, hold, P, tt)
-    k1, stall = f(xc, t[0])
-    k2, _ = f(xc + h / 2 * k1, t[0] + h / 2)
-    k3, _ = f(xc + h / 2 * k2, t[0] + h / 2)
-    k4, _ = f(xc + h * k3, t[0] + h)
+    eff_sub = _fault(P, t[0])      # fault signals held over the 1 ms substep
+    f = lambda x: _actuator_rhs(x, hold, P, eff_sub)
+    k1, stall = f(xc)
+    k2, _ = f(xc + h / 2 * k1)
+    k3, _ = f(xc + h / 2 * k2)
+    k4, _ = f(xc + h * k3)
     substep = ca.Function("substep", [xc, hold, p, t], [xc + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), stall])
-    rhs = ca.Function("rhs", [xc, hold, p, t], [f(xc, t[0])[0]])
+    rhs = ca.Function("rhs", [xc, hold, p, t], [f(xc)[0]])
     return init, sample, substep, rhs
 
 
@@ -261,7 +298,29 @@ def build(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS) -> NonlinearMo
         param_defaults=defaults, param_units={n: u for n, _, u in PARAMETERS}, noise_names=NOISE_NAMES,
         frame_s=frame_s, n_substeps=n_substeps, residuals=tuple(f"r{j}" for j in range(1, 8)),
         faults=("fs1", "fs2", "fs3", "fa"), designed=paper.DESIGNED, thresholds=paper.THRESHOLDS,
-        residual_units=("mm", "mm", "deg", "mm", "mm", "deg", "mm/s"))
+        residual_units=("mm", "mm", "deg", "mm", "mm", "deg", "mm/s"), validate=validate)
+
+
+def validate(P, names, duration_s) -> None:
+    """Reject scenarios the model cannot run, naming the scenario and the parameter."""
+    col = {n: i for i, n in enumerate(names)}
+    checks = (
+        ("dP_Pa", P[:, col["dP_Pa"]] <= 0, "hydraulic pressure must be > 0 Pa"),
+        ("dP_ref_Pa", P[:, col["dP_ref_Pa"]] <= 0, "reference pressure must be > 0 Pa"),
+        ("piston_area_m2", P[:, col["piston_area_m2"]] <= 0, "piston area must be > 0"),
+        ("fault_onset_s", (P[:, col["fault_code"]] > 0) & (P[:, col["fault_onset_s"]] >= duration_s),
+         f"fault onset is at or after the horizon ({duration_s} s)"),
+        ("fault_code", (P[:, col["fault_code"]] < 0) | (P[:, col["fault_code"]] >= len(FAULT_KINDS))
+         | (P[:, col["fault_code"]] != np.round(P[:, col["fault_code"]])), "unknown fault code"),
+        ("maneuver_code", (P[:, col["maneuver_code"]] < 0) | (P[:, col["maneuver_code"]] >= len(MANEUVER_KINDS))
+         | (P[:, col["maneuver_code"]] != np.round(P[:, col["maneuver_code"]])), "unknown manoeuvre code"),
+        ("gamma", P[:, col["gamma"]] <= 0, "gamma must be > 0"),
+        ("a_filter", P[:, col["a_filter"]] <= 0, "the filter pole a must be > 0"),
+    )
+    for name, bad, msg in checks:
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            raise SpecError(f"scenario {b}: {name} = {P[b, col[name]]:g}: {msg}")
 
 
 @functools.lru_cache(maxsize=256)
@@ -283,6 +342,8 @@ def operating_point_parameters(altitude_m: float, speed_mps: float, mass_kg: flo
     -------
     dict of str to float
     """
+    if not dP_scale > 0:
+        raise SpecError(f"dP_scale = {dP_scale}: the hydraulic pressure must be > 0")
     tr = rcam.trim(altitude_m, speed_mps, mass_kg, x_cg)
     out = {"mass_kg": mass_kg, "x_cg": x_cg, "rho_kgm3": float(tr.rho_kgm3), "u0_mps": float(tr.u_mps),
            "w0_mps": float(tr.w_mps), "theta0_rad": float(tr.theta_rad), "i_h_rad": float(tr.i_h_rad),
@@ -296,6 +357,20 @@ def operating_point_parameters(altitude_m: float, speed_mps: float, mass_kg: flo
 
 #: Named operating points used by the validation (RCAM's range; see rcam_aircraft.cruise_and_approach).
 OPERATING_POINTS = {"approach": (300.0, 70.0), "cruise": (3000.0, 90.0)}
+
+
+#: The manoeuvre library at nominal amplitudes (used by the validation: no residual may fire).
+#: Stronger ones exist and matter: at approach a 2 g pull-up stalls the actuator for 0.6 s and
+#: fires r1, r2 and r7 against the paper's thresholds, a 0.05 rad/s doublet takes r7 to 80 %.
+NOMINAL_MANEUVERS = {
+    "none": {},
+    "step": dict(amplitude_rad_s=0.03, onset_s=1.0, duration_s=5.0),
+    "doublet": dict(amplitude_rad_s=0.03, onset_s=1.0, width_s=1.5),
+    "3211": dict(amplitude_rad_s=0.03, onset_s=1.0, dt_s=0.8),
+    "sweep": dict(amplitude_rad_s=0.02, onset_s=1.0, duration_s=15.0, f0_hz=0.1, f1_hz=3.0),
+    "pullup": dict(n_z=1.5, onset_s=1.0, duration_s=3.0, ramp_s=1.0),
+    "pushover": dict(n_z=0.5, onset_s=1.0, duration_s=3.0, ramp_s=1.0),
+}
 
 
 def fault_parameters(kind: str, sensor: int = 0, **kw) -> dict:

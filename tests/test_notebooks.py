@@ -30,6 +30,8 @@ NOTEBOOKS = sorted(NOTEBOOKS_DIR.glob("*.ipynb"))
 #: Files each notebook must write, relative to the notebooks folder.
 FIGURES = {
     "01_paper_linear.ipynb": ("figures/fig3_step_responses.png",),
+    "02_nonlinear_validation.ipynb": ("figures/fig4_theta_approach.png", "figures/fig4_theta_cruise.png",
+                                      "figures/fig5_isolation.png"),
 }
 
 CELL_TIMEOUT_S = 300

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -72,6 +72,10 @@ class NonlinearModel:
         Reference thresholds J_th.
     residual_units : tuple of str
         Units of r and theta.
+    validate : callable, optional
+        ``validate(P, param_names, duration_s)`` raises
+        :class:`~wcopt.errors.SpecError` naming the scenario for a
+        scenario the model cannot run (e.g. a fault onset after the horizon).
     """
 
     name: str
@@ -89,6 +93,7 @@ class NonlinearModel:
     designed: tuple
     thresholds: tuple
     residual_units: tuple
+    validate: Callable | None = field(default=None, repr=False, compare=False)
 
     def parameters(self, overrides: Sequence[Mapping[str, float]]) -> np.ndarray:
         """Parameter matrix, shape (n_scenarios, n_params), from per-scenario overrides.
@@ -158,12 +163,14 @@ def _make_numba_kernel(init_f, sample_f, substep_f, dims):
     import numba
 
     nc, nd, nh, ne, nr = dims
-    init_j = numba.njit(init_f)
-    sample_j = numba.njit(sample_f)
-    substep_j = numba.njit(substep_f)
+    # error_model="numpy": no zero-division branches in the generated straight-line code
+    jit = numba.njit(error_model="numpy")
+    init_j = jit(init_f)
+    sample_j = jit(sample_f)
+    substep_j = jit(substep_f)
     rng = normal_scalar
 
-    @numba.njit(parallel=True)
+    @numba.njit(parallel=True, error_model="numpy")
     def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
                sup, sup_k, wmin, wend, first_k, stall, diverged, tr_r, tr_th):
         N = P.shape[0]
@@ -286,6 +293,8 @@ class BatchSimulator:
             b = int(np.flatnonzero(bad)[0])
             j = int(np.flatnonzero(~np.isfinite(P[b]))[0])
             raise SpecError(f"scenario {b}: parameter {m.param_names[j]!r} is not finite")
+        if m.validate is not None:
+            m.validate(P, m.param_names, duration_s)
         seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
         if seeds.size == 1:
             seeds = np.full(N, seeds[0], dtype=np.int64)

@@ -1,0 +1,190 @@
+"""Benchmark the batched nonlinear simulator, side by side in one run.
+
+Runs the same scenarios (the elevator actuator in the RCAM loop, RK4 at 1 ms
+for the actuator, FDI at 10 ms, 20 s, 7 residuals) through:
+
+1. the batched simulator (generated numba kernel, parallel over scenarios);
+2. the numpy simulation vectorized across scenarios (same generated code);
+3. scipy ``solve_ivp`` one scenario at a time (DOP853, rtol 1e-11, the
+   actuator integrated frame by frame with the same held inputs).
+
+It checks that they agree on sup theta, prints scenarios per second and the
+ratios, the memory of a 10,000-scenario batch, and an estimate of the
+floating-point ceiling of this machine for this work.
+
+Usage: ``python benchmarks/simulate.py [--n 2000] [--n-numpy 500] [--n-ivp 2]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import platform
+import resource
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_model_module():
+    spec = importlib.util.spec_from_file_location("elevator_nonlinear", ROOT / "models" / "elevator_nonlinear.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def scenarios(en, model, n, seed=0):
+    """A mix: ka +-25 %, doublets and 3-2-1-1s, a third with a sensor bias."""
+    rng = np.random.default_rng(seed)
+    ov = []
+    for i in range(n):
+        d = {"ka_scale": rng.uniform(0.75, 1.25)}
+        d.update(en.maneuver_parameters(["doublet", "3211"][i % 2], amplitude_rad_s=rng.uniform(0.01, 0.05)))
+        if i % 3 == 1:
+            d.update(en.fault_parameters("bias", int(rng.integers(3)), amplitude=rng.uniform(1, 5), onset_s=5.0))
+        ov.append(d)
+    return model.parameters(ov), np.arange(n) + 1
+
+
+def solve_ivp_one(en, model, p, seed, duration_s):
+    """Reference: the sample function by casadi, the actuator ODE by solve_ivp per frame."""
+    from wcopt.rng import normal_array
+    init, sample, _, rhs = en.build_functions(model.frame_s, model.n_substeps)
+    xc, xd = (np.array(v).ravel() for v in init(p))
+    n_frames = int(round(duration_s / model.frame_s)) + 1
+    sup = np.full(len(model.residuals), -np.inf)
+    ne = len(model.noise_names)
+    for k in range(n_frames):
+        t = k * model.frame_s
+        e = normal_array(seed, k, np.arange(ne))
+        xd_next, hold, r, th = (np.array(v).ravel() for v in sample(xc, xd, e, p, t))
+        sup = np.maximum(sup, th)
+        xd = xd_next
+        sol = solve_ivp(lambda tt, x: np.array(rhs(x, hold, p, t)).ravel(), (t, t + model.frame_s), xc,
+                        method="DOP853", rtol=1e-11, atol=1e-12)
+        xc = sol.y[:, -1]
+    return sup
+
+
+def flop_ceiling(n_threads):
+    """Measured GFLOP/s of a vectorizable multiply-add loop (numba, all threads)."""
+    import numba
+
+    @numba.njit(parallel=True, fastmath=True)
+    def fma_loop(x, reps):
+        acc = np.zeros_like(x)
+        for i in numba.prange(x.size):
+            a = x[i]
+            s = 0.0
+            for _ in range(reps):
+                s = s * 0.999 + a
+            acc[i] = s
+        return acc
+
+    x = np.random.default_rng(0).random(1 << 16)
+    fma_loop(x, 10)
+    reps = 4000
+    t0 = time.perf_counter()
+    fma_loop(x, reps)
+    dt = time.perf_counter() - t0
+    return 2.0 * x.size * reps / dt / 1e9
+
+
+def cpu_name():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=2000, help="scenarios for the batched simulator")
+    ap.add_argument("--n-numpy", type=int, default=500, help="scenarios for the numpy reference")
+    ap.add_argument("--n-ivp", type=int, default=2, help="scenarios for solve_ivp")
+    ap.add_argument("--duration", type=float, default=20.0, help="horizon [s]")
+    ap.add_argument("--memory-n", type=int, default=10000, help="scenarios of the memory test (0: skip)")
+    args = ap.parse_args(argv)
+
+    import numba
+    from wcopt.nonlinear import BatchSimulator
+
+    en = load_model_module()
+    model = en.build()
+    P, seeds = scenarios(en, model, max(args.n, args.n_numpy, args.n_ivp))
+    T = args.duration
+    print(f"machine: {cpu_name()}, {os.cpu_count()} cores, numba {numba.__version__} "
+          f"({numba.get_num_threads()} threads), Python {platform.python_version()}")
+    ops_frame = model.sample.n_instructions() + model.n_substeps * model.substep.n_instructions()
+    n_frames = int(round(T / model.frame_s)) + 1
+    print(f"model: {ops_frame} casadi operations per 10 ms frame "
+          f"(sample {model.sample.n_instructions()}, substep {model.substep.n_instructions()} x {model.n_substeps}), "
+          f"{n_frames} frames")
+
+    t0 = time.perf_counter()
+    fast = BatchSimulator(model, "numba")
+    fast.run(P[:2], seeds[:2], 0.1)
+    print(f"numba kernel generation + compile: {time.perf_counter() - t0:.1f} s (once per process)")
+
+    t0 = time.perf_counter()
+    out_fast = fast.run(P[:args.n], seeds[:args.n], T)
+    rate_fast = args.n / (time.perf_counter() - t0)
+
+    ref = BatchSimulator(model, "numpy")
+    t0 = time.perf_counter()
+    out_np = ref.run(P[:args.n_numpy], seeds[:args.n_numpy], T)
+    rate_np = args.n_numpy / (time.perf_counter() - t0)
+
+    t0 = time.perf_counter()
+    sup_ivp = np.array([solve_ivp_one(en, model, P[i], seeds[i], T) for i in range(args.n_ivp)])
+    rate_ivp = args.n_ivp / (time.perf_counter() - t0)
+
+    def rel(a, b):
+        return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-12)))
+
+    d_np = rel(out_fast.sup[:args.n_numpy], out_np.sup)
+    d_ivp = rel(out_fast.sup[:args.n_ivp], sup_ivp)
+    print()
+    print(f"{'method':42} {'scenarios/s':>12} {'vs batched':>11}")
+    print(f"{'batched (numba, generated, ' + str(numba.get_num_threads()) + ' threads)':42} {rate_fast:12.1f} {1.0:11.1f}")
+    print(f"{'numpy vectorized across scenarios':42} {rate_np:12.2f} {rate_fast / rate_np:10.1f}x")
+    print(f"{'solve_ivp per scenario (DOP853)':42} {rate_ivp:12.4f} {rate_fast / rate_ivp:10.0f}x")
+    print()
+    print(f"agreement on sup theta: batched vs numpy max rel diff {d_np:.2e}; "
+          f"batched vs solve_ivp {d_ivp:.2e}")
+    print(f"stalls: {int(out_fast.stall_count.sum())}, diverged: {int(out_fast.diverged.sum())}")
+
+    gflops = flop_ceiling(numba.get_num_threads())
+    ops_scen = ops_frame * n_frames
+    print(f"floating-point ceiling: {gflops:.1f} GFLOP/s measured (vectorized multiply-add, all threads); "
+          f"{ops_scen / 1e6:.1f} M operations per scenario -> at most {gflops * 1e9 / ops_scen:,.0f} scenarios/s; "
+          f"achieved {100 * rate_fast * ops_scen / (gflops * 1e9):.0f} % of it")
+
+    if args.memory_n:
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        Pm, sm = scenarios(en, model, args.memory_n, seed=1)
+        t0 = time.perf_counter()
+        outm = fast.run(Pm, sm, T)
+        dtm = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"{args.memory_n} scenarios x {T:g} s: {dtm:.1f} s ({args.memory_n / dtm:.0f}/s), "
+              f"peak RSS {after:.0f} MiB (was {before:.0f} MiB before the batch); "
+              f"outputs kept: {sum(a.nbytes for a in (outm.sup, outm.window_min, outm.first_fire_s)) / 2**20:.1f} MiB")
+
+    ok = d_np <= 1e-9 and rate_fast >= 5 * rate_np and rate_fast >= 1000 * rate_ivp
+    print("targets (>= 5x numpy, >= 1000x solve_ivp, agreement 1e-9 with numpy):", "met" if ok else "NOT met")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
