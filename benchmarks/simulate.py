@@ -72,28 +72,49 @@ def solve_ivp_one(en, model, p, seed, duration_s):
     return sup
 
 
-def flop_ceiling(n_threads):
-    """Measured GFLOP/s of a vectorizable multiply-add loop (numba, all threads)."""
+def flop_ceiling():
+    """Measured GFLOP/s (all threads): scalar code with independent chains, and SIMD code.
+
+    The generated kernel is scalar straight-line code per scenario, so the
+    scalar figure is its ceiling; the SIMD figure is what lock-step lanes
+    across scenarios could reach on this CPU.
+    """
     import numba
 
-    @numba.njit(parallel=True, fastmath=True)
-    def fma_loop(x, reps):
-        acc = np.zeros_like(x)
+    @numba.njit(parallel=True)
+    def scalar(x, reps):          # 4 independent multiply-add chains per element, no reassociation
+        out = np.zeros_like(x)
         for i in numba.prange(x.size):
-            a = x[i]
-            s = 0.0
+            a, b, c, d = x[i], x[i] + 1, x[i] + 2, x[i] + 3
             for _ in range(reps):
-                s = s * 0.999 + a
-            acc[i] = s
-        return acc
+                a = a * 0.999 + 0.5
+                b = b * 0.999 + 0.5
+                c = c * 0.999 + 0.5
+                d = d * 0.999 + 0.5
+            out[i] = a + b + c + d
+        return out
 
-    x = np.random.default_rng(0).random(1 << 16)
-    fma_loop(x, 10)
-    reps = 4000
-    t0 = time.perf_counter()
-    fma_loop(x, reps)
-    dt = time.perf_counter() - t0
-    return 2.0 * x.size * reps / dt / 1e9
+    @numba.njit(parallel=True, fastmath=True)
+    def simd(x, reps):            # elementwise over a cache-resident block: vectorized by LLVM
+        n = x.size
+        out = np.zeros_like(x)
+        for blk in numba.prange(n // 256):
+            y = x[blk * 256:(blk + 1) * 256].copy()
+            for _ in range(reps):
+                for j in range(256):
+                    y[j] = y[j] * 0.999 + 0.5
+            out[blk * 256:(blk + 1) * 256] = y
+        return out
+
+    x = np.random.default_rng(0).random(1 << 14)
+    res = []
+    for f, flops_per in ((scalar, 8.0), (simd, 2.0)):
+        f(x, 4)
+        reps = 20000
+        t0 = time.perf_counter()
+        f(x, reps)
+        res.append(flops_per * x.size * reps / (time.perf_counter() - t0) / 1e9)
+    return tuple(res)
 
 
 def cpu_name():
@@ -164,11 +185,13 @@ def main(argv=None):
           f"batched vs solve_ivp {d_ivp:.2e}")
     print(f"stalls: {int(out_fast.stall_count.sum())}, diverged: {int(out_fast.diverged.sum())}")
 
-    gflops = flop_ceiling(numba.get_num_threads())
+    g_scalar, g_simd = flop_ceiling()
     ops_scen = ops_frame * n_frames
-    print(f"floating-point ceiling: {gflops:.1f} GFLOP/s measured (vectorized multiply-add, all threads); "
-          f"{ops_scen / 1e6:.1f} M operations per scenario -> at most {gflops * 1e9 / ops_scen:,.0f} scenarios/s; "
-          f"achieved {100 * rate_fast * ops_scen / (gflops * 1e9):.0f} % of it")
+    print(f"floating-point limit, measured on all threads: scalar {g_scalar:.1f} GFLOP/s, SIMD {g_simd:.1f} GFLOP/s; "
+          f"{ops_scen / 1e6:.1f} M casadi operations per scenario -> at most "
+          f"{g_scalar * 1e9 / ops_scen:,.0f} scenarios/s as scalar code, {g_simd * 1e9 / ops_scen:,.0f} with SIMD lanes; "
+          f"the batched kernel reaches {100 * rate_fast * ops_scen / (g_scalar * 1e9):.0f} % of the scalar limit "
+          f"(an operation is a sqrt, a comparison or a select as often as a multiply-add)")
 
     if args.memory_n:
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
