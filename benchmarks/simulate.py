@@ -154,7 +154,7 @@ def main(argv=None):
 
     t0 = time.perf_counter()
     fast = BatchSimulator(model, "numba")
-    fast.run(P[:2], seeds[:2], 0.1)
+    fast.run(P[:1], seeds[:1], 0.1)
     print(f"numba kernel generation + compile: {time.perf_counter() - t0:.1f} s (once per process)")
 
     t0 = time.perf_counter()
@@ -204,8 +204,10 @@ def main(argv=None):
               f"peak RSS {after:.0f} MiB (was {before:.0f} MiB before the batch); "
               f"outputs kept: {sum(a.nbytes for a in (outm.sup, outm.window_min, outm.first_fire_s)) / 2**20:.1f} MiB")
 
-    ok = d_np <= 1e-9 and rate_fast >= 5 * rate_np and rate_fast >= 1000 * rate_ivp
-    print("targets (>= 5x numpy, >= 1000x solve_ivp, agreement 1e-9 with numpy):", "met" if ok else "NOT met")
+    for label, ok in ((">= 5x the numpy reference", rate_fast >= 5 * rate_np),
+                      (">= 1000x solve_ivp per scenario", rate_fast >= 1000 * rate_ivp),
+                      ("sup theta agrees with numpy to 1e-9", d_np <= 1e-9)):
+        print(f"target {label}: {'met' if ok else 'NOT met'}")
     return 0
 
 

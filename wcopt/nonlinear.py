@@ -163,8 +163,10 @@ def _make_numba_kernel(init_f, sample_f, substep_f, dims):
     import numba
 
     nc, nd, nh, ne, nr = dims
-    # error_model="numpy": no zero-division branches in the generated straight-line code
-    jit = numba.njit(error_model="numpy")
+    # error_model="numpy": no zero-division branches in the generated straight-line code;
+    # fastmath contract/arcp/nsz only (fused multiply-adds, reciprocals), never nnan/ninf,
+    # so a diverging state still shows as non-finite
+    jit = numba.njit(error_model="numpy", fastmath={"contract", "arcp", "nsz"})
     init_j = jit(init_f)
     sample_j = jit(sample_f)
     substep_j = jit(substep_f)
