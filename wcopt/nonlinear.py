@@ -348,6 +348,15 @@ class BatchSimulator:
         init_f(PT, xc, xd)
         xc2, xd2, hold = np.zeros((nc, N)), np.zeros((nd, N)), np.zeros((nh, N))
         r, th, st = np.zeros((nr, N)), np.zeros((nr, N)), np.zeros((1, N))
+        chan = np.arange(ne, dtype=np.uint64)[:, None]
+        with np.errstate(all="ignore"):   # a diverging scenario is flagged below, not warned about
+            self._numpy_loop(P, PT, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th, chan,
+                             xc, xd, xc2, xd2, hold, r, th, st)
+
+    def _numpy_loop(self, P, PT, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th, chan,
+                    xc, xd, xc2, xd2, hold, r, th, st):
+        _, sample_f, substep_f = self._fns
+        N, nr = P.shape[0], self.dims[4]
         sup = np.full((N, nr), -np.inf)
         sup_k = np.zeros((N, nr), dtype=np.int64)
         wmin = np.full((N, nr), np.inf)
@@ -355,7 +364,6 @@ class BatchSimulator:
         first = np.full((N, nr), -1, dtype=np.int64)
         stall = np.zeros(N, dtype=np.int64)
         alive = np.ones(N, dtype=bool)
-        chan = np.arange(ne, dtype=np.uint64)[:, None]
         for k in range(n_frames):
             e = normal_array(seeds[None, :], k, chan)
             sample_f(xc, xd, e, PT, np.full((1, N), k * dt), xd2, hold, r, th)
