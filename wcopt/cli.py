@@ -187,6 +187,11 @@ def _cmd_simulate(args) -> int:
     print(f"isolated: {ev.isolated}")
     print("detection time: " + ("(no detection)" if math.isnan(ev.detection_time_s)
                                 else f"{ev.detection_time_s:.3f} s"))
+    u_peak = float(np.abs(traj.u).max(initial=0.0))
+    if u_peak > 0:
+        resp = [f"{n} (peak {out['r_max_abs'][n]:.4g})" for n in bank.residuals
+                if out["r_max_abs"][n] > 1e-9 * u_peak]
+        print("residuals responding (|r| > 1e-9 max|u|): " + (", ".join(resp) or "none"))
     print(f"{'residual':8} {'max|r|':>10} {'max theta':>10} {'J_th':>8}")
     for j, name in enumerate(bank.residuals):
         print(f"{name:8} {out['r_max_abs'][name]:10.4g} {ev.theta_max[j]:10.4g} {thresholds[j]:8.4g}"
