@@ -1,13 +1,11 @@
-import math
 
-import numpy as np
 import pytest
 import yaml
 
 from wcopt.campaign import run_campaign
 from wcopt.errors import SpecError
 from wcopt.evaluate import narendra
-from wcopt.export import format_report, plot_margins, read_thresholds, thresholds_to_dict, write_thresholds
+from wcopt.export import format_report, plot_margins, read_thresholds, write_thresholds
 from wcopt.simulate import simulate
 from wcopt.spec import load_campaign
 

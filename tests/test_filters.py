@@ -81,7 +81,7 @@ def test_minimal_realization_has_mcmillan_degree_three(paper_model):
 
 def test_internal_form_fault_columns_by_hand(paper_model):
     R = internal_form(paper_model.plant(), paper_model.filter_bank()).Rf
-    a, k, ka, kf = 5, 15, sp.Rational(15, 2), sp.Rational(13, 10)
+    a, ka, kf = 5, sp.Rational(15, 2), sp.Rational(13, 10)
     h = a / (s + a)
     assert sp.simplify(R[0, 0] - h) == 0                  # fs1 -> r1
     assert sp.simplify(R[6, 3] - a * ka / (s + a)) == 0   # fa -> r7

@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 from scipy import stats
 
 from wcopt.rng import _normal_py, normal_array, normal_scalar

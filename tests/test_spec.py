@@ -1,11 +1,9 @@
-import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wcopt.errors import SpecError
-from wcopt.spec import Campaign, Range, campaign_hash, load_campaign
+from wcopt.spec import Range, campaign_hash, load_campaign
 
 from tests.conftest import DATA, ROOT
 

@@ -16,7 +16,6 @@ This is the only module that dispatches work. Steps:
 from __future__ import annotations
 
 import dataclasses
-import math
 import platform
 import time
 from pathlib import Path

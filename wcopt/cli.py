@@ -1,7 +1,7 @@
-"""Command line: ``wcopt run | signatures | simulate``.
+"""Command line: ``wcopt run | signatures | simulate | gate``.
 
 Exit codes: 0 success; 1 the run finished but ``--strict`` found a residual
-without a threshold; 2 bad input (one line on stderr naming the file and
+without a threshold, or ``gate`` found a margin regression; 2 bad input (one line on stderr naming the file and
 the field, never a traceback); 130 interrupted.
 """
 
@@ -225,6 +225,31 @@ def _plot_simulation(traj, ev, thresholds, residuals, units, path) -> None:
     plt.close(fig)
 
 
+# ------------------------------------------------------------------ gate
+def _cmd_gate(args) -> int:
+    import time
+
+    from .gate import check_tolerance, compare_thresholds, format_gate, junit_xml, load_thresholds
+
+    t0 = time.perf_counter()
+    tolerance = check_tolerance(args.tolerance)
+    old = load_thresholds(args.baseline)
+    new = load_thresholds(args.new)
+    report = compare_thresholds(new, old, tolerance, args.relative)
+    if args.junit:
+        path = Path(args.junit)
+        try:
+            path.write_text(junit_xml(report, time.perf_counter() - t0), encoding="utf-8")
+        except OSError as exc:
+            raise SpecError(f"--junit {path}: cannot write: {exc.strerror or exc}") from None
+    if args.json:
+        d = {"new_file": str(args.new), "baseline_file": str(args.baseline), **report.to_dict()}
+        print(json.dumps(d, indent=1, allow_nan=False))
+    else:
+        print(format_gate(report), end="")
+    return 0 if report.passed else 1
+
+
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``wcopt`` command."""
@@ -268,6 +293,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plot", help="write r_j and theta_j vs J_th to this PNG")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_simulate)
+
+    q = sub.add_parser("gate", help="fail CI when a margin regressed against a baseline",
+                       description="Compare per residual the margin J^d - J^f of NEW against a baseline. "
+                                   "Exit 0: no regression; 1: a margin shrank beyond the tolerance, a residual "
+                                   "became infeasible or went missing; 2: bad input.")
+    q.add_argument("new", metavar="NEW.yaml", help="thresholds.yaml to check")
+    q.add_argument("--baseline", required=True, metavar="OLD.yaml", help="baseline thresholds.yaml")
+    q.add_argument("--tolerance", default="0", metavar="X",
+                   help="allowed shrink of a margin, in the residual's unit (default 0)")
+    q.add_argument("--relative", action="store_true", help="the tolerance is a fraction of |old margin|")
+    q.add_argument("--junit", metavar="FILE", help="write JUnit XML to FILE")
+    q.add_argument("--json", action="store_true", help="print one JSON object")
+    q.set_defaults(func=_cmd_gate)
     return p
 
 

@@ -72,15 +72,33 @@ def write_thresholds(ts: ThresholdSet, path) -> Path:
 
 
 def read_thresholds(path) -> ThresholdSet:
-    """Read a ``thresholds.yaml`` written by :func:`write_thresholds`."""
+    """Read a ``thresholds.yaml`` written by :func:`write_thresholds`.
+
+    Any bad input (unreadable, not UTF-8, invalid YAML, not a thresholds
+    file, wrong schema, wrong structure) is one :class:`SpecError` line
+    naming the file.
+    """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise SpecError(f"{path}: cannot read: {exc.strerror}") from None
+        raise SpecError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise SpecError(f"{path}: not a wcopt thresholds file (not UTF-8 text)") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise SpecError(f"{path}: invalid YAML{where}: {exc.problem or exc.context}") from None
     except yaml.YAMLError as exc:
-        raise SpecError(f"{path}: invalid YAML: {exc}") from None
-    return thresholds_from_dict(data, str(path))
+        raise SpecError(f"{path}: invalid YAML: {' '.join(str(exc).split())}") from None
+    try:
+        return thresholds_from_dict(data, str(path))
+    except SpecError as exc:
+        raise SpecError(" ".join(str(exc).split())) from None
+    except (AttributeError, IndexError, OverflowError) as exc:
+        raise SpecError(f"{path}: malformed thresholds file: {type(exc).__name__}: {exc}") from None
 
 
 def _g(x: float) -> str:

@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping
+from typing import Mapping
 
 import casadi as ca
 import numpy as np

@@ -1,0 +1,302 @@
+"""`wcopt gate`: margin regressions against a baseline, exit codes, table, JSON and JUnit XML."""
+
+import copy
+import dataclasses
+import json
+import math
+import xml.etree.ElementTree as ET
+
+import pytest
+import yaml
+
+from wcopt.campaign import run_campaign
+from wcopt.cli import main
+from wcopt.errors import SpecError
+from wcopt.export import read_thresholds, write_thresholds
+from wcopt.gate import compare_thresholds, format_gate, junit_xml
+from wcopt.spec import load_campaign
+
+from tests.conftest import DATA
+
+STANDARD_JUNIT_TAGS = {"testsuites", "testsuite", "properties", "property", "testcase", "failure", "system-out"}
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """The tiny campaign's thresholds.yaml (run once) and its YAML document."""
+    c = load_campaign(DATA / "tiny.yaml")
+    ts = run_campaign(c, DATA / "tiny.yaml")
+    path = write_thresholds(ts, tmp_path_factory.mktemp("gate") / "base.yaml")
+    doc = yaml.safe_load(path.read_text())
+    # what the tests below rely on: r4 has no fault to detect, the others a finite positive margin
+    assert math.isinf(doc["residuals"]["r4"]["margin"])
+    assert all(0 < doc["residuals"][r]["margin"] < math.inf and doc["residuals"][r]["feasible"]
+               for r in ("r1", "r3", "r5"))
+    return path, doc
+
+
+def variant(base, tmp_path, name, **margins):
+    """Write a copy of the base document with some residuals' margins replaced (j_detect kept consistent).
+
+    ``margins``: residual -> new margin; None removes the residual.
+    """
+    doc = copy.deepcopy(base[1])
+    for res, m in margins.items():
+        if m is None:
+            del doc["residuals"][res]
+            continue
+        r = doc["residuals"][res]
+        r["margin"] = m
+        r["j_detect"] = r["j_false"] + m
+        r["feasible"] = r["j_false"] < r["j_detect"]
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+def write_doc(tmp_path, name, doc):
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+def gate(capsys, *argv):
+    code = main(["gate", *map(str, argv)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def status_of(out: str) -> dict:
+    """residual -> status from the printed table."""
+    rows = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if parts and parts[0].startswith("r") and parts[0][1:].isdigit():
+            rows[parts[0]] = parts[5]
+    return rows
+
+
+def junit(path):
+    root = ET.parse(path).getroot()
+    suites = root.findall("testsuite") if root.tag == "testsuites" else [root]
+    assert len(suites) == 1
+    return root, suites[0]
+
+
+# ------------------------------------------------------------------ pass / fail
+def test_gate_against_itself_passes(capsys, base, tmp_path):
+    path, doc = base
+    xml = tmp_path / "self.xml"
+    code, out, err = gate(capsys, path, "--baseline", path, "--junit", xml)
+    assert code == 0, err
+    assert status_of(out) == {r: "ok" for r in doc["residuals"]}
+    assert "gate: PASSED" in out.splitlines()[-1]
+    root, suite = junit(xml)
+    assert suite.get("name") == "wcopt.gate"
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == (str(len(doc["residuals"])), "0", "0")
+    assert float(suite.get("time")) >= 0
+    assert sorted(c.get("name") for c in suite.iter("testcase")) == sorted(f"margin.{r}" for r in doc["residuals"])
+    assert not list(root.iter("failure"))
+
+
+def test_one_shrunk_margin_fails_and_junit_names_it(capsys, base, tmp_path):
+    path, doc = base
+    old = doc["residuals"]["r3"]["margin"]
+    new = variant(base, tmp_path, "shrunk", r3=old - 0.1)
+    xml = tmp_path / "shrunk.xml"
+    code, out, err = gate(capsys, new, "--baseline", path, "--tolerance", 0.05, "--junit", xml)
+    assert code == 1, err
+    st = status_of(out)
+    assert st.pop("r3") == "REGRESSED" and set(st.values()) == {"ok"}
+    assert "gate: FAILED" in out.splitlines()[-1] and "r3" in out.splitlines()[-1]
+
+    root, suite = junit(xml)
+    assert {e.tag for e in root.iter()} <= STANDARD_JUNIT_TAGS
+    assert suite.get("failures") == "1" and suite.get("tests") == str(len(doc["residuals"]))
+    failed = [c for c in suite.iter("testcase") if c.find("failure") is not None]
+    assert [(c.get("classname"), c.get("name")) for c in failed] == [("wcopt.gate", "margin.r3")]
+    msg = failed[0].find("failure").get("message")
+    assert f"{old:.4g}" in msg and f"{old - 0.1:.4g}" in msg and "tolerance 0.05" in msg
+
+
+def test_shrink_within_tolerance_passes(capsys, base, tmp_path):
+    path, doc = base
+    new = variant(base, tmp_path, "slightly", r3=doc["residuals"]["r3"]["margin"] - 0.01)
+    code, out, err = gate(capsys, new, "--baseline", path, "--tolerance", 0.05)
+    assert code == 0, err
+    assert status_of(out)["r3"] == "ok"
+    code, out, _ = gate(capsys, new, "--baseline", path)        # default tolerance 0: the same shrink fails
+    assert code == 1 and status_of(out)["r3"] == "REGRESSED"
+
+
+# ------------------------------------------------------------------ tolerance boundary
+@pytest.mark.parametrize("tolerance,relative,expected", [
+    (0.25, False, 0),          # shrink 0.5 -> 0.25 equals the tolerance: not "more than"
+    (0.2499, False, 1),
+    (0.5, True, 0),            # 0.5 x |0.5| = 0.25: on the boundary
+    (0.49, True, 1),
+    (0.25, True, 1),           # the same number read as a fraction allows only 0.125
+])
+def test_tolerance_boundary(capsys, base, tmp_path, tolerance, relative, expected):
+    old = variant(base, tmp_path, "old", r1=0.5)
+    new = variant(base, tmp_path, "new", r1=0.25)
+    code, out, err = gate(capsys, new, "--baseline", old, "--tolerance", tolerance, *(["--relative"] if relative else []))
+    assert code == expected, out + err
+    assert status_of(out)["r1"] == ("REGRESSED" if expected else "ok")
+
+
+def test_relative_tolerance_scales_with_each_old_margin(base):
+    ts = read_thresholds(base[0])
+    # shrink every finite margin by 5 % of itself: passes at 10 %, fails at 4 %
+    shrunk = dataclasses.replace(ts, residuals=tuple(
+        dataclasses.replace(r, margin=r.margin * 0.95) if math.isfinite(r.margin) else r for r in ts.residuals))
+    assert compare_thresholds(shrunk, ts, 0.1, relative=True).passed
+    assert not compare_thresholds(shrunk, ts, 0.1, relative=False).passed     # r7's 2.4 mm/s > 0.1
+    rep = compare_thresholds(shrunk, ts, 0.04, relative=True)
+    assert set(rep.regressed) == {r.residual for r in ts.residuals if math.isfinite(r.margin) and r.margin > 0}
+
+
+# ------------------------------------------------------------------ infinite margins
+def test_infinite_margins(capsys, base, tmp_path):
+    path, doc = base
+    # both infinite: equal, even with a relative tolerance of 0
+    rep = compare_thresholds(read_thresholds(path), read_thresholds(path), 0.0, relative=True)
+    e = rep.entry("r4")
+    assert e.status == "ok" and e.change == 0.0 and math.isinf(e.old_margin)
+    # infinite -> finite: a regression that no tolerance covers
+    finite = variant(base, tmp_path, "finite", r4=5.0)
+    for extra in (["--tolerance", 1e9], ["--tolerance", 10, "--relative"]):
+        code, out, _ = gate(capsys, finite, "--baseline", path, *extra)
+        assert code == 1 and status_of(out)["r4"] == "REGRESSED"
+    # finite -> infinite: improved, passes
+    code, out, _ = gate(capsys, path, "--baseline", finite)
+    assert code == 0 and status_of(out)["r4"] == "improved"
+
+
+# ------------------------------------------------------------------ feasibility, missing, new
+def test_feasible_to_infeasible_regresses_whatever_the_tolerance(capsys, base, tmp_path):
+    path, doc = base
+    bad = variant(base, tmp_path, "infeasible", r5=-0.01)
+    assert yaml.safe_load(bad.read_text())["residuals"]["r5"]["feasible"] is False
+    code, out, _ = gate(capsys, bad, "--baseline", path, "--tolerance", 1e3)
+    assert code == 1
+    line = next(x for x in out.splitlines() if x.startswith("r5 "))
+    assert "REGRESSED" in line and "infeasible" in line
+    # infeasible in both, same margin: ok; infeasible -> feasible: improved
+    code, out, _ = gate(capsys, bad, "--baseline", bad)
+    assert code == 0 and status_of(out)["r5"] == "ok"
+    code, out, _ = gate(capsys, path, "--baseline", bad)
+    assert code == 0 and status_of(out)["r5"] == "improved"
+
+
+def test_missing_residual_fails_and_new_residual_does_not(capsys, base, tmp_path):
+    path, doc = base
+    fewer = variant(base, tmp_path, "fewer", r5=None)
+    xml = tmp_path / "missing.xml"
+    code, out, _ = gate(capsys, fewer, "--baseline", path, "--tolerance", 1e3, "--junit", xml)
+    assert code == 1 and status_of(out)["r5"] == "missing"
+    _, suite = junit(xml)
+    assert [c.get("name") for c in suite.iter("testcase") if c.find("failure") is not None] == ["margin.r5"]
+    code, out, _ = gate(capsys, path, "--baseline", fewer)
+    assert code == 0 and status_of(out)["r5"] == "new"
+    assert "gate: PASSED" in out
+
+
+# ------------------------------------------------------------------ campaign changes are warnings
+def test_different_campaign_is_a_warning_not_a_failure(capsys, base, tmp_path):
+    path, doc = base
+    d = copy.deepcopy(doc)
+    d["provenance"]["campaign"]["sha256"] = "0" * 64
+    d["designed_matrix"][2] = [1, 1, 1, 0]
+    other = write_doc(tmp_path, "other", d)
+    code, out, err = gate(capsys, other, "--baseline", path)
+    assert code == 0, err
+    warnings = [x for x in out.splitlines() if x.startswith("warning:")]
+    assert len(warnings) == 2
+    assert "campaign hashes differ" in warnings[0] and "000000000000" in warnings[0]
+    assert "designed matrices differ" in warnings[1] and "r3" in warnings[1]
+    code, out, _ = gate(capsys, other, "--baseline", path, "--json")
+    assert len(json.loads(out)["warnings"]) == 2
+    code, out, _ = gate(capsys, path, "--baseline", path)
+    assert "warning" not in out
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("case", ["missing new", "missing baseline", "campaign file", "schema 2", "bad yaml",
+                                  "residuals list", "negative tolerance", "nan tolerance"])
+def test_bad_input_exit_2_one_line(capsys, base, tmp_path, case):
+    path, doc = base
+    d = copy.deepcopy(doc)
+    named = None
+    if case == "missing new":
+        argv, named = [tmp_path / "nope.yaml", "--baseline", path], "nope.yaml"
+    elif case == "missing baseline":
+        argv, named = [path, "--baseline", tmp_path / "nope.yaml"], "nope.yaml"
+    elif case == "campaign file":
+        argv, named = [DATA / "tiny.yaml", "--baseline", path], "tiny.yaml"
+    elif case == "schema 2":
+        d["schema_version"] = 2
+        argv, named = [write_doc(tmp_path, "v2", d), "--baseline", path], "v2.yaml"
+    elif case == "bad yaml":
+        p = tmp_path / "broken.yaml"
+        p.write_text("kind: wcopt-thresholds\nresiduals: [r1: {\n")
+        argv, named = [path, "--baseline", p], "broken.yaml"
+    elif case == "residuals list":
+        d["residuals"] = list(d["residuals"])
+        argv, named = [write_doc(tmp_path, "listy", d), "--baseline", path], "listy.yaml"
+    elif case == "negative tolerance":
+        argv, named = [path, "--baseline", path, "--tolerance", -0.1], "--tolerance"
+    else:
+        argv, named = [path, "--baseline", path, "--tolerance", "nan"], "--tolerance"
+    xml = tmp_path / "never.xml"
+    code, out, err = gate(capsys, *argv, "--junit", xml)
+    assert code == 2
+    assert out == "" and not xml.exists()
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("wcopt: error: ") and named in lines[0], err
+
+
+def test_negative_tolerance_in_the_api():
+    with pytest.raises(SpecError, match="tolerance"):
+        compare_thresholds(None, None, -1.0)
+
+
+# ------------------------------------------------------------------ JSON and API
+def test_json_output(capsys, base, tmp_path):
+    path, doc = base
+    new = variant(base, tmp_path, "json", r3=doc["residuals"]["r3"]["margin"] - 0.1)
+    code, out, _ = gate(capsys, new, "--baseline", path, "--json")
+    assert code == 1
+
+    def no_constants(name):
+        raise AssertionError(f"not strict JSON: {name}")
+    d = json.loads(out, parse_constant=no_constants)
+    assert {"passed", "regressions", "residuals", "warnings", "tolerance", "relative"} <= set(d)
+    assert d["passed"] is False and d["regressions"] == 1
+    res = {r["name"]: r for r in d["residuals"]}
+    assert set(res) == set(doc["residuals"])
+    for r in res.values():
+        assert {"name", "unit", "old_margin", "new_margin", "change", "status"} <= set(r)
+    assert res["r3"]["status"] == "REGRESSED" and res["r3"]["change"] == pytest.approx(-0.1)
+    assert res["r3"]["unit"] == doc["residuals"]["r3"]["unit"]
+    assert res["r4"]["old_margin"] == "inf" and res["r4"]["status"] == "ok"
+    code, out, _ = gate(capsys, path, "--baseline", path, "--json")
+    assert code == 0 and json.loads(out)["passed"] is True and json.loads(out)["regressions"] == 0
+
+
+def test_api_report_is_frozen_and_pure(base):
+    ts = read_thresholds(base[0])
+    worse = dataclasses.replace(ts, residuals=tuple(
+        dataclasses.replace(r, margin=r.margin - 1.0) if r.residual == "r7" else r for r in ts.residuals))
+    rep = compare_thresholds(worse, ts, tolerance=0.5)
+    assert not rep.passed and rep.regressions == 1 and rep.regressed == ("r7",)
+    assert rep.entry("r7").allowed == 0.5 and rep.entry("r7").change == pytest.approx(-1.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rep.tolerance = 2.0
+    assert rep.to_dict()["passed"] is False and rep.to_dict()["regressions"] == 1
+    text = format_gate(rep)
+    assert text.splitlines()[-1].startswith("gate: FAILED")
+    x1, x2 = junit_xml(rep), junit_xml(rep)
+    assert x1 == x2
+    root = ET.fromstring(x1.encode())
+    assert [c.get("name") for c in root.iter("testcase") if c.find("failure") is not None] == ["margin.r7"]

@@ -1,0 +1,369 @@
+"""CI gate on margins: compare a new ``thresholds.yaml`` against a baseline.
+
+For every residual (matched by name) the margin ``J^d - J^f`` of NEW is
+compared with that of OLD. A residual *regresses* when
+
+* its margin shrank by more than the tolerance: ``old - new > tol``
+  (absolute, in the residual's unit) or ``old - new > tol * |old|``
+  (relative);
+* it was feasible in OLD and is infeasible in NEW (whatever the tolerance);
+* it is in OLD and missing from NEW.
+
+A residual only in NEW is reported as ``new``, not a failure. Two infinite
+margins (no fault to detect) compare as equal; a margin that goes from
+infinite to finite has shrunk without bound and regresses (a relative
+tolerance of an infinite margin is taken as zero). A margin that grew by
+more than the tolerance is ``improved``; otherwise ``ok``. An undefined
+(``null``) margin in NEW where OLD had one regresses.
+
+Different campaign hashes, fault lists, designed matrices or residual units
+are reported as warnings: the comparison still runs, since a team may
+change its campaign on purpose.
+
+Everything here is a pure function of two :class:`ThresholdSet`; only
+:func:`load_thresholds` touches the file system.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import Optional
+
+
+from .errors import SpecError
+from .export import read_thresholds
+from .thresholds import ThresholdSet
+
+__all__ = ["STATUSES", "GateEntry", "GateReport", "compare_thresholds", "format_gate", "junit_xml",
+           "load_thresholds", "check_tolerance"]
+
+#: The status of a residual in a gate report.
+STATUSES = ("ok", "REGRESSED", "improved", "new", "missing")
+
+
+def _json_num(x: Optional[float]):
+    """Strict-JSON form of a float: finite as is, +-inf as ``"inf"``/``"-inf"``, nan/None as None."""
+    if x is None or math.isnan(x):
+        return None
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return float(x)
+
+
+def _g(x: Optional[float]) -> str:
+    if x is None or math.isnan(x):
+        return "-"
+    return f"{x:.4g}"
+
+
+@dataclass(frozen=True, slots=True)
+class GateEntry:
+    """The comparison of one residual.
+
+    Attributes
+    ----------
+    name : str
+        Residual name.
+    unit : str
+        Its unit (NEW's, or OLD's when missing from NEW).
+    old_margin, new_margin : float or None
+        Margins ``J^d - J^f``; None when the residual is absent from that file
+        (nan when the file has ``margin: null``).
+    change : float or None
+        ``new_margin - old_margin`` (0 when both are the same infinity);
+        None when one side is absent or undefined.
+    old_feasible, new_feasible : bool or None
+        Feasibility flags; None when absent.
+    allowed : float or None
+        The shrink allowed, in the residual's unit (the tolerance, or the
+        tolerance times ``|old_margin|`` when relative); None when there is
+        no old margin.
+    status : str
+        One of :data:`STATUSES`.
+    reason : str
+        Why, in words (empty when ``ok`` within tolerance).
+    """
+
+    name: str
+    unit: str
+    old_margin: Optional[float]
+    new_margin: Optional[float]
+    change: Optional[float]
+    old_feasible: Optional[bool]
+    new_feasible: Optional[bool]
+    allowed: Optional[float]
+    status: str
+    reason: str
+
+    @property
+    def regressed(self) -> bool:
+        """True when this residual fails the gate."""
+        return self.status in ("REGRESSED", "missing")
+
+    def to_dict(self) -> dict:
+        """Strict-JSON-safe form (infinities as ``"inf"``, undefined as None)."""
+        return {"name": self.name, "unit": self.unit, "old_margin": _json_num(self.old_margin),
+                "new_margin": _json_num(self.new_margin), "change": _json_num(self.change),
+                "old_feasible": self.old_feasible, "new_feasible": self.new_feasible,
+                "allowed": _json_num(self.allowed), "status": self.status, "regressed": self.regressed,
+                "reason": self.reason}
+
+
+@dataclass(frozen=True, slots=True)
+class GateReport:
+    """The result of :func:`compare_thresholds`.
+
+    Attributes
+    ----------
+    entries : tuple of GateEntry
+        OLD's residuals in OLD's order, then those only in NEW.
+    tolerance : float
+        As given.
+    relative : bool
+        Whether the tolerance is a fraction of ``|old margin|``.
+    warnings : tuple of str
+        Differences of campaign, faults, designed matrix or units.
+    """
+
+    entries: tuple
+    tolerance: float
+    relative: bool
+    warnings: tuple = ()
+
+    @property
+    def regressions(self) -> int:
+        """Number of residuals that fail the gate (regressed or missing)."""
+        return sum(e.regressed for e in self.entries)
+
+    @property
+    def regressed(self) -> tuple:
+        """Names of the residuals that fail the gate."""
+        return tuple(e.name for e in self.entries if e.regressed)
+
+    @property
+    def passed(self) -> bool:
+        """True when no residual fails the gate."""
+        return self.regressions == 0
+
+    def entry(self, name: str) -> GateEntry:
+        """The entry of one residual by name."""
+        for e in self.entries:
+            if e.name == name:
+                return e
+        raise KeyError(f"no residual {name!r} in the gate report")
+
+    def to_dict(self) -> dict:
+        """Strict-JSON-safe form: ``passed``, ``regressions``, ``warnings``, ``residuals``..."""
+        return {"passed": self.passed, "regressions": self.regressions, "regressed": list(self.regressed),
+                "tolerance": self.tolerance, "relative": self.relative, "warnings": list(self.warnings),
+                "residuals": [e.to_dict() for e in self.entries]}
+
+
+def check_tolerance(tolerance) -> float:
+    """The tolerance as a finite float >= 0, or :class:`SpecError`."""
+    try:
+        tol = float(tolerance)
+    except (TypeError, ValueError):
+        raise SpecError(f"--tolerance {tolerance!r}: expected a number >= 0") from None
+    if not math.isfinite(tol) or tol < 0:
+        raise SpecError(f"--tolerance {tolerance!r}: must be a finite number >= 0")
+    return tol
+
+
+def _tol_text(allowed: float, tolerance: float, relative: bool, unit: str) -> str:
+    if relative:
+        return f"tolerance {tolerance:g} x |old| = {allowed:.4g} {unit}"
+    return f"tolerance {allowed:.4g} {unit}"
+
+
+def _compare_one(name, old, new, tolerance: float, relative: bool) -> GateEntry:
+    if new is None:
+        return GateEntry(name, old.unit, old.margin, None, None, old.feasible, None, None, "missing",
+                         "in the baseline, missing from the new file")
+    if old is None:
+        return GateEntry(name, new.unit, None, new.margin, None, None, new.feasible, None, "new",
+                         "not in the baseline")
+    om, nm, unit = old.margin, new.margin, new.unit
+    if math.isnan(om) or math.isnan(nm):
+        if math.isnan(nm) and not math.isnan(om):
+            status, reason = "REGRESSED", "new margin is undefined (null)"
+        elif math.isnan(om) and not math.isnan(nm):
+            status, reason = "ok", "baseline margin is undefined (null): nothing to compare"
+        else:
+            status, reason = "ok", "both margins undefined (null)"
+        return GateEntry(name, unit, om, nm, None, old.feasible, new.feasible, None, status, reason)
+    if om == nm:  # includes inf == inf: equal, whatever the tolerance
+        change = 0.0
+    else:
+        change = nm - om
+    if relative:
+        allowed = tolerance * abs(om) if math.isfinite(om) else 0.0
+    else:
+        allowed = tolerance
+    shrink = -change
+    tol = _tol_text(allowed, tolerance, relative, unit)
+    if old.feasible and not new.feasible:
+        status = "REGRESSED"
+        reason = f"became infeasible (margin {_g(om)} -> {_g(nm)} {unit})"
+    elif shrink > allowed:
+        status = "REGRESSED"
+        reason = f"margin shrank by {_g(shrink)} {unit} > {tol}"
+    elif new.feasible and not old.feasible:
+        status, reason = "improved", "became feasible"
+    elif change > allowed:
+        status, reason = "improved", f"margin grew by {_g(change)} {unit}"
+    else:
+        status = "ok"
+        reason = "" if change == 0 else f"change {_g(change)} {unit} within {tol}"
+    return GateEntry(name, unit, om, nm, change, old.feasible, new.feasible, allowed, status, reason)
+
+
+def _campaign_warnings(new: ThresholdSet, old: ThresholdSet) -> list:
+    out = []
+    hn = (new.provenance.get("campaign") or {}).get("sha256")
+    ho = (old.provenance.get("campaign") or {}).get("sha256")
+    if hn != ho:
+        out.append(f"campaign hashes differ (baseline {str(ho)[:12] if ho else 'none'}, "
+                   f"new {str(hn)[:12] if hn else 'none'}): margins come from different campaigns")
+    if tuple(new.faults) != tuple(old.faults):
+        out.append(f"fault lists differ (baseline {list(old.faults)}, new {list(new.faults)})")
+    dn = tuple(tuple(r) for r in new.designed)
+    do = tuple(tuple(r) for r in old.designed)
+    if dn != do:
+        names_n = [r.residual for r in new.residuals]
+        names_o = [r.residual for r in old.residuals]
+        if len(dn) == len(do) == len(names_n) and names_n == names_o:
+            rows = [names_n[i] for i in range(len(dn)) if dn[i] != do[i]]
+            out.append(f"designed matrices differ (rows {', '.join(rows)})")
+        else:
+            out.append("designed matrices differ")
+    return out
+
+
+def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 0.0,
+                       relative: bool = False) -> GateReport:
+    """Compare the margins of NEW against the baseline OLD, per residual name.
+
+    Parameters
+    ----------
+    new, old : ThresholdSet
+        The candidate and the baseline.
+    tolerance : float
+        Allowed shrink of a margin: in the residual's unit, or (``relative``)
+        as a fraction of ``|old margin|``. Finite and >= 0.
+    relative : bool
+        Interpret ``tolerance`` as a fraction.
+
+    Returns
+    -------
+    GateReport
+
+    Raises
+    ------
+    SpecError
+        On a negative or non-finite tolerance.
+    """
+    tol = check_tolerance(tolerance)
+    by_new = {r.residual: r for r in new.residuals}
+    by_old = {r.residual: r for r in old.residuals}
+    entries = [_compare_one(name, r, by_new.get(name), tol, bool(relative)) for name, r in by_old.items()]
+    entries += [_compare_one(name, None, r, tol, bool(relative)) for name, r in by_new.items() if name not in by_old]
+    warnings = _campaign_warnings(new, old)
+    for name, r in by_old.items():
+        if name in by_new and by_new[name].unit != r.unit:
+            warnings.append(f"{name}: unit changed from {r.unit!r} to {by_new[name].unit!r}; margins compared as numbers")
+    return GateReport(tuple(entries), tol, bool(relative), tuple(warnings))
+
+
+def _verdict(report: GateReport) -> str:
+    n = len(report.entries)
+    if report.passed:
+        return f"gate: PASSED, {n} residual(s) compared, no margin regression"
+    return f"gate: FAILED, {report.regressions} regression(s) in {n} residual(s): {', '.join(report.regressed)}"
+
+
+def format_gate(report: GateReport) -> str:
+    """Warnings, a table per residual and a verdict line, as text."""
+    lines = [f"warning: {w}" for w in report.warnings]
+    tol = (f"tolerance {report.tolerance:g} x |old margin|" if report.relative
+           else f"tolerance {report.tolerance:g} (residual's unit)")
+    lines.append(f"margins J^d - J^f, new vs baseline, {tol}")
+    lines.append(f"{'residual':8} {'unit':5} {'old margin':>11} {'new margin':>11} {'change':>11}  status")
+    for e in report.entries:
+        change = "-" if e.change is None else f"{e.change:+.4g}"
+        line = (f"{e.name:8} {e.unit:5} {_g(e.old_margin):>11} {_g(e.new_margin):>11} {change:>11}  {e.status}")
+        if e.reason:
+            line += f"  ({e.reason})"
+        lines.append(line)
+    lines.append(_verdict(report))
+    return "\n".join(lines) + "\n"
+
+
+_XML_BAD = re.compile("[^\u0009\u000a\u000d\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def _x(s: str) -> str:
+    """Drop characters XML 1.0 cannot carry (ElementTree would write them as is)."""
+    return _XML_BAD.sub("?", str(s))
+
+
+def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
+    """JUnit XML of a gate report: one ``<testsuite name="wcopt.gate">``.
+
+    One ``<testcase classname="wcopt.gate" name="margin.<residual>">`` per
+    residual; a failing one carries ``<failure message=... type=...>`` with
+    the old and new margins and the tolerance. Warnings go to the suite's
+    ``<system-out>``. Only the standard elements and attributes are used,
+    wrapped in ``<testsuites>``.
+
+    Parameters
+    ----------
+    report : GateReport
+    time_s : float
+        Wall time to record [s] (the gate's own; testcases get 0).
+    """
+    n, f = len(report.entries), report.regressions
+    t = f"{max(float(time_s), 0.0):.3f}"
+    root = ET.Element("testsuites", {"name": "wcopt", "tests": str(n), "failures": str(f), "errors": "0",
+                                     "time": t})
+    suite = ET.SubElement(root, "testsuite", {"name": "wcopt.gate", "tests": str(n), "failures": str(f),
+                                              "errors": "0", "skipped": "0", "time": t})
+    props = ET.SubElement(suite, "properties")
+    ET.SubElement(props, "property", {"name": "tolerance", "value": repr(report.tolerance)})
+    ET.SubElement(props, "property", {"name": "relative", "value": str(report.relative).lower()})
+    for e in report.entries:
+        case = ET.SubElement(suite, "testcase", {"classname": "wcopt.gate", "name": _x(f"margin.{e.name}"),
+                                                 "time": "0.000"})
+        if e.regressed:
+            if e.status == "missing":
+                msg = f"{e.name}: missing from the new file (old margin {_g(e.old_margin)} {e.unit})"
+            else:
+                msg = f"{e.name}: margin {_g(e.old_margin)} -> {_g(e.new_margin)} {e.unit}"
+                if e.change is not None:
+                    msg += f" (change {e.change:+.4g})"
+                if e.allowed is not None:
+                    msg += f", {_tol_text(e.allowed, report.tolerance, report.relative, e.unit)}"
+                if e.old_feasible and not e.new_feasible:
+                    msg += "; became infeasible"
+                elif e.change is None:
+                    msg += f"; {e.reason}"
+            fail = ET.SubElement(case, "failure", {"message": _x(msg), "type": "wcopt.MarginRegression"})
+            fail.text = _x(f"residual {e.name} [{e.unit}]\n"
+                           f"old margin: {e.old_margin!r} (feasible: {e.old_feasible})\n"
+                           f"new margin: {e.new_margin!r} (feasible: {e.new_feasible})\n"
+                           f"allowed shrink: {e.allowed!r}\nstatus: {e.status}\n")
+        elif e.reason:
+            ET.SubElement(case, "system-out").text = _x(f"{e.status}: {e.reason}")
+    out = [f"warning: {w}" for w in report.warnings] + [_verdict(report)]
+    ET.SubElement(suite, "system-out").text = _x("\n".join(out))
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def load_thresholds(path) -> ThresholdSet:
+    """Read a ``thresholds.yaml`` for the gate (see :func:`wcopt.export.read_thresholds`)."""
+    return read_thresholds(path)
+

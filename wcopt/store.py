@@ -1,0 +1,1045 @@
+"""Evaluation store of a campaign: SQLite, WAL, one row per evaluation.
+
+A campaign commits every simulation it makes as one row of its store: the
+subproblem id, the point ``x``, the per-residual values of that one
+simulation, the noise seed and the wall time. A killed campaign (kill -9,
+at any moment) resumes by skipping the subproblems marked done and rerunning
+the others with the same seeds; the objective answers every point it has
+already evaluated from the store (:meth:`EvaluationStore.lookup`), so a
+deterministic optimizer replays its earlier path without simulating.
+
+Floats are stored exactly, as :meth:`float.hex` strings (NaN with its bit
+pattern), so a replayed value is the one computed, bit for bit.
+
+File layout next to the store ``<path>``:
+
+``<path>``
+    The SQLite database (WAL mode), created atomically: it is built under a
+    temporary name and linked into place complete with its header.
+``<path>-wal``, ``<path>-shm``
+    SQLite's write-ahead log and its index, while the store is open (and
+    after a crash, until the next opening replays them). Never delete them
+    by hand: the last committed evaluations may live only in ``-wal``.
+``<path>.lock``
+    Sidecar file of the single-writer lock (``fcntl.flock``); it holds the
+    writer's pid. It is left in place when the store closes: the lock is
+    the kernel's, not the file's existence, so a stale file blocks nobody.
+
+The store must live on a local file system (SQLite's WAL needs shared
+memory between processes, which network file systems do not provide).
+"""
+
+from __future__ import annotations
+
+import datetime
+import errno
+import fcntl
+import json
+import math
+import numbers
+import os
+import sqlite3
+import struct
+import weakref
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+from urllib.parse import quote
+
+from . import __version__
+from .errors import SpecError
+
+__all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
+           "encode_float", "decode_float", "point_key"]
+
+#: Version of the table layout; a store with another version is refused.
+SCHEMA_VERSION = 1
+
+#: ``PRAGMA application_id`` of a wcopt store (ASCII "wcop").
+_APPLICATION_ID = 0x77636F70
+
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_SQLITE_HEADER_BYTES = 100
+_NAN = float("nan")
+_NAN_BITS = struct.unpack("<Q", struct.pack("<d", _NAN))[0]
+_HEADER_KEYS = ("schema_version", "campaign_hash", "campaign_name", "wcopt_version", "created_utc")
+
+_SCHEMA = """
+CREATE TABLE header (
+    key   TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE evaluations (
+    id            INTEGER PRIMARY KEY,
+    subproblem_id TEXT NOT NULL,
+    x_key         TEXT NOT NULL,
+    values_json   TEXT NOT NULL,
+    seed          TEXT NOT NULL,
+    wall_time_s   REAL NOT NULL,
+    extra_json    TEXT NOT NULL
+);
+CREATE INDEX evaluations_point ON evaluations (subproblem_id, x_key);
+CREATE TABLE done (
+    subproblem_id TEXT PRIMARY KEY,
+    result_json   TEXT NOT NULL
+);
+"""
+_TABLES = {"header", "evaluations", "done"}
+_INSERT = ("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json)"
+           " VALUES (?, ?, ?, ?, ?, ?)")
+_SELECT = "SELECT id, subproblem_id, x_key, values_json, seed, wall_time_s, extra_json FROM evaluations"
+
+
+# --------------------------------------------------------------------------- exact floats
+
+def encode_float(value: float) -> str:
+    """Exact text form of a float (``float.hex``; NaN keeps its bits).
+
+    Parameters
+    ----------
+    value : float
+        Any real number; integers and numpy scalars are converted with
+        ``float()``.
+
+    Returns
+    -------
+    str
+        ``float.hex(value)`` (``'inf'``, ``'-inf'`` for infinities); the
+        default NaN is ``'nan'``, any other NaN ``'nan:<16 hex digits>'``
+        (its IEEE 754 bit pattern, so the sign and payload survive).
+
+    Examples
+    --------
+    >>> encode_float(0.1), encode_float(-0.0), encode_float(float("inf"))
+    ('0x1.999999999999ap-4', '-0x0.0p+0', 'inf')
+    >>> decode_float(encode_float(5e-324)) == 5e-324
+    True
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"expected a real number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if v != v:
+        bits = struct.unpack("<Q", struct.pack("<d", v))[0]
+        return "nan" if bits == _NAN_BITS else f"nan:{bits:016x}"
+    return v.hex()
+
+
+def decode_float(text: str) -> float:
+    """Float from its :func:`encode_float` text, bit for bit.
+
+    Parameters
+    ----------
+    text : str
+        Output of :func:`encode_float`.
+
+    Returns
+    -------
+    float
+        The encoded value.
+
+    Examples
+    --------
+    >>> decode_float("0x1.8p+1")
+    3.0
+    """
+    if text.startswith("nan:"):
+        return struct.unpack("<d", struct.pack("<Q", int(text[4:], 16)))[0]
+    if text == "nan":
+        return _NAN
+    return float.fromhex(text)
+
+
+def _encode_point(x: Sequence[float]) -> list[str]:
+    if isinstance(x, (str, bytes, Mapping)):
+        raise TypeError(f"x must be a sequence of floats, got {type(x).__name__}")
+    try:
+        items = list(x)
+    except TypeError:
+        raise TypeError(f"x must be a sequence of floats, got {type(x).__name__}") from None
+    try:
+        return [encode_float(v) for v in items]
+    except TypeError as exc:
+        raise TypeError(f"x must be a flat sequence of floats: {exc}") from None
+
+
+def point_key(x: Sequence[float]) -> str:
+    """Canonical lookup key of a point: JSON list of ``float.hex`` strings.
+
+    Two points have the same key iff they are equal bit for bit (so ``0.0``
+    and ``-0.0`` differ, as they may lead to different simulations).
+
+    Parameters
+    ----------
+    x : sequence of float, shape (n_variables,)
+        The point (a list, tuple or 1-D array; may be empty).
+
+    Returns
+    -------
+    str
+        Compact JSON, e.g. ``'["0x1.0000000000000p+0","-0x0.0p+0"]'``.
+
+    Examples
+    --------
+    >>> point_key([1.0, -0.0])
+    '["0x1.0000000000000p+0","-0x0.0p+0"]'
+    """
+    return json.dumps(_encode_point(x), separators=(",", ":"))
+
+
+def _decode_point(key: str) -> tuple[float, ...]:
+    items = json.loads(key)
+    if not isinstance(items, list) or not all(isinstance(s, str) for s in items):
+        raise ValueError("x is not a list of float.hex strings")
+    return tuple(decode_float(s) for s in items)
+
+
+def _encode_tree(value: Any, where: str = "values") -> Any:
+    """Floats -> exact strings, recursively (mappings and sequences)."""
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise TypeError(f"{where}: keys must be str, got {k!r}")
+            out[k] = _encode_tree(v, f"{where}[{k!r}]")
+        return out
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return encode_float(value)
+    tolist = getattr(value, "tolist", None)  # numpy arrays of any shape
+    if tolist is not None and not isinstance(value, (str, bytes)):
+        value = tolist()
+        if isinstance(value, numbers.Real) and not isinstance(value, bool):
+            return encode_float(value)
+    if isinstance(value, (list, tuple)):
+        return [_encode_tree(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    raise TypeError(f"{where}: expected floats, sequences or str-keyed mappings of them, "
+                    f"got {type(value).__name__} {value!r}")
+
+
+def _decode_tree(value: Any) -> Any:
+    if isinstance(value, str):
+        return decode_float(value)
+    if isinstance(value, list):
+        return tuple(_decode_tree(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _decode_tree(v) for k, v in value.items()}
+    raise ValueError(f"unexpected {type(value).__name__} in stored values")
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, separators=(",", ":"))
+
+
+# --------------------------------------------------------------------------- results
+
+@dataclass(frozen=True, slots=True)
+class StoreHeader:
+    """Header of a store, written once when it is created.
+
+    Attributes
+    ----------
+    schema_version : int
+        Table layout version (:data:`SCHEMA_VERSION`).
+    campaign_hash : str
+        Hash of the canonical campaign spec that owns the store.
+    campaign_name : str
+        Human-readable campaign name (informational only).
+    wcopt_version : str
+        ``wcopt.__version__`` of the process that created the store.
+    created_utc : str
+        Creation time, ISO 8601 in UTC.
+    """
+
+    schema_version: int
+    campaign_hash: str
+    campaign_name: str
+    wcopt_version: str
+    created_utc: str
+
+    def to_dict(self) -> dict:
+        """Return the JSON-safe form; :meth:`from_dict` restores it.
+
+        Returns
+        -------
+        dict
+            One key per field.
+        """
+        return {"schema_version": self.schema_version, "campaign_hash": self.campaign_hash,
+                "campaign_name": self.campaign_name, "wcopt_version": self.wcopt_version,
+                "created_utc": self.created_utc}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "StoreHeader":
+        """Build a header from :meth:`to_dict` output.
+
+        Parameters
+        ----------
+        d : mapping
+            With the keys of :meth:`to_dict`.
+
+        Returns
+        -------
+        StoreHeader
+            The header.
+        """
+        return cls(int(d["schema_version"]), str(d["campaign_hash"]), str(d["campaign_name"]),
+                   str(d["wcopt_version"]), str(d["created_utc"]))
+
+
+@dataclass(frozen=True, slots=True)
+class EvaluationRecord:
+    """One committed evaluation, as read back from the store.
+
+    Named ``EvaluationRecord`` (alias ``Evaluation``) so it is not confused
+    with :class:`wcopt.evaluate.Evaluation`, the decision on one trajectory.
+
+    Attributes
+    ----------
+    subproblem_id : str
+        Stable id of the subproblem (:mod:`wcopt.scenarios`).
+    x : tuple of float, shape (n_variables,)
+        The point, bit for bit as recorded.
+    values : dict or tuple
+        Results of the one simulation at ``x``, exactly as recorded: a
+        dict (str keys) or tuple, nested as recorded, with float leaves
+        (sequences and arrays come back as tuples, integers as floats).
+    seed : int
+        Noise seed the simulation used.
+    wall_time_s : float
+        Wall time of the evaluation [s].
+    extra : dict
+        Free metadata as recorded (JSON; tuples come back as lists); empty
+        when none was given.
+    row_id : int
+        Row number in the store: increasing in commit order.
+    """
+
+    subproblem_id: str
+    x: tuple
+    values: Any
+    seed: int
+    wall_time_s: float
+    extra: dict = field(default_factory=dict)
+    row_id: int = 0
+
+    def to_dict(self) -> dict:
+        """Return the JSON-safe form; :meth:`from_dict` restores it exactly.
+
+        Returns
+        -------
+        dict
+            ``x`` and ``values`` hold :func:`encode_float` strings; the other
+            fields are plain JSON types.
+        """
+        return {"subproblem_id": self.subproblem_id, "x": _encode_point(self.x),
+                "values": _encode_tree(self.values), "seed": self.seed,
+                "wall_time_s": self.wall_time_s, "extra": self.extra, "row_id": self.row_id}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "EvaluationRecord":
+        """Build a record from :meth:`to_dict` output.
+
+        Parameters
+        ----------
+        d : mapping
+            With the keys of :meth:`to_dict`.
+
+        Returns
+        -------
+        EvaluationRecord
+            The record, bit for bit.
+        """
+        return cls(str(d["subproblem_id"]), tuple(decode_float(s) for s in d["x"]),
+                   _decode_tree(d["values"]), int(d["seed"]), float(d["wall_time_s"]),
+                   dict(d.get("extra", {})), int(d.get("row_id", 0)))
+
+
+#: Alias of :class:`EvaluationRecord` (the name used in the design notes).
+Evaluation = EvaluationRecord
+
+
+# --------------------------------------------------------------------------- helpers
+
+def _sqlite_uri(path: Path, mode: str) -> str:
+    return f"file:{quote(str(path))}?mode={mode}"
+
+
+def _fsync_dir(directory: Path) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platform without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _check_magic(path: Path) -> None:
+    """Refuse a file that is not an SQLite database, without touching it."""
+    if not path.is_file():
+        raise SpecError(f"{path} is not a wcopt evaluation store (not a regular file)")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(_SQLITE_HEADER_BYTES)
+    except OSError as exc:
+        raise SpecError(f"cannot read evaluation store {path}: {exc.strerror}") from None
+    if len(head) < _SQLITE_HEADER_BYTES or not head.startswith(_SQLITE_MAGIC):
+        what = "an empty file" if not head else "not an SQLite database"
+        raise SpecError(f"{path} is not a wcopt evaluation store ({what}); it was left unchanged: "
+                        "point the campaign at another output folder or move the file away")
+
+
+def _invalid(path: Path, why: str) -> SpecError:
+    return SpecError(f"{path} is not a valid wcopt evaluation store ({why}); it was left unchanged: "
+                     "use another output folder, or delete the store to start the campaign over")
+
+
+def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
+    """Check identity, layout and integrity; return the header (read only)."""
+    try:
+        app_id = conn.execute("PRAGMA application_id").fetchone()[0]
+        if app_id != _APPLICATION_ID:
+            raise _invalid(path, "an SQLite database of another application")
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if "header" not in tables:
+            raise _invalid(path, "no header table")
+        raw = dict(conn.execute("SELECT key, value FROM header"))
+        missing = [k for k in _HEADER_KEYS if k not in raw]
+        if missing:
+            raise _invalid(path, f"header lacks {', '.join(missing)}")
+        try:
+            version = int(raw["schema_version"])
+        except ValueError:
+            raise _invalid(path, f"schema version {raw['schema_version']!r}") from None
+        if version != SCHEMA_VERSION:
+            raise _invalid(path, f"schema version {version}; this wcopt {__version__} reads "
+                                 f"version {SCHEMA_VERSION}")
+        if not _TABLES <= tables:
+            raise _invalid(path, f"missing tables {', '.join(sorted(_TABLES - tables))}")
+        problems = [r[0] for r in conn.execute("PRAGMA quick_check(5)")]
+        if problems != ["ok"]:
+            raise _invalid(path, "corrupt: " + "; ".join(problems))
+        return StoreHeader.from_dict(raw)
+    except sqlite3.DatabaseError as exc:
+        raise _invalid(path, f"sqlite: {exc}") from None
+
+
+def _writer_pid(lock_path: Path) -> str:
+    try:
+        text = lock_path.read_text(encoding="ascii", errors="replace").strip()
+    except OSError:
+        return "unknown"
+    return text if text.isdigit() else "unknown"
+
+
+def _acquire_lock(lock_path: Path, path: Path) -> int:
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        raise SpecError(f"cannot create the lock file {lock_path} of store {path}: {exc.strerror}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            raise SpecError(f"store {path} is in use by another wcopt process (pid {_writer_pid(lock_path)}); "
+                            "wait for it to finish or stop it, or use another output folder") from None
+        raise SpecError(f"cannot lock store {path} ({lock_path}): {exc.strerror}") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+    except OSError:  # the pid is informational only
+        pass
+    return fd
+
+
+def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
+    """Build a complete store under a temporary name, then link it into place."""
+    for stale in path.parent.glob(f"{path.name}.creating-*"):  # left by a killed creator (we hold the lock)
+        try:
+            stale.unlink()
+        except OSError:  # pragma: no cover
+            pass
+    tmp = path.with_name(f"{path.name}.creating-{os.getpid()}")
+    created = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    header = {"schema_version": str(SCHEMA_VERSION), "campaign_hash": campaign_hash,
+              "campaign_name": campaign_name, "wcopt_version": __version__, "created_utc": created}
+    try:
+        conn = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=FULL")
+            conn.execute(f"PRAGMA application_id={_APPLICATION_ID}")
+            conn.execute("BEGIN IMMEDIATE")
+            for stmt in filter(str.strip, _SCHEMA.split(";")):
+                conn.execute(stmt)
+            conn.executemany("INSERT INTO header (key, value) VALUES (?, ?)", header.items())
+            conn.execute("COMMIT")
+        finally:
+            conn.close()  # checkpoints the WAL into the file and removes it
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        try:
+            os.link(tmp, path)  # never replaces a file that appeared meanwhile
+        except FileExistsError:
+            pass  # validated (and refused if foreign) by the caller
+        except OSError:  # pragma: no cover - file system without hard links
+            if not path.exists():
+                os.rename(tmp, path)
+        _fsync_dir(path.parent)
+    except (OSError, sqlite3.Error) as exc:
+        raise SpecError(f"cannot create evaluation store {path}: {exc}") from None
+    finally:
+        for leftover in (tmp, tmp.with_name(tmp.name + "-wal"), tmp.with_name(tmp.name + "-shm")):
+            try:
+                leftover.unlink()
+            except FileNotFoundError:
+                pass
+
+
+_OPEN_STORES: "weakref.WeakSet[EvaluationStore]" = weakref.WeakSet()
+_INHERITED_CONNECTIONS: list = []  # kept alive in forked children, so they are never closed there
+
+
+def _after_fork_in_child() -> None:  # pragma: no cover - exercised only by forking callers
+    for store in list(_OPEN_STORES):
+        store._forget_after_fork()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+# --------------------------------------------------------------------------- the store
+
+class EvaluationStore:
+    """Durable record of every evaluation of one campaign.
+
+    Open it with :meth:`open` (not the constructor). One process writes;
+    any number of processes may read (``read_only=True``) at the same time.
+
+    Notes
+    -----
+    Contract of the store:
+
+    - **Durability.** When :meth:`record`, :meth:`record_many` or
+      :meth:`mark_done` returns, its rows are committed: SQLite has written
+      them to the write-ahead log and fsynced it (``synchronous=FULL``).
+      They survive kill -9 of the writer, and power loss on storage that
+      honours fsync. A call that raises, or is interrupted (kill -9, an
+      exception, Ctrl-C), leaves none of its rows: a transaction is all or
+      nothing, and a torn log tail is discarded by SQLite's frame
+      checksums at the next opening, never read as data.
+    - **Exactness.** ``x`` and every float of ``values`` come back bit for
+      bit (``-0.0``, subnormals, infinities and NaN with its sign and
+      payload). ``extra`` and ``mark_done`` results go through plain JSON
+      (finite floats exact; NaN loses its sign).
+    - **Order.** :meth:`evaluations` returns rows in commit order;
+      ``row_id`` increases with it (rows are never deleted or updated).
+    - **Readers.** Each read call sees every row committed before it
+      started, and a consistent snapshot for its whole duration; it never
+      sees part of a :meth:`record_many` batch. Readers do not block the
+      writer, nor it them.
+    - **Single writer.** A writer holds an exclusive ``flock`` on
+      ``<path>.lock`` from :meth:`open` to :meth:`close`; a second writer is
+      refused with :class:`~wcopt.errors.SpecError`. The kernel drops the
+      lock when the process dies, so a killed campaign never blocks the
+      next run.
+    - **Identity.** A store belongs to one campaign hash; opening it with
+      another is refused. Invalid files are refused and never modified.
+    - **Threads and fork.** An instance is not thread-safe: use it from one
+      thread. Do not use it across ``fork()``; a forked child loses access
+      (its copy of the lock is closed, so it cannot keep the store locked).
+      Returned objects are fresh copies: changing them does not change
+      the store.
+
+    Replay rule: several rows may exist for one ``(subproblem_id, x)`` (a
+    point evaluated twice); :meth:`lookup` answers with the first one.
+    """
+
+    def __init__(self, path: Path, conn: sqlite3.Connection, header: StoreHeader,
+                 read_only: bool, lock_fd: int | None):
+        self._path = path
+        self._conn: sqlite3.Connection | None = conn
+        self._header = header
+        self._read_only = read_only
+        self._lock_fd = lock_fd
+        _OPEN_STORES.add(self)
+
+    # ---------------------------------------------------------------- opening
+
+    @classmethod
+    def open(cls, path, campaign_hash: str | None, campaign_name: str = "", create: bool = True,
+             read_only: bool = False) -> "EvaluationStore":
+        """Open or create the store of a campaign.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The store file, e.g. ``<output folder>/store.sqlite``. Its
+            folder must exist.
+        campaign_hash : str or None
+            Hash of the canonical campaign spec. An existing store with
+            another hash is refused. ``None`` (read-only only) accepts the
+            store of any campaign, for inspection tools.
+        campaign_name : str, optional
+            Written to the header of a new store (informational).
+        create : bool, optional
+            Create the store if the file does not exist (writers only).
+        read_only : bool, optional
+            Open for reading only: no lock is taken, several readers and
+            one writer may be open at once.
+
+        Returns
+        -------
+        EvaluationStore
+            The open store; close it with :meth:`close` or a ``with``
+            block.
+
+        Raises
+        ------
+        SpecError
+            The file is not a valid store (not SQLite, not wcopt's, wrong
+            schema version, corrupt: it is left unchanged), belongs to
+            another campaign, does not exist and may not be created, or
+            another process is writing it.
+
+        Examples
+        --------
+        >>> import tempfile, pathlib
+        >>> folder = tempfile.TemporaryDirectory()
+        >>> path = pathlib.Path(folder.name) / "store.sqlite"
+        >>> with EvaluationStore.open(path, "c0ffee" * 10, "demo") as store:
+        ...     store.record("r1/cell0", [0.5, -0.0], {"sup_theta": [1.5, 2.0]}, seed=7,
+        ...                  wall_time_s=0.01)
+        ...     store.lookup("r1/cell0", [0.5, -0.0])
+        {'sup_theta': (1.5, 2.0)}
+        >>> with EvaluationStore.open(path, "c0ffee" * 10, read_only=True) as store:
+        ...     store.count(), store.lookup("r1/cell0", [0.5, 0.0]) is None
+        (1, True)
+        >>> folder.cleanup()
+        """
+        path = Path(os.fspath(path)).absolute()
+        if campaign_hash is None:
+            if not read_only:
+                raise ValueError("campaign_hash is required to open a store for writing")
+        elif not isinstance(campaign_hash, str) or not campaign_hash:
+            raise ValueError(f"campaign_hash must be a non-empty str, got {campaign_hash!r}")
+        if not isinstance(campaign_name, str):
+            raise ValueError(f"campaign_name must be a str, got {campaign_name!r}")
+        if read_only:
+            return cls._open_reader(path, campaign_hash)
+        return cls._open_writer(path, campaign_hash, campaign_name, create)
+
+    @classmethod
+    def _open_reader(cls, path: Path, campaign_hash: str | None) -> "EvaluationStore":
+        if not path.exists():
+            raise SpecError(f"no evaluation store at {path}")
+        _check_magic(path)
+        conn = cls._connect(path, "ro")
+        try:
+            header = cls._check(conn, path, campaign_hash)
+        except BaseException:
+            conn.close()
+            raise
+        return cls(path, conn, header, True, None)
+
+    @classmethod
+    def _open_writer(cls, path: Path, campaign_hash: str, campaign_name: str,
+                     create: bool) -> "EvaluationStore":
+        if not path.parent.is_dir():
+            raise SpecError(f"cannot open evaluation store {path}: folder {path.parent} does not exist")
+        if path.exists():
+            _check_magic(path)  # before creating a lock file next to a foreign file
+        elif not create:
+            raise SpecError(f"no evaluation store at {path}")
+        lock_fd = _acquire_lock(path.with_name(path.name + ".lock"), path)
+        conn = None
+        try:
+            if not path.exists():
+                _create(path, campaign_hash, campaign_name)
+            _check_magic(path)
+            conn = cls._connect(path, "rw")
+            header = cls._check(conn, path, campaign_hash)
+            try:
+                conn.execute("PRAGMA journal_mode=WAL")  # persistent; a no-op on our stores
+            except sqlite3.DatabaseError as exc:
+                raise SpecError(f"cannot open evaluation store {path} for writing: {exc}") from None
+        except BaseException:
+            if conn is not None:
+                conn.close()
+            os.close(lock_fd)
+            raise
+        return cls(path, conn, header, False, lock_fd)
+
+    @staticmethod
+    def _connect(path: Path, mode: str) -> sqlite3.Connection:
+        try:
+            conn = sqlite3.connect(_sqlite_uri(path, mode), uri=True, isolation_level=None,
+                                   check_same_thread=True)
+            conn.execute("PRAGMA busy_timeout=10000")
+            conn.execute("PRAGMA synchronous=FULL")  # per connection: fsync the WAL at every commit
+            return conn
+        except sqlite3.DatabaseError as exc:
+            raise _invalid(path, f"sqlite: {exc}") from None
+
+    @staticmethod
+    def _check(conn: sqlite3.Connection, path: Path, campaign_hash: str | None) -> StoreHeader:
+        header = _read_header(conn, path)
+        if campaign_hash is not None and header.campaign_hash != campaign_hash:
+            raise SpecError(
+                f"evaluation store {path} belongs to another campaign (store hash "
+                f"{header.campaign_hash[:12]}, this campaign {campaign_hash[:12]}): use another "
+                "output folder, or delete the store to start this campaign over")
+        return header
+
+    # ---------------------------------------------------------------- properties
+
+    @property
+    def path(self) -> Path:
+        """Path of the store file."""
+        return self._path
+
+    @property
+    def header(self) -> StoreHeader:
+        """Header written when the store was created."""
+        return self._header
+
+    @property
+    def campaign_hash(self) -> str:
+        """Hash of the campaign that owns the store."""
+        return self._header.campaign_hash
+
+    @property
+    def read_only(self) -> bool:
+        """Whether the store was opened for reading only."""
+        return self._read_only
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._conn is None
+
+    def __repr__(self) -> str:
+        state = "closed" if self.closed else ("read-only" if self._read_only else "writer")
+        return f"<EvaluationStore {str(self._path)!r} campaign {self.campaign_hash[:12]} {state}>"
+
+    # ---------------------------------------------------------------- writing
+
+    def record(self, subproblem_id: str, x: Sequence[float], values, seed: int, wall_time_s: float,
+               extra: Mapping | None = None) -> None:
+        """Commit one evaluation (one transaction, fsynced on return).
+
+        Parameters
+        ----------
+        subproblem_id : str
+            Stable id of the subproblem.
+        x : sequence of float, shape (n_variables,)
+            The point, stored bit for bit (may be empty).
+        values : mapping or sequence
+            Results of the one simulation at ``x`` (for example sup theta
+            and the window minima of every residual): floats, or str-keyed
+            mappings and sequences (or arrays) of them, nested. Stored bit
+            for bit, NaN and infinities included.
+        seed : int
+            Noise seed of the simulation (any size, not bool).
+        wall_time_s : float
+            Wall time of the evaluation [s], finite and >= 0.
+        extra : mapping, optional
+            JSON-serializable metadata (optimizer, iteration, ...).
+
+        Raises
+        ------
+        TypeError, ValueError
+            An argument has the wrong type or value; nothing is written.
+        SpecError
+            SQLite failed (disk full, I/O error); nothing is written.
+        """
+        self._write([_encode_row(subproblem_id, x, values, seed, wall_time_s, extra)])
+
+    def record_many(self, rows: Iterable) -> None:
+        """Commit a batch of evaluations in one transaction: all or none.
+
+        Parameters
+        ----------
+        rows : iterable
+            Each row is a mapping with the parameter names of
+            :meth:`record` (``extra`` optional), a tuple in its argument
+            order, or an :class:`EvaluationRecord` (its ``row_id`` is
+            ignored).
+
+        Raises
+        ------
+        TypeError, ValueError
+            A row is malformed; nothing is written.
+        SpecError
+            SQLite failed; nothing is written.
+        """
+        encoded = []
+        for i, row in enumerate(rows):
+            try:
+                if isinstance(row, EvaluationRecord):
+                    encoded.append(_encode_row(row.subproblem_id, row.x, row.values, row.seed,
+                                               row.wall_time_s, row.extra))
+                elif isinstance(row, Mapping):
+                    encoded.append(_encode_row(**row))
+                else:
+                    encoded.append(_encode_row(*row))
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"row {i}: {exc}") from None
+        if encoded:
+            self._write(encoded)
+
+    def mark_done(self, subproblem_id: str, result: Mapping) -> None:
+        """Mark a subproblem finished, with its result (committed on return).
+
+        Idempotent: marking it again with an equal result does nothing.
+
+        Parameters
+        ----------
+        subproblem_id : str
+            Stable id of the subproblem.
+        result : mapping
+            JSON-serializable result, e.g. ``OptimizeResult.to_dict()``.
+
+        Raises
+        ------
+        ValueError
+            The subproblem is already done with a different result (the
+            first one is kept); or ``result`` is not JSON-serializable.
+        SpecError
+            SQLite failed; nothing is written.
+        """
+        _check_id(subproblem_id)
+        if not isinstance(result, Mapping):
+            raise TypeError(f"result must be a mapping, got {type(result).__name__}")
+        try:
+            text = json.dumps(result, sort_keys=True, separators=(",", ":"))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"result of {subproblem_id} is not JSON-serializable: {exc}") from None
+        conn = self._writable()
+
+        def write() -> None:
+            old = conn.execute("SELECT result_json FROM done WHERE subproblem_id = ?",
+                               (subproblem_id,)).fetchone()
+            if old is None:
+                conn.execute("INSERT INTO done (subproblem_id, result_json) VALUES (?, ?)",
+                             (subproblem_id, text))
+            elif old[0] != text:
+                raise ValueError(f"subproblem {subproblem_id} is already done with another result "
+                                 f"(stored {old[0][:80]}..., new {text[:80]}...)")
+
+        self._transaction(write)
+
+    def _write(self, rows: list[tuple]) -> None:
+        conn = self._writable()
+        self._transaction(lambda: conn.executemany(_INSERT, rows))
+
+    def _transaction(self, body) -> None:
+        conn = self._writable()
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                body()
+            except BaseException:
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+        except sqlite3.DatabaseError as exc:
+            if conn.in_transaction:
+                try:
+                    conn.execute("ROLLBACK")
+                except sqlite3.Error:  # pragma: no cover
+                    pass
+            raise SpecError(f"evaluation store {self._path}: write failed, nothing committed "
+                            f"({exc})") from None
+
+    # ---------------------------------------------------------------- reading
+
+    def lookup(self, subproblem_id: str, x: Sequence[float], seed: int | None = None):
+        """Committed values at exactly this point, or None.
+
+        Parameters
+        ----------
+        subproblem_id : str
+            Stable id of the subproblem.
+        x : sequence of float, shape (n_variables,)
+            The point; it matches only a bit-identical recorded point.
+        seed : int, optional
+            If given, match only an evaluation made with this seed.
+
+        Returns
+        -------
+        dict or tuple or None
+            The ``values`` of the first matching evaluation, exactly as
+            recorded (see :class:`EvaluationRecord`), or None.
+        """
+        _check_id(subproblem_id)
+        sql = "SELECT values_json FROM evaluations WHERE subproblem_id = ? AND x_key = ?"
+        args: tuple = (subproblem_id, point_key(x))
+        if seed is not None:
+            sql += " AND seed = ?"
+            args += (_seed_text(seed),)
+        row = self._query(sql + " ORDER BY id LIMIT 1", args)
+        if not row:
+            return None
+        try:
+            return _decode_tree(json.loads(row[0][0]))
+        except (ValueError, TypeError) as exc:
+            raise SpecError(f"evaluation store {self._path} is corrupt (values of {subproblem_id}: "
+                            f"{exc})") from None
+
+    def evaluations(self, subproblem_id: str | None = None) -> list[EvaluationRecord]:
+        """Every committed evaluation, in commit order.
+
+        Parameters
+        ----------
+        subproblem_id : str, optional
+            Only those of this subproblem.
+
+        Returns
+        -------
+        list of EvaluationRecord
+            One consistent snapshot (see the class contract).
+        """
+        if subproblem_id is None:
+            rows = self._query(_SELECT + " ORDER BY id", ())
+        else:
+            _check_id(subproblem_id)
+            rows = self._query(_SELECT + " WHERE subproblem_id = ? ORDER BY id", (subproblem_id,))
+        return [self._decode_row(r) for r in rows]
+
+    def count(self, subproblem_id: str | None = None) -> int:
+        """Number of committed evaluations.
+
+        Parameters
+        ----------
+        subproblem_id : str, optional
+            Count only those of this subproblem.
+
+        Returns
+        -------
+        int
+            Number of rows.
+        """
+        if subproblem_id is None:
+            return self._query("SELECT count(*) FROM evaluations", ())[0][0]
+        _check_id(subproblem_id)
+        return self._query("SELECT count(*) FROM evaluations WHERE subproblem_id = ?",
+                           (subproblem_id,))[0][0]
+
+    def done(self) -> dict[str, dict]:
+        """Finished subproblems and their results, in the order marked.
+
+        Returns
+        -------
+        dict
+            ``{subproblem_id: result}``, results as given to
+            :meth:`mark_done` (through JSON).
+        """
+        rows = self._query("SELECT subproblem_id, result_json FROM done ORDER BY rowid", ())
+        try:
+            return {sid: json.loads(text) for sid, text in rows}
+        except ValueError as exc:
+            raise SpecError(f"evaluation store {self._path} is corrupt (done table: {exc})") from None
+
+    def _decode_row(self, r: tuple) -> EvaluationRecord:
+        row_id, sid, x_key, values_json, seed, wall, extra_json = r
+        try:
+            return EvaluationRecord(sid, _decode_point(x_key), _decode_tree(json.loads(values_json)),
+                                    int(seed), float(wall), json.loads(extra_json), int(row_id))
+        except (ValueError, TypeError) as exc:
+            raise SpecError(f"evaluation store {self._path} is corrupt (row {row_id}: {exc})") from None
+
+    def _query(self, sql: str, args: tuple) -> list[tuple]:
+        conn = self._open_conn()
+        try:
+            return conn.execute(sql, args).fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise SpecError(f"evaluation store {self._path}: read failed ({exc})") from None
+
+    # ---------------------------------------------------------------- closing
+
+    def _open_conn(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise ValueError(f"evaluation store {self._path} is closed")
+        return self._conn
+
+    def _writable(self) -> sqlite3.Connection:
+        conn = self._open_conn()
+        if self._read_only:
+            raise ValueError(f"evaluation store {self._path} is open read-only")
+        return conn
+
+    def close(self) -> None:
+        """Close the store and release the writer lock (idempotent)."""
+        conn, self._conn = self._conn, None
+        try:
+            if conn is not None:
+                conn.close()
+        finally:
+            fd, self._lock_fd = self._lock_fd, None
+            if fd is not None:
+                os.close(fd)
+            _OPEN_STORES.discard(self)
+
+    def _forget_after_fork(self) -> None:  # pragma: no cover - runs in forked children
+        """In a forked child: drop the inherited lock copy and connection."""
+        fd, self._lock_fd = self._lock_fd, None
+        if fd is not None:
+            try:
+                os.close(fd)  # the parent's copy keeps the lock
+            except OSError:
+                pass
+        if self._conn is not None:  # never close (checkpoint) the parent's connection from the child
+            _INHERITED_CONNECTIONS.append(self._conn)
+        self._conn = None
+
+    def __enter__(self) -> "EvaluationStore":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------- row encoding
+
+def _check_id(subproblem_id: str) -> None:
+    if not isinstance(subproblem_id, str) or not subproblem_id:
+        raise ValueError(f"subproblem_id must be a non-empty str, got {subproblem_id!r}")
+
+
+def _seed_text(seed: int) -> str:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed must be an int, got {type(seed).__name__} {seed!r}")
+    return str(int(seed))
+
+
+def _encode_row(subproblem_id: str, x: Sequence[float], values, seed: int, wall_time_s: float,
+                extra: Mapping | None = None) -> tuple:
+    _check_id(subproblem_id)
+    x_key = point_key(x)
+    if isinstance(values, (str, bytes)):
+        raise TypeError("values must be a mapping or a sequence of floats, got a string")
+    values_json = _dumps(_encode_tree(values))
+    if isinstance(wall_time_s, bool) or not isinstance(wall_time_s, numbers.Real):
+        raise TypeError(f"wall_time_s must be a float, got {wall_time_s!r}")
+    wall = float(wall_time_s)
+    if not (math.isfinite(wall) and wall >= 0.0):
+        raise ValueError(f"wall_time_s must be finite and >= 0, got {wall!r}")
+    if extra is None:
+        extra = {}
+    if not isinstance(extra, Mapping):
+        raise TypeError(f"extra must be a mapping or None, got {type(extra).__name__}")
+    try:
+        extra_json = _dumps(dict(extra))
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"extra is not JSON-serializable: {exc}") from None
+    return (subproblem_id, x_key, values_json, _seed_text(seed), wall, extra_json)
