@@ -28,7 +28,7 @@ faults:
 
 
 def test_paper_campaign_loads():
-    c = load_campaign(ROOT / "campaigns" / "paper.yaml")
+    c = load_campaign(ROOT / "campaigns" / "paper_linear.yaml")
     assert c.evaluation.alpha == c.evaluation.beta == c.evaluation.gamma == 0.2
     assert c.uncertainty["ka"].min == 0.75 and c.uncertainty["ka"].max == 1.25
     assert [f.name for f in c.faults] == ["fs1", "fs2", "fs3", "fa"]

@@ -34,24 +34,15 @@ def from_bits(b: int) -> float:
     return struct.unpack("<d", struct.pack("<Q", b))[0]
 
 
-def leaves(tree):
-    if isinstance(tree, dict):
-        for k in tree:
-            yield from leaves(tree[k])
-    elif isinstance(tree, (list, tuple)):
-        for v in tree:
-            yield from leaves(v)
-    else:
-        yield tree
-
-
 def same_bits(a, b) -> bool:
     """Same structure (dict keys in order, lengths) and identical float bits."""
     if isinstance(a, dict):
         return isinstance(b, dict) and list(a) == list(b) and all(same_bits(a[k], b[k]) for k in a)
     if isinstance(a, (list, tuple, np.ndarray)):
-        return isinstance(b, tuple) and len(a) == len(b) and all(same_bits(u, v) for u, v in zip(a, b))
-    return isinstance(b, float) and bits(float(a)) == bits(b)
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(same_bits(u, v) for u, v in zip(a, b))
+    if isinstance(a, (int, np.integer)):
+        return type(b) is int and b == a
+    return type(b) is float and bits(float(a)) == bits(b)
 
 
 NASTY = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308 / 3, 1.7976931348623157e308, 0.1, 1 / 3,
@@ -86,7 +77,8 @@ def test_float_codec_is_bit_exact():
 def test_x_and_values_round_trip_bit_exactly(path):
     x = list(NASTY)
     values = {"sup_theta": NASTY[:7], "window_min": np.array(NASTY[7:]), "detect_time_s": math.nan,
-              "nested": {"a": [[1.0, -0.0], [math.inf]]}}
+              "nested": {"a": [[1.0, -0.0], [math.inf]], "grid": np.array([[0.5, -0.0], [5e-324, 2.0]])},
+              "stall": 3, "steps": np.int64(2**62 + 1), "big": 2**80, "f32": np.float32(0.1)}
     as_tuple = [0.5, -0.0, math.nan, 5e-324]
     with EvaluationStore.open(path, HASH, "t") as store:
         store.record("r3/cell0/doublet/fs1", x, values, seed=2**64 - 1, wall_time_s=0.25,
@@ -101,6 +93,12 @@ def test_x_and_values_round_trip_bit_exactly(path):
         assert first.extra == {"optimizer": "DIRECT-L", "nfev": 3, "note": -0.0}
         assert bits(first.extra["note"]) == bits(-0.0)
         assert same_bits(x[:3], second.x) and same_bits(as_tuple, second.values)
+        assert type(second.values) is list and type(first.values["sup_theta"]) is list  # like tolist()
+        assert first.values["stall"] == 3 and first.values["steps"] == 2**62 + 1 and first.values["big"] == 2**80
+        assert first.values["nested"]["grid"] == [[0.5, -0.0], [5e-324, 2.0]]
+        fresh = {"sup": np.array([1.5, 2.5]).tolist(), "stall": 0}
+        store.record("replay", [1.0], fresh, seed=1, wall_time_s=0.1)
+        assert store.lookup("replay", [1.0]) == fresh  # a replayed value equals the fresh one
         assert second.seed == -4 and second.extra == {}
         assert same_bits(values, store.lookup("r3/cell0/doublet/fs1", tuple(x)))
         assert same_bits(as_tuple, store.lookup("r3/cell0/doublet/fs1", np.array(x[:3])))
@@ -181,6 +179,7 @@ def test_insertion_order_and_count(path):
     (dict(values="1.0"), TypeError),
     (dict(values={1: 1.0}), TypeError),
     (dict(values={"a": None}), TypeError),
+    (dict(values={"a": True}), TypeError),
     (dict(seed=True), TypeError),
     (dict(seed=1.5), TypeError),
     (dict(wall_time_s=-0.1), ValueError),
@@ -359,6 +358,23 @@ CHILD = textwrap.dedent("""
     if mode == "hold":
         while True:
             time.sleep(1)
+    if mode == "fork":  # a forked worker must neither use the store nor keep it locked
+        import os
+        pid = os.fork()
+        if pid == 0:
+            try:
+                store.count()
+                os._exit(3)
+            except ValueError:
+                pass
+            print("forked", os.getpid(), flush=True)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)  # let the test see EOF when the parent dies
+            os.dup2(devnull, 2)
+            while True:
+                time.sleep(1)
+        while True:
+            time.sleep(1)
     while True:
         rows = [("sp%d" % (k % 3), [k * 1e-3, -0.0, 5e-324], {"i": float(k), "sup": [k * 0.1] * 7,
                  "nan": float("nan")}, k, 1e-4 * k, {"k": k}) for k in range(i, i + batch)]
@@ -395,6 +411,14 @@ class Child:
             if line.startswith("ready"):
                 self.ready.set()
 
+    def wait_for(self, predicate, what, timeout_s=20.0):
+        deadline = time.monotonic() + timeout_s
+        while not predicate(self.lines):
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                self.proc.kill()
+                raise AssertionError(f"child: no {what}: {self.lines} {self.proc.stderr.read()}")
+            time.sleep(0.005)
+
     def committed(self) -> int:
         """Number of rows the child reported as committed (start + its own)."""
         numbers = [int(s) for s in self.lines if s and not s.startswith("ready")]
@@ -415,7 +439,7 @@ def _check_rows(store, n_min, start, batch):
     for k, e in enumerate(rows):  # every row whole, in order, exact
         assert e.subproblem_id == f"sp{k % 3}" and e.seed == k and e.extra == {"k": k}
         assert same_bits((k * 1e-3, -0.0, 5e-324), e.x)
-        assert e.values["i"] == float(k) and e.values["sup"] == (k * 0.1,) * 7
+        assert e.values["i"] == float(k) and e.values["sup"] == [k * 0.1] * 7
         assert math.isnan(e.values["nan"]) and e.wall_time_s == 1e-4 * k
     last = rows[-1]
     assert same_bits(last.values, store.lookup(last.subproblem_id, last.x))
@@ -429,7 +453,8 @@ def test_kill9_keeps_every_committed_evaluation(tmp_path, path):
         batch = 1 if round_ % 2 == 0 else 5
         child = Child(tmp_path, path, batch=batch)
         assert int(child.lines[0].split()[1]) == total  # resumes where the last one was killed
-        time.sleep(rng.uniform(0.05, 0.4))
+        child.wait_for(lambda lines: len(lines) > 1, "first commit")
+        time.sleep(rng.uniform(0.0, 0.3))
         child.kill()
         reported = child.committed()
         assert reported > total, "the child made no progress before the kill"
@@ -481,6 +506,7 @@ def test_reader_sees_rows_committed_by_a_running_writer(tmp_path, path):
     try:
         seen = []
         deadline = time.monotonic() + 10
+        child.wait_for(lambda lines: len(lines) > 1, "first commit")
         while len(seen) < 4 and time.monotonic() < deadline:
             reported = child.committed()
             if reported > 0:
@@ -496,3 +522,17 @@ def test_reader_sees_rows_committed_by_a_running_writer(tmp_path, path):
     finally:
         child.kill()
         reader.close()
+
+
+def test_forked_child_neither_uses_nor_holds_the_store(tmp_path, path):
+    parent = Child(tmp_path, path, mode="fork")
+    parent.wait_for(lambda lines: any(s.startswith("forked") for s in lines), "forked child")
+    child_pid = int(next(s for s in parent.lines if s.startswith("forked")).split()[1])
+    try:
+        with pytest.raises(SpecError, match=f"pid {parent.proc.pid}"):
+            EvaluationStore.open(path, HASH)
+        parent.kill()
+        with EvaluationStore.open(path, HASH) as store:  # the live forked child does not block
+            store.record("sp", [1.0], [1.0], 1, 0.1)
+    finally:
+        os.kill(child_pid, signal.SIGKILL)

@@ -32,10 +32,17 @@ def _cmd_run(args) -> int:
     from .export import format_report, plot_margins, write_thresholds
     from .spec import load_campaign
 
+    from .spec import NonlinearCampaign
+
     campaign = load_campaign(args.campaign)
-    out = Path(args.out) if args.out else Path("out") / campaign.name
-    out.mkdir(parents=True, exist_ok=True)
-    ts = run_campaign(campaign, args.campaign, progress=lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
+    out = Path(args.out) if args.out else Path("out") / (campaign.name + ("-quick" if args.quick else ""))
+    say = (lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
+    if isinstance(campaign, NonlinearCampaign):
+        from .worstcase import run_worstcase
+        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=say)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        ts = run_campaign(campaign, args.campaign, progress=say)
     yml = write_thresholds(ts, out / "thresholds.yaml")
     report = format_report(ts)
     (out / "report.md").write_text(report)
@@ -123,15 +130,19 @@ def _cmd_simulate(args) -> int:
     from .model import load_model
     from .simulate import Command, Fault, Scenario, simulate
 
+    witness = ts = None
+    if args.witness:
+        witness, ts = _witness_scenario(args.witness)
+        from .nonlinear import NonlinearScenario
+        if isinstance(witness.scenario, NonlinearScenario):
+            return _simulate_nonlinear(args, witness, ts)
     model = load_model(args.model)
     plant, bank = model.plant(), model.filter_bank()
     faults = plant.inputs["f"]
     alpha, beta, gamma = model.alpha, model.beta, model.gamma
     duration, dt = args.duration, args.sample_time
     thresholds = None
-    witness = None
     if args.witness:
-        witness, ts = _witness_scenario(args.witness)
         scenario = witness.scenario
         ev = ts.provenance.get("evaluation", {})
         alpha, beta, gamma = ev.get("alpha", alpha), ev.get("beta", beta), ev.get("gamma", gamma)
@@ -202,6 +213,50 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _simulate_nonlinear(args, witness, ts) -> int:
+    """Replay a nonlinear witness: same parameters, seed, horizon and window."""
+    from .model import parse_model_ref
+    from .nonlinear import BatchSimulator
+    from .worstcase import load_nonlinear_model
+
+    path, _ = parse_model_ref(args.model)
+    model, _ = load_nonlinear_model(path)
+    sc = witness.scenario
+    th = ts.thresholds if all(math.isfinite(x) for x in ts.thresholds) else model.thresholds
+    P = model.parameters([dict(sc.parameters)])
+    out = BatchSimulator(model).run(P, [sc.seed], sc.duration_s, window_s=[list(sc.window_s)], thresholds=th,
+                                    traces=True)
+    S = np.array(model.designed)
+    from .evaluate import isolate
+    fired_mask = np.isfinite(out.first_fire_s[0])
+    res = {
+        "scenario": sc.to_dict(),
+        "fired": [n for n, f in zip(model.residuals, fired_mask) if f],
+        "isolated": isolate(fired_mask, S, model.faults),
+        "detection_time_s": None if math.isnan(out.detection_time_s[0]) else float(out.detection_time_s[0]),
+        "theta_max": dict(zip(model.residuals, map(float, out.sup[0]))),
+        "theta_window_min": dict(zip(model.residuals, map(float, out.window_min[0]))),
+        "theta_final": dict(zip(model.residuals, map(float, out.theta[0, :, -1]))),
+        "r_final": dict(zip(model.residuals, map(float, out.r[0, :, -1]))),
+        "r_max_abs": dict(zip(model.residuals, map(float, np.abs(out.r[0]).max(axis=1)))),
+        "stall_count": int(out.stall_count[0]),
+        "thresholds": dict(zip(model.residuals, map(float, th))),
+        "witness": {"family": witness.family, "value": witness.value, "time_s": witness.time_s},
+    }
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return 0
+    print(f"witness {witness.family}: {sc.describe()}")
+    print(f"fired: {', '.join(res['fired']) or '(none)'}; isolated: {res['isolated']}; stalls {res['stall_count']}")
+    name = args.witness.rsplit(":", 2)[1]
+    kind = args.witness.rsplit(":", 2)[2]
+    j = model.residuals.index(name)
+    got = out.sup[0, j] if kind == "false" else out.window_min[0, j]
+    print(f"{name}: replayed {'sup theta' if kind == 'false' else 'window minimum'} = {got:.10g}, "
+          f"witness value = {witness.value:.10g} ({'identical' if got == witness.value else 'DIFFERENT'})")
+    return 0 if got == witness.value else 1
+
+
 def _plot_simulation(traj, ev, thresholds, residuals, units, path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -264,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     r.add_argument("--quiet", action="store_true", help="no progress messages")
     r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
+    r.add_argument("--quick", action="store_true",
+                   help="nonlinear campaigns: a small version (budget <= 12 per subproblem, no restarts)")
     r.set_defaults(func=_cmd_run)
 
     g = sub.add_parser("signatures", help="fault-signature analysis of a model",

@@ -39,7 +39,7 @@ from .errors import ModelError, SimulationError, SpecError
 from .model import check_parameters
 from .rng import normal_array, normal_scalar
 
-__all__ = ["NonlinearModel", "BatchOutput", "BatchSimulator"]
+__all__ = ["NonlinearModel", "NonlinearScenario", "BatchOutput", "BatchSimulator"]
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,49 @@ class NonlinearModel:
             for k, v in ov.items():
                 P[b, index[k]] = float(v)
         return P
+
+
+@dataclass(frozen=True, slots=True)
+class NonlinearScenario:
+    """One scenario of a nonlinear model: every parameter and the seed (replays exactly).
+
+    Attributes
+    ----------
+    parameters : tuple of (str, float)
+        Overrides of the model's parameter defaults.
+    seed : int
+        Noise seed.
+    duration_s : float
+        Horizon [s].
+    window_s : tuple of float
+        Detection window [s] (nan, nan when fault-free).
+    """
+
+    parameters: tuple
+    seed: int
+    duration_s: float
+    window_s: tuple
+
+    def to_dict(self) -> dict:
+        """JSON/YAML-safe form (floats at repr precision)."""
+        return {"parameters": {k: float(v) for k, v in self.parameters}, "seed": int(self.seed),
+                "duration_s": float(self.duration_s), "window_s": [float(w) for w in self.window_s]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "NonlinearScenario":
+        """Inverse of :meth:`to_dict`."""
+        try:
+            return cls(tuple(sorted((str(k), float(v)) for k, v in d["parameters"].items())), int(d["seed"]),
+                       float(d["duration_s"]), tuple(float(w) for w in d["window_s"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise SpecError(f"invalid nonlinear scenario: {type(exc).__name__}: {exc}") from None
+
+    def describe(self) -> str:
+        """One-line description for messages."""
+        p = dict(self.parameters)
+        keys = ("ka_scale", "dP_Pa", "maneuver_code", "mv_amplitude_rad_s", "fault_code", "fault_sensor",
+                "fault_amplitude", "fault_onset_s")
+        return "[" + ", ".join(f"{k}={p[k]:.6g}" for k in keys if k in p) + f"; seed {self.seed}]"
 
 
 @dataclass(frozen=True, slots=True)

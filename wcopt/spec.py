@@ -35,6 +35,12 @@ __all__ = [
     "Search",
     "ThresholdPolicy",
     "Campaign",
+    "OperatingPointCell",
+    "ManeuverFamily",
+    "NonlinearFaultFamily",
+    "Turbulence",
+    "Optimizer",
+    "NonlinearCampaign",
     "load_campaign",
     "campaign_hash",
     "locate_error",
@@ -225,6 +231,118 @@ class Campaign(_Strict):
         return self
 
 
+_MANEUVERS = Literal["none", "step", "doublet", "3211", "sweep", "pullup", "pushover"]
+_NL_FAULTS = Literal["bias", "drift", "stuck", "noise_burst", "ofc_liquid", "ofc_solid", "runaway", "jam"]
+
+
+class OperatingPointCell(_Strict):
+    """One operating-point cell: a trim point, with the hydraulic pressure as a range."""
+
+    name: str = Field(min_length=1, description="Cell name.")
+    altitude_m: float = Field(ge=0, le=3000, description="Altitude [m] (RCAM: 0-3000).")
+    speed_mps: float = Field(ge=60, le=90, description="True airspeed [m/s] (RCAM: 60-90).")
+    mass_kg: float = Field(120000.0, ge=100000, le=150000, description="Mass [kg].")
+    x_cg: float = Field(0.23, ge=0.15, le=0.33, description="CG [fraction of mean chord].")
+    dP_scale: Range = Field(Range(min=1.0, max=1.0), description="Hydraulic pressure / nominal (206.8 bar) [-].")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.dP_scale.min <= 0:
+            raise ValueError("dP_scale must be > 0")
+        return self
+
+
+class ManeuverFamily(_Strict):
+    """A pilot manoeuvre (pitch-rate command) with continuous parameter ranges."""
+
+    kind: _MANEUVERS = Field(description="Manoeuvre kind (wcopt.maneuvers).")
+    amplitude_rad_s: Range = Field(Range(min=0.02, max=0.02), description="Pitch-rate amplitude [rad/s].")
+    onset_s: Range = Field(Range(min=1.0, max=1.0), description="Start [s].")
+    width_s: Range = Field(Range(min=1.5, max=1.5), description="Doublet pulse width [s].")
+    dt_s: Range = Field(Range(min=0.8, max=0.8), description="3-2-1-1 unit time [s].")
+    duration_s: Range = Field(Range(min=5.0, max=5.0), description="Step/sweep/pull-up duration [s].")
+    f0_hz: Range = Field(Range(min=0.1, max=0.1), description="Sweep start frequency [Hz].")
+    f1_hz: Range = Field(Range(min=3.0, max=3.0), description="Sweep end frequency [Hz].")
+    n_z: Range = Field(Range(min=1.5, max=1.5), description="Pull-up/push-over load factor [g].")
+    ramp_s: Range = Field(Range(min=1.0, max=1.0), description="Pull-up/push-over entry ramp [s].")
+
+
+class NonlinearFaultFamily(_Strict):
+    """A fault of the nonlinear model (wcopt.faults) with continuous parameter ranges."""
+
+    kind: _NL_FAULTS = Field(description="Fault kind.")
+    sensor: Literal[0, 1, 2] = Field(0, description="Sensor for sensor faults: 0 = y1, 1 = y2, 2 = y3.")
+    signature: Optional[Literal["fs1", "fs2", "fs3", "fa"]] = Field(
+        None, description="Column of S-bar it belongs to (default: fs<sensor+1> for sensor faults, fa otherwise).")
+    amplitude: Range = Field(Range(min=0.0, max=0.0), description="Size: sensor unit (mm, deg), unit/s (drift) or mA (OFC).")
+    signs: tuple[Literal[-1, 1], ...] = Field((1,), min_length=1, description="Signs applied to the amplitude.")
+    onset_s: Range = Field(Range(min=5.0, max=5.0), description="Onset [s].")
+    frequency_hz: Range = Field(Range(min=1.0, max=1.0), description="OFC frequency [Hz].")
+    value: Range = Field(Range(min=0.0, max=0.0), description="Stuck value, sensor unit.")
+    gain: Range = Field(Range(min=1.0, max=1.0), description="Noise-burst gain [-].")
+    i_runaway_mA: Range = Field(Range(min=2.05, max=2.05), description="Runaway current [mA].")
+
+    @property
+    def column(self) -> str:
+        """The S-bar column of this fault family."""
+        if self.signature:
+            return self.signature
+        return f"fs{self.sensor + 1}" if self.kind in ("bias", "drift", "stuck", "noise_burst") else "fa"
+
+
+class Turbulence(_Strict):
+    """Dryden turbulence (MIL-F-8785C)."""
+
+    intensity: Literal["none", "light", "moderate", "severe"] = Field("none", description="Intensity.")
+
+
+class Optimizer(_Strict):
+    """Global optimizer settings for every subproblem."""
+
+    method: Literal["direct-l", "crs2", "mlsl", "isres", "differential_evolution", "dual_annealing",
+                    "monte_carlo", "latin_hypercube"] = Field("direct-l", description="Algorithm (wcopt.optimize).")
+    budget: int = Field(60, ge=1, le=100000, description="Simulations per subproblem and restart.")
+    restarts: int = Field(1, ge=1, le=20, description="Independent runs per subproblem (seeds 0..restarts-1).")
+    polish: bool = Field(True, description="Local polish (BOBYQA) of the best point.")
+
+
+class NonlinearCampaign(_Strict):
+    """A worst-case threshold campaign on the nonlinear model (schema version 1)."""
+
+    version: Literal[1] = Field(1, description="Campaign schema version.")
+    kind: Literal["nonlinear"] = Field(description="Campaign kind.")
+    name: str = Field(min_length=1, description="Campaign name.")
+    description: str = Field("", description="Free text.")
+    model: str = Field(min_length=1, description="Nonlinear model file, relative to the campaign file.")
+    duration_s: float = Field(20.0, gt=1.0, le=600.0, description="Simulated time per scenario [s].")
+    evaluation: Evaluation = Field(default_factory=Evaluation, description="Narendra weights.")
+    designed_matrix: Optional[tuple[tuple[Literal[-1, 0, 1], ...], ...]] = Field(
+        None, description="Designed S-bar (rows residuals, columns fs1, fs2, fs3, fa); default: the model's.")
+    operating_points: tuple[OperatingPointCell, ...] = Field(min_length=1, description="Operating-point cells.")
+    ka_scale: Range = Field(Range(min=0.75, max=1.25), description="Actuator gain k_ci scale factor [-].")
+    maneuvers: tuple[ManeuverFamily, ...] = Field(min_length=1, description="Manoeuvre families.")
+    faults: tuple[NonlinearFaultFamily, ...] = Field(min_length=1, description="Fault families.")
+    noise: Noise = Field(default_factory=Noise, description="Sensor noise (common random numbers).")
+    turbulence: Turbulence = Field(default_factory=Turbulence, description="Turbulence.")
+    detection_window: DetectionWindow = Field(default_factory=DetectionWindow, description="Detection window.")
+    threshold_policy: ThresholdPolicy = Field(default_factory=ThresholdPolicy, description="Threshold placement.")
+    optimizer: Optimizer = Field(default_factory=Optimizer, description="Optimizer settings.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.ka_scale.min <= 0:
+            raise ValueError("ka_scale must be > 0")
+        names = [c.name for c in self.operating_points]
+        if len(set(names)) != len(names):
+            raise ValueError(f"operating point names must be unique: {names}")
+        for i, f in enumerate(self.faults):
+            if f.onset_s.max + self.detection_window.delay_s >= self.duration_s:
+                raise ValueError(f"faults[{i}]: onset {f.onset_s.max} s + detection delay "
+                                 f"{self.detection_window.delay_s} s is past the horizon {self.duration_s} s "
+                                 "(infeasible detection window)")
+        return self
+
+
 def _line_of(text: str, loc: tuple) -> int | None:
     """1-based line of the YAML node at ``loc`` (or of its deepest existing parent)."""
     try:
@@ -275,7 +393,7 @@ def _format_errors(path: Path, text: str, exc: ValidationError) -> str:
     return "\n".join(lines)
 
 
-def load_campaign(path) -> Campaign:
+def load_campaign(path) -> "Campaign | NonlinearCampaign":
     """Read and validate a campaign YAML file.
 
     Parameters
@@ -308,6 +426,8 @@ def load_campaign(path) -> Campaign:
     if not isinstance(data, dict):
         raise SpecError(f"{path}: a campaign must be a YAML mapping")
     try:
+        if data.get("kind") == "nonlinear":
+            return NonlinearCampaign.model_validate(data)
         return Campaign.model_validate(data)
     except ValidationError as exc:
         raise SpecError(_format_errors(path, text, exc)) from None

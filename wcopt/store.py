@@ -195,7 +195,7 @@ def _decode_point(key: str) -> tuple[float, ...]:
 
 
 def _encode_tree(value: Any, where: str = "values") -> Any:
-    """Floats -> exact strings, recursively (mappings and sequences)."""
+    """Floats -> exact strings, ints kept, recursively (mappings and sequences)."""
     if isinstance(value, Mapping):
         out = {}
         for k, v in value.items():
@@ -203,24 +203,28 @@ def _encode_tree(value: Any, where: str = "values") -> Any:
                 raise TypeError(f"{where}: keys must be str, got {k!r}")
             out[k] = _encode_tree(v, f"{where}[{k!r}]")
         return out
-    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+    if isinstance(value, bool):
+        raise TypeError(f"{where}: bool is not a number here, got {value!r}")
+    if isinstance(value, numbers.Integral):
+        return int(value)  # exact, and an int again when read
+    if isinstance(value, numbers.Real):
         return encode_float(value)
     tolist = getattr(value, "tolist", None)  # numpy arrays of any shape
     if tolist is not None and not isinstance(value, (str, bytes)):
-        value = tolist()
-        if isinstance(value, numbers.Real) and not isinstance(value, bool):
-            return encode_float(value)
+        return _encode_tree(tolist(), where)
     if isinstance(value, (list, tuple)):
         return [_encode_tree(v, f"{where}[{i}]") for i, v in enumerate(value)]
-    raise TypeError(f"{where}: expected floats, sequences or str-keyed mappings of them, "
+    raise TypeError(f"{where}: expected numbers, sequences or str-keyed mappings of them, "
                     f"got {type(value).__name__} {value!r}")
 
 
 def _decode_tree(value: Any) -> Any:
     if isinstance(value, str):
         return decode_float(value)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
     if isinstance(value, list):
-        return tuple(_decode_tree(v) for v in value)
+        return [_decode_tree(v) for v in value]
     if isinstance(value, dict):
         return {k: _decode_tree(v) for k, v in value.items()}
     raise ValueError(f"unexpected {type(value).__name__} in stored values")
@@ -299,10 +303,11 @@ class EvaluationRecord:
         Stable id of the subproblem (:mod:`wcopt.scenarios`).
     x : tuple of float, shape (n_variables,)
         The point, bit for bit as recorded.
-    values : dict or tuple
+    values : dict or list
         Results of the one simulation at ``x``, exactly as recorded: a
-        dict (str keys) or tuple, nested as recorded, with float leaves
-        (sequences and arrays come back as tuples, integers as floats).
+        dict (str keys) or list, nested as recorded, with float and int
+        leaves (tuples and arrays come back as lists, like ``tolist()``;
+        numpy scalars as Python floats and ints).
     seed : int
         Noise seed the simulation used.
     wall_time_s : float
@@ -524,6 +529,19 @@ class EvaluationStore:
     Open it with :meth:`open` (not the constructor). One process writes;
     any number of processes may read (``read_only=True``) at the same time.
 
+    Parameters
+    ----------
+    path : Path
+        Absolute path of the store file.
+    conn : sqlite3.Connection
+        Connection, validated by :meth:`open`.
+    header : StoreHeader
+        Header read from the store.
+    read_only : bool
+        Whether writes are refused.
+    lock_fd : int or None
+        Descriptor holding the writer lock (None for readers).
+
     Notes
     -----
     Contract of the store:
@@ -538,8 +556,9 @@ class EvaluationStore:
       checksums at the next opening, never read as data.
     - **Exactness.** ``x`` and every float of ``values`` come back bit for
       bit (``-0.0``, subnormals, infinities and NaN with its sign and
-      payload). ``extra`` and ``mark_done`` results go through plain JSON
-      (finite floats exact; NaN loses its sign).
+      payload); ints of ``values`` come back as the same ints. ``extra``
+      and ``mark_done`` results go through plain JSON (finite floats
+      exact; NaN loses its sign).
     - **Order.** :meth:`evaluations` returns rows in commit order;
       ``row_id`` increases with it (rows are never deleted or updated).
     - **Readers.** Each read call sees every row committed before it
@@ -619,7 +638,7 @@ class EvaluationStore:
         ...     store.record("r1/cell0", [0.5, -0.0], {"sup_theta": [1.5, 2.0]}, seed=7,
         ...                  wall_time_s=0.01)
         ...     store.lookup("r1/cell0", [0.5, -0.0])
-        {'sup_theta': (1.5, 2.0)}
+        {'sup_theta': [1.5, 2.0]}
         >>> with EvaluationStore.open(path, "c0ffee" * 10, read_only=True) as store:
         ...     store.count(), store.lookup("r1/cell0", [0.5, 0.0]) is None
         (1, True)
@@ -744,9 +763,10 @@ class EvaluationStore:
             The point, stored bit for bit (may be empty).
         values : mapping or sequence
             Results of the one simulation at ``x`` (for example sup theta
-            and the window minima of every residual): floats, or str-keyed
-            mappings and sequences (or arrays) of them, nested. Stored bit
-            for bit, NaN and infinities included.
+            and the window minima of every residual): floats and ints, or
+            str-keyed mappings and sequences (or arrays) of them, nested.
+            Stored bit for bit, NaN and infinities included; ints stay
+            ints.
         seed : int
             Noise seed of the simulation (any size, not bool).
         wall_time_s : float
@@ -877,7 +897,7 @@ class EvaluationStore:
 
         Returns
         -------
-        dict or tuple or None
+        dict or list or None
             The ``values`` of the first matching evaluation, exactly as
             recorded (see :class:`EvaluationRecord`), or None.
         """

@@ -38,7 +38,7 @@ class Witness:
     ----------
     family : str
         Family id of the scenario.
-    scenario : Scenario
+    scenario : Scenario or NonlinearScenario
         Every parameter and the seed: replays the bound exactly.
     value : float
         The bound's value, in the residual's unit.
@@ -59,7 +59,13 @@ class Witness:
     @classmethod
     def from_dict(cls, d: dict) -> "Witness":
         """Inverse of :meth:`to_dict`."""
-        return cls(d["family"], Scenario.from_dict(d["scenario"]), float(d["value"]), float(d["time_s"]))
+        sc = d["scenario"]
+        if isinstance(sc, dict) and "parameters" in sc:
+            from .nonlinear import NonlinearScenario
+            scenario = NonlinearScenario.from_dict(sc)
+        else:
+            scenario = Scenario.from_dict(sc)
+        return cls(d["family"], scenario, float(d["value"]), float(d["time_s"]))
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,471 @@
+"""Benchmark the worst-case optimizers on a campaign whose sup is known.
+
+Problem (a J^f subproblem of the paper's linear model, ``models/paper_linear.py``):
+J^f of residual r1 = sup theta_1(t) over t in [0, 20] s and over
+
+- the plant's ka scale in [0.75, 1.25] (the filter stays at nominal ka = 7.5),
+- a doublet command of amplitude in [-5, 5] mm and pulse width in [0.5, 3] s
+  (onset 0 s), no fault, no noise, sample time 10 ms.
+
+The optimizers see it through wcopt: ``wcopt.simulate`` (one scenario per
+call; a single ``Simulator`` is kept so each call costs one simulation) and
+``wcopt.simulate.simulate_batch`` (for the batching methods), then
+``wcopt.evaluate.narendra``; they minimize -theta_1.
+
+True value, computed without wcopt's simulator or evaluator
+-------------------------------------------------------------
+Fault- and noise-free, y2 = kf x and x = kt/(s + kt) u with kt = kp ka the
+true loop gain; row 1 of Q(s) (eq. 14) is r1 = h u - h (s + kn)/(kf kn) y2,
+h = a/(s + a), kn = kp ka_nominal = 15, a = 5, so
+
+    r1 = a s (kn - kt) / (kn (s + a)(s + kt)) u,
+
+whose unit-step response is ``g(t) = c (exp(-a t) - exp(-kt t)) / (kt - a)``,
+``c = a (kn - kt)/kn``. The simulated doublet is held over each 10 ms sample
+(zero-order hold), so it is exactly three steps at the sample instants
+0, n1 T and n2 T, with n1 = min{k : kT >= w}, n2 = min{k : kT >= 2w}, and
+r1(kT) = A (g(kT) - 2 g(kT - n1 T) + g(kT - n2 T)) holds exactly. theta is
+the exact zero-order-hold Narendra recursion of ``shared/paper-notes.md``,
+written out here as a loop.
+
+- Amplitude: r1 is linear in A and theta is positively homogeneous in |r1|,
+  so theta(A) = |A|/5 theta(5): |A| = 5 is optimal (checked numerically).
+- Width: theta depends on w only through (n1, n2); for w in [0.5, 3] s the
+  pairs are (n1, 2 n1 - 1) and (n1, 2 n1), 501 of them (checked on a fine
+  grid of w with the same floating-point comparisons). They are enumerated
+  exhaustively: the sup over w is exact.
+- ka: a grid of 101 scales for every pair, then a golden-section search on
+  the bracket around the best grid point.
+
+The continuous-time idealization (exact-width doublet, theta integrated on
+a 0.1 ms grid) is computed too, to show what the 10 ms sampling changes.
+
+Monte Carlo's odds are computed from the same closed form: the volume
+fraction p of the box where theta >= (1 - eps) J* gives the median number of
+uniform samples to get within eps, ``ln 2 / -ln(1 - p)``.
+
+Runs
+----
+Every method of :mod:`wcopt.optimize` at budgets 50 ... 1600, seeds 0-4
+(``direct-l`` is deterministic: one seed, checked against a second), with
+the default polish and without; plain Monte Carlo also up to 12,800
+(seeded uniform samples are a prefix of a longer run, which is checked).
+"Evaluations needed" for a tolerance is the smallest budget from which the
+median relative error over seeds stays within it; "first hit" is the median
+over seeds of the evaluation count at which the best-so-far first got within
+it in the largest run.
+
+Usage: ``python benchmarks/worstcase.py [--seeds 5] [--quick] [--json out.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+from scipy.signal import lfilter
+
+import nlopt
+from wcopt import optimize as wo
+from wcopt.evaluate import narendra
+from wcopt.model import load_model
+from wcopt.simulate import Command, Scenario, Simulator, simulate, simulate_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+DURATION_S = 20.0
+SAMPLE_TIME_S = 0.01
+#: (ka scale [-], doublet amplitude [mm], doublet pulse width [s])
+BOUNDS = ((0.75, 1.25), (-5.0, 5.0), (0.5, 3.0))
+NAMES = ("ka_scale", "amplitude_mm", "width_s")
+BUDGETS = (50, 100, 200, 400, 800, 1600)
+MC_MAX_BUDGET = 12800
+TOLERANCES = (1e-2, 1e-3)
+
+
+# ----------------------------------------------------------------------------------------------
+# True value, independent of wcopt's simulator and evaluator
+# ----------------------------------------------------------------------------------------------
+
+class ClosedForm:
+    """r1 and theta_1 of the paper's linear model, from the closed form."""
+
+    def __init__(self, params: dict, alpha: float, beta: float, gamma: float):
+        self.a = float(params["a"])
+        self.kn = float(params["kp"]) * float(params["ka"])
+        self.kp, self.ka = float(params["kp"]), float(params["ka"])
+        self.alpha, self.beta, self.gamma = alpha, beta, gamma
+        self.n_t = int(round(DURATION_S / SAMPLE_TIME_S)) + 1
+        self.t = np.arange(self.n_t) * SAMPLE_TIME_S
+
+    def step(self, t, kt):
+        """Unit-step response of r1 at plant gain kt, any array t [s]."""
+        a, kn = self.a, self.kn
+        c = a * (kn - kt) / kn
+        tt = np.maximum(t, 0.0)
+        return np.where(t >= 0.0, c * (np.exp(-a * tt) - np.exp(-kt * tt)) / (kt - a), 0.0)
+
+    def theta_sampled(self, scale, shapes, amplitude=5.0):
+        """theta_1 on the 10 ms grid for doublets with edges (n1, n2), shape (n_shapes, n_t)."""
+        kt = self.kp * self.ka * float(scale)
+        S = np.asarray(shapes, dtype=float).reshape(-1, 2)
+        t = self.t[None, :]
+        T = SAMPLE_TIME_S
+        r = amplitude * (self.step(t, kt) - 2.0 * self.step(t - S[:, :1] * T, kt)
+                         + self.step(t - S[:, 1:] * T, kt))
+        ar = np.abs(r)
+        w = math.exp(-self.gamma * T)
+        c = (1.0 - w) / self.gamma
+        z = np.zeros_like(ar)
+        for k in range(1, self.n_t):            # z[k] = w z[k-1] + (1-w)/gamma |r[k-1]|
+            z[:, k] = w * z[:, k - 1] + c * ar[:, k - 1]
+        return self.alpha * ar + self.beta * z
+
+    def sup_sampled(self, scale, shapes, amplitude=5.0):
+        return self.theta_sampled(scale, shapes, amplitude).max(axis=1)
+
+    def sup_continuous(self, scale, width_s, amplitude=5.0, dt=1e-4):
+        """Continuous-time idealization: exact-width doublet, theta by trapezoid on a dt grid."""
+        kt = self.kp * self.ka * float(scale)
+        t = np.arange(int(round(DURATION_S / dt)) + 1) * dt
+        r = amplitude * (self.step(t, kt) - 2.0 * self.step(t - width_s, kt) + self.step(t - 2 * width_s, kt))
+        ar = np.abs(r)
+        w = math.exp(-self.gamma * dt)
+        # z(t_k) = int_0^t_k exp(-gamma (t_k - tau)) |r| dtau, trapezoid per interval
+        z = lfilter([dt / 2, w * dt / 2], [1.0, -w], ar)
+        return float((self.alpha * ar + self.beta * z).max())
+
+
+def doublet_shapes(t: np.ndarray) -> tuple[list, dict]:
+    """The distinct sampled doublets for w in [0.5, 3] s, and a check on a fine w grid."""
+    shapes = [(50, 100)] + [(n1, n2) for n1 in range(51, 301) for n2 in (2 * n1 - 1, 2 * n1)]
+    w = np.linspace(BOUNDS[2][0], BOUNDS[2][1], 250_001)
+    n1 = np.searchsorted(t, w, side="left")          # first k with t_k >= w
+    n2 = np.searchsorted(t, 2 * w, side="left")
+    seen = set(zip(n1.tolist(), n2.tolist()))
+    return shapes, {"fine_grid_points": w.size, "pairs_seen": len(seen),
+                    "all_seen_in_enumeration": seen <= set(shapes)}
+
+
+def golden_max(f, lo, hi, tol=1e-10):
+    """Golden-section search for the max of a unimodal f on [lo, hi]."""
+    g = (math.sqrt(5) - 1) / 2
+    a, b = lo, hi
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    n = 2
+    while b - a > tol:
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+        n += 1
+    x = (a + b) / 2
+    return x, f(x), n
+
+
+def true_value(model, log) -> dict:
+    cf = ClosedForm(model.parameters, model.alpha, model.beta, model.gamma)
+    t0 = time.perf_counter()
+    shapes, check = doublet_shapes(cf.t)
+    log(f"  sampled doublets for w in [0.5, 3] s: {len(shapes)} distinct (n1, n2) pairs; "
+        f"a {check['fine_grid_points']}-point w grid hits {check['pairs_seen']}, all in the enumeration: "
+        f"{check['all_seen_in_enumeration']}")
+    assert check["all_seen_in_enumeration"]
+
+    # amplitude: positive homogeneity
+    hom = []
+    for A in (-5.0, -2.5, 1.0, 3.7, 5.0):
+        j = cf.sup_sampled(0.9, [(107, 213)], amplitude=A)[0]
+        hom.append(abs(j - abs(A) / 5 * cf.sup_sampled(0.9, [(107, 213)], 5.0)[0]) / j)
+    log(f"  amplitude: theta(A) = |A|/5 theta(5) holds to {max(hom):.1e} (relative), so |A| = 5 is optimal")
+
+    # ka grid x all widths
+    s_grid = np.linspace(*BOUNDS[0], 101)
+    table = np.array([cf.sup_sampled(s, shapes) for s in s_grid])           # (n_s, n_shapes)
+    i_s, i_w = np.unravel_index(np.argmax(table), table.shape)
+    best_per_shape_s = s_grid[np.argmax(table, axis=0)]
+    upper = table[s_grid > 1.0].max()
+    log(f"  ka grid ({s_grid.size} scales) x {len(shapes)} doublets: best at scale {s_grid[i_s]:.4f}, "
+        f"shape {shapes[i_w]} ({np.mean(best_per_shape_s == BOUNDS[0][0]) * 100:.0f} % of doublets peak at scale 0.75); "
+        f"best for scale > 1: {upper:.6f} (a second, lower local max at 1.25)")
+    monotone = bool(np.all(np.diff(table[s_grid <= 1.0, i_w]) < 0))
+    log(f"  theta_1 decreases strictly in ka scale on [0.75, 1] for the best doublet: {monotone}")
+
+    # golden search in ka around the best grid point, for the three best doublets
+    top = np.argsort(table[i_s])[::-1][:3]
+    lo_s, hi_s = s_grid[max(i_s - 1, 0)], s_grid[min(i_s + 1, s_grid.size - 1)]
+    refined = []
+    for j in top:
+        s_star, v, n = golden_max(lambda s: float(cf.sup_sampled(s, [shapes[j]])[0]), lo_s, hi_s)
+        refined.append((v, s_star, shapes[j], n))
+    v_g, s_g, shape_gold, n_g = max(refined)
+    shape_g = shapes[i_w]
+    j_star = max(float(table[i_s, i_w]), v_g)
+    if v_g > table[i_s, i_w]:
+        shape_g = shape_gold
+    log(f"  golden search on ka scale [{lo_s:.3f}, {hi_s:.3f}] for the 3 best doublets ({n_g} evaluations each, "
+        f"tol 1e-10): best scale {s_g:.12f}, theta {v_g:.15f}; grid best at the bound: {table[i_s, i_w]:.15f}")
+    width_lo, width_hi = (shape_g[0] - 1) * SAMPLE_TIME_S, shape_g[0] * SAMPLE_TIME_S
+    if shape_g[1] == 2 * shape_g[0] - 1:
+        width_hi = (shape_g[0] - 0.5) * SAMPLE_TIME_S
+    else:
+        width_lo = (shape_g[0] - 0.5) * SAMPLE_TIME_S
+    witness = (BOUNDS[0][0], 5.0, (width_lo + width_hi) / 2)
+    tr = simulate(model, Scenario(scales=(("ka", witness[0]),), command=Command("doublet", witness[1], 0.0, witness[2])),
+                  DURATION_S, SAMPLE_TIME_S)
+    j_sim = float(narendra(tr.r[0], model.alpha, model.beta, model.gamma, SAMPLE_TIME_S).max())
+    agree = abs(j_sim - j_star) / j_star
+    log(f"  J* = {j_star:.15f} mm at ka x 0.75, |A| = 5 mm, w in ({width_lo:.3f}, {width_hi:.3f}] s "
+        f"(edges at {shape_g[0]} and {shape_g[1]} samples)")
+    log(f"  cross-check: wcopt.simulate + narendra at the witness gives {j_sim:.15f} (relative difference {agree:.1e})")
+    precision = max(agree, 1e-14)
+    log(f"  precision: exact enumeration in w, the bound optimum in ka and A; arithmetic to ~{precision:.0e} relative")
+
+    # continuous-time idealization
+    fct = lambda w: cf.sup_continuous(BOUNDS[0][0], w)
+    w_ct, j_ct, _ = golden_max(fct, 0.8, 1.4, tol=1e-6)
+    j_ct2 = cf.sup_continuous(BOUNDS[0][0], w_ct, dt=5e-5)
+    j_ct_076 = cf.sup_continuous(0.76, w_ct)
+    log(f"  continuous-time idealization (exact-width doublet, theta on a 0.1 ms grid): sup {j_ct:.6f} at w = {w_ct:.4f} s "
+        f"(0.05 ms grid: {j_ct2:.6f}; at ka x 0.76: {j_ct_076:.6f}); "
+        f"the 10 ms sampled problem is {(j_star - j_ct) / j_ct * 100:+.2f} % off it")
+
+    # Monte Carlo odds: volume fraction of the level sets
+    eps_max = max(TOLERANCES)
+    near = [j for j in range(len(shapes)) if table[0, j] >= (1 - eps_max) * j_star]
+    s_fine = np.linspace(BOUNDS[0][0], BOUNDS[0][0] + 0.005, 101)
+    tab_fine = np.array([cf.sup_sampled(s, [shapes[j] for j in near]) for s in s_fine])   # (n_s, n_near)
+    w_measure = SAMPLE_TIME_S / 2          # each (n1, n2) pair covers T/2 of width
+    odds = {}
+    for eps in TOLERANCES:
+        pa = np.clip(1.0 - (1.0 - eps) * j_star / tab_fine, 0.0, None)   # P(|A| >= 5 (1-eps) J*/J5)
+        assert np.all(pa[-1] == 0.0), "ka range of the level set not covered"
+        ds = s_fine[1] - s_fine[0]
+        ps = ((pa[1:] + pa[:-1]) / 2).sum(axis=0) * ds / (BOUNDS[0][1] - BOUNDS[0][0])
+        p = float(ps.sum() * w_measure / (BOUNDS[2][1] - BOUNDS[2][0]))
+        odds[eps] = {"p": p, "median_samples": math.log(2) / -math.log1p(-p) if p > 0 else math.inf}
+        log(f"  within {eps * 100:g} %: volume fraction p = {p:.3e}; Monte Carlo needs a median of "
+            f"{odds[eps]['median_samples']:,.0f} samples (P(hit in {MC_MAX_BUDGET}) = {1 - (1 - p) ** MC_MAX_BUDGET:.3f})")
+    log(f"  (true value: {time.perf_counter() - t0:.1f} s)")
+    return {"j_star": j_star, "witness": witness, "j_sim": j_sim, "precision": precision, "j_continuous": j_ct,
+            "w_continuous": w_ct, "odds": odds, "shape": shape_g}
+
+
+# ----------------------------------------------------------------------------------------------
+# The objective through wcopt
+# ----------------------------------------------------------------------------------------------
+
+class Objective:
+    """-theta_1 through wcopt: ``scalar`` (one scenario) and ``batch`` (simulate_batch)."""
+
+    def __init__(self, model):
+        self.model = model
+        self.sim = Simulator(model, SAMPLE_TIME_S)
+        self.t = np.arange(int(round(DURATION_S / SAMPLE_TIME_S)) + 1) * SAMPLE_TIME_S
+        self.n_sim = 0
+
+    @staticmethod
+    def scenario(x) -> Scenario:
+        return Scenario(scales=(("ka", float(x[0])),), command=Command("doublet", float(x[1]), 0.0, float(x[2])))
+
+    def theta(self, r1):
+        m = self.model
+        return narendra(r1, m.alpha, m.beta, m.gamma, SAMPLE_TIME_S).max(axis=-1)
+
+    def scalar(self, x) -> float:
+        self.n_sim += 1
+        r, _ = self.sim.run([self.scenario(x)], self.t)
+        return -float(self.theta(r[0, 0]))
+
+    def batch(self, X) -> np.ndarray:
+        self.n_sim += len(X)
+        res = simulate_batch(self.model, [self.scenario(x) for x in X], DURATION_S, SAMPLE_TIME_S)
+        return -self.theta(res.r[:, 0])
+
+
+def run(obj, method, budget, seed, polish):
+    t0 = time.perf_counter()
+    res = wo.minimize(obj.scalar, BOUNDS, method=method, budget=budget, seed=seed, polish=polish,
+                      vectorized_fun=obj.batch)
+    return res, time.perf_counter() - t0
+
+
+def first_hit(history, j_star, eps):
+    for n, f in history:
+        if (j_star + f) / j_star <= eps:
+            return n
+    return math.inf
+
+
+def needed(budgets, med_err, eps):
+    """Smallest budget from which the median error stays within eps."""
+    ok = [e <= eps for e in med_err]
+    for i, b in enumerate(budgets):
+        if all(ok[i:]):
+            return b
+    return math.inf
+
+
+def fmt_n(v, bound=None):
+    if v == math.inf:
+        return f">{bound}" if bound else "never"
+    return f"{int(v)}"
+
+
+def machine() -> str:
+    cpu = platform.processor() or "?"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
+    return (f"{platform.node()} {platform.system()} {platform.release()} {platform.machine()}, {cpu}, "
+            f"{os.cpu_count()} logical cores, load {load[0]:.2f}; Python {platform.python_version()}, "
+            f"numpy {np.__version__}, scipy {scipy.__version__}, nlopt {nlopt.__version__}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=5, help="seeds per random method (default 5)")
+    ap.add_argument("--quick", action="store_true", help="budgets up to 400, 2 seeds, Monte Carlo to 3200")
+    ap.add_argument("--json", type=Path, help="write the raw results here")
+    args = ap.parse_args(argv)
+    budgets = BUDGETS[:4] if args.quick else BUDGETS
+    n_seeds = 2 if args.quick else args.seeds
+    mc_max = 3200 if args.quick else MC_MAX_BUDGET
+    t_start = time.perf_counter()
+    log = lambda s="": print(s, flush=True)
+
+    log(f"machine: {machine()}")
+    log(f"problem: J^f of r1 = sup theta_1 over ka x [0.75, 1.25], doublet A in [-5, 5] mm, w in [0.5, 3] s; "
+        f"{DURATION_S:g} s at {SAMPLE_TIME_S * 1e3:g} ms, no noise")
+    model = load_model(str(ROOT / "models" / "paper_linear.py"))
+    log("true value (closed form, independent of wcopt.simulate/evaluate):")
+    truth = true_value(model, log)
+    j_star = truth["j_star"]
+
+    obj = Objective(model)
+    x = np.array([[0.8, 3.0, 1.234], [1.2, -4.0, 0.7]])
+    same = [obj.scalar(xi) for xi in x] == list(obj.batch(x))
+    log(f"scalar path (one Simulator, one scenario a call) and simulate_batch agree bit for bit: {same}")
+
+    rows = {}          # label -> dict(budget -> list of (err, nfev, time)), plus first hits
+
+    def record(label, budget, res, dt):
+        err = (j_star + res.fun) / j_star
+        if err < -1e-12:
+            log(f"  !! {label} at budget {budget} found theta {-res.fun:.15f} > J* (error {err:.1e})")
+        assert res.nfev <= budget
+        rows.setdefault(label, {"runs": {}, "hist": [], "time": 0.0, "nfev": 0})
+        rows[label]["runs"].setdefault(budget, []).append(err)
+        rows[label]["time"] += dt
+        rows[label]["nfev"] += res.nfev
+
+    deterministic = {"direct-l"}
+    for method in wo.METHODS:
+        seeds = [0] if method in deterministic else list(range(n_seeds))
+        for polish in (True, False):
+            label = method + ("" if polish else " (no polish)")
+            if method == "monte_carlo" and not polish:
+                # plain Monte Carlo: the first b seeded samples are the run at budget b
+                for seed in seeds:
+                    res, dt = run(obj, method, mc_max, seed, False)
+                    record(label, mc_max, res, dt)
+                    rows[label]["hist"].append(res.history)
+                    for b in budgets + tuple(bb for bb in (3200, 6400) if bb < mc_max):
+                        best = min(f for n, f in res.history[:b])
+                        rows[label]["runs"].setdefault(b, []).append((j_star + best) / j_star)
+                    if seed == 0:
+                        short, _ = run(obj, method, budgets[1], seed, False)
+                        assert short.history == res.history[:budgets[1]], "Monte Carlo prefix property broken"
+                continue
+            for b in budgets:
+                for seed in seeds:
+                    res, dt = run(obj, method, b, seed, polish)
+                    record(label, b, res, dt)
+                    if b == budgets[-1]:
+                        rows[label]["hist"].append(res.history)
+            if method in deterministic:
+                other, _ = run(obj, method, budgets[1], 1, polish)
+                mine, _ = run(obj, method, budgets[1], 0, polish)
+                assert {**other.to_dict(), "seed": 0} == mine.to_dict(), f"{method} depends on the seed"
+        log(f"  {method}: done ({time.perf_counter() - t_start:.0f} s so far)")
+
+    # tables
+    all_b = sorted({b for r in rows.values() for b in r["runs"]})
+    log()
+    log(f"median relative error (J* - found)/J* over seeds, J* = {j_star:.9f}; '.' = within 1e-12")
+    head = f"{'method':38s}" + "".join(f"{b:>9d}" for b in all_b)
+    log(head)
+    for label, r in rows.items():
+        cells = []
+        for b in all_b:
+            if b in r["runs"]:
+                e = float(np.median(r["runs"][b]))
+                cells.append(f"{'.' if e <= 1e-12 else f'{e:.1e}':>9s}")
+            else:
+                cells.append(f"{'':>9s}")
+        log(f"{label:38s}" + "".join(cells))
+
+    log()
+    log(f"evaluations needed (median over seeds): budget ladder {list(all_b)} | first hit in the largest run")
+    log(f"{'method':38s}{'1 %':>8s}{'0.1 %':>8s}{'hit 1 %':>10s}{'hit 0.1 %':>11s}{'seeds':>6s}{'time s':>8s}{'ms/eval':>8s}")
+    summary = {}
+    for label, r in rows.items():
+        bs = sorted(r["runs"])
+        med = [float(np.median(r["runs"][b])) for b in bs]
+        need = [needed(bs, med, eps) for eps in TOLERANCES]
+        hits = [float(np.median([first_hit(h, j_star, eps) for h in r["hist"]])) for eps in TOLERANCES]
+        summary[label] = {"needed": need, "first_hit": hits, "time_s": r["time"], "nfev": r["nfev"],
+                          "median_error": dict(zip(bs, med))}
+        log(f"{label:38s}{fmt_n(need[0], bs[-1]):>8s}{fmt_n(need[1], bs[-1]):>8s}"
+            f"{fmt_n(hits[0], bs[-1]):>10s}{fmt_n(hits[1], bs[-1]):>11s}{len(r['hist']):>6d}"
+            f"{r['time']:>8.1f}{r['time'] / max(r['nfev'], 1) * 1e3:>8.2f}")
+
+    # the claim
+    default = wo.DEFAULT_METHOD
+    d_need = summary[default]["needed"][1]
+    mc_label = "monte_carlo (no polish)"
+    mc = summary[mc_label]
+    mc_need_emp = mc["needed"][0]
+    mc_need_odds = truth["odds"][1e-2]["median_samples"]
+    mc_bound = mc_need_emp if mc_need_emp != math.inf else max(all_b)
+    holds_emp = 10 * d_need <= mc_bound
+    log()
+    log(f"claim: the default optimizer ({default}, polish) reaches 0.1 % with at least 10x fewer evaluations "
+        f"than Monte Carlo needs for 1 %")
+    log(f"  default needs {fmt_n(d_need)} for 0.1 %; plain Monte Carlo needs "
+        f"{fmt_n(mc_need_emp, max(all_b))} for 1 % (empirical, {len(rows[mc_label]['hist'])} seeds), "
+        f"{mc_need_odds:,.0f} by the level-set volume")
+    log(f"  holds: {holds_emp and 10 * d_need <= mc_need_odds} "
+        f"(ratio >= {mc_bound / d_need:.0f} empirical, {mc_need_odds / d_need:.0f} by the volume)")
+
+    ranking = sorted((lab for lab in summary if "(no polish)" not in lab),
+                     key=lambda lab: (summary[lab]["needed"][1], summary[lab]["first_hit"][1],
+                                      summary.get(lab + " (no polish)", {"needed": [math.inf] * 2})["needed"][1]))
+    log(f"ranking with polish (0.1 % needed, then first hit, then without polish): {ranking}")
+    log(f"DEFAULT_METHOD = {default!r}")
+    log(f"total run time {time.perf_counter() - t_start:.0f} s")
+    if args.json:
+        args.json.write_text(json.dumps({"machine": machine(), "truth": {k: v for k, v in truth.items() if k != "odds"}
+                                         | {"odds": {str(k): v for k, v in truth["odds"].items()}},
+                                         "summary": summary}, default=str, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,145 @@
+"""Nonlinear worst-case campaigns: decomposition, witnesses, kill and resume."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from wcopt.cli import main
+from wcopt.errors import SpecError
+from wcopt.export import write_thresholds
+from wcopt.spec import load_campaign
+from wcopt.store import EvaluationStore
+from wcopt.worstcase import expand, load_nonlinear_model, run_worstcase
+
+from tests.conftest import DATA, ROOT
+
+CAMPAIGN = DATA / "nl_tiny.yaml"
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("nl_full")
+    ts = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, out)
+    write_thresholds(ts, out / "thresholds.yaml")
+    return ts, out
+
+
+def test_decomposition_follows_s_bar():
+    c = load_campaign(CAMPAIGN)
+    model, mod = load_nonlinear_model(ROOT / "models" / "elevator_nonlinear.py")
+    fams, subs, S = expand(c, model, mod)
+    assert [f.id for f in fams] == ["approach/m0:doublet/fault-free", "approach/m0:doublet/f0:bias-y2:+",
+                                    "approach/m0:doublet/f1:runaway-y1:+"]
+    sides = {(s.family, model.residuals[s.residual]): s.side for s in subs}
+    # fault-free: J^f for all 7; fs2 (column 1): S-bar rows with 1 -> detect, 0 -> false; fa: r7 detect
+    assert all(sides[(0, r)] == "false" for r in model.residuals)
+    assert [sides.get((1, f"r{j}")) for j in range(1, 8)] == ["detect", "false", "detect", "false", "detect",
+                                                             "detect", "false"]
+    assert sides[(2, "r7")] == "detect" and sides[(2, "r3")] == "false"
+    # continuous variables: ka, doublet amplitude (onset, width fixed); the bias has none of its own
+    assert [v[0] for v in fams[1].variables] == ["ka_scale", "mv_amplitude_rad_s"]
+
+
+def test_thresholds_and_witnesses_replay_exactly(uninterrupted, capsys):
+    ts, out = uninterrupted
+    assert all(r.j_false < r.threshold <= r.j_detect for r in ts.residuals)
+    for name, side in (("r7", "false"), ("r1", "detect"), ("r7", "detect")):
+        code = main(["simulate", str(ROOT / "models" / "elevator_nonlinear.py"), "--witness",
+                     f"{out / 'thresholds.yaml'}:{name}:{side}", "--json"])
+        cap = capsys.readouterr()
+        assert code == 0, cap.err
+        d = json.loads(cap.out)
+        got = d["theta_max"][name] if side == "false" else d["theta_window_min"][name]
+        assert got == d["witness"]["value"]
+
+
+def test_global_search_beats_its_own_first_point(uninterrupted):
+    """The sup found is at least the theta of the centre of the box (a sanity bound that can fail)."""
+    ts, out = uninterrupted
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        recs = st.evaluations("approach/m0:doublet/fault-free")
+    sups = np.array([r.values["sup"][6] for r in recs])
+    assert ts.residual("r7").j_false == sups.max() and sups.max() > np.median(sups)
+
+
+def test_kill_and_resume_gives_the_same_thresholds(uninterrupted, tmp_path):
+    ts_ref, out_ref = uninterrupted
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    proc = subprocess.Popen([sys.executable, "-m", "wcopt.cli", "run", str(CAMPAIGN), "--out", str(out), "--quiet"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    store_path = out / "store.sqlite"
+    deadline = time.time() + 120
+    n_before = 0
+    while time.time() < deadline:
+        if store_path.exists():
+            try:
+                with EvaluationStore.open(store_path, None, read_only=True) as st:
+                    n_before = st.count()
+            except SpecError:
+                n_before = 0
+            if n_before >= 40:
+                break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert 0 < n_before
+    with EvaluationStore.open(store_path, None, read_only=True) as st:
+        committed = st.count()
+        keys_before = {(r.subproblem_id, r.x) for r in st.evaluations()}
+    ts = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, out)
+    with EvaluationStore.open(store_path, None, read_only=True) as st:
+        recs = st.evaluations()
+    keys = [(r.subproblem_id, r.x) for r in recs]
+    assert len(keys) == len(set(keys))                       # no evaluation repeated
+    assert keys_before <= set(keys)                          # nothing committed was lost
+    assert ts.provenance["search"]["simulated_this_run"] == len(keys) - committed
+    assert len(keys) == ts_ref.provenance["search"]["simulations"]
+    for a, b in zip(ts.residuals, ts_ref.residuals):
+        assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
+
+
+def test_store_of_another_campaign_is_refused(uninterrupted, tmp_path, capsys):
+    _, out = uninterrupted
+    other = tmp_path / "other.yaml"
+    other.write_text(CAMPAIGN.read_text().replace("amplitude: 2.85", "amplitude: 3.0")
+                     .replace("../../models/", str(ROOT / "models") + "/"))
+    before = (out / "store.sqlite").read_bytes()
+    code = main(["run", str(other), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "campaign" in err and "Traceback" not in err
+    assert (out / "store.sqlite").read_bytes() == before
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (("noise:", "colour: red\nnoise:"), "colour: unknown field"),
+    (("{min: 0.75, max: 1.25}", "{min: 1.25, max: 0.75}"), "empty range"),
+    (("onset_s: 4.0}\n  - {kind: runaway", "onset_s: 7.9}\n  - {kind: runaway"), "infeasible detection window"),
+    (("model: ../../models/elevator_nonlinear.py", "model: ../../models/nope.py"), "model file not found"),
+])
+def test_bad_nonlinear_campaigns(tmp_path, capsys, edit, needle):
+    text = CAMPAIGN.read_text()
+    assert edit[0] in text
+    (tmp_path / "a" / "b").mkdir(parents=True)
+    p = tmp_path / "a" / "b" / "c.yaml"
+    p.write_text(text.replace(edit[0], edit[1]).replace("../../models/", str(ROOT / "models") + "/"))
+    code = main(["run", str(p), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and "Traceback" not in err
+
+
+def test_corrupt_store_is_refused_and_left_intact(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "store.sqlite").write_bytes(b"this is not a database" * 10)
+    before = (out / "store.sqlite").read_bytes()
+    code = main(["run", str(CAMPAIGN), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "store.sqlite" in err
+    assert (out / "store.sqlite").read_bytes() == before

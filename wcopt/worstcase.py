@@ -1,0 +1,376 @@
+"""Worst-case threshold synthesis on the nonlinear model (eqs. 20-21).
+
+Decomposition. The discrete factors (operating-point cell, manoeuvre
+family, fault family and sign) make *families*; for each family and
+residual j the designed S-bar decides the side:
+
+* fault-free families, and faults i with S-bar[j, i] = 0: maximize sup theta_j
+  (a J^f subproblem);
+* faults i with S-bar[j, i] = 1: minimize the smallest theta_j inside the
+  detection window (a J^d subproblem);
+* S-bar[j, i] = -1: "don't care", no subproblem.
+
+The continuous factors (ka scale, hydraulic pressure, manoeuvre and fault
+parameters) are the optimizer's variables (:func:`wcopt.optimize.minimize`,
+vectorized through the batched simulator). Noise uses common random
+numbers: every scenario of a campaign has the same seed, so each objective
+is deterministic.
+
+Every simulation is committed to the campaign's SQLite store
+(:class:`wcopt.store.EvaluationStore`) as it is made, keyed by its family
+and point, with sup theta and the window minimum of all residuals: the
+subproblems of one family (one per residual) share their simulations. A resumed run replays the same
+deterministic optimizers and answers every point already in the store
+from it, so no committed evaluation is redone and the result equals the
+uninterrupted run. Because one simulation serves every residual, J^f and
+J^d are finally taken over *all* stored evaluations of the eligible
+families, not only those of the residual's own subproblems.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib.util
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import __version__
+from .errors import ModelError, SpecError
+from .nonlinear import BatchSimulator, NonlinearModel, NonlinearScenario
+from .optimize import minimize
+from .spec import NonlinearCampaign, campaign_hash, locate_error
+from .store import EvaluationStore
+from .thresholds import ThresholdSet, Witness, synthesize_thresholds
+
+__all__ = ["Family", "Subproblem", "load_nonlinear_model", "expand", "run_worstcase"]
+
+_MV_FIELDS = ("amplitude_rad_s", "onset_s", "width_s", "dt_s", "duration_s", "f0_hz", "f1_hz", "n_z", "ramp_s")
+_FAULT_FIELDS = ("amplitude", "onset_s", "frequency_hz", "value", "gain", "i_runaway_mA")
+_FAULT_KINDS = ("none", "bias", "drift", "stuck", "noise_burst", "ofc_liquid", "ofc_solid", "runaway", "jam")
+_MANEUVER_KINDS = ("none", "step", "doublet", "3211", "sweep", "pullup", "pushover")
+_DP_NOMINAL_PA = 206.8e5
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class Family:
+    """Scenarios sharing their discrete factors.
+
+    Attributes
+    ----------
+    id : str
+        Stable id, e.g. ``"approach/m0:doublet/f1:bias-y2:+"``.
+    column : int
+        S-bar column of its fault (-1: fault-free).
+    fixed : tuple of (str, float)
+        Kernel parameters held fixed (trim, codes, fixed ranges).
+    variables : tuple of (str, float, float, float)
+        (kernel parameter, lower, upper, multiplier) of every continuous
+        variable; the kernel value is ``multiplier * x``.
+    window_offset_s : tuple of float
+        Detection window relative to the fault onset (delay, delay + length).
+    """
+
+    id: str
+    column: int
+    fixed: tuple
+    variables: tuple
+    window_offset_s: tuple
+
+    def parameters(self, x) -> dict:
+        """Kernel parameter overrides at a point x."""
+        d = dict(self.fixed)
+        for (name, _, _, mult), xi in zip(self.variables, x):
+            d[name] = mult * float(xi)
+        return d
+
+    def window(self, params: dict) -> tuple[float, float]:
+        """Detection window [s] of a scenario (nan when fault-free)."""
+        if self.column < 0:
+            return (math.nan, math.nan)
+        t0 = params["fault_onset_s"]
+        return (t0 + self.window_offset_s[0], t0 + self.window_offset_s[1])
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class Subproblem:
+    """One optimization: a family, a residual and a side ("false" or "detect")."""
+
+    id: str
+    family: int
+    residual: int
+    side: str
+
+
+def load_nonlinear_model(path: Path) -> tuple[NonlinearModel, object]:
+    """Import a nonlinear model file (``build()`` -> NonlinearModel) and its module."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"{path}: model file not found")
+    name = f"wcopt_nlmodel_{hashlib.sha1(str(path).encode()).hexdigest()[:10]}"
+    if name in sys.modules:
+        mod = sys.modules[name]
+    else:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        try:
+            spec.loader.exec_module(mod)
+        except Exception as exc:
+            raise ModelError(f"{path}: failed to import: {type(exc).__name__}: {exc}") from None
+        sys.modules[name] = mod
+    model = mod.build()
+    if not isinstance(model, NonlinearModel):
+        raise ModelError(f"{path}: build() returned {type(model).__name__}, expected a NonlinearModel")
+    return model, mod
+
+
+def _rng_fields(obj, fields, prefix, out_fixed, out_vars, mult=1.0):
+    for f in fields:
+        r = getattr(obj, f)
+        name = prefix + f
+        if r.max > r.min:
+            out_vars.append((name, float(r.min), float(r.max), mult))
+        else:
+            out_fixed[name] = mult * float(r.min)
+
+
+def expand(campaign: NonlinearCampaign, model: NonlinearModel, module) -> tuple[list[Family], list[Subproblem], np.ndarray]:
+    """Families and subproblems of a campaign, and the designed S-bar used."""
+    S = np.array(campaign.designed_matrix if campaign.designed_matrix is not None else model.designed, dtype=int)
+    if S.shape != (len(model.residuals), len(model.faults)):
+        raise SpecError(f"designed_matrix: shape {S.shape}, expected ({len(model.residuals)}, {len(model.faults)})")
+    win = campaign.detection_window
+    offs = (win.delay_s, win.delay_s + win.length_s)
+    ev = campaign.evaluation
+    families = []
+    turb = None if campaign.turbulence.intensity == "none" else campaign.turbulence.intensity
+    for cell in campaign.operating_points:
+        try:
+            op = module.operating_point_parameters(cell.altitude_m, cell.speed_mps, cell.mass_kg, cell.x_cg,
+                                                   1.0, turb)
+        except (ValueError, SpecError) as exc:
+            raise SpecError(f"operating_points: cell {cell.name!r}: {exc}") from None
+        base = {**op, "alpha": ev.alpha, "beta": ev.beta, "gamma": ev.gamma,
+                "noise_scale": campaign.noise.scale}
+        cvars: list = []
+        _rng_fields(campaign, ("ka_scale",), "", base, cvars)
+        _rng_fields(cell, ("dP_scale",), "", base, cvars)
+        # the kernel takes the pressure in Pa
+        cvars = [("dP_Pa", lo, hi, _DP_NOMINAL_PA) if n == "dP_scale" else (n, lo, hi, m) for n, lo, hi, m in cvars]
+        if "dP_scale" in base:
+            base["dP_Pa"] = _DP_NOMINAL_PA * base.pop("dP_scale")
+        for im, mv in enumerate(campaign.maneuvers):
+            mfixed = {**base, "maneuver_code": float(_MANEUVER_KINDS.index(mv.kind))}
+            mvars = list(cvars)
+            _rng_fields(mv, _MV_FIELDS, "mv_", mfixed, mvars)
+            fam_base = f"{cell.name}/m{im}:{mv.kind}"
+            families.append(Family(f"{fam_base}/fault-free", -1, tuple(sorted(mfixed.items())),
+                                   tuple(mvars), offs))
+            for jf, flt in enumerate(campaign.faults):
+                col = model.faults.index(flt.column)
+                for sign in flt.signs:
+                    ffixed = {**mfixed, "fault_code": float(_FAULT_KINDS.index(flt.kind)),
+                              "fault_sensor": float(flt.sensor)}
+                    fvars = list(mvars)
+                    _rng_fields(flt, _FAULT_FIELDS, "fault_", ffixed, fvars)
+                    # the sign multiplies the amplitude, fixed or variable
+                    fvars = [(n, lo, hi, m * sign) if n == "fault_amplitude" else (n, lo, hi, m)
+                             for n, lo, hi, m in fvars]
+                    if "fault_amplitude" in ffixed:
+                        ffixed["fault_amplitude"] *= sign
+                    families.append(Family(
+                        f"{fam_base}/f{jf}:{flt.kind}-y{flt.sensor + 1}:{'+' if sign > 0 else '-'}",
+                        col, tuple(sorted(ffixed.items())), tuple(fvars), offs))
+    subs = []
+    for i, fam in enumerate(families):
+        for j, res in enumerate(model.residuals):
+            entry = 0 if fam.column < 0 else S[j, fam.column]
+            if entry == 0:
+                subs.append(Subproblem(f"{fam.id}/{res}:false", i, j, "false"))
+            elif entry == 1:
+                subs.append(Subproblem(f"{fam.id}/{res}:detect", i, j, "detect"))
+    return families, subs, S
+
+
+class _Evaluator:
+    """Simulates points of a family through the store (lookups first, then one batch)."""
+
+    def __init__(self, sim: BatchSimulator, campaign: NonlinearCampaign, families, store: EvaluationStore):
+        self.sim, self.campaign, self.families, self.store = sim, campaign, families, store
+        self.seed = campaign.noise.seed
+        self.n_sim = 0
+        self.n_reused = 0
+
+    def __call__(self, sub: Subproblem, X: np.ndarray) -> list[dict]:
+        # points are stored per family: one simulation serves every residual's subproblem
+        fam = self.families[sub.family]
+        out: list = [None] * len(X)
+        todo = []
+        for i, x in enumerate(X):
+            hit = self.store.lookup(fam.id, [float(v) for v in x])
+            if hit is not None:
+                out[i] = hit
+                self.n_reused += 1
+            else:
+                todo.append(i)
+        if todo:
+            params = [fam.parameters(X[i]) for i in todo]
+            P = self.sim.model.parameters(params)
+            W = np.array([fam.window(p) for p in params])
+            t0 = time.perf_counter()
+            res = self.sim.run(P, np.full(len(todo), self.seed), self.campaign.duration_s, window_s=W)
+            wall = (time.perf_counter() - t0) / len(todo)
+            if res.diverged.any():
+                b = int(np.flatnonzero(res.diverged)[0])
+                from .errors import SimulationError
+                raise SimulationError(f"subproblem {sub.id}: simulation diverged at {params[b]}")
+            rows = []
+            for k, i in enumerate(todo):
+                vals = {"sup": res.sup[k].tolist(), "sup_t": res.sup_time_s[k].tolist(),
+                        "wmin": res.window_min[k].tolist(), "stall": int(res.stall_count[k])}
+                out[i] = vals
+                rows.append((fam.id, [float(v) for v in X[i]], vals, self.seed, wall))
+            self.store.record_many(rows)
+            self.n_sim += len(todo)
+        return out
+
+
+def _objective_value(vals: dict, sub: Subproblem) -> float:
+    if sub.side == "false":
+        return -float(vals["sup"][sub.residual])
+    v = float(vals["wmin"][sub.residual])
+    return v if math.isfinite(v) else math.inf
+
+
+def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bool = False,
+                  progress: Callable[[str], None] = lambda m: None, runner=None) -> ThresholdSet:
+    """Run (or resume) a nonlinear worst-case campaign.
+
+    Parameters
+    ----------
+    campaign : NonlinearCampaign
+        The validated campaign.
+    campaign_path : Path
+        Its file (the model path is relative to it).
+    out_dir : Path
+        Output folder; the store is ``out_dir/store.sqlite``.
+    quick : bool
+        A small version: budget capped at 12 per subproblem, one restart, no polish.
+    progress : callable
+        One-line progress messages.
+
+    Returns
+    -------
+    ThresholdSet
+    """
+    t_start = time.perf_counter()
+    campaign_path = Path(campaign_path)
+    model_path = (campaign_path.parent / campaign.model).resolve()
+    try:
+        model, module = load_nonlinear_model(model_path)
+        families, subs, S = expand(campaign, model, module)
+    except SpecError as exc:
+        raise SpecError(locate_error(campaign_path, str(exc))) from None
+    opt = campaign.optimizer
+    budget, restarts, polish = (min(opt.budget, 12), 1, False) if quick else (opt.budget, opt.restarts, opt.polish)
+    # the store is tied to the campaign, the model file's content and the quick flag
+    model_sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}".encode()).hexdigest()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = EvaluationStore.open(out_dir / "store.sqlite", chash, campaign.name)
+    try:
+        progress(f"{len(families)} families, {len(subs)} subproblems, budget {budget} x {restarts}; "
+                 f"compiling the simulator")
+        sim = BatchSimulator(model)
+        ev = _Evaluator(sim, campaign, families, store)
+        done = store.done()
+        results = {}
+        for k, sub in enumerate(subs):
+            if sub.id in done:
+                results[sub.id] = done[sub.id]
+                continue
+            fam = families[sub.family]
+            bounds = [(lo, hi) for _, lo, hi, _ in fam.variables]
+            best = None
+            for seed in range(restarts):
+                if bounds:
+                    res = minimize(None, bounds, method=opt.method, budget=budget, seed=seed, polish=polish,
+                                   vectorized_fun=lambda X, sub=sub: np.array(
+                                       [_objective_value(v, sub) for v in ev(sub, np.atleast_2d(X))]),
+                                   subproblem_id=sub.id)
+                    val, nfev, x = float(res.fun), int(res.nfev), [float(v) for v in res.x]
+                else:
+                    val, nfev, x = _objective_value(ev(sub, np.zeros((1, 0)))[0], sub), 1, []
+                if best is None or val < best["fun"]:
+                    best = {"fun": val, "x": x, "nfev": nfev, "seed": seed, "method": opt.method}
+            store.mark_done(sub.id, best)
+            results[sub.id] = best
+            progress(f"[{k + 1}/{len(subs)}] {sub.id}: {('J^f' if sub.side == 'false' else 'J^d')} "
+                     f"{abs(best['fun']):.4g} ({ev.n_sim} simulated, {ev.n_reused} from the store)")
+        # final bounds over every stored evaluation of the eligible families
+        fam_of = {f.id: i for i, f in enumerate(families)}
+        records = [r for r in store.evaluations() if r.subproblem_id in fam_of]
+        wf, wd = [], []
+        for j, name in enumerate(model.residuals):
+            best_f, best_d = None, None
+            for rec in records:
+                fam = families[fam_of[rec.subproblem_id]]
+                entry = 0 if fam.column < 0 else S[j, fam.column]
+                vals = rec.values
+                if entry == 0:
+                    v = float(vals["sup"][j])
+                    if best_f is None or v > best_f[0]:
+                        best_f = (v, fam, rec.x, float(vals["sup_t"][j]))
+                elif entry == 1:
+                    v = float(vals["wmin"][j])
+                    if math.isfinite(v) and (best_d is None or v < best_d[0]):
+                        best_d = (v, fam, rec.x, math.nan)
+            wf.append(_witness(best_f, campaign, model_path))
+            wd.append(_witness(best_d, campaign, model_path) if best_d else None)
+        n_eval = store.count()
+    finally:
+        store.close()
+    provenance = {
+        "campaign": {"name": campaign.name, "file": str(campaign_path), "sha256": campaign_hash(campaign),
+                     "quick": quick},
+        "model": {"file": str(model_path), "function": "build",
+                  "sha256": model_sha},
+        "wcopt_version": __version__, "python": platform.python_version(),
+        "dependencies": _versions(),
+        "evaluation": campaign.evaluation.model_dump(),
+        "horizon": {"duration_s": campaign.duration_s, "sample_time_s": model.frame_s},
+        "detection_window": campaign.detection_window.model_dump(),
+        "search": {"method": opt.method, "budget_per_subproblem": budget, "restarts": restarts, "polish": polish,
+                   "subproblems": len(subs), "families": len(families), "simulations": n_eval,
+                   "simulated_this_run": ev.n_sim, "reused_from_store": ev.n_reused},
+        "wall_time_s": round(time.perf_counter() - t_start, 3),
+        "model_kind": "nonlinear",
+    }
+    return synthesize_thresholds(model.residuals, model.residual_units, wf, wd, model.faults, S,
+                                 campaign.threshold_policy.kind, campaign.threshold_policy.factor, provenance)
+
+
+def _witness(best, campaign: NonlinearCampaign, model_path: Path) -> Witness:
+    v, fam, x, t = best
+    params = fam.parameters(x)
+    sc = NonlinearScenario(tuple(sorted(params.items())), campaign.noise.seed, campaign.duration_s,
+                           tuple(float(w) for w in fam.window(params)))
+    return Witness(fam.id, sc, float(v), float(t))   # t is nan for a J^d witness (window minimum)
+
+
+def _versions() -> dict:
+    out = {}
+    for name in ("numpy", "scipy", "casadi", "nlopt", "numba", "pydantic", "yaml"):
+        try:
+            mod = __import__(name)
+            out[name] = getattr(mod, "__version__", getattr(mod, "__VERSION__", "?"))
+        except ImportError:
+            out[name] = None
+    return out
