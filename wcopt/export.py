@@ -122,7 +122,9 @@ def format_report(ts: ThresholdSet) -> str:
         lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s in "
                      f"`{r.witness_false.family}` {r.witness_false.scenario.describe()}")
         if r.witness_detect is not None:
-            lines.append(f"  J^d = {_g(r.j_detect)} at t = {r.witness_detect.time_s:.2f} s in "
+            when = (f"at t = {r.witness_detect.time_s:.2f} s" if math.isfinite(r.witness_detect.time_s)
+                    else "in the detection window")
+            lines.append(f"  J^d = {_g(r.j_detect)} {when} in "
                          f"`{r.witness_detect.family}` {r.witness_detect.scenario.describe()}")
         lines.append(f"  {r.note}")
     ref = p.get("model", {}).get("reference_thresholds")

@@ -155,8 +155,8 @@ class NonlinearScenario:
     def describe(self) -> str:
         """One-line description for messages."""
         p = dict(self.parameters)
-        keys = ("ka_scale", "dP_Pa", "maneuver_code", "mv_amplitude_rad_s", "fault_code", "fault_sensor",
-                "fault_amplitude", "fault_onset_s")
+        keys = ("ka_scale", "dP_Pa", "maneuver_code", "mv_amplitude_rad_s", "mv_width_s", "mv_n_z", "fault_code",
+                "fault_sensor", "fault_amplitude", "fault_i_runaway_mA", "fault_onset_s")
         return "[" + ", ".join(f"{k}={p[k]:.6g}" for k in keys if k in p) + f"; seed {self.seed}]"
 
 

@@ -341,7 +341,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         "campaign": {"name": campaign.name, "file": str(campaign_path), "sha256": campaign_hash(campaign),
                      "quick": quick},
         "model": {"file": str(model_path), "function": "build",
-                  "sha256": model_sha},
+                  "sha256": model_sha, "reference_thresholds": [float(x) for x in model.thresholds]},
         "wcopt_version": __version__, "python": platform.python_version(),
         "dependencies": _versions(),
         "evaluation": campaign.evaluation.model_dump(),
