@@ -143,3 +143,12 @@ def test_corrupt_store_is_refused_and_left_intact(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "store.sqlite" in err
     assert (out / "store.sqlite").read_bytes() == before
+
+
+def test_two_workers_give_the_serial_thresholds(uninterrupted, tmp_path):
+    ts_ref, _ = uninterrupted
+    ts = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, tmp_path / "w2", workers=2)
+    assert ts.provenance["search"]["workers"] == 2
+    for a, b in zip(ts.residuals, ts_ref.residuals):
+        assert (a.j_false, a.j_detect, a.threshold, a.witness_false.scenario) == \
+               (b.j_false, b.j_detect, b.threshold, b.witness_false.scenario)

@@ -39,7 +39,7 @@ def _cmd_run(args) -> int:
     say = (lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
     if isinstance(campaign, NonlinearCampaign):
         from .worstcase import run_worstcase
-        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=say)
+        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=say, workers=args.workers)
     else:
         out.mkdir(parents=True, exist_ok=True)
         ts = run_campaign(campaign, args.campaign, progress=say)
@@ -319,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     r.add_argument("--quiet", action="store_true", help="no progress messages")
     r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
+    r.add_argument("--workers", type=int, default=1,
+                   help="nonlinear campaigns: worker processes (joblib/loky); results do not depend on it")
     r.add_argument("--quick", action="store_true",
                    help="nonlinear campaigns: a small version (budget <= 12 per subproblem, no restarts)")
     r.set_defaults(func=_cmd_run)

@@ -42,7 +42,7 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .errors import ModelError, SpecError
+from .errors import ModelError, SimulationError, SpecError
 from .nonlinear import BatchSimulator, NonlinearModel, NonlinearScenario
 from .optimize import minimize
 from .spec import NonlinearCampaign, campaign_hash, locate_error
@@ -199,10 +199,16 @@ def expand(campaign: NonlinearCampaign, model: NonlinearModel, module) -> tuple[
 
 
 class _Evaluator:
-    """Simulates points of a family through the store (lookups first, then one batch)."""
+    """Simulates points of a family, answering known points first (then one batch).
 
-    def __init__(self, sim: BatchSimulator, campaign: NonlinearCampaign, families, store: EvaluationStore):
-        self.sim, self.campaign, self.families, self.store = sim, campaign, families, store
+    ``lookup(family_id, x) -> values | None`` and ``sink(rows)`` connect it to
+    the store: the driver commits every batch as it is made; a worker keeps
+    its rows in memory and returns them to the driver, which commits them.
+    """
+
+    def __init__(self, sim: BatchSimulator, campaign: NonlinearCampaign, families, lookup, sink):
+        self.sim, self.campaign, self.families = sim, campaign, families
+        self.lookup, self.sink = lookup, sink
         self.seed = campaign.noise.seed
         self.n_sim = 0
         self.n_reused = 0
@@ -213,7 +219,7 @@ class _Evaluator:
         out: list = [None] * len(X)
         todo = []
         for i, x in enumerate(X):
-            hit = self.store.lookup(fam.id, [float(v) for v in x])
+            hit = self.lookup(fam.id, [float(v) for v in x])
             if hit is not None:
                 out[i] = hit
                 self.n_reused += 1
@@ -228,7 +234,6 @@ class _Evaluator:
             wall = (time.perf_counter() - t0) / len(todo)
             if res.diverged.any():
                 b = int(np.flatnonzero(res.diverged)[0])
-                from .errors import SimulationError
                 raise SimulationError(f"subproblem {sub.id}: simulation diverged at {params[b]}")
             rows = []
             for k, i in enumerate(todo):
@@ -236,9 +241,83 @@ class _Evaluator:
                         "wmin": res.window_min[k].tolist(), "stall": int(res.stall_count[k])}
                 out[i] = vals
                 rows.append((fam.id, [float(v) for v in X[i]], vals, self.seed, wall))
-            self.store.record_many(rows)
+            self.sink(rows)
             self.n_sim += len(todo)
         return out
+
+
+def _solve(sub: Subproblem, fam: Family, ev: _Evaluator, opt, budget: int, restarts: int, polish: bool) -> dict:
+    """Best of ``restarts`` seeded global searches of one subproblem."""
+    bounds = [(lo, hi) for _, lo, hi, _ in fam.variables]
+    best = None
+    for seed in range(restarts):
+        if bounds:
+            res = minimize(None, bounds, method=opt.method, budget=budget, seed=seed, polish=polish,
+                           vectorized_fun=lambda X: np.array(
+                               [_objective_value(v, sub) for v in ev(sub, np.atleast_2d(X))]),
+                           subproblem_id=sub.id)
+            val, nfev, x = float(res.fun), int(res.nfev), [float(v) for v in res.x]
+            hist = [[int(n), float(f)] for n, f in res.history]
+        else:
+            val, nfev, x, hist = _objective_value(ev(sub, np.zeros((1, 0)))[0], sub), 1, [], []
+        if best is None or val < best["fun"]:
+            best = {"fun": val, "x": x, "nfev": nfev, "seed": seed, "method": opt.method, "history": hist}
+    return best
+
+
+_WORKER_CACHE: dict = {}
+
+
+def _solve_family_task(task):
+    """Worker: all pending subproblems of one family; returns its rows and results.
+
+    Picklable (plain data in and out). The simulator is built once per worker
+    process; the store is only read here, never written.
+    """
+    campaign_path, store_path, chash, quick, fam_index, sub_ids = task
+    try:  # one level of parallelism: the workers, not numba threads inside each of them
+        import numba
+        numba.set_num_threads(1)
+    except (ImportError, ValueError):
+        pass
+    key = (campaign_path, quick)
+    if key not in _WORKER_CACHE:
+        from .spec import load_campaign
+        campaign = load_campaign(campaign_path)
+        model, module = load_nonlinear_model((Path(campaign_path).parent / campaign.model).resolve())
+        families, subs, _ = expand(campaign, model, module)
+        _WORKER_CACHE.clear()
+        _WORKER_CACHE[key] = (campaign, families, {s.id: s for s in subs}, BatchSimulator(model))
+    campaign, families, sub_by_id, sim = _WORKER_CACHE[key]
+    budget, restarts, polish = _settings(campaign, quick)
+    mem: dict = {}
+    rows_out: list = []
+    store = EvaluationStore.open(store_path, chash, read_only=True) if Path(store_path).exists() else None
+
+    def lookup(fid, x):
+        k = (fid, tuple(x))
+        if k in mem:
+            return mem[k]
+        return store.lookup(fid, x) if store is not None else None
+
+    def sink(rows):
+        for r in rows:
+            mem[(r[0], tuple(r[1]))] = r[2]
+        rows_out.extend(rows)
+
+    ev = _Evaluator(sim, campaign, families, lookup, sink)
+    try:
+        results = {sid: _solve(sub_by_id[sid], families[fam_index], ev, campaign.optimizer, budget, restarts, polish)
+                   for sid in sub_ids}
+    finally:
+        if store is not None:
+            store.close()
+    return fam_index, rows_out, results, ev.n_reused
+
+
+def _settings(campaign: NonlinearCampaign, quick: bool) -> tuple[int, int, bool]:
+    opt = campaign.optimizer
+    return (min(opt.budget, 12), 1, False) if quick else (opt.budget, opt.restarts, opt.polish)
 
 
 def _objective_value(vals: dict, sub: Subproblem) -> float:
@@ -249,7 +328,7 @@ def _objective_value(vals: dict, sub: Subproblem) -> float:
 
 
 def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bool = False,
-                  progress: Callable[[str], None] = lambda m: None, runner=None) -> ThresholdSet:
+                  progress: Callable[[str], None] = lambda m: None, workers: int = 1) -> ThresholdSet:
     """Run (or resume) a nonlinear worst-case campaign.
 
     Parameters
@@ -264,6 +343,10 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         A small version: budget capped at 12 per subproblem, one restart, no polish.
     progress : callable
         One-line progress messages.
+    workers : int
+        1: serial, every simulation committed as it is made. N > 1: families
+        run in N joblib (loky) worker processes; each family's simulations are
+        committed when its worker returns it. The thresholds do not depend on N.
 
     Returns
     -------
@@ -278,7 +361,9 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     except SpecError as exc:
         raise SpecError(locate_error(campaign_path, str(exc))) from None
     opt = campaign.optimizer
-    budget, restarts, polish = (min(opt.budget, 12), 1, False) if quick else (opt.budget, opt.restarts, opt.polish)
+    budget, restarts, polish = _settings(campaign, quick)
+    if workers < 1:
+        raise SpecError(f"--workers {workers}: need at least 1")
     # the store is tied to the campaign, the model file's content and the quick flag
     model_sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
     chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}".encode()).hexdigest()
@@ -288,32 +373,40 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     try:
         progress(f"{len(families)} families, {len(subs)} subproblems, budget {budget} x {restarts}; "
                  f"compiling the simulator")
-        sim = BatchSimulator(model)
-        ev = _Evaluator(sim, campaign, families, store)
         done = store.done()
-        results = {}
-        for k, sub in enumerate(subs):
-            if sub.id in done:
-                results[sub.id] = done[sub.id]
-                continue
-            fam = families[sub.family]
-            bounds = [(lo, hi) for _, lo, hi, _ in fam.variables]
-            best = None
-            for seed in range(restarts):
-                if bounds:
-                    res = minimize(None, bounds, method=opt.method, budget=budget, seed=seed, polish=polish,
-                                   vectorized_fun=lambda X, sub=sub: np.array(
-                                       [_objective_value(v, sub) for v in ev(sub, np.atleast_2d(X))]),
-                                   subproblem_id=sub.id)
-                    val, nfev, x = float(res.fun), int(res.nfev), [float(v) for v in res.x]
-                else:
-                    val, nfev, x = _objective_value(ev(sub, np.zeros((1, 0)))[0], sub), 1, []
-                if best is None or val < best["fun"]:
-                    best = {"fun": val, "x": x, "nfev": nfev, "seed": seed, "method": opt.method}
-            store.mark_done(sub.id, best)
-            results[sub.id] = best
-            progress(f"[{k + 1}/{len(subs)}] {sub.id}: {('J^f' if sub.side == 'false' else 'J^d')} "
-                     f"{abs(best['fun']):.4g} ({ev.n_sim} simulated, {ev.n_reused} from the store)")
+        pending = [s for s in subs if s.id not in done]
+        n_sim = n_reused = 0
+        if workers <= 1:
+            sim = BatchSimulator(model)
+            ev = _Evaluator(sim, campaign, families, store.lookup, store.record_many)
+            for k, sub in enumerate(pending):
+                best = _solve(sub, families[sub.family], ev, opt, budget, restarts, polish)
+                store.mark_done(sub.id, best)
+                progress(f"[{len(subs) - len(pending) + k + 1}/{len(subs)}] {sub.id}: "
+                         f"{('J^f' if sub.side == 'false' else 'J^d')} {abs(best['fun']):.4g} "
+                         f"({ev.n_sim} simulated, {ev.n_reused} from the store)")
+            n_sim, n_reused = ev.n_sim, ev.n_reused
+        else:
+            import joblib
+            by_family: dict = {}
+            for s in pending:
+                by_family.setdefault(s.family, []).append(s.id)
+            tasks = [(str(campaign_path.resolve()), str(out_dir / "store.sqlite"), chash, quick, f, ids)
+                     for f, ids in sorted(by_family.items())]
+            n_done = len(subs) - len(pending)
+            # each family's rows are committed by this process as soon as its worker returns
+            for fam_index, rows, results, reused in joblib.Parallel(
+                    n_jobs=workers, backend="loky", return_as="generator")(
+                    joblib.delayed(_solve_family_task)(tk) for tk in tasks):
+                store.record_many(rows)
+                for sid, best in results.items():
+                    store.mark_done(sid, best)
+                n_sim += len(rows)
+                n_reused += reused
+                n_done += len(results)
+                progress(f"[{n_done}/{len(subs)}] family {families[fam_index].id} done "
+                         f"({n_sim} simulated, {n_reused} from the store, {workers} workers)")
+
         # final bounds over every stored evaluation of the eligible families
         fam_of = {f.id: i for i, f in enumerate(families)}
         records = [r for r in store.evaluations() if r.subproblem_id in fam_of]
@@ -349,7 +442,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         "detection_window": campaign.detection_window.model_dump(),
         "search": {"method": opt.method, "budget_per_subproblem": budget, "restarts": restarts, "polish": polish,
                    "subproblems": len(subs), "families": len(families), "simulations": n_eval,
-                   "simulated_this_run": ev.n_sim, "reused_from_store": ev.n_reused},
+                   "simulated_this_run": n_sim, "reused_from_store": n_reused, "workers": workers},
         "wall_time_s": round(time.perf_counter() - t_start, 3),
         "model_kind": "nonlinear",
     }
