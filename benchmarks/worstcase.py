@@ -53,17 +53,26 @@ the default polish and without; plain Monte Carlo also up to 12,800
 "Evaluations needed" for a tolerance is the smallest budget from which the
 median relative error over seeds stays within it; "first hit" is the median
 over seeds of the evaluation count at which the best-so-far first got within
-it in the largest run.
+it in the largest run (reported without polish only). Five seeds hide rare
+failures, so the cheap scalar methods are rerun with 20 seeds at budget 200
+(the tail check). A method leads when every seed gets within 0.1 % at the
+smallest budget and it has no failing tail.
 
 Usage: ``python benchmarks/worstcase.py [--seeds 5] [--quick] [--json out.json]``
 """
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread: on this 2-core machine, with any other load, OpenBLAS's second thread makes the
+# 16x16 expm of every new ka scale about 10x slower (measured 0.5 vs 4-8 ms per scenario).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import json
 import math
-import os
 import platform
 import time
 from pathlib import Path
@@ -87,6 +96,10 @@ NAMES = ("ka_scale", "amplitude_mm", "width_s")
 BUDGETS = (50, 100, 200, 400, 800, 1600)
 MC_MAX_BUDGET = 12800
 TOLERANCES = (1e-2, 1e-3)
+#: Methods whose run at budget b is the prefix of a longer run when not polished (checked at run time).
+TAIL_SEEDS = 20
+TAIL_BUDGET = 200
+PREFIX_METHODS = ("direct-l", "crs2", "isres", "dual_annealing", "monte_carlo")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -380,18 +393,26 @@ def main(argv=None) -> int:
         seeds = [0] if method in deterministic else list(range(n_seeds))
         for polish in (True, False):
             label = method + ("" if polish else " (no polish)")
-            if method == "monte_carlo" and not polish:
-                # plain Monte Carlo: the first b seeded samples are the run at budget b
+            if not polish and method in PREFIX_METHODS:
+                # the run at budget b is the first b evaluations of the longest run (the budget only
+                # stops these methods); checked at two budgets per seed, else every budget is run
+                top = mc_max if method == "monte_carlo" else budgets[-1]
+                ladder = tuple(b for b in budgets + (3200, 6400) if b < top and (b in budgets or method == "monte_carlo"))
                 for seed in seeds:
-                    res, dt = run(obj, method, mc_max, seed, False)
-                    record(label, mc_max, res, dt)
+                    res, dt = run(obj, method, top, seed, False)
+                    record(label, top, res, dt)
                     rows[label]["hist"].append(res.history)
-                    for b in budgets + tuple(bb for bb in (3200, 6400) if bb < mc_max):
-                        best = min(f for n, f in res.history[:b])
-                        rows[label]["runs"].setdefault(b, []).append((j_star + best) / j_star)
-                    if seed == 0:
-                        short, _ = run(obj, method, budgets[1], seed, False)
-                        assert short.history == res.history[:budgets[1]], "Monte Carlo prefix property broken"
+                    checks = [run(obj, method, b, seed, False)[0] for b in (budgets[0], budgets[len(budgets) // 2])]
+                    if all(c.history == res.history[:c.nfev] and c.nfev == len(c.history) for c in checks):
+                        for b in ladder:
+                            best = res.history[min(b, len(res.history)) - 1][1]
+                            rows[label]["runs"].setdefault(b, []).append((j_star + best) / j_star)
+                        rows[label]["derived"] = True
+                    else:
+                        log(f"  {label}: seed {seed}: not a prefix run, running every budget")
+                        for b in ladder:
+                            r2, dt2 = run(obj, method, b, seed, False)
+                            record(label, b, r2, dt2)
                 continue
             for b in budgets:
                 for seed in seeds:
@@ -422,19 +443,26 @@ def main(argv=None) -> int:
         log(f"{label:38s}" + "".join(cells))
 
     log()
-    log(f"evaluations needed (median over seeds): budget ladder {list(all_b)} | first hit in the largest run")
-    log(f"{'method':38s}{'1 %':>8s}{'0.1 %':>8s}{'hit 1 %':>10s}{'hit 0.1 %':>11s}{'seeds':>6s}{'time s':>8s}{'ms/eval':>8s}")
+    log("evaluations needed: smallest ladder budget from which the median (worst) error over seeds stays within;")
+    log("first hit: median over seeds of the evaluation at which the best so far first got within, in the largest")
+    log("run (only without polish: with it, the polish starts at 80 % of the budget, so a first hit says little)")
+    log(f"{'method':38s}{'1 %':>7s}{'0.1 %':>7s}{'worst 1 %':>10s}{'worst 0.1 %':>12s}{'hit 1 %':>9s}"
+        f"{'hit 0.1 %':>10s}{'seeds':>6s}{'time s':>8s}{'ms/eval':>8s}")
     summary = {}
     for label, r in rows.items():
         bs = sorted(r["runs"])
         med = [float(np.median(r["runs"][b])) for b in bs]
+        worst = [float(np.max(r["runs"][b])) for b in bs]
         need = [needed(bs, med, eps) for eps in TOLERANCES]
+        need_w = [needed(bs, worst, eps) for eps in TOLERANCES]
         hits = [float(np.median([first_hit(h, j_star, eps) for h in r["hist"]])) for eps in TOLERANCES]
-        summary[label] = {"needed": need, "first_hit": hits, "time_s": r["time"], "nfev": r["nfev"],
-                          "median_error": dict(zip(bs, med))}
-        log(f"{label:38s}{fmt_n(need[0], bs[-1]):>8s}{fmt_n(need[1], bs[-1]):>8s}"
-            f"{fmt_n(hits[0], bs[-1]):>10s}{fmt_n(hits[1], bs[-1]):>11s}{len(r['hist']):>6d}"
-            f"{r['time']:>8.1f}{r['time'] / max(r['nfev'], 1) * 1e3:>8.2f}")
+        summary[label] = {"needed": need, "needed_worst_seed": need_w, "first_hit": hits, "time_s": r["time"],
+                          "nfev": r["nfev"], "median_error": dict(zip(bs, med)), "worst_error": dict(zip(bs, worst))}
+        polished = "(no polish)" not in label
+        h = ["-", "-"] if polished else [fmt_n(v, bs[-1]) for v in hits]
+        log(f"{label:38s}{fmt_n(need[0], bs[-1]):>7s}{fmt_n(need[1], bs[-1]):>7s}"
+            f"{fmt_n(need_w[0], bs[-1]):>10s}{fmt_n(need_w[1], bs[-1]):>12s}{h[0]:>9s}{h[1]:>10s}"
+            f"{len(r['runs'][bs[-1]]):>6d}{r['time']:>8.1f}{r['time'] / max(r['nfev'], 1) * 1e3:>8.2f}")
 
     # the claim
     default = wo.DEFAULT_METHOD
@@ -454,16 +482,35 @@ def main(argv=None) -> int:
     log(f"  holds: {holds_emp and 10 * d_need <= mc_need_odds} "
         f"(ratio >= {mc_bound / d_need:.0f} empirical, {mc_need_odds / d_need:.0f} by the volume)")
 
-    ranking = sorted((lab for lab in summary if "(no polish)" not in lab),
-                     key=lambda lab: (summary[lab]["needed"][1], summary[lab]["first_hit"][1],
-                                      summary.get(lab + " (no polish)", {"needed": [math.inf] * 2})["needed"][1]))
-    log(f"ranking with polish (0.1 % needed, then first hit, then without polish): {ranking}")
-    log(f"DEFAULT_METHOD = {default!r}")
+    # tails: five seeds hide a method that fails one run in ten; the scalar methods are cheap enough for 20
+    log()
+    log(f"tail check, with polish, {TAIL_SEEDS} seeds at budget {TAIL_BUDGET}: share within 0.1 %, worst error, "
+        f"distinct results")
+    tails = {}
+    for method in ("direct-l", "crs2", "mlsl", "isres", "dual_annealing"):
+        errs = [(j_star + run(obj, method, TAIL_BUDGET, seed, True)[0].fun) / j_star for seed in range(TAIL_SEEDS)]
+        tails[method] = {"share": float(np.mean(np.array(errs) <= 1e-3)), "worst": float(max(errs)),
+                         "distinct": len(set(errs))}
+        log(f"  {method:24s} {tails[method]['share'] * 100:5.0f} %   worst {max(errs):9.1e}   "
+            f"{tails[method]['distinct']:2d} distinct")
+
+    # the choice: for a certificate the worst seed counts, not the median
+    best_b = min(summary[lab]["needed_worst_seed"][1] for lab in summary if "(no polish)" not in lab)
+    leaders = [lab for lab in summary if "(no polish)" not in lab and summary[lab]["needed_worst_seed"][1] == best_b
+               and tails.get(lab, {"share": 1.0})["share"] == 1.0]
+    log()
+    log(f"within 0.1 % on every seed at the smallest budget ({best_b}) with polish, and no failing tail: {leaders}")
+    for lab in leaders:
+        np_ = summary.get(lab + " (no polish)")
+        top = max(summary[lab]["worst_error"])
+        log(f"  {lab}: worst error at {top}: {summary[lab]['worst_error'][top]:.1e}; without polish 0.1 % on every "
+            f"seed from {fmt_n(np_['needed_worst_seed'][1], top) if np_ else '?'}")
+    log(f"DEFAULT_METHOD = {default!r} ({'one of the leaders' if default in leaders else 'NOT among the leaders'})")
     log(f"total run time {time.perf_counter() - t_start:.0f} s")
     if args.json:
         args.json.write_text(json.dumps({"machine": machine(), "truth": {k: v for k, v in truth.items() if k != "odds"}
                                          | {"odds": {str(k): v for k, v in truth["odds"].items()}},
-                                         "summary": summary}, default=str, indent=1))
+                                         "summary": summary, "tails": tails}, default=str, indent=1))
     return 0
 
 

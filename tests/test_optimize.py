@@ -125,7 +125,7 @@ class Counter:
 def test_known_answer(method, problem):
     fun, vfun, bounds, f_star, x_star = PROBLEMS[problem]
     budget = BUDGET[problem][method]
-    for seed in (0, 1):
+    for seed in (0, 1, 2):
         c = Counter(fun, vfun)
         res = minimize(c, bounds, method=method, budget=budget, seed=seed, vectorized_fun=c.vectorized)
         assert res.fun - f_star <= FTOL, (seed, res.fun, res.x)
@@ -318,6 +318,8 @@ def test_other_bad_input():
         minimize(quad4, [(0.0, 1.0)] * 4, method="monte_carlo", vectorized_fun=lambda X: np.zeros(3))
     with pytest.raises(SpecError, match="seed"):
         minimize(quad4, [(0.0, 1.0)] * 4, seed=-1)
+    with pytest.raises(SpecError, match="seed"):
+        minimize(quad4, [(0.0, 1.0)] * 4, seed=2 ** 32)
 
 
 def test_default_method_is_known():

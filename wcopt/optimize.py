@@ -35,17 +35,26 @@ Methods
 ``monte_carlo``             uniform samples, one batch
 ``latin_hypercube``         ``scipy.stats.qmc.LatinHypercube``, one batch
 
-The default, :data:`DEFAULT_METHOD`, was chosen on ``benchmarks/worstcase.py``
-(a linear campaign whose sup is known in closed form): ``direct-l`` with the
-polish reached 0.1 % of the true sup at the smallest budget of all methods,
-is deterministic (one run certifies, no seed spread to report), and needs no
-population tuning.
+The default, :data:`DEFAULT_METHOD` = ``direct-l``, was chosen on
+``benchmarks/worstcase.py`` (J^f of r1 of the paper's linear model over ka,
+doublet amplitude and width; its sup is known in closed form). With the
+polish, only ``direct-l`` and ``mlsl`` were within 0.1 % on every seed at 50
+evaluations and had no failing seed among 20 at 200 (``crs2`` ended 2 runs in
+20 at the other local maximum, 32 % low). ``direct-l`` then reaches the sup
+to rounding from 100 evaluations and draws no random numbers, so one run is
+the whole answer; ``mlsl`` is better without the polish (50 against 200
+evaluations) but, unpolished, its result does not improve monotonically with
+the budget.
+Neither wins everywhere: on a 4-D Rastrigin-like function neither found the
+global minimum in 6,400 evaluations where ``dual_annealing`` did, so
+campaigns with many local maxima should restart with a second method.
 """
 
 from __future__ import annotations
 
 import math
 import operator
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -405,8 +414,12 @@ def _run_dual_annealing(obj: _Objective, dim: int, n_global: int, seed: int, u0)
         nit[0] += 1
         return False
     try:
-        res = dual_annealing(obj.scalar, [(0.0, 1.0)] * dim, maxfun=n_global,
-                             rng=np.random.default_rng(seed), x0=u0, callback=callback)
+        with warnings.catch_warnings():
+            # its finite differences subtract inf from inf next to non-finite (NaN) points
+            warnings.filterwarnings("ignore", message="invalid value encountered in subtract",
+                                    category=RuntimeWarning, module=r"scipy\.optimize\._numdiff")
+            res = dual_annealing(obj.scalar, [(0.0, 1.0)] * dim, maxfun=n_global,
+                                 rng=np.random.default_rng(seed), x0=u0, callback=callback)
         return int(res.nit), f"dual_annealing: {res.message[0] if isinstance(res.message, list) else res.message}"
     except _BudgetExhausted:
         return nit[0], "dual_annealing: budget used"
@@ -470,7 +483,7 @@ def minimize(fun: Callable[[np.ndarray], float] | None, bounds: Sequence, method
     budget : int
         Maximum number of evaluations (>= 1), polish included.
     seed : int
-        Seed of the method's random choices.
+        Seed of the method's random choices, in [0, 2**32).
     polish : bool
         Keep :data:`POLISH_SHARE` of the budget for a bounded local search
         from the best point (skipped when that share is too small to build
@@ -499,7 +512,7 @@ def minimize(fun: Callable[[np.ndarray], float] | None, bounds: Sequence, method
     ------
     SpecError
         On bad bounds, an unknown method (the known ones are named),
-        ``budget < 1``, a non-integer seed, ``x0`` outside the box or of the
+        ``budget < 1``, a seed outside [0, 2**32), ``x0`` outside the box or of the
         wrong length, a missing objective, or a ``vectorized_fun`` result of
         the wrong shape.
 
@@ -516,6 +529,8 @@ def minimize(fun: Callable[[np.ndarray], float] | None, bounds: Sequence, method
     dim = lo.size
     budget = _check_int("budget", budget, 1)
     seed = _check_int("seed", seed, 0)
+    if seed >= 2 ** 32:
+        raise SpecError(f"seed must be < 2**32 (nlopt.srand and numpy take it as is; got {seed})")
     if fun is None and vectorized_fun is None:
         raise SpecError("minimize needs fun or vectorized_fun")
     u0 = None
