@@ -56,6 +56,7 @@ _FAULT_FIELDS = ("amplitude", "onset_s", "frequency_hz", "value", "gain", "i_run
 _FAULT_KINDS = ("none", "bias", "drift", "stuck", "noise_burst", "ofc_liquid", "ofc_solid", "runaway", "jam")
 _MANEUVER_KINDS = ("none", "step", "doublet", "3211", "sweep", "pullup", "pushover")
 _DP_NOMINAL_PA = 206.8e5
+_DETERMINISTIC = ("direct-l", "mlsl")
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -251,8 +252,11 @@ def _solve(sub: Subproblem, fam: Family, ev: _Evaluator, opt, budget: int, resta
     bounds = [(lo, hi) for _, lo, hi, _ in fam.variables]
     best = None
     for seed in range(restarts):
+        # DIRECT-L and MLSL (low-discrepancy starts) are deterministic: their restarts would repeat
+        # the same search, so restarts after the first use seeded dual annealing instead
+        method = opt.method if seed == 0 or opt.method not in _DETERMINISTIC else "dual_annealing"
         if bounds:
-            res = minimize(None, bounds, method=opt.method, budget=budget, seed=seed, polish=polish,
+            res = minimize(None, bounds, method=method, budget=budget, seed=seed, polish=polish,
                            vectorized_fun=lambda X: np.array(
                                [_objective_value(v, sub) for v in ev(sub, np.atleast_2d(X))]),
                            subproblem_id=sub.id)
@@ -261,7 +265,7 @@ def _solve(sub: Subproblem, fam: Family, ev: _Evaluator, opt, budget: int, resta
         else:
             val, nfev, x, hist = _objective_value(ev(sub, np.zeros((1, 0)))[0], sub), 1, [], []
         if best is None or val < best["fun"]:
-            best = {"fun": val, "x": x, "nfev": nfev, "seed": seed, "method": opt.method, "history": hist}
+            best = {"fun": val, "x": x, "nfev": nfev, "seed": seed, "method": method, "history": hist}
     return best
 
 
@@ -407,6 +411,19 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                 progress(f"[{n_done}/{len(subs)}] family {families[fam_index].id} done "
                          f"({n_sim} simulated, {n_reused} from the store, {workers} workers)")
 
+        # per-subproblem results: best value, evaluations, method, convergence history, witness point
+        summary = []
+        done = store.done()
+        for sub in subs:
+            res = done.get(sub.id, {})
+            fam = families[sub.family]
+            summary.append({"id": sub.id, "family": fam.id, "residual": model.residuals[sub.residual],
+                            "side": sub.side, "value": abs(res.get("fun", math.nan)), "nfev": res.get("nfev"),
+                            "method": res.get("method"), "seed": res.get("seed"),
+                            "witness": fam.parameters(res["x"]) if "x" in res else None,
+                            "history": res.get("history", [])})
+        import json
+        (out_dir / "subproblems.json").write_text(json.dumps(summary, indent=1, allow_nan=True))
         # final bounds over every stored evaluation of the eligible families
         fam_of = {f.id: i for i, f in enumerate(families)}
         records = [r for r in store.evaluations() if r.subproblem_id in fam_of]
