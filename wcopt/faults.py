@@ -55,7 +55,6 @@ effect.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
@@ -63,6 +62,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import SpecError
+from .symbolic import kind_code, numeric_value
 
 __all__ = ["FAULT_KINDS", "FAULT_PARAMS", "SENSOR_NAMES", "SENSOR_UNITS", "FaultParams",
            "FaultEffect", "fault_code", "fault_effect", "neutral_effect", "apply_fault_to_sensors",
@@ -159,19 +159,6 @@ class FaultEffect:
 _EFFECT_FIELDS = tuple(f.name for f in fields(FaultEffect))
 
 
-def _number(v) -> float | None:
-    """The value of ``v`` if it is a numeric scalar, else None (symbolic)."""
-    if isinstance(v, (bool, np.bool_, numbers.Real)):
-        return float(v)
-    if isinstance(v, np.ndarray) and v.size == 1:
-        return float(v.reshape(-1)[0])
-    if isinstance(v, ca.DM) and v.numel() == 1:
-        return float(v)
-    if isinstance(v, ca.SX) and v.numel() == 1 and v.is_constant():
-        return float(ca.evalf(v))
-    return None
-
-
 def fault_code(kind) -> int:
     """Code of a fault kind.
 
@@ -190,22 +177,14 @@ def fault_code(kind) -> int:
     >>> fault_code("runaway")
     7
     """
-    if isinstance(kind, str):
-        if kind not in FAULT_KINDS:
-            raise SpecError(f"unknown fault kind {kind!r}; use one of {list(FAULT_KINDS)}")
-        return FAULT_KINDS.index(kind)
-    v = _number(kind)
-    if v is None or v != int(v) or not 0 <= v < len(FAULT_KINDS):
-        raise SpecError(f"fault code {kind!r} is not one of 0..{len(FAULT_KINDS) - 1}")
-    return int(v)
-
+    return kind_code(kind, FAULT_KINDS, "fault")
 
 def _sensor_code(sensor):
     if isinstance(sensor, str):
         if sensor not in SENSOR_NAMES:
             raise SpecError(f"unknown sensor {sensor!r}; use one of {list(SENSOR_NAMES)}")
         return SENSOR_NAMES.index(sensor)
-    v = _number(sensor)
+    v = numeric_value(sensor)
     if v is None:
         return sensor
     if v != int(v) or not 0 <= v <= 2:
@@ -226,7 +205,7 @@ def _params(params) -> FaultParams:
     else:
         raise SpecError(f"fault params must be a mapping or FaultParams, not {type(params).__name__}")
     for name in FAULT_PARAMS:
-        v = _number(getattr(p, name))
+        v = numeric_value(getattr(p, name))
         if v is None:
             continue
         if math.isnan(v) or (not math.isfinite(v) and name != "duration_s"):
@@ -327,7 +306,7 @@ def fault_effect(code, sensor, t, params=None) -> FaultEffect:
     >>> float(fault_effect("jam", 0, 4.0, {"onset_s": 5.0}).rod_rate_gain)
     1.0
     """
-    if isinstance(code, str) or _number(code) is not None:
+    if isinstance(code, str) or numeric_value(code) is not None:
         code = fault_code(code)
     sensor = _sensor_code(sensor)
     p = _params(params)

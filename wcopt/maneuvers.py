@@ -38,14 +38,13 @@ that is not one of them selects no kind, so q_c = 0.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 import casadi as ca
-import numpy as np
 
 from .errors import SpecError
+from .symbolic import kind_code, numeric_value
 
 __all__ = ["MANEUVER_KINDS", "MANEUVER_PARAMS", "G0_MPS2", "ManeuverParams", "maneuver_code",
            "pitch_rate_command", "pitch_rate_command_function"]
@@ -113,21 +112,6 @@ _DOMAIN = {"width_s": (0.0, False), "dt_s": (0.0, False), "duration_s": (0.0, Fa
            "ramp_s": (0.0, False)}
 
 
-def _number(v) -> float | None:
-    """The value of ``v`` if it is a numeric scalar, else None (symbolic)."""
-    if isinstance(v, (bool, np.bool_)):
-        return float(v)
-    if isinstance(v, numbers.Real):
-        return float(v)
-    if isinstance(v, np.ndarray) and v.size == 1:
-        return float(v.reshape(-1)[0])
-    if isinstance(v, ca.DM) and v.numel() == 1:
-        return float(v)
-    if isinstance(v, ca.SX) and v.numel() == 1 and v.is_constant():
-        return float(ca.evalf(v))
-    return None
-
-
 def maneuver_code(kind) -> int:
     """Code of a manoeuvre kind.
 
@@ -146,15 +130,7 @@ def maneuver_code(kind) -> int:
     >>> maneuver_code("3211")
     3
     """
-    if isinstance(kind, str):
-        if kind not in MANEUVER_KINDS:
-            raise SpecError(f"unknown maneuver kind {kind!r}; use one of {list(MANEUVER_KINDS)}")
-        return MANEUVER_KINDS.index(kind)
-    v = _number(kind)
-    if v is None or v != int(v) or not 0 <= v < len(MANEUVER_KINDS):
-        raise SpecError(f"maneuver code {kind!r} is not one of 0..{len(MANEUVER_KINDS) - 1}")
-    return int(v)
-
+    return kind_code(kind, MANEUVER_KINDS, "maneuver")
 
 def _params(params) -> ManeuverParams:
     if params is None:
@@ -173,7 +149,7 @@ def _params(params) -> ManeuverParams:
 def _check(p: ManeuverParams, code) -> None:
     """Reject numeric parameter values outside their domain."""
     for name in MANEUVER_PARAMS:
-        v = _number(getattr(p, name))
+        v = numeric_value(getattr(p, name))
         if v is None:
             continue
         if math.isnan(v):
@@ -185,7 +161,7 @@ def _check(p: ManeuverParams, code) -> None:
             if v < lo or (strict and v == lo):
                 raise SpecError(f"maneuver parameter {name} = {v} must be {'>' if strict else '>='} {lo}")
     if isinstance(code, int):
-        n_z = _number(p.n_z)
+        n_z = numeric_value(p.n_z)
         if n_z is not None and MANEUVER_KINDS[code] == "pullup" and n_z < 1.0:
             raise SpecError(f"a pullup needs n_z >= 1, got {n_z} (use pushover)")
         if n_z is not None and MANEUVER_KINDS[code] == "pushover" and n_z > 1.0:
@@ -270,7 +246,7 @@ def pitch_rate_command(code, t, params=None):
     >>> round(float(pitch_rate_command("pullup", 3.0, {"n_z": 2.0, "v_mps": 98.0665, "onset_s": 0.0})), 12)
     0.1
     """
-    if isinstance(code, str) or _number(code) is not None:
+    if isinstance(code, str) or numeric_value(code) is not None:
         code = maneuver_code(code)
     p = _params(params)
     _check(p, code)

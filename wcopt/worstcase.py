@@ -43,6 +43,8 @@ import numpy as np
 
 from . import __version__
 from .errors import ModelError, SimulationError, SpecError
+from .faults import FAULT_KINDS
+from .maneuvers import MANEUVER_KINDS
 from .nonlinear import BatchSimulator, NonlinearModel, NonlinearScenario
 from .optimize import minimize
 from .spec import NonlinearCampaign, campaign_hash, locate_error
@@ -53,8 +55,6 @@ __all__ = ["Family", "Subproblem", "load_nonlinear_model", "expand", "run_worstc
 
 _MV_FIELDS = ("amplitude_rad_s", "onset_s", "width_s", "dt_s", "duration_s", "f0_hz", "f1_hz", "n_z", "ramp_s")
 _FAULT_FIELDS = ("amplitude", "onset_s", "frequency_hz", "value", "gain", "i_runaway_mA")
-_FAULT_KINDS = ("none", "bias", "drift", "stuck", "noise_burst", "ofc_liquid", "ofc_solid", "runaway", "jam")
-_MANEUVER_KINDS = ("none", "step", "doublet", "3211", "sweep", "pullup", "pushover")
 _DP_NOMINAL_PA = 206.8e5
 _DETERMINISTIC = ("direct-l", "mlsl")
 
@@ -167,7 +167,7 @@ def expand(campaign: NonlinearCampaign, model: NonlinearModel, module) -> tuple[
         if "dP_scale" in base:
             base["dP_Pa"] = _DP_NOMINAL_PA * base.pop("dP_scale")
         for im, mv in enumerate(campaign.maneuvers):
-            mfixed = {**base, "maneuver_code": float(_MANEUVER_KINDS.index(mv.kind))}
+            mfixed = {**base, "maneuver_code": float(MANEUVER_KINDS.index(mv.kind))}
             mvars = list(cvars)
             _rng_fields(mv, _MV_FIELDS, "mv_", mfixed, mvars)
             fam_base = f"{cell.name}/m{im}:{mv.kind}"
@@ -176,7 +176,7 @@ def expand(campaign: NonlinearCampaign, model: NonlinearModel, module) -> tuple[
             for jf, flt in enumerate(campaign.faults):
                 col = model.faults.index(flt.column)
                 for sign in flt.signs:
-                    ffixed = {**mfixed, "fault_code": float(_FAULT_KINDS.index(flt.kind)),
+                    ffixed = {**mfixed, "fault_code": float(FAULT_KINDS.index(flt.kind)),
                               "fault_sensor": float(flt.sensor)}
                     fvars = list(mvars)
                     _rng_fields(flt, _FAULT_FIELDS, "fault_", ffixed, fvars)
