@@ -152,3 +152,43 @@ def test_two_workers_give_the_serial_thresholds(uninterrupted, tmp_path):
     for a, b in zip(ts.residuals, ts_ref.residuals):
         assert (a.j_false, a.j_detect, a.threshold, a.witness_false.scenario) == \
                (b.j_false, b.j_detect, b.threshold, b.witness_false.scenario)
+
+
+def test_dask_local_cluster_gives_the_serial_thresholds(uninterrupted, tmp_path):
+    pytest.importorskip("distributed")
+    ts_ref, _ = uninterrupted
+    ts = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, tmp_path / "d2", workers=2, backend="dask")
+    assert ts.provenance["search"]["backend"] == "dask"
+    for a, b in zip(ts.residuals, ts_ref.residuals):
+        assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
+
+
+def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    ts_ref, _ = uninterrupted
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    client = distributed.Client(cluster)
+    killed = []
+
+    def kill_a_busy_worker(msg):
+        if killed or "compiling" in msg:
+            return
+        busy = [w for w, tasks in client.processing().items() if tasks]
+        if busy:
+            pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    try:
+        # kill as soon as the first family has come back and another is still running
+        ts = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, tmp_path / "dk", workers=2, backend="dask",
+                           scheduler=cluster.scheduler_address, progress=kill_a_busy_worker)
+    finally:
+        client.close()
+        cluster.close()
+    assert killed, "no worker was busy when the first family returned"
+    with EvaluationStore.open(tmp_path / "dk" / "store.sqlite", None, read_only=True) as st:
+        keys = [(r.subproblem_id, r.x) for r in st.evaluations()]
+    assert len(keys) == len(set(keys)) == ts_ref.provenance["search"]["simulations"]
+    for a, b in zip(ts.residuals, ts_ref.residuals):
+        assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)

@@ -39,7 +39,8 @@ def _cmd_run(args) -> int:
     say = (lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
     if isinstance(campaign, NonlinearCampaign):
         from .worstcase import run_worstcase
-        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=say, workers=args.workers)
+        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=say, workers=args.workers,
+                           backend=args.backend, scheduler=args.scheduler)
     else:
         out.mkdir(parents=True, exist_ok=True)
         ts = run_campaign(campaign, args.campaign, progress=say)
@@ -47,6 +48,8 @@ def _cmd_run(args) -> int:
     report = format_report(ts)
     (out / "report.md").write_text(report)
     png = plot_margins(ts, out / "margins.png")
+    from .report import write_report_html
+    write_report_html(out)
     if args.json:
         print(json.dumps({
             "out": str(out), "thresholds_file": str(yml), "all_feasible": ts.all_feasible,
@@ -305,6 +308,18 @@ def _cmd_gate(args) -> int:
     return 0 if report.passed else 1
 
 
+# ------------------------------------------------------------------ report
+def _cmd_report(args) -> int:
+    from .report import write_report_html
+
+    out = Path(args.outdir)
+    if not (out / "thresholds.yaml").is_file():
+        raise SpecError(f"{out}: no thresholds.yaml here (give the output folder of `wcopt run`)")
+    path = write_report_html(out)
+    print(f"wrote {path}")
+    return 0
+
+
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``wcopt`` command."""
@@ -321,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
     r.add_argument("--workers", type=int, default=1,
                    help="nonlinear campaigns: worker processes (joblib/loky); results do not depend on it")
+    r.add_argument("--backend", choices=["serial", "joblib", "dask"],
+                   help="nonlinear campaigns: where families run (default: serial, or joblib with --workers > 1)")
+    r.add_argument("--scheduler", help="dask scheduler address tcp://HOST:PORT (default: a LocalCluster)")
     r.add_argument("--quick", action="store_true",
                    help="nonlinear campaigns: a small version (budget <= 12 per subproblem, no restarts)")
     r.set_defaults(func=_cmd_run)
@@ -365,6 +383,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--junit", metavar="FILE", help="write JUnit XML to FILE")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=_cmd_gate)
+
+    h = sub.add_parser("report", help="rebuild report.html and its PNGs from a run's output folder",
+                       description="Write OUTDIR/report.html (self-contained) and margins.png, witness_theta.png "
+                                   "and convergence.png from thresholds.yaml, subproblems.json and the store.")
+    h.add_argument("outdir", metavar="OUTDIR", help="output folder of `wcopt run`")
+    h.set_defaults(func=_cmd_report)
     return p
 
 

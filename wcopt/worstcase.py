@@ -273,12 +273,16 @@ _WORKER_CACHE: dict = {}
 
 
 def _solve_family_task(task):
-    """Worker: all pending subproblems of one family; returns its rows and results.
+    """Worker: all pending subproblems of one family; returns its new rows and results.
 
-    Picklable (plain data in and out). The simulator is built once per worker
-    process; the store is only read here, never written.
+    Picklable plain data in and out, for joblib (loky) and dask workers alike:
+    ``task = (campaign_path, quick, family_index, subproblem_ids, known)``,
+    where ``known`` holds the family's committed evaluations as
+    ``[(x, values), ...]`` so a worker never opens the store (which only the
+    driver writes) and never recomputes a committed point. The simulator is
+    built once per worker process.
     """
-    campaign_path, store_path, chash, quick, fam_index, sub_ids = task
+    campaign_path, quick, fam_index, sub_ids, known = task
     try:  # one level of parallelism: the workers, not numba threads inside each of them
         import numba
         numba.set_num_threads(1)
@@ -294,29 +298,48 @@ def _solve_family_task(task):
         _WORKER_CACHE[key] = (campaign, families, {s.id: s for s in subs}, BatchSimulator(model))
     campaign, families, sub_by_id, sim = _WORKER_CACHE[key]
     budget, restarts, polish = _settings(campaign, quick)
-    mem: dict = {}
+    fam_id = families[fam_index].id
+    mem = {(fam_id, tuple(float(v) for v in x)): vals for x, vals in known}
     rows_out: list = []
-    store = EvaluationStore.open(store_path, chash, read_only=True) if Path(store_path).exists() else None
-
-    def lookup(fid, x):
-        k = (fid, tuple(x))
-        if k in mem:
-            return mem[k]
-        return store.lookup(fid, x) if store is not None else None
 
     def sink(rows):
         for r in rows:
             mem[(r[0], tuple(r[1]))] = r[2]
         rows_out.extend(rows)
 
-    ev = _Evaluator(sim, campaign, families, lookup, sink)
-    try:
-        results = {sid: _solve(sub_by_id[sid], families[fam_index], ev, campaign.optimizer, budget, restarts, polish)
-                   for sid in sub_ids}
-    finally:
-        if store is not None:
-            store.close()
+    ev = _Evaluator(sim, campaign, families, lambda fid, x: mem.get((fid, tuple(x))), sink)
+    results = {sid: _solve(sub_by_id[sid], families[fam_index], ev, campaign.optimizer, budget, restarts, polish)
+               for sid in sub_ids}
     return fam_index, rows_out, results, ev.n_reused
+
+
+def _run_tasks(tasks, backend: str, workers: int, scheduler: str | None):
+    """Yield task results as they complete, from joblib (loky) or dask.distributed."""
+    if backend == "joblib":
+        import joblib
+        yield from joblib.Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
+            joblib.delayed(_solve_family_task)(tk) for tk in tasks)
+        return
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise SpecError("--backend dask needs dask.distributed: pip install 'wcopt[dask]' "
+                        "(or pip install 'dask[distributed]')") from None
+    cluster = None
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        # a task that dies with its worker is retried elsewhere; its rows reach the driver once
+        futures = client.map(_solve_family_task, tasks, pure=False, retries=3)
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _settings(campaign: NonlinearCampaign, quick: bool) -> tuple[int, int, bool]:
@@ -332,7 +355,8 @@ def _objective_value(vals: dict, sub: Subproblem) -> float:
 
 
 def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bool = False,
-                  progress: Callable[[str], None] = lambda m: None, workers: int = 1) -> ThresholdSet:
+                  progress: Callable[[str], None] = lambda m: None, workers: int = 1,
+                  backend: str | None = None, scheduler: str | None = None) -> ThresholdSet:
     """Run (or resume) a nonlinear worst-case campaign.
 
     Parameters
@@ -348,9 +372,16 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     progress : callable
         One-line progress messages.
     workers : int
-        1: serial, every simulation committed as it is made. N > 1: families
-        run in N joblib (loky) worker processes; each family's simulations are
-        committed when its worker returns it. The thresholds do not depend on N.
+        Worker processes (default backend: 1 serial, more joblib).
+    backend : {None, "serial", "joblib", "dask"}
+        ``serial`` commits every simulation as it is made. ``joblib`` (loky) and
+        ``dask`` (dask.distributed; a ``LocalCluster`` of ``workers`` processes
+        unless ``scheduler`` is given) run whole families in workers, which get
+        the family's committed evaluations with the task and return their new
+        ones; this process commits them when the family returns. The
+        thresholds do not depend on the backend or the number of workers.
+    scheduler : str, optional
+        Address of a running dask scheduler, e.g. ``tcp://host:8786``.
 
     Returns
     -------
@@ -368,6 +399,11 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     budget, restarts, polish = _settings(campaign, quick)
     if workers < 1:
         raise SpecError(f"--workers {workers}: need at least 1")
+    backend = backend or ("serial" if workers == 1 else "joblib")
+    if backend not in ("serial", "joblib", "dask"):
+        raise SpecError(f"--backend {backend!r}: use serial, joblib or dask")
+    if scheduler and backend != "dask":
+        raise SpecError("--scheduler needs --backend dask")
     # the store is tied to the campaign, the model file's content and the quick flag
     model_sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
     chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}".encode()).hexdigest()
@@ -380,7 +416,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         done = store.done()
         pending = [s for s in subs if s.id not in done]
         n_sim = n_reused = 0
-        if workers <= 1:
+        if backend == "serial":
             sim = BatchSimulator(model)
             ev = _Evaluator(sim, campaign, families, store.lookup, store.record_many)
             for k, sub in enumerate(pending):
@@ -391,17 +427,16 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                          f"({ev.n_sim} simulated, {ev.n_reused} from the store)")
             n_sim, n_reused = ev.n_sim, ev.n_reused
         else:
-            import joblib
             by_family: dict = {}
             for s in pending:
                 by_family.setdefault(s.family, []).append(s.id)
-            tasks = [(str(campaign_path.resolve()), str(out_dir / "store.sqlite"), chash, quick, f, ids)
-                     for f, ids in sorted(by_family.items())]
+            tasks = []
+            for f, ids in sorted(by_family.items()):
+                known = [(list(r.x), r.values) for r in store.evaluations(families[f].id)]
+                tasks.append((str(campaign_path.resolve()), quick, f, ids, known))
             n_done = len(subs) - len(pending)
             # each family's rows are committed by this process as soon as its worker returns
-            for fam_index, rows, results, reused in joblib.Parallel(
-                    n_jobs=workers, backend="loky", return_as="generator")(
-                    joblib.delayed(_solve_family_task)(tk) for tk in tasks):
+            for fam_index, rows, results, reused in _run_tasks(tasks, backend, workers, scheduler):
                 store.record_many(rows)
                 for sid, best in results.items():
                     store.mark_done(sid, best)
@@ -409,7 +444,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                 n_reused += reused
                 n_done += len(results)
                 progress(f"[{n_done}/{len(subs)}] family {families[fam_index].id} done "
-                         f"({n_sim} simulated, {n_reused} from the store, {workers} workers)")
+                         f"({n_sim} simulated, {n_reused} from the store, {backend} x {workers})")
 
         # per-subproblem results: best value, evaluations, method, convergence history, witness point
         summary = []
@@ -459,7 +494,8 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         "detection_window": campaign.detection_window.model_dump(),
         "search": {"method": opt.method, "budget_per_subproblem": budget, "restarts": restarts, "polish": polish,
                    "subproblems": len(subs), "families": len(families), "simulations": n_eval,
-                   "simulated_this_run": n_sim, "reused_from_store": n_reused, "workers": workers},
+                   "simulated_this_run": n_sim, "reused_from_store": n_reused, "workers": workers,
+                   "backend": backend},
         "wall_time_s": round(time.perf_counter() - t_start, 3),
         "model_kind": "nonlinear",
     }
