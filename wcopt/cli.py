@@ -38,9 +38,15 @@ def _cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("out") / (campaign.name + ("-quick" if args.quick else ""))
     say = (lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
     if isinstance(campaign, NonlinearCampaign):
+        from .progress import Progress
         from .worstcase import run_worstcase
-        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=say, workers=args.workers,
-                           backend=args.backend, scheduler=args.scheduler)
+        out.mkdir(parents=True, exist_ok=True)
+        prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")
+        try:
+            ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=prog, workers=args.workers,
+                               backend=args.backend, scheduler=args.scheduler)
+        finally:
+            prog.close()
     else:
         out.mkdir(parents=True, exist_ok=True)
         ts = run_campaign(campaign, args.campaign, progress=say)

@@ -347,6 +347,24 @@ def _settings(campaign: NonlinearCampaign, quick: bool) -> tuple[int, int, bool]
     return (min(opt.budget, 12), 1, False) if quick else (opt.budget, opt.restarts, opt.polish)
 
 
+def _report(progress, done: int, total: int, text: str, running: dict, residuals) -> None:
+    """Progress after a step, with the current best bounds per residual."""
+    bounds = " ".join(f"{r} {running.get((r, 'false'), float('nan')):.3g}/{running.get((r, 'detect'), float('inf')):.3g}"
+                      for r in residuals)
+    if hasattr(progress, "update"):
+        progress.update(done, total, text, "J^f/J^d " + bounds)
+    else:
+        progress(f"[{done}/{total}] {text} | J^f/J^d {bounds}")
+
+
+def _note_bound(running: dict, residual: str, side: str, value: float) -> None:
+    key = (residual, side)
+    if side == "false":
+        running[key] = max(running.get(key, -math.inf), value)
+    else:
+        running[key] = min(running.get(key, math.inf), value)
+
+
 def _objective_value(vals: dict, sub: Subproblem) -> float:
     if sub.side == "false":
         return -float(vals["sup"][sub.residual])
@@ -415,6 +433,11 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                  f"compiling the simulator")
         done = store.done()
         pending = [s for s in subs if s.id not in done]
+        sub_of = {s.id: s for s in subs}
+        running: dict = {}
+        for sid, res in done.items():   # resumed: start from the bounds already found
+            if sid in sub_of:
+                _note_bound(running, model.residuals[sub_of[sid].residual], sub_of[sid].side, abs(res["fun"]))
         n_sim = n_reused = 0
         if backend == "serial":
             sim = BatchSimulator(model)
@@ -422,9 +445,10 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
             for k, sub in enumerate(pending):
                 best = _solve(sub, families[sub.family], ev, opt, budget, restarts, polish)
                 store.mark_done(sub.id, best)
-                progress(f"[{len(subs) - len(pending) + k + 1}/{len(subs)}] {sub.id}: "
-                         f"{('J^f' if sub.side == 'false' else 'J^d')} {abs(best['fun']):.4g} "
-                         f"({ev.n_sim} simulated, {ev.n_reused} from the store)")
+                _note_bound(running, model.residuals[sub.residual], sub.side, abs(best["fun"]))
+                _report(progress, len(subs) - len(pending) + k + 1, len(subs),
+                        f"{sub.id}: {('J^f' if sub.side == 'false' else 'J^d')} {abs(best['fun']):.4g} "
+                        f"({ev.n_sim} simulated, {ev.n_reused} from the store)", running, model.residuals)
             n_sim, n_reused = ev.n_sim, ev.n_reused
         else:
             by_family: dict = {}
@@ -443,8 +467,12 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                 n_sim += len(rows)
                 n_reused += reused
                 n_done += len(results)
-                progress(f"[{n_done}/{len(subs)}] family {families[fam_index].id} done "
-                         f"({n_sim} simulated, {n_reused} from the store, {backend} x {workers})")
+                for sid, best in results.items():
+                    s = sub_of[sid]
+                    _note_bound(running, model.residuals[s.residual], s.side, abs(best["fun"]))
+                _report(progress, n_done, len(subs), f"family {families[fam_index].id} done "
+                        f"({n_sim} simulated, {n_reused} from the store, {backend} x {workers})",
+                        running, model.residuals)
 
         # per-subproblem results: best value, evaluations, method, convergence history, witness point
         summary = []
