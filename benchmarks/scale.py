@@ -32,7 +32,7 @@ PAPER = ROOT / "campaigns" / "paper.yaml"
 
 def run(campaign: Path, out: Path, *extra) -> float:
     t0 = time.perf_counter()
-    subprocess.run(["wcopt", "run", str(campaign), "--out", str(out), "--quiet", *extra], check=True,
+    subprocess.run(["wcopt", "run", str(campaign), "--out", str(out), "--quiet", "--no-report", *extra], check=True,
                    stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 

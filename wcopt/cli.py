@@ -54,8 +54,9 @@ def _cmd_run(args) -> int:
     report = format_report(ts)
     (out / "report.md").write_text(report)
     png = plot_margins(ts, out / "margins.png")
-    from .report import write_report_html
-    write_report_html(out)
+    if not args.no_report:
+        from .report import write_report_html
+        write_report_html(out)
     if args.json:
         print(json.dumps({
             "out": str(out), "thresholds_file": str(yml), "all_feasible": ts.all_feasible,
@@ -340,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     r.add_argument("--quiet", action="store_true", help="no progress messages")
     r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
+    r.add_argument("--no-report", action="store_true", help="skip report.html (it replays every witness)")
     r.add_argument("--workers", type=int, default=1,
                    help="nonlinear campaigns: worker processes (joblib/loky); results do not depend on it")
     r.add_argument("--backend", choices=["serial", "joblib", "dask"],
