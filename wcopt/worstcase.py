@@ -489,7 +489,11 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         (out_dir / "subproblems.json").write_text(json.dumps(summary, indent=1, allow_nan=True))
         # final bounds over every stored evaluation of the eligible families
         fam_of = {f.id: i for i, f in enumerate(families)}
-        records = [r for r in store.evaluations() if r.subproblem_id in fam_of]
+        # canonical order (family, point), not commit order: ties between families (a fault that
+        # leaves a residual untouched gives the same theta as the fault-free family) then resolve
+        # the same way whatever the backend, the number of workers or a resume
+        records = sorted((r for r in store.evaluations() if r.subproblem_id in fam_of),
+                         key=lambda r: (fam_of[r.subproblem_id], r.x))
         wf, wd = [], []
         for j, name in enumerate(model.residuals):
             best_f, best_d = None, None
