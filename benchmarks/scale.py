@@ -7,9 +7,11 @@ Runs, side by side in one process tree, fresh each time (new output folder):
 2. serial runs of the same campaign with 1, 2 and 4 operating-point cells, to
    show how the cost grows with the envelope.
 
-Each worker compiles the simulator once (about 8 s), which is part of the
-measured time. From the figures it estimates the wall time of a full-envelope
-campaign on a cluster.
+The batched kernel is compiled once per machine and loaded from numba's disk
+cache by every later process (the workers included); the benchmark times that
+compile separately, first, and the runs then load it. The growth with the
+number of cells is fitted as ``wall = fixed + per_subproblem * n``, and from
+the fit it estimates the wall time of a full-envelope campaign on a cluster.
 
 Usage: ``python benchmarks/scale.py [--quick] [--cells 1 2 4]``
 """
@@ -20,10 +22,12 @@ import argparse
 import os
 import platform
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,6 +39,19 @@ def run(campaign: Path, out: Path, *extra) -> float:
     subprocess.run(["wcopt", "run", str(campaign), "--out", str(out), "--quiet", "--no-report", *extra], check=True,
                    stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
+
+
+def kernel_times(cache: Path) -> tuple[float, float]:
+    """Seconds to build the paper model's batched kernel in a fresh process: cold, then from the disk cache."""
+    code = ("import sys, time; from pathlib import Path; from wcopt.worstcase import load_nonlinear_model; "
+            "from wcopt.nonlinear import BatchSimulator; m, _ = load_nonlinear_model(Path(sys.argv[1])); "
+            "t = time.perf_counter(); BatchSimulator(m).run([[m.param_defaults[n] for n in m.param_names]], [0], 0.02); "
+            "print(time.perf_counter() - t)")
+    env = dict(os.environ, WCOPT_CACHE=str(cache))
+    model = str(ROOT / "models" / "elevator_nonlinear.py")
+    cold, warm = (float(subprocess.run([sys.executable, "-c", code, model], env=env, check=True, capture_output=True,
+                                       text=True).stdout) for _ in range(2))
+    return cold, warm
 
 
 def cells_campaign(n: int, folder: Path) -> Path:
@@ -62,6 +79,10 @@ def main(argv=None) -> int:
           f"{platform.python_version()}; campaign {PAPER.name}{' --quick' if args.quick else ''}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        compile_s, load_s = kernel_times(tmp / "cache")
+        print(f"batched kernel: compile {compile_s:.1f} s once per machine, then loaded from the disk cache "
+              f"in {load_s:.2f} s per process")
+        os.environ["WCOPT_CACHE"] = str(tmp / "cache")
         times, ths = {}, {}
         for label, extra in (("serial", ()), ("joblib x2", ("--workers", "2")),
                              ("dask LocalCluster x2", ("--backend", "dask", "--workers", "2"))):
@@ -74,20 +95,22 @@ def main(argv=None) -> int:
             print(f"{label:24} {t:8.1f} {times['serial'] / t:8.2f}x")
         same = all(v == ths["serial"] for v in ths.values())
         print(f"thresholds identical across backends: {same}")
+        if len(args.cells) < 2:
+            return 0
 
-        print(f"\n{'cells':>5} {'subproblems':>12} {'wall s':>8} {'s per subproblem':>17}")
-        per = []
+        print(f"\n{'cells':>5} {'subproblems':>12} {'wall s':>8}   (serial)")
+        ns, ts = [], []
         for n in args.cells:
             path = cells_campaign(n, tmp)
-            t = run(path, tmp / f"out{n}", *q)
-            ns = read_thresholds(tmp / f"out{n}" / "thresholds.yaml").provenance["search"]["subproblems"]
-            per.append((t - 8.0) / ns)   # the one-off compile is about 8 s
-            print(f"{n:5d} {ns:12d} {t:8.1f} {(t - 8.0) / ns:17.3f}")
-        sps = sum(per) / len(per)
-        sub_per_cell = 108  # paper.yaml: 2 manoeuvres x 8 fault families x ~6.75 residual subproblems
+            ts.append(run(path, tmp / f"out{n}", *q))
+            ns.append(read_thresholds(tmp / f"out{n}" / "thresholds.yaml").provenance["search"]["subproblems"])
+            print(f"{n:5d} {ns[-1]:12d} {ts[-1]:8.1f}")
+        per, fixed = np.polyfit(ns, ts, 1)
+        print(f"fit: wall = {fixed:.1f} s + {per:.3f} s x subproblems")
+        sub_per_cell = n_sub / len(yaml.safe_load(PAPER.read_text())["operating_points"])
         for cells, nodes in ((200, 8), (200, 32), (1000, 64)):
-            est = cells * sub_per_cell * sps / (nodes * 2 * 0.85) + 8.0
-            print(f"estimate: {cells} cells ({cells * sub_per_cell} subproblems) on {nodes} nodes x 2 cores "
+            est = cells * sub_per_cell * per / (nodes * 2 * 0.85) + fixed + compile_s
+            print(f"estimate: {cells} cells ({cells * sub_per_cell:.0f} subproblems) on {nodes} nodes x 2 cores "
                   f"(85 % efficiency): {est / 60:.0f} min")
     return 0
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["generate_source", "compile_function", "kernel_cache_dir"]
+__all__ = ["generate_source", "compile_function", "import_source", "kernel_cache_dir"]
 
 _OPS = {getattr(ca, k): k[3:] for k in dir(ca) if k.startswith("OP_")}
 
@@ -151,11 +151,51 @@ def kernel_cache_dir() -> Path:
     return path
 
 
+def import_source(text: str, stem: str):
+    """Write Python source to the kernel cache under its hash and import it.
+
+    The file name carries the hash of the text, so an unchanged source maps to
+    the same file in every process, and numba's on-disk cache (``cache=True``,
+    kept in ``__pycache__`` next to the file) is reused instead of recompiling.
+
+    Parameters
+    ----------
+    text : str
+        Module source.
+    stem : str
+        Readable prefix of the file name.
+
+    Returns
+    -------
+    module
+    """
+    digest = hashlib.sha256(text.encode()).hexdigest()[:20]
+    path = kernel_cache_dir() / f"{stem}_{digest}.py"
+    if not path.exists():
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    mod_name = f"wcopt_kernel_{stem}_{digest}"
+    if mod_name in sys.modules:
+        return sys.modules[mod_name]
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[mod_name]
+        raise
+    return module
+
+
+#: Imports every generated source needs.
+SOURCE_HEADER = "import math\nimport numpy as np\nfrom math import erf as _erf_scalar\n" \
+                "_erf = np.vectorize(_erf_scalar)\n\n"
+
+
 def compile_function(f: ca.Function, dialect: str = "scalar"):
     """Generate, write to the kernel cache and import a function's Python twin.
-
-    The file name is the hash of the source, so numba's on-disk cache
-    (``cache=True``) is reused across processes for an unchanged model.
 
     Returns
     -------
@@ -163,21 +203,5 @@ def compile_function(f: ca.Function, dialect: str = "scalar"):
         A plain Python function (for ``dialect="scalar"``, wrap it with
         ``numba.njit``).
     """
-    src = generate_source(f, dialect, name="generated")
-    header = "import math\nimport numpy as np\nfrom math import erf as _erf_scalar\n" \
-             "_erf = np.vectorize(_erf_scalar)\n\n"
-    text = header + src
-    digest = hashlib.sha256(text.encode()).hexdigest()[:20]
-    path = kernel_cache_dir() / f"k_{f.name()}_{dialect}_{digest}.py"
-    if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    mod_name = f"wcopt_kernel_{digest}"
-    if mod_name in sys.modules:
-        return sys.modules[mod_name].generated
-    spec = importlib.util.spec_from_file_location(mod_name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[mod_name] = module
-    spec.loader.exec_module(module)
-    return module.generated
+    text = SOURCE_HEADER + generate_source(f, dialect, name="generated")
+    return import_source(text, f"k_{f.name()}_{dialect}").generated

@@ -27,14 +27,16 @@ traces are asked for.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import casadi as ca
 import numpy as np
 
-from .codegen import compile_function
+from .codegen import SOURCE_HEADER, compile_function, generate_source, import_source
 from .errors import ModelError, SimulationError, SpecError
 from .model import check_parameters
 from .rng import normal_array, normal_scalar
@@ -202,79 +204,99 @@ class BatchOutput:
     t: np.ndarray
 
 
-def _make_numba_kernel(init_f, sample_f, substep_f, dims):
+# The batched kernel, as module source: written next to the model's generated
+# functions into one file of the kernel cache, so numba's on-disk cache serves
+# it to every later process (dask and loky workers, the report, a resume)
+# instead of a fresh 8-s compile. error_model="numpy": no zero-division branches
+# in the straight-line code; fastmath contract/arcp/nsz only (fused
+# multiply-adds, reciprocals), never nnan/ninf, so a diverging state still
+# shows as non-finite.
+_KERNEL_SOURCE = """
+import numba
+from wcopt.rng import normal_scalar as _rng
+
+_jit = numba.njit(cache=True, error_model="numpy", fastmath={"contract", "arcp", "nsz"})
+init_j = _jit(init_f)
+sample_j = _jit(sample_f)
+substep_j = _jit(substep_f)
+
+
+@numba.njit(parallel=True, error_model="numpy", cache=True)
+def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
+           sup, sup_k, wmin, wend, first_k, stall, diverged, tr_r, tr_th):
+    N = P.shape[0]
+    for b in numba.prange(N):
+        p = P[b].copy()
+        xc = np.zeros(NC)
+        xd = np.zeros(ND)
+        xc2 = np.zeros(NC)
+        xd2 = np.zeros(ND)
+        hold = np.zeros(NH)
+        e = np.zeros(NE)
+        r = np.zeros(NR)
+        th = np.zeros(NR)
+        st = np.zeros(1)
+        tt = np.zeros(1)
+        init_j(p, xc, xd)
+        for j in range(NR):
+            sup[b, j] = -np.inf
+            wmin[b, j] = np.inf
+            wend[b, j] = np.nan
+            first_k[b, j] = -1
+        n_stall = 0
+        bad = False
+        for k in range(n_frames):
+            for c in range(NE):
+                e[c] = _rng(seeds[b], k, c)
+            tt[0] = k * dt
+            sample_j(xc, xd, e, p, tt, xd2, hold, r, th)
+            for j in range(NR):
+                v = th[j]
+                if v > sup[b, j]:
+                    sup[b, j] = v
+                    sup_k[b, j] = k
+                if k >= k_win0[b] and k <= k_win1[b]:
+                    if v < wmin[b, j]:
+                        wmin[b, j] = v
+                    if k == k_win1[b]:
+                        wend[b, j] = v
+                if first_k[b, j] < 0 and v >= thr[b, j]:
+                    first_k[b, j] = k
+                if traces:
+                    tr_r[b, j, k] = r[j]
+                    tr_th[b, j, k] = v
+            xd[:] = xd2
+            for i in range(n_sub):
+                tt[0] = k * dt + i * h
+                substep_j(xc, hold, p, tt, xc2, st)
+                n_stall += int(st[0])
+                xc[:] = xc2
+            finite = True
+            for i in range(NC):
+                if not math.isfinite(xc[i]):
+                    finite = False
+            if not finite:
+                bad = True
+                break
+        stall[b] = n_stall
+        diverged[b] = bad
+"""
+
+
+def _numba_kernel(model: NonlinearModel, dims) -> Callable:
+    """The model's batched kernel, compiled by numba or loaded from its disk cache."""
     import numba
 
-    nc, nd, nh, ne, nr = dims
-    # error_model="numpy": no zero-division branches in the generated straight-line code;
-    # fastmath contract/arcp/nsz only (fused multiply-adds, reciprocals), never nnan/ninf,
-    # so a diverging state still shows as non-finite
-    jit = numba.njit(error_model="numpy", fastmath={"contract", "arcp", "nsz"})
-    init_j = jit(init_f)
-    sample_j = jit(sample_f)
-    substep_j = jit(substep_f)
-    rng = normal_scalar
-
-    @numba.njit(parallel=True, error_model="numpy")
-    def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
-               sup, sup_k, wmin, wend, first_k, stall, diverged, tr_r, tr_th):
-        N = P.shape[0]
-        for b in numba.prange(N):
-            p = P[b].copy()
-            xc = np.zeros(nc)
-            xd = np.zeros(nd)
-            xc2 = np.zeros(nc)
-            xd2 = np.zeros(nd)
-            hold = np.zeros(nh)
-            e = np.zeros(ne)
-            r = np.zeros(nr)
-            th = np.zeros(nr)
-            st = np.zeros(1)
-            tt = np.zeros(1)
-            init_j(p, xc, xd)
-            for j in range(nr):
-                sup[b, j] = -np.inf
-                wmin[b, j] = np.inf
-                wend[b, j] = np.nan
-                first_k[b, j] = -1
-            n_stall = 0
-            bad = False
-            for k in range(n_frames):
-                for c in range(ne):
-                    e[c] = rng(seeds[b], k, c)
-                tt[0] = k * dt
-                sample_j(xc, xd, e, p, tt, xd2, hold, r, th)
-                for j in range(nr):
-                    v = th[j]
-                    if v > sup[b, j]:
-                        sup[b, j] = v
-                        sup_k[b, j] = k
-                    if k >= k_win0[b] and k <= k_win1[b]:
-                        if v < wmin[b, j]:
-                            wmin[b, j] = v
-                        if k == k_win1[b]:
-                            wend[b, j] = v
-                    if first_k[b, j] < 0 and v >= thr[b, j]:
-                        first_k[b, j] = k
-                    if traces:
-                        tr_r[b, j, k] = r[j]
-                        tr_th[b, j, k] = v
-                xd[:] = xd2
-                for i in range(n_sub):
-                    tt[0] = k * dt + i * h
-                    substep_j(xc, hold, p, tt, xc2, st)
-                    n_stall += int(st[0])
-                    xc[:] = xc2
-                finite = True
-                for i in range(nc):
-                    if not math.isfinite(xc[i]):
-                        finite = False
-                if not finite:
-                    bad = True
-                    break
-            stall[b] = n_stall
-            diverged[b] = bad
-    return kernel
+    from . import rng
+    # numba does not see edits to functions a cached one calls: the noise
+    # generator's source and the numba version are part of the file's hash
+    rng_digest = hashlib.sha256(Path(rng.__file__).read_bytes()).hexdigest()[:16]
+    text = (f"# wcopt batched kernel of model {model.name!r}; wcopt.rng {rng_digest}; numba {numba.__version__}\n"
+            + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n\n".format(*dims)
+            + "\n".join(generate_source(f, "scalar", name=n) for f, n in
+                        ((model.init, "init_f"), (model.sample, "sample_f"), (model.substep, "substep_f")))
+            + _KERNEL_SOURCE)
+    return import_source(text, "batch").kernel
 
 
 class BatchSimulator:
@@ -301,9 +323,12 @@ class BatchSimulator:
         m = model
         self.dims = (m.init.size1_out(0), m.init.size1_out(1), m.sample.size1_out(1),
                      m.sample.size1_in(2), m.sample.size1_out(2))
-        dialect = "scalar" if engine == "numba" else "numpy"
-        self._fns = tuple(compile_function(f, dialect) for f in (m.init, m.sample, m.substep))
-        self._kernel = _make_numba_kernel(*self._fns, self.dims) if engine == "numba" else None
+        if engine == "numba":
+            self._fns = None
+            self._kernel = _numba_kernel(m, self.dims)
+        else:
+            self._fns = tuple(compile_function(f, "numpy") for f in (m.init, m.sample, m.substep))
+            self._kernel = None
 
     def run(self, P: np.ndarray, seeds, duration_s: float, window_s=None, thresholds=None,
             traces: bool = False) -> BatchOutput:
