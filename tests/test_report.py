@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import base64
+import html as htmlmod
+import json
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -102,14 +105,42 @@ def test_report_without_thresholds_exits_2(tmp_path, capsys):
         write_report_html(tmp_path)
 
 
-@pytest.mark.skipif(not Path("/usr/bin/chromium").exists(), reason="/usr/bin/chromium not installed")
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+
+# appended to a copy of report.html: records script errors and, once loaded,
+# every image's decoded size, where --dump-dom shows them
+_PROBE = """<script>
+window.__errors = [];
+window.addEventListener("error", e => window.__errors.push(String(e.message || e.type)), true);
+window.addEventListener("load", () => {
+  const imgs = Array.from(document.images).map(i => [i.getAttribute("alt") || "", i.naturalWidth, i.naturalHeight]);
+  document.body.setAttribute("data-probe", JSON.stringify({imgs: imgs, errors: window.__errors}));
+});
+</script>"""
+
+
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium not installed (apt-get install chromium)")
 @pytest.mark.parametrize("which", ["nl", "lin"])
 def test_report_opens_in_headless_chromium(which, nl_out, lin_out, tmp_path):
+    """Chromium renders the report with no error, and decodes every figure it names."""
     out = nl_out if which == "nl" else lin_out
-    p = subprocess.run(["/usr/bin/chromium", "--headless", "--no-sandbox", "--disable-gpu",
-                        "--disable-background-networking", "--no-first-run", f"--user-data-dir={tmp_path}",
-                        "--dump-dom", (out / "report.html").resolve().as_uri()],
-                       capture_output=True, text=True, timeout=60)
+    page = tmp_path / "page"
+    page.mkdir()
+    for png in out.glob("*.png"):
+        shutil.copy(png, page / png.name)
+    html = (out / "report.html").read_text(encoding="utf-8")
+    (page / "report.html").write_text(html.replace("</body>", _PROBE + "</body>"), encoding="utf-8")
+    p = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                        "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000",
+                        "--dump-dom", (page / "report.html").as_uri()],
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "<h1>wcopt report" in p.stdout and "Provenance" in p.stdout
-    assert p.stdout.count("<img") == len(re.findall("<img", (out / "report.html").read_text()))
+    m = re.search(r'data-probe="([^"]*)"', p.stdout)
+    assert m, "the page's load event never fired"
+    probe = json.loads(htmlmod.unescape(m.group(1)))
+    assert probe["errors"] == []
+    n_img = len(re.findall(r"<img", html))
+    assert n_img >= 2 and len(probe["imgs"]) == n_img
+    for alt, w, h in probe["imgs"]:
+        assert w > 100 and h > 100, f"figure {alt!r} did not decode ({w}x{h})"

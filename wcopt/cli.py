@@ -54,12 +54,13 @@ def _cmd_run(args) -> int:
     report = format_report(ts)
     (out / "report.md").write_text(report)
     png = plot_margins(ts, out / "margins.png")
+    written = [yml, out / "report.md", png]
     if not args.no_report:
         from .report import write_report_html
-        write_report_html(out)
+        written.insert(0, write_report_html(out))
     if args.json:
         print(json.dumps({
-            "out": str(out), "thresholds_file": str(yml), "all_feasible": ts.all_feasible,
+            "out": str(out), "thresholds_file": str(yml), "files": [str(p) for p in written], "all_feasible": ts.all_feasible,
             "residuals": {r.residual: {k: v for k, v in r.to_dict().items() if not k.startswith("witness")}
                           for r in ts.residuals},
         }, indent=1))
@@ -68,7 +69,7 @@ def _cmd_run(args) -> int:
         for r in ts.residuals:
             print(f"{r.residual:8} {r.unit:5} {r.j_false:10.4g} {r.j_detect:10.4g} {r.threshold:10.4g} "
                   f"{r.margin:10.4g}  {'yes' if r.feasible else 'NO: ' + r.note}")
-        print(f"wrote {yml}, {out / 'report.md'}, {png}")
+        print("wrote " + ", ".join(str(p) for p in written))
     return 1 if (args.strict and not ts.all_feasible) else 0
 
 

@@ -430,7 +430,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     store = EvaluationStore.open(out_dir / "store.sqlite", chash, campaign.name)
     try:
         progress(f"{len(families)} families, {len(subs)} subproblems, budget {budget} x {restarts}; "
-                 f"compiling the simulator")
+                 f"loading the simulator (compiled once per machine, then cached)")
         done = store.done()
         pending = [s for s in subs if s.id not in done]
         sub_of = {s.id: s for s in subs}
