@@ -208,7 +208,13 @@ def _plt():
 
 
 def plot_witness_theta(ts: ThresholdSet, traces: list[WitnessTrace], path) -> Path:
-    """One subplot per residual: theta_j(t) of its J^f and J^d witnesses against J_th."""
+    """One subplot per residual: theta_j(t) of its J^f and J^d witnesses against J_th.
+
+    The y axis is logarithmic, so a fault-free witness orders of magnitude
+    below the faulty one still shows how close it comes to J_th; a marker
+    sits where each witness attains its bound (the sup, or the window
+    minimum).
+    """
     plt = _plt()
     names = [r.residual for r in ts.residuals]
     n = len(names)
@@ -217,28 +223,43 @@ def plot_witness_theta(ts: ThresholdSet, traces: list[WitnessTrace], path) -> Pa
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 2.1 * nrow + 0.6), squeeze=False)
     for k, r in enumerate(ts.residuals):
         ax = axes[k // ncol, k % ncol]
+        levels = [v for v in (r.j_false, r.threshold, r.j_detect) if math.isfinite(v) and v > 0]
+        top = max(levels, default=1.0)
         for tr in traces:
             if tr.residual != r.residual:
                 continue
+            th = np.asarray(tr.theta, dtype=float)
+            if th.size and np.isfinite(th).any():
+                top = max(top, float(np.nanmax(th)))
             if tr.side == "false":
-                ax.plot(tr.t, tr.theta, lw=1, color="tab:blue", label=f"J^f witness ({tr.family})")
+                ax.plot(tr.t, th, lw=1, color="tab:blue", label=f"J^f witness ({tr.family})")
+                if th.size:
+                    i = int(np.nanargmax(th))
+                    ax.plot(tr.t[i], th[i], "v", color="tab:blue", ms=4)
             else:
-                ax.plot(tr.t, tr.theta, lw=1, color="tab:green", label=f"J^d witness ({tr.family})")
+                ax.plot(tr.t, th, lw=1, color="tab:green", label=f"J^d witness ({tr.family})")
                 if all(math.isfinite(x) for x in tr.window_s):
                     ax.axvspan(tr.window_s[0], tr.window_s[1], color="tab:green", alpha=0.12,
                                label="detection window")
+                    inwin = (tr.t >= tr.window_s[0] - 1e-9) & (tr.t <= tr.window_s[1] + 1e-9)
+                    if inwin.any():
+                        i = int(np.flatnonzero(inwin)[np.nanargmin(th[inwin])])
+                        ax.plot(tr.t[i], th[i], "^", color="tab:green", ms=4)
         if math.isfinite(r.threshold):
             ax.axhline(r.threshold, color="tab:red", ls="--", lw=1, label=f"J_th = {r.threshold:.4g}")
+        ax.set_yscale("log")
+        ax.set_ylim(min(levels, default=top) / 30, top * 2)
         ax.set_title(f"{r.residual} [{r.unit}]" + ("" if r.feasible else "  INFEASIBLE"), fontsize=9,
                      color="black" if r.feasible else "red")
         ax.set_ylabel("theta", fontsize=8)
         ax.tick_params(labelsize=7)
-        ax.legend(fontsize=6, loc="upper left")
+        ax.legend(fontsize=6, loc="best")
     for k in range(n, nrow * ncol):
         axes[k // ncol, k % ncol].set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]", fontsize=8)
-    fig.suptitle("theta_j(t) of the witnesses against J_th", fontsize=10)
+    fig.suptitle("theta_j(t) of the witnesses against J_th (log scale; markers: where each bound is attained)",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
