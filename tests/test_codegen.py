@@ -1,10 +1,5 @@
 """casadi SX -> Python source: agreement with casadi, and the on-disk kernel cache."""
 
-import os
-import subprocess
-import sys
-import textwrap
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -63,34 +58,3 @@ def test_broken_source_is_not_left_importable(tmp_path, monkeypatch):
         import_source("X = 1 / 0\n", "bad")
     with pytest.raises(ZeroDivisionError):   # not a half-initialized module from sys.modules
         import_source("X = 1 / 0\n", "bad")
-
-
-_PROBE = textwrap.dedent("""
-    import sys
-    sys.path.insert(0, sys.argv[1])
-    from tests.test_nonlinear import toy_model
-    from wcopt.nonlinear import BatchSimulator
-    sim = BatchSimulator(toy_model(), engine="numba")
-    out = sim.run([[15.0, 1.0, 0.1, 0.0]], [1], 0.3)
-    st = sim._kernel.stats
-    print(sum(st.cache_hits.values()), sum(st.cache_misses.values()), repr(float(out.sup[0, 0])))
-""")
-
-
-def test_batched_kernel_is_compiled_once_across_processes(tmp_path):
-    """A second process loads the compiled kernel from disk (what dask and loky workers do)."""
-    pytest.importorskip("numba")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env = dict(os.environ, WCOPT_CACHE=str(tmp_path))
-
-    def probe():
-        res = subprocess.run([sys.executable, "-c", _PROBE, root], env=env, capture_output=True, text=True,
-                             timeout=300)
-        assert res.returncode == 0, res.stderr
-        hits, misses, value = res.stdout.split()
-        return int(hits), int(misses), value
-
-    first, second = probe(), probe()
-    assert first[:2] == (0, 1)        # compiled and written
-    assert second[:2] == (1, 0)       # loaded, not compiled
-    assert first[2] == second[2]      # same machine code, same bits

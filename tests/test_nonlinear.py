@@ -1,5 +1,11 @@
 """The batched nonlinear engine on a toy casadi model with a closed-form answer."""
 
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -62,6 +68,7 @@ def test_engines_agree():
     for f in ("sup", "window_min", "window_end"):
         np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-12)
     np.testing.assert_array_equal(a.sup_time_s, b.sup_time_s)
+    np.testing.assert_array_equal(a.window_min_time_s, b.window_min_time_s)
 
 
 def test_scenario_independent_of_batch():
@@ -86,6 +93,22 @@ def test_window_and_bad_input(sim):
         m.parameters([{"kk": 1.0}])
 
 
+def test_window_minimum_time(sim):
+    """|x| of a step response rises monotonically, so the window minimum is at the window's first frame;
+    with the command switched off inside the window (t0 after it starts: x = 0 until then) it is at 0."""
+    m = sim.model
+    P = m.parameters([{"k": 5.0, "t0": 0.2}, {"k": 5.0, "t0": 1.3}])
+    out = sim.run(P, [1, 1], 2.0, window_s=[[1.004, 1.8], [1.0, 1.8]], traces=True)
+    assert out.window_min_time_s[0, 0] == pytest.approx(1.01, abs=1e-12)   # first frame >= 1.004 s
+    ton = 0.2
+    assert out.window_min[0, 0] == pytest.approx(1 - np.exp(-5.0 * (1.01 - ton)), abs=1e-9)
+    assert out.window_min[1, 0] == 0.0 and out.window_min_time_s[1, 0] == pytest.approx(1.0, abs=1e-12)
+    k = int(round(out.window_min_time_s[0, 0] / 0.01))
+    assert out.theta[0, 0, k] == out.window_min[0, 0]
+    none = sim.run(P[:1], [1], 2.0)
+    assert np.isnan(none.window_min_time_s).all()
+
+
 def test_divergence_is_flagged_not_dropped(sim):
     m = sim.model
     P = m.parameters([{"k": 15.0}, {"k": -400.0}, {"k": 5.0}])   # the second one blows up
@@ -94,3 +117,42 @@ def test_divergence_is_flagged_not_dropped(sim):
     assert out.stall_count[1] > 0                 # the toy flags |x| > 100 as "stall"
     with pytest.raises(SimulationError, match="scenario 1"):
         sim.check(out)
+
+
+_PROBE = textwrap.dedent("""
+    import hashlib, sys
+    from pathlib import Path
+    import numpy as np
+    from wcopt.nonlinear import BatchSimulator
+    from wcopt.worstcase import load_nonlinear_model
+    m, _ = load_nonlinear_model(Path(sys.argv[1]))
+    sim = BatchSimulator(m)
+    P = np.tile([m.param_defaults[n] for n in m.param_names], (4, 1))
+    P[:, m.param_names.index("ka_scale")] = [0.75, 0.9, 1.1, 1.25]
+    out = sim.run(P, [1, 2, 3, 4], 3.0, window_s=np.tile([1.0, 2.5], (4, 1)))
+    digest = hashlib.sha256(out.sup.tobytes() + out.window_min.tobytes()).hexdigest()
+    print(sum(sim._kernel.stats.cache_hits.values()), sum(sim._kernel.stats.cache_misses.values()), digest)
+""")
+
+
+def test_every_process_computes_the_same_bits(tmp_path):
+    """A process that finds the kernel cache cold gets the same bits as every later one.
+
+    numba's freshly compiled parallel code can differ in the last bit from the
+    same code loaded from its disk cache (it did for the elevator model), so the
+    kernel is compiled in a child process and always run as loaded from the cache.
+    """
+    pytest.importorskip("numba")
+    model = Path(__file__).resolve().parents[1] / "models" / "elevator_nonlinear.py"
+    env = dict(os.environ, WCOPT_CACHE=str(tmp_path))
+
+    def probe():
+        res = subprocess.run([sys.executable, "-c", _PROBE, str(model)], env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert res.returncode == 0, res.stderr[-3000:]
+        hits, misses, digest = res.stdout.split()
+        return int(hits), int(misses), digest
+
+    cold, warm = probe(), probe()
+    assert cold[:2] == warm[:2] == (1, 0)     # both ran the kernel as loaded from the disk cache
+    assert cold[2] == warm[2]

@@ -85,6 +85,10 @@ def test_witness_replay_is_exact(which, nl_out, lin_out):
             t0, t1 = tr.window_s
             inwin = (tr.t >= t0 - 1e-9) & (tr.t <= t1 + 1e-9)
             assert float(tr.theta[inwin].min()) == tr.value
+        w = r.witness_false if tr.side == "false" else r.witness_detect
+        if which == "nl" or np.isfinite(w.time_s):   # the witness says when theta attains its bound
+            k = int(np.argmin(np.abs(tr.t - w.time_s)))
+            assert abs(tr.t[k] - w.time_s) < 1e-9 and tr.theta[k] == tr.value, (tr.residual, tr.side)
         assert tr.identical
 
 

@@ -18,9 +18,9 @@
 A witness ``scenario`` is either a linear :class:`~wcopt.simulate.Scenario`
 (scales, command, faults, noise seed and scale) or a
 :class:`~wcopt.nonlinear.NonlinearScenario` (every kernel parameter, the
-seed, the horizon and the detection window). The ``time_s`` of a J^d
-witness of a nonlinear campaign is ``.nan`` (the window minimum is kept,
-not its time).
+seed, the horizon and the detection window). The ``time_s`` of a witness is when
+theta attains the bound: the sup for J^f, the window minimum for J^d
+(``.nan`` only in files written before wcopt recorded it).
 
 Infinite values are written as ``.inf``; a missing threshold as ``null``.
 Floats are written with ``repr`` precision, so witnesses replay exactly.

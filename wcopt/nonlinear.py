@@ -174,6 +174,8 @@ class BatchOutput:
         When it is attained [s].
     window_min : ndarray, shape (n_scenarios, n_residuals)
         Smallest theta_j in the scenario's detection window (nan if none).
+    window_min_time_s : ndarray, shape (n_scenarios, n_residuals)
+        When it is attained, first time if repeated [s] (nan if no window).
     window_end : ndarray, shape (n_scenarios, n_residuals)
         theta_j at the end of the window (nan if none).
     first_fire_s : ndarray, shape (n_scenarios, n_residuals)
@@ -194,6 +196,7 @@ class BatchOutput:
     sup: np.ndarray
     sup_time_s: np.ndarray
     window_min: np.ndarray
+    window_min_time_s: np.ndarray
     window_end: np.ndarray
     first_fire_s: np.ndarray
     detection_time_s: np.ndarray
@@ -223,7 +226,7 @@ substep_j = _jit(substep_f)
 
 @numba.njit(parallel=True, error_model="numpy", cache=True)
 def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
-           sup, sup_k, wmin, wend, first_k, stall, diverged, tr_r, tr_th):
+           sup, sup_k, wmin, wmin_k, wend, first_k, stall, diverged, tr_r, tr_th):
     N = P.shape[0]
     for b in numba.prange(N):
         p = P[b].copy()
@@ -241,6 +244,7 @@ def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
         for j in range(NR):
             sup[b, j] = -np.inf
             wmin[b, j] = np.inf
+            wmin_k[b, j] = -1
             wend[b, j] = np.nan
             first_k[b, j] = -1
         n_stall = 0
@@ -258,6 +262,7 @@ def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
                 if k >= k_win0[b] and k <= k_win1[b]:
                     if v < wmin[b, j]:
                         wmin[b, j] = v
+                        wmin_k[b, j] = k
                     if k == k_win1[b]:
                         wend[b, j] = v
                 if first_k[b, j] < 0 and v >= thr[b, j]:
@@ -284,7 +289,18 @@ def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
 
 
 def _numba_kernel(model: NonlinearModel, dims) -> Callable:
-    """The model's batched kernel, compiled by numba or loaded from its disk cache."""
+    """The model's batched kernel, always as loaded from numba's disk cache.
+
+    Freshly compiled and cache-loaded ``parallel=True`` code are optimized
+    differently by numba and can differ in the last bit (measured on the
+    elevator model; numba issue 10617), and a process that has compiled the
+    kernel keeps running its fresh code even after reloading it. So that
+    every process (each worker, every resume, a witness replay) computes the
+    same bits, the kernel is compiled only in a short-lived child process,
+    which writes the cache; this process then loads it.
+    """
+    import warnings
+
     import numba
 
     from . import rng
@@ -292,11 +308,54 @@ def _numba_kernel(model: NonlinearModel, dims) -> Callable:
     # generator's source and the numba version are part of the file's hash
     rng_digest = hashlib.sha256(Path(rng.__file__).read_bytes()).hexdigest()[:16]
     text = (f"# wcopt batched kernel of model {model.name!r}; wcopt.rng {rng_digest}; numba {numba.__version__}\n"
-            + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n\n".format(*dims)
+            + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n".format(*dims)
+            + f"NP = {len(model.param_names)}\n\n"
             + "\n".join(generate_source(f, "scalar", name=n) for f, n in
                         ((model.init, "init_f"), (model.sample, "sample_f"), (model.substep, "substep_f")))
             + _KERNEL_SOURCE)
-    return import_source(text, "batch").kernel
+    module = import_source(text, "batch")
+    if not module.kernel.signatures and not _kernel_is_cached(module):
+        _compile_in_child(module.__file__)
+    if not _warm(module):
+        warnings.warn("numba could not cache the batched kernel (is the kernel cache folder writable? see "
+                      "WCOPT_CACHE); this process runs freshly compiled code, which may differ in the last bit "
+                      "from processes that load it from a cache", RuntimeWarning, stacklevel=3)
+    return module.kernel
+
+
+def _kernel_is_cached(module) -> bool:
+    """Whether numba's disk cache holds an index for the module's kernel."""
+    path = getattr(getattr(module.kernel, "_cache", None), "cache_path", None)
+    return bool(path) and any(Path(path).glob(Path(module.__file__).stem + ".kernel-*.nbi"))
+
+
+def _compile_in_child(path: str) -> None:
+    """Compile a kernel file in a child process, which writes numba's disk cache."""
+    import os
+    import subprocess
+    import sys
+
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
+    # imported exactly as this process imports it (same file, same module name: numba's cache
+    # records the module by name)
+    code = ("import sys\nfrom pathlib import Path\nfrom wcopt.codegen import import_source\n"
+            "from wcopt.nonlinear import _warm\n_warm(import_source(Path(sys.argv[1]).read_text(), 'batch'))\n")
+    res = subprocess.run([sys.executable, "-c", code, path], env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SimulationError(f"compiling the batched kernel {path} failed:\n{res.stderr[-3000:]}")
+
+
+def _warm(module) -> bool:
+    """Call the kernel once on an empty horizon; True if it came from the disk cache."""
+    kernel, NR = module.kernel, module.NR
+    if not kernel.signatures:
+        i64, f64 = np.zeros(1, dtype=np.int64), np.zeros((1, NR))
+        i64_2 = np.zeros((1, NR), dtype=np.int64)
+        kernel(np.zeros((1, module.NP)), i64.copy(), 0, 1, 0.01, 0.001, i64.copy(), i64.copy(), f64.copy(), False,
+               f64.copy(), i64_2.copy(), f64.copy(), i64_2.copy(), f64.copy(), i64_2.copy(), i64.copy(),
+               np.zeros(1, dtype=np.bool_), np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
+    return sum(kernel.stats.cache_hits.values()) > 0
 
 
 class BatchSimulator:
@@ -388,6 +447,7 @@ class BatchSimulator:
             raise SpecError(f"scenario {int(np.flatnonzero(late)[0])}: detection window starts after the horizon "
                             f"({window_s[late][0, 0]} s > {duration_s} s)")
         out = dict(sup=np.empty((N, nr)), sup_k=np.zeros((N, nr), dtype=np.int64), wmin=np.empty((N, nr)),
+                   wmin_k=np.full((N, nr), -1, dtype=np.int64),
                    wend=np.empty((N, nr)), first_k=np.empty((N, nr), dtype=np.int64),
                    stall=np.zeros(N, dtype=np.int64), diverged=np.zeros(N, dtype=np.bool_))
         shape = (N, nr, n_frames) if traces else (0, 0, 0)
@@ -395,7 +455,7 @@ class BatchSimulator:
         h = dt / m.n_substeps
         if self.engine == "numba":
             self._kernel(P, seeds, n_frames, m.n_substeps, dt, h, k0, k1, thr, traces,
-                         out["sup"], out["sup_k"], out["wmin"], out["wend"], out["first_k"],
+                         out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"], out["first_k"],
                          out["stall"], out["diverged"], tr_r, tr_th)
         else:
             self._run_numpy(P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th)
@@ -404,7 +464,8 @@ class BatchSimulator:
         first = np.where(out["first_k"] >= 0, out["first_k"] * dt, np.nan)
         det = np.where(np.isfinite(first).any(axis=1), np.nanmin(np.where(np.isfinite(first), first, np.inf), axis=1),
                        np.nan)
-        return BatchOutput(out["sup"], out["sup_k"] * dt, wmin, out["wend"], first, det, out["stall"],
+        wmin_t = np.where(out["wmin_k"] >= 0, out["wmin_k"] * dt, np.nan)
+        return BatchOutput(out["sup"], out["sup_k"] * dt, wmin, wmin_t, out["wend"], first, det, out["stall"],
                            out["diverged"], tr_r, tr_th, t)
 
     def _run_numpy(self, P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th):
@@ -428,6 +489,7 @@ class BatchSimulator:
         sup = np.full((N, nr), -np.inf)
         sup_k = np.zeros((N, nr), dtype=np.int64)
         wmin = np.full((N, nr), np.inf)
+        wmin_k = np.full((N, nr), -1, dtype=np.int64)
         wend = np.full((N, nr), np.nan)
         first = np.full((N, nr), -1, dtype=np.int64)
         stall = np.zeros(N, dtype=np.int64)
@@ -440,7 +502,9 @@ class BatchSimulator:
             sup = np.where(better, v, sup)
             sup_k = np.where(better, k, sup_k)
             inwin = ((k >= k0) & (k <= k1) & alive)[:, None]
-            wmin = np.where(inwin & (v < wmin), v, wmin)
+            lower = inwin & (v < wmin)
+            wmin_k = np.where(lower, k, wmin_k)
+            wmin = np.where(lower, v, wmin)
             wend = np.where(inwin & (k == k1)[:, None], v, wend)
             first = np.where((first < 0) & (v >= thr) & alive[:, None], k, first)
             if traces:
@@ -452,7 +516,7 @@ class BatchSimulator:
                 stall += np.where(alive, st[0].astype(np.int64), 0)
                 xc, xc2 = xc2.copy(), xc
             alive &= np.all(np.isfinite(xc), axis=0)
-        out.update(sup=sup, sup_k=sup_k, wmin=wmin, wend=wend, first_k=first, stall=stall, diverged=~alive)
+        out.update(sup=sup, sup_k=sup_k, wmin=wmin, wmin_k=wmin_k, wend=wend, first_k=first, stall=stall, diverged=~alive)
 
     def check(self, output: BatchOutput, describe=lambda b: f"scenario {b}") -> None:
         """Raise :class:`SimulationError` naming the first diverged scenario."""

@@ -239,7 +239,8 @@ class _Evaluator:
             rows = []
             for k, i in enumerate(todo):
                 vals = {"sup": res.sup[k].tolist(), "sup_t": res.sup_time_s[k].tolist(),
-                        "wmin": res.window_min[k].tolist(), "stall": int(res.stall_count[k])}
+                        "wmin": res.window_min[k].tolist(), "wmin_t": res.window_min_time_s[k].tolist(),
+                        "stall": int(res.stall_count[k])}
                 out[i] = vals
                 rows.append((fam.id, [float(v) for v in X[i]], vals, self.seed, wall))
             self.sink(rows)
@@ -508,7 +509,8 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                 elif entry == 1:
                     v = float(vals["wmin"][j])
                     if math.isfinite(v) and (best_d is None or v < best_d[0]):
-                        best_d = (v, fam, rec.x, math.nan)
+                        # "wmin_t" is absent from stores written before it was recorded
+                        best_d = (v, fam, rec.x, float(vals.get("wmin_t", [math.nan] * (j + 1))[j]))
             wf.append(_witness(best_f, campaign, model_path))
             wd.append(_witness(best_d, campaign, model_path) if best_d else None)
         n_eval = store.count()
@@ -540,7 +542,7 @@ def _witness(best, campaign: NonlinearCampaign, model_path: Path) -> Witness:
     params = fam.parameters(x)
     sc = NonlinearScenario(tuple(sorted(params.items())), campaign.noise.seed, campaign.duration_s,
                            tuple(float(w) for w in fam.window(params)))
-    return Witness(fam.id, sc, float(v), float(t))   # t is nan for a J^d witness (window minimum)
+    return Witness(fam.id, sc, float(v), float(t))
 
 
 def _versions() -> dict:
