@@ -13,7 +13,7 @@ compile separately, first, and the runs then load it. The growth with the
 number of cells is fitted as ``wall = fixed + per_subproblem * n``, and from
 the fit it estimates the wall time of a full-envelope campaign on a cluster.
 
-Usage: ``python benchmarks/scale.py [--quick] [--cells 1 2 4]``
+Usage: ``python benchmarks/scale.py [--quick] [--repeat 2] [--cells 1 2 4]``
 """
 
 from __future__ import annotations
@@ -54,6 +54,17 @@ def kernel_times(cache: Path) -> tuple[float, float]:
     return cold, warm
 
 
+def cluster_seconds() -> float:
+    """Wall time to start a 2-worker LocalCluster, connect a client and shut both down."""
+    from dask.distributed import Client, LocalCluster
+    t = time.perf_counter()
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    client = Client(cluster)
+    client.close()
+    cluster.close()
+    return time.perf_counter() - t
+
+
 def cells_campaign(n: int, folder: Path) -> Path:
     """paper.yaml with n operating-point cells (altitudes and speeds spread over RCAM's range)."""
     c = yaml.safe_load(PAPER.read_text())
@@ -70,6 +81,7 @@ def cells_campaign(n: int, folder: Path) -> Path:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="use the --quick budget (faster, less parallel work)")
+    ap.add_argument("--repeat", type=int, default=2, help="interleaved repeats per backend (best is kept)")
     ap.add_argument("--cells", type=int, nargs="*", default=[1, 2, 4], help="cell counts for the growth test")
     args = ap.parse_args(argv)
     q = ("--quick",) if args.quick else ()
@@ -84,17 +96,25 @@ def main(argv=None) -> int:
               f"in {load_s:.2f} s per process")
         os.environ["WCOPT_CACHE"] = str(tmp / "cache")
         times, ths = {}, {}
-        for label, extra in (("serial", ()), ("joblib x2", ("--workers", "2")),
-                             ("dask LocalCluster x2", ("--backend", "dask", "--workers", "2"))):
-            out = tmp / label.replace(" ", "_")
-            times[label] = run(PAPER, out, *q, *extra)
-            ths[label] = [(r.j_false, r.j_detect) for r in read_thresholds(out / "thresholds.yaml").residuals]
-        n_sub = read_thresholds(tmp / "serial" / "thresholds.yaml").provenance["search"]["subproblems"]
-        print(f"\n{'backend':24} {'wall s':>8} {'speed-up':>9}   ({n_sub} subproblems)")
-        for label, t in times.items():
-            print(f"{label:24} {t:8.1f} {times['serial'] / t:8.2f}x")
-        same = all(v == ths["serial"] for v in ths.values())
-        print(f"thresholds identical across backends: {same}")
+        runs = (("serial", ()), ("joblib x2", ("--workers", "2")),
+                ("dask LocalCluster x2", ("--backend", "dask", "--workers", "2")))
+        # interleaved repeats, best of each: this shared machine's speed drifts by 10-15 % over minutes
+        for rep in range(args.repeat):
+            for label, extra in runs:
+                out = tmp / f"{label.replace(' ', '_')}_{rep}"
+                times.setdefault(label, []).append(run(PAPER, out, *q, *extra))
+                ths.setdefault(label, []).append(
+                    [(r.j_false, r.j_detect) for r in read_thresholds(out / "thresholds.yaml").residuals])
+        n_sub = read_thresholds(tmp / "serial_0" / "thresholds.yaml").provenance["search"]["subproblems"]
+        best = {label: min(ts) for label, ts in times.items()}
+        print(f"\n{'backend':24} {'best wall s':>11} {'speed-up':>9}   all runs s   ({n_sub} subproblems, "
+              f"best of {args.repeat})")
+        for label, t in best.items():
+            print(f"{label:24} {t:11.1f} {best['serial'] / t:8.2f}x   "
+                  + " ".join(f"{x:.1f}" for x in times[label]))
+        print(f"dask LocalCluster x2 start-up and shut-down alone: {cluster_seconds():.1f} s")
+        same = all(v == ths["serial"][0] for vs in ths.values() for v in vs)
+        print(f"thresholds identical across backends and repeats: {same}")
         if len(args.cells) < 2:
             return 0
 

@@ -1,7 +1,7 @@
 """Progress of long runs: a bar on a terminal, clean lines elsewhere, and a log file.
 
-On a terminal, one status line is redrawn in place (bar, counts, ETA and the
-current best bounds per residual). When the output is not a terminal (piped
+On a terminal, a tqdm bar is redrawn in place (bar, counts, rate, ETA and the
+current best bounds per residual), fitted to the terminal's width. When the output is not a terminal (piped
 to a file, CI), plain lines are written with no control characters. Every
 message also goes, time-stamped, to ``run.log`` in the output folder, even
 with ``quiet``.
@@ -9,6 +9,8 @@ with ``quiet``.
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 import time
 
@@ -31,6 +33,15 @@ def format_eta(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
+def _terminal_size(stream) -> tuple[int, int]:
+    """(columns, lines) of the terminal behind ``stream``; (0, 0) if unknown."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+        return size.columns, size.lines
+    except (AttributeError, OSError, ValueError):
+        return 0, 0
+
+
 class Progress:
     """Reports a run's progress.
 
@@ -42,18 +53,22 @@ class Progress:
         Nothing on the stream (the log file still gets everything).
     log_path : path, optional
         Log file, appended to.
-    width : int
-        Bar width in characters.
+
+    Notes
+    -----
+    The ETA counts only the work done by this run: a resumed run starts
+    with the finished subproblems already done, and they do not make it look
+    faster than it is.
     """
 
-    def __init__(self, stream=None, quiet: bool = False, log_path=None, width: int = 24):
+    def __init__(self, stream=None, quiet: bool = False, log_path=None):
         self.stream = stream if stream is not None else sys.stderr
         self.quiet = quiet
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.width = width
         self.t0 = time.monotonic()
         self._log = open(log_path, "a", encoding="utf-8") if log_path else None
-        self._drawn = False
+        self._bar = None
+        self._first_done = None
 
     def _to_log(self, text: str) -> None:
         if self._log is not None:
@@ -65,37 +80,46 @@ class Progress:
         self._to_log(text)
         if self.quiet:
             return
-        if self._drawn:
-            self.stream.write("\r\x1b[2K")
-            self._drawn = False
-        self.stream.write(f"wcopt: {text}\n")
-        self.stream.flush()
+        if self._bar is not None:
+            self._bar.write(f"wcopt: {text}", file=self.stream)
+        else:
+            self.stream.write(f"wcopt: {text}\n")
+            self.stream.flush()
 
     def update(self, done: int, total: int, text: str, bounds: str = "") -> None:
         """Overall progress after a step: ``done`` of ``total`` units of work."""
+        if self._first_done is None:   # what was already done when this run started
+            self._first_done = max(done - 1, 0)
+            self.t0 = time.monotonic()
         elapsed = time.monotonic() - self.t0
-        eta = elapsed / done * (total - done) if done else float("nan")
+        worked = done - self._first_done
+        eta = elapsed / worked * (total - done) if worked > 0 else float("nan")
         head = f"[{done}/{total}] {100 * done / max(total, 1):3.0f}% ETA {format_eta(eta)}"
         self._to_log(f"{head} {text}" + (f" | {bounds}" if bounds else ""))
         if self.quiet:
             return
         if self.tty:
-            filled = int(self.width * done / max(total, 1))
-            bar = "#" * filled + "." * (self.width - filled)
-            line = f"[{bar}] {head[head.index(']') + 2:]} {done}/{total} | {bounds}"
-            cols = 200
-            self.stream.write("\r\x1b[2K" + line[:cols])
-            self._drawn = True
+            if self._bar is None:
+                from tqdm import tqdm
+                # a terminal that reports no size (a bare pty) would make tqdm hide the bar: fall back
+                # to $COLUMNS/$LINES or 100 x 24
+                dynamic = _terminal_size(self.stream)[0] > 0
+                cols, rows = shutil.get_terminal_size((100, 24))
+                self._bar = tqdm(total=total, initial=self._first_done, file=self.stream, dynamic_ncols=dynamic,
+                                 ncols=None if dynamic else cols, nrows=None if dynamic else rows,
+                                 unit="subproblem", desc="wcopt", leave=True, mininterval=0.2)
+            self._bar.total = total
+            self._bar.set_postfix_str(bounds, refresh=False)
+            self._bar.update(done - self._bar.n)
         else:
             self.stream.write(f"wcopt: {head} {text}" + (f" | {bounds}" if bounds else "") + "\n")
-        self.stream.flush()
+            self.stream.flush()
 
     def close(self) -> None:
         """End the status line and close the log."""
-        if self._drawn and not self.quiet:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._drawn = False
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
         if self._log is not None:
             self._log.close()
             self._log = None
