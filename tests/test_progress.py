@@ -45,12 +45,22 @@ def test_bar_redrawn_in_place_on_a_terminal():
 def test_eta_counts_only_this_runs_work(tmp_path):
     """A resumed run starts at 100 of 200 done; its ETA must not credit those to its own speed."""
     p = Progress(stream=io.StringIO(), log_path=tmp_path / "run.log")
-    p.update(101, 200, "first of this run")
+    p.start(100, 200)
     p.t0 -= 10.0                     # this run's first two subproblems took 10 s
     p.update(102, 200, "second")
     p.close()
     last = (tmp_path / "run.log").read_text().splitlines()[-1]
     assert "[102/200]" in last and "ETA 8:10" in last     # 98 left at 5 s each, not at 0.1 s
+
+
+def test_eta_when_work_arrives_in_blocks(tmp_path):
+    """Parallel runs report a whole family (7 subproblems) at once: the first block is timed too."""
+    p = Progress(stream=io.StringIO(), log_path=tmp_path / "run.log")
+    p.start(0, 21)
+    p.t0 -= 7.0
+    p.update(7, 21, "family done")
+    p.close()
+    assert "ETA 0:14" in (tmp_path / "run.log").read_text().splitlines()[-1]
 
 
 def test_quiet_still_logs(tmp_path):

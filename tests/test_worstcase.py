@@ -171,7 +171,7 @@ def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp
     killed = []
 
     def kill_a_busy_worker(msg):
-        if killed or "compiling" in msg:
+        if killed or " done " not in msg:   # only once a family has come back
             return
         busy = [w for w, tasks in client.processing().items() if tasks]
         if busy:
@@ -189,6 +189,67 @@ def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp
     assert killed, "no worker was busy when the first family returned"
     with EvaluationStore.open(tmp_path / "dk" / "store.sqlite", None, read_only=True) as st:
         keys = [(r.subproblem_id, r.x) for r in st.evaluations()]
+        n_done = len(st.done())
     assert len(keys) == len(set(keys)) == ts_ref.provenance["search"]["simulations"]
+    assert ts.provenance["search"]["simulated_this_run"] == len(keys)   # every row reached the store once
+    assert n_done == ts.provenance["search"]["subproblems"]             # the killed family was run again
     for a, b in zip(ts.residuals, ts_ref.residuals):
         assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
+
+
+def test_workers_do_not_need_the_drivers_files(uninterrupted, tmp_path):
+    """Tasks carry the campaign and the model's source: workers never read the driver's paths
+    (a cluster without a shared disk). The files are deleted once the driver has read them."""
+    import shutil
+    pytest.importorskip("distributed")
+    ts_ref, _ = uninterrupted
+    work = tmp_path / "copy"
+    shutil.copytree(ROOT / "models", work / "models")
+    (work / "campaigns").mkdir()
+    camp = work / "campaigns" / "nl_tiny.yaml"
+    camp.write_text(CAMPAIGN.read_text().replace("../../models/", "../models/"))
+
+    def delete_files(msg):
+        if "families to run" in msg and (work / "models").exists():
+            shutil.rmtree(work / "models")
+
+    ts = run_worstcase(load_campaign(camp), camp, tmp_path / "out", workers=2, backend="dask",
+                       progress=delete_files)
+    assert not (work / "models").exists()
+    for a, b in zip(ts.residuals, ts_ref.residuals):
+        assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
+
+
+def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    out = tmp_path / "o"
+    for address in ("tcp://127.0.0.1:1", "not-an-address"):
+        t0 = time.time()
+        code = main(["run", str(CAMPAIGN), "--out", str(out), "--quiet", "--backend", "dask",
+                     "--scheduler", address])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and address in err[0] and "cannot connect" in err[0], err
+        assert time.time() - t0 < 60
+
+
+def test_dask_missing_says_how_to_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)   # import dask.distributed -> ImportError
+    code = main(["run", str(CAMPAIGN), "--out", str(tmp_path / "o"), "--quiet", "--backend", "dask"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "pip install 'wcopt[dask]'" in err[0]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scheduler", "tcp://h:1", "--backend", "joblib"], "--scheduler needs --backend dask"),
+    (["--workers", "0"], "need at least 1"),
+])
+def test_bad_execution_options_fail_before_anything_is_written(tmp_path, capsys, argv, message):
+    out = tmp_path / "o"
+    code = main(["run", str(CAMPAIGN), "--out", str(out), "--quiet", *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and not out.exists()
+
+
+def test_execution_options_on_a_linear_campaign_are_refused(tmp_path, capsys):
+    code = main(["run", str(DATA / "tiny.yaml"), "--out", str(tmp_path / "o"), "--workers", "2"])
+    assert code == 2 and "apply to nonlinear campaigns" in capsys.readouterr().err

@@ -35,6 +35,12 @@ def _cmd_run(args) -> int:
     from .spec import NonlinearCampaign
 
     campaign = load_campaign(args.campaign)
+    if isinstance(campaign, NonlinearCampaign):
+        from .worstcase import check_backend
+        check_backend(args.workers, args.backend, args.scheduler)   # before anything is written
+    elif args.backend or args.scheduler or args.workers != 1:
+        raise SpecError(f"{args.campaign}: --workers, --backend and --scheduler apply to nonlinear campaigns "
+                        f"(kind: nonlinear); this linear campaign runs in one process")
     out = Path(args.out) if args.out else Path("out") / (campaign.name + ("-quick" if args.quick else ""))
     say = (lambda m: _say(f"wcopt: {m}", args.quiet or args.json))
     if isinstance(campaign, NonlinearCampaign):
@@ -59,11 +65,13 @@ def _cmd_run(args) -> int:
         from .report import write_report_html
         written.insert(0, write_report_html(out))
     if args.json:
-        print(json.dumps({
-            "out": str(out), "thresholds_file": str(yml), "files": [str(p) for p in written], "all_feasible": ts.all_feasible,
+        from .export import strict_json
+        print(json.dumps(strict_json({
+            "out": str(out), "thresholds_file": str(yml), "files": [str(p) for p in written],
+            "all_feasible": ts.all_feasible,
             "residuals": {r.residual: {k: v for k, v in r.to_dict().items() if not k.startswith("witness")}
                           for r in ts.residuals},
-        }, indent=1))
+        }), indent=1, allow_nan=False))
     else:
         print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")
         for r in ts.residuals:
@@ -344,10 +352,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
     r.add_argument("--no-report", action="store_true", help="skip report.html (it replays every witness)")
     r.add_argument("--workers", type=int, default=1,
-                   help="nonlinear campaigns: worker processes (joblib/loky); results do not depend on it")
+                   help="nonlinear campaigns: local worker processes (joblib, or the LocalCluster of "
+                        "--backend dask); results do not depend on it")
     r.add_argument("--backend", choices=["serial", "joblib", "dask"],
                    help="nonlinear campaigns: where families run (default: serial, or joblib with --workers > 1)")
-    r.add_argument("--scheduler", help="dask scheduler address tcp://HOST:PORT (default: a LocalCluster)")
+    r.add_argument("--scheduler", help="dask scheduler address tcp://HOST:PORT (implies --backend dask; "
+                                       "default: a LocalCluster of --workers processes)")
     r.add_argument("--quick", action="store_true",
                    help="nonlinear campaigns: a small version (budget <= 12 per subproblem, no restarts)")
     r.set_defaults(func=_cmd_run)

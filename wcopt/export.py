@@ -37,8 +37,28 @@ from . import __version__
 from .errors import SpecError
 from .thresholds import ResidualThreshold, ThresholdSet
 
-__all__ = ["SCHEMA_VERSION", "thresholds_to_dict", "thresholds_from_dict", "write_thresholds",
+__all__ = ["SCHEMA_VERSION", "json_number", "strict_json", "thresholds_to_dict", "thresholds_from_dict", "write_thresholds",
            "read_thresholds", "format_report", "plot_margins"]
+
+
+def json_number(x):
+    """Strict-JSON form of a float: finite as is, +-inf as ``"inf"``/``"-inf"``, nan/None as None."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return None
+    if isinstance(x, float) and math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return float(x)
+
+
+def strict_json(tree):
+    """A copy of a JSON-like tree with every float through :func:`json_number` (for ``allow_nan=False``)."""
+    if isinstance(tree, dict):
+        return {k: strict_json(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [strict_json(v) for v in tree]
+    if isinstance(tree, float):
+        return json_number(tree)
+    return tree
 
 SCHEMA_VERSION = 1
 

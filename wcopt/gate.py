@@ -34,7 +34,7 @@ from typing import Optional
 
 
 from .errors import SpecError
-from .export import read_thresholds
+from .export import json_number, read_thresholds
 from .thresholds import ThresholdSet
 
 __all__ = ["STATUSES", "GateEntry", "GateReport", "compare_thresholds", "format_gate", "junit_xml",
@@ -42,15 +42,6 @@ __all__ = ["STATUSES", "GateEntry", "GateReport", "compare_thresholds", "format_
 
 #: The status of a residual in a gate report.
 STATUSES = ("ok", "REGRESSED", "improved", "new", "missing")
-
-
-def _json_num(x: Optional[float]):
-    """Strict-JSON form of a float: finite as is, +-inf as ``"inf"``/``"-inf"``, nan/None as None."""
-    if x is None or math.isnan(x):
-        return None
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return float(x)
 
 
 def _g(x: Optional[float]) -> str:
@@ -105,10 +96,10 @@ class GateEntry:
 
     def to_dict(self) -> dict:
         """Strict-JSON-safe form (infinities as ``"inf"``, undefined as None)."""
-        return {"name": self.name, "unit": self.unit, "old_margin": _json_num(self.old_margin),
-                "new_margin": _json_num(self.new_margin), "change": _json_num(self.change),
+        return {"name": self.name, "unit": self.unit, "old_margin": json_number(self.old_margin),
+                "new_margin": json_number(self.new_margin), "change": json_number(self.change),
                 "old_feasible": self.old_feasible, "new_feasible": self.new_feasible,
-                "allowed": _json_num(self.allowed), "status": self.status, "regressed": self.regressed,
+                "allowed": json_number(self.allowed), "status": self.status, "regressed": self.regressed,
                 "reason": self.reason}
 
 

@@ -307,7 +307,10 @@ def _numba_kernel(model: NonlinearModel, dims) -> Callable:
     # numba does not see edits to functions a cached one calls: the noise
     # generator's source and the numba version are part of the file's hash
     rng_digest = hashlib.sha256(Path(rng.__file__).read_bytes()).hexdigest()[:16]
-    text = (f"# wcopt batched kernel of model {model.name!r}; wcopt.rng {rng_digest}; numba {numba.__version__}\n"
+    # one file per kind of CPU, so that a kernel cache shared by a cluster's nodes never serves a
+    # node code built for another CPU (numba would recompile it in-process)
+    text = (f"# wcopt batched kernel of model {model.name!r}; wcopt.rng {rng_digest}; numba {numba.__version__}; "
+            f"cpu {_host_cpu()}\n"
             + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n".format(*dims)
             + f"NP = {len(model.param_names)}\n\n"
             + "\n".join(generate_source(f, "scalar", name=n) for f, n in
@@ -321,6 +324,17 @@ def _numba_kernel(model: NonlinearModel, dims) -> Callable:
                       "WCOPT_CACHE); this process runs freshly compiled code, which may differ in the last bit "
                       "from processes that load it from a cache", RuntimeWarning, stacklevel=3)
     return module.kernel
+
+
+def _host_cpu() -> str:
+    """This machine's CPU name and a digest of its features, as numba's code generator sees them."""
+    try:
+        import llvmlite.binding as llvm
+        features = llvm.get_host_cpu_features().flatten()
+        return f"{llvm.get_host_cpu_name()} {hashlib.sha256(features.encode()).hexdigest()[:12]}"
+    except Exception:   # pragma: no cover - an llvmlite without these calls
+        import platform
+        return platform.machine()
 
 
 def _kernel_is_cached(module) -> bool:

@@ -86,11 +86,15 @@ class Progress:
             self.stream.write(f"wcopt: {text}\n")
             self.stream.flush()
 
+    def start(self, done: int, total: int) -> None:
+        """The work begins: ``done`` of ``total`` units are already finished (a resume)."""
+        self._first_done = done
+        self.t0 = time.monotonic()
+
     def update(self, done: int, total: int, text: str, bounds: str = "") -> None:
         """Overall progress after a step: ``done`` of ``total`` units of work."""
-        if self._first_done is None:   # what was already done when this run started
-            self._first_done = max(done - 1, 0)
-            self.t0 = time.monotonic()
+        if self._first_done is None:   # start() was not called: nothing was done before
+            self._first_done = 0
         elapsed = time.monotonic() - self.t0
         worked = done - self._first_done
         eta = elapsed / worked * (total - done) if worked > 0 else float("nan")

@@ -13,6 +13,10 @@
     |best value| against evaluations of every subproblem (from
     ``subproblems.json``; absent for linear campaigns).
 
+With S-bar it tabulates the isolation result of every family
+(:func:`family_isolation`: each family's hardest witness point replayed at
+J_th; nonlinear campaigns only).
+
 The HTML embeds the PNGs as base64 data URIs and its CSS inline, so it opens
 without network and stays readable when copied alone. Whatever the folder
 lacks (no ``subproblems.json``, no store) is skipped and the report says so.
@@ -34,7 +38,7 @@ import numpy as np
 from .errors import SpecError
 from .thresholds import ThresholdSet
 
-__all__ = ["WitnessTrace", "witness_traces", "plot_witness_theta", "plot_convergence", "write_report_html"]
+__all__ = ["WitnessTrace", "witness_traces", "FamilyIsolation", "family_isolation", "plot_witness_theta", "plot_convergence", "write_report_html"]
 
 
 @dataclass
@@ -116,6 +120,52 @@ def _nonlinear_simulator(path: Path):
     return _SIMULATORS[key]
 
 
+def _replay_batch(sim, scenarios, thresholds, traces: bool = False):
+    """Replay nonlinear scenarios of one horizon in a single batch.
+
+    Parameters
+    ----------
+    sim : BatchSimulator
+        The model's simulator (:func:`_nonlinear_simulator`).
+    scenarios : sequence of NonlinearScenario
+        Scenarios sharing ``duration_s`` [s].
+    thresholds : sequence of float or None
+        J_th per residual (model order) for the first-fire times; None: the
+        model's reference thresholds.
+    traces : bool
+        Keep theta(t).
+
+    Returns
+    -------
+    BatchOutput
+    """
+    durations = {float(sc.duration_s) for sc in scenarios}
+    if len(durations) != 1:
+        raise SpecError(f"one batch needs one horizon, got {sorted(durations)} s")
+    P = np.vstack([sim.model.parameters([dict(sc.parameters)]) for sc in scenarios])
+    return sim.run(P, [sc.seed for sc in scenarios], durations.pop(),
+                   window_s=[list(sc.window_s) for sc in scenarios], thresholds=thresholds, traces=traces)
+
+
+def _latched(first_fire_s, until_s: float = math.inf) -> np.ndarray:
+    """Latched signature of eq. (17): which residuals reached J_th by ``until_s``.
+
+    Parameters
+    ----------
+    first_fire_s : array_like, shape (n_residuals,)
+        First time [s] theta_j >= J_th,j (nan: never), as in
+        :attr:`wcopt.nonlinear.BatchOutput.first_fire_s`.
+    until_s : float
+        Time [s] the signature is read at (inf: the whole run).
+
+    Returns
+    -------
+    ndarray of bool, shape (n_residuals,)
+    """
+    first = np.asarray(first_fire_s, dtype=float)
+    return np.isfinite(first) & (first <= until_s + 1e-9)
+
+
 def witness_traces(ts: ThresholdSet) -> list[WitnessTrace]:
     """Replay every witness of ``ts`` and return its theta_j(t).
 
@@ -148,15 +198,14 @@ def witness_traces(ts: ThresholdSet) -> list[WitnessTrace]:
             by_duration.setdefault(float(items[i][2].scenario.duration_s), []).append(i)
         for duration, idx in by_duration.items():
             scs = [items[i][2].scenario for i in idx]
-            P = np.vstack([model.parameters([dict(sc.parameters)]) for sc in scs])
-            res = sim.run(P, [sc.seed for sc in scs], duration, window_s=[list(sc.window_s) for sc in scs],
-                          thresholds=th, traces=True)
+            res = _replay_batch(sim, scs, th, traces=True)
             for k, i in enumerate(idx):
                 name, side, w = items[i]
                 j = model.residuals.index(name)
                 got = float(res.sup[k, j] if side == "false" else res.window_min[k, j])
-                fired = [n for n, f in zip(model.residuals, np.isfinite(res.first_fire_s[k])) if f] if th else []
-                iso = isolate([n in fired for n in model.residuals], S, ts.faults) if th else ""
+                mask = _latched(res.first_fire_s[k])
+                fired = [n for n, f in zip(model.residuals, mask) if f] if th else []
+                iso = isolate(mask, S, ts.faults) if th else ""
                 out[i] = WitnessTrace(name, side, w.family, float(w.value), got, np.asarray(res.t),
                                       np.asarray(res.theta[k, j]), tuple(scs[k].window_s), fired, iso)
 
@@ -198,6 +247,216 @@ def witness_traces(ts: ThresholdSet) -> list[WitnessTrace]:
             out[i] = WitnessTrace(name, side, w.family, float(w.value), got, t, np.asarray(theta[j]),
                                   window, fired, iso)
     return out  # type: ignore[return-value]
+
+
+FAULT_FREE = "fault-free"   # last component of a fault-free family's id (wcopt.worstcase.expand)
+
+
+@dataclass
+class FamilyIsolation:
+    """Isolation (eq. 19) of one family's hardest witness point, replayed at J_th.
+
+    Attributes
+    ----------
+    family : str
+        Family id, e.g. ``"approach/m0:doublet/f0:bias-y2:+"``.
+    expected : str
+        The family's fault (its S-bar column), ``"none"`` for a fault-free
+        family, ``"?"`` when its subproblems match no single column.
+    fired : list of str
+        Residuals whose theta_j reached J_th,j (latched) by the end of the
+        detection window; over the whole run for a fault-free family.
+    isolated : str
+        :func:`wcopt.evaluate.isolate` of that signature against S-bar.
+    point : str
+        The subproblems whose witness the shown point is, e.g. ``"r5:detect"``.
+    margin : float
+        Margin ratio [-] of that point (:func:`_margin_ratio`: for a fault
+        family the smallest wmin_j/J_th,j over its must-fire residuals, for a
+        fault-free one the smallest J_th,j/sup_j; below 1: a residual is on
+        the wrong side of J_th).
+    n_points, n_correct : int
+        Distinct witness points of the family replayed, and how many of them
+        isolate to ``expected``.
+    replay_identical : bool
+        Every point's replayed bound equals its subproblem's stored value.
+    """
+
+    family: str
+    expected: str
+    fired: list
+    isolated: str
+    point: str
+    margin: float
+    n_points: int
+    n_correct: int
+    replay_identical: bool = True
+
+    @property
+    def ok(self) -> bool:
+        """Whether the hardest point isolates the expected fault."""
+        return self.isolated == self.expected
+
+
+def _side_entries(subs: list, names) -> np.ndarray:
+    """S-bar column a family's subproblems imply: 1 (J^d), 0 (J^f), -1 (none).
+
+    Parameters
+    ----------
+    subs : list of dict
+        The family's entries of ``subproblems.json``.
+    names : sequence of str
+        Residuals in bank order.
+
+    Returns
+    -------
+    ndarray of int, shape (n_residuals,)
+    """
+    entries = np.full(len(names), -1, dtype=int)
+    for s in subs:
+        entries[list(names).index(s["residual"])] = 1 if s["side"] == "detect" else 0
+    return entries
+
+
+def _family_column(family: str, entries, S) -> int | None:
+    """S-bar column of a family: -1 when fault-free, None when not unique.
+
+    A fault family has a J^d subproblem where its column is 1 and a J^f one
+    where it is 0 (:func:`wcopt.worstcase.expand`), so ``entries``
+    (:func:`_side_entries`) equals its column.
+    """
+    if family.rsplit("/", 1)[-1] == FAULT_FREE:
+        return -1
+    S = np.asarray(S, dtype=int)
+    hits = [c for c in range(S.shape[1]) if np.array_equal(S[:, c], entries)]
+    return hits[0] if len(hits) == 1 else None
+
+
+def _margin_ratio(sup, wmin, thresholds, entries) -> float:
+    """How far a scenario is from a wrong decision, as a ratio [-] (below 1: wrong).
+
+    With residuals that must fire (``entries == 1``): the smallest
+    wmin_j/J_th,j over them (how hard the fault is to detect). Without
+    (fault-free): the smallest J_th,j/sup_j over the residuals that must not
+    fire (how close it comes to a false alarm). nan counts as -inf.
+
+    Parameters
+    ----------
+    sup, wmin : array_like, shape (n_residuals,)
+        sup of theta_j over the run and its minimum in the detection window,
+        in each residual's unit.
+    thresholds : array_like, shape (n_residuals,)
+        J_th,j, in each residual's unit.
+    entries : array_like of int, shape (n_residuals,)
+        The family's S-bar column (all 0 when fault-free).
+
+    Returns
+    -------
+    float
+        inf when no residual is constrained.
+    """
+    th, e = np.asarray(thresholds, dtype=float), np.asarray(entries)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if (e == 1).any():
+            r = np.asarray(wmin, dtype=float)[e == 1] / th[e == 1]
+        else:
+            r = th[e == 0] / np.asarray(sup, dtype=float)[e == 0]
+    r = np.where(np.isnan(r), -np.inf, r)
+    return float(r.min()) if r.size else math.inf
+
+
+def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolation]:
+    """Replay every family's witness points at J_th and isolate them (eqs. 17-19).
+
+    Every distinct witness point of the subproblems of ``subproblems.json``
+    is replayed at ``ts``'s thresholds, all in one
+    :class:`~wcopt.nonlinear.BatchSimulator` batch, with the campaign's noise
+    seed and horizon (those of ``ts``'s witnesses). A point's signature is
+    latched (:func:`_latched`) up to the end of its detection window, or over
+    the whole run for a fault-free family, and isolated with
+    :func:`wcopt.evaluate.isolate` against S-bar. Each family reports its
+    hardest point: the smallest :func:`_margin_ratio` (first on ties).
+
+    Parameters
+    ----------
+    ts : ThresholdSet
+        Thresholds of a nonlinear campaign (every J_th finite).
+    subproblems : list of dict
+        ``subproblems.json`` of the same run (id, family, residual, side,
+        value, witness parameters).
+
+    Returns
+    -------
+    list of FamilyIsolation
+        One per family with at least one witness point, in the order of
+        ``subproblems``.
+
+    Raises
+    ------
+    SpecError
+        A threshold is not finite, the model file is missing, or its
+        residuals differ from ``ts``'s.
+    """
+    from .evaluate import isolate
+    from .nonlinear import NonlinearScenario
+    from .worstcase import Family
+
+    th = _finite_thresholds(ts)
+    if th is None:
+        raise SpecError("per-family isolation needs a finite threshold for every residual")
+    names = [r.residual for r in ts.residuals]
+    S = np.array(ts.designed, dtype=int)
+    model_file = ts.provenance.get("model", {}).get("file")
+    if not model_file:
+        raise SpecError("thresholds.yaml: provenance.model.file is missing; cannot replay the witnesses")
+    _, sim = _nonlinear_simulator(Path(model_file))
+    if list(sim.model.residuals) != names:
+        raise SpecError(f"model residuals {list(sim.model.residuals)} differ from thresholds.yaml's {names}")
+    ref = ts.residuals[0].witness_false.scenario    # common random numbers: one seed and horizon per campaign
+    win = ts.provenance.get("detection_window", {})
+    offs = (float(win.get("delay_s", 0.0)), float(win.get("delay_s", 0.0)) + float(win.get("length_s", math.inf)))
+
+    by_family: dict[str, list] = {}
+    for s in subproblems:
+        by_family.setdefault(s["family"], []).append(s)
+    scenarios: list = []
+    families = []   # (id, entries, column, [(point index, [subproblem entries])])
+    for fid, subs in by_family.items():
+        entries = _side_entries(subs, names)
+        col = _family_column(fid, entries, S)
+        fam = Family(id=fid, column=-1 if col == -1 else 0, fixed=(), variables=(), window_offset_s=offs)
+        points: dict[tuple, list] = {}
+        for s in subs:
+            if s.get("witness") is not None:
+                points.setdefault(tuple(sorted((k, float(v)) for k, v in s["witness"].items())), []).append(s)
+        idx = []
+        for key, owners in points.items():
+            scenarios.append(NonlinearScenario(key, ref.seed, ref.duration_s, fam.window(dict(key))))
+            idx.append((len(scenarios) - 1, owners))
+        families.append((fid, entries, col, idx))
+    res = _replay_batch(sim, scenarios, th) if scenarios else None
+
+    out = []
+    for fid, entries, col, idx in families:
+        if not idx:
+            continue
+        expected = "none" if col == -1 else "?" if col is None else ts.faults[col]
+        rows = []
+        identical = True
+        for k, owners in idx:
+            until = scenarios[k].window_s[1] if col != -1 else math.inf
+            mask = _latched(res.first_fire_s[k], until)
+            iso = isolate(mask, S, ts.faults)
+            rows.append((_margin_ratio(res.sup[k], res.window_min[k], th, entries), k, mask, iso, owners))
+            for s in owners:
+                j = names.index(s["residual"])
+                got = res.sup[k, j] if s["side"] == "false" else res.window_min[k, j]
+                identical &= float(got) == float(s["value"])
+        margin, k, mask, iso, owners = min(rows, key=lambda row: row[0])
+        point = ", ".join(f"{s['residual']}:{s['side']}" for s in owners)
+        out.append(FamilyIsolation(fid, expected, [n for n, f in zip(names, mask) if f], iso, point, margin,
+                                   len(rows), sum(row[3] == expected for row in rows), identical))
+    return out
 
 
 def _plt():
@@ -363,6 +622,66 @@ def _flat(d, prefix="") -> list:
     return rows
 
 
+def _read_subproblems(path: Path) -> tuple[list | None, str | None]:
+    """``subproblems.json`` and why it could not be read.
+
+    Returns
+    -------
+    subproblems : list of dict or None
+        None when the file is missing (a linear campaign) or unreadable.
+    error : str or None
+        Why it is unreadable.
+    """
+    if not path.is_file():
+        return None, None
+    try:
+        return json.loads(path.read_text()), None
+    except (OSError, ValueError) as exc:
+        return None, str(exc)
+
+
+_ISOLATION_RULE = (
+    "One row per family of <code>subproblems.json</code>. Every distinct witness point of the family's "
+    "subproblems is replayed at J_th (one batch). The row shows the <em>hardest</em> one, with the smallest "
+    "margin ratio: for a fault family the hardest to detect, min over the residuals that must fire "
+    "(S̄ = 1) of wmin_j/J_th,j; for a fault-free family the closest to a false alarm, min over the "
+    "residuals of J_th,j/sup_j (below 1: a residual is on the wrong side of its threshold). "
+    "Fired: residuals whose theta_j reached J_th,j by the end of the detection window, latched (eq. 17); "
+    "for a fault-free family, at any time of the run. Isolated: eq. (19) against S̄. Expected: the S̄ "
+    "column the family's J^d/J^f subproblems imply, <code>none</code> for a fault-free family. OK when "
+    "the hardest point isolates the expected fault; the last column counts the family's points that do.")
+
+
+def _family_isolation_html(ts: ThresholdSet, subproblems: list | None, notes: list) -> str:
+    """The per-family isolation table (:func:`family_isolation`), or why it is absent."""
+    head = "<h3>Isolation per fault family</h3>"
+    if subproblems is None:
+        return head + ('<p class="note">Per-family isolation needs the witness points of every family, which '
+                       "only a nonlinear campaign's <code>subproblems.json</code> records; there is none "
+                       "readable here, so only the witnesses above are isolated.</p>")
+    try:
+        fams = family_isolation(ts, subproblems)
+    except Exception as exc:  # a missing or changed model must not lose the rest of the report
+        msg = f"family isolation skipped: {type(exc).__name__}: {exc}"
+        notes.append(msg)
+        return head + f'<p class="bad">{_e(msg)}</p>'
+    rows = []
+    for f in fams:
+        result = ('<span class="ok">OK</span>' if f.ok else '<span class="bad">WRONG</span>')
+        counted = f"{f.n_correct}/{f.n_points}"
+        rows.append([f"<code>{_e(f.family)}</code>", _e(" ".join(f.fired) or "(none)"), _e(f.isolated),
+                     _e(f.expected), result, _e(f.point), _g(f.margin),
+                     counted if f.n_correct == f.n_points else f'<span class="bad">{counted}</span>'])
+    wrong = [f.family for f in fams if not f.ok]
+    if wrong:
+        notes.append(f"isolation WRONG for {len(wrong)} famil{'y' if len(wrong) == 1 else 'ies'}: {', '.join(wrong)}")
+    if any(not f.replay_identical for f in fams):
+        notes.append("some family witness replays differ from subproblems.json")
+    table = _table(["family", "fired", "isolated", "expected", "result", "hardest point (subproblems)",
+                    "margin ratio", "points OK"], rows, left=(0, 1, 2, 3, 4, 5))
+    return head + f'<div id="family-isolation">{table}</div><p class="note">{_ISOLATION_RULE}</p>'
+
+
 def write_report_html(out_dir) -> Path:
     """Write ``out_dir/report.html`` and its PNGs from a ``wcopt run`` folder.
 
@@ -453,31 +772,30 @@ def write_report_html(out_dir) -> Path:
     parts.append(_table(head, rows))
     parts.append('<p class="note">1: must fire (J^d), 0: must not fire (J^f), −1: don\'t care. '
                  "The witness table above gives, for each witness replayed at the designed thresholds, "
-                 "the residuals that fire and the isolated fault (eq. 19).</p>")
+                 "the residuals that fire and the isolated fault (eq. 19); the table below does so for "
+                 "every fault family.</p>")
     rows = []
     for r in ts.residuals:
         rows.append([_e(r.residual), f"<code>{_e(r.witness_false.family)}</code>" if r.witness_false else "–",
                      f"<code>{_e(r.witness_detect.family)}</code>" if r.witness_detect else "– (no fault to detect)"])
     parts.append(_table(["residual", "J^f witness family", "J^d witness family"], rows, left=(0, 1, 2)))
+    sp_path = out / "subproblems.json"
+    subproblems, sp_error = _read_subproblems(sp_path)
+    parts.append(_family_isolation_html(ts, subproblems, notes))
 
     # ---- convergence
     parts.append("<h2>Optimizer convergence</h2>")
-    sp_path = out / "subproblems.json"
-    if sp_path.is_file():
-        try:
-            subproblems = json.loads(sp_path.read_text())
-        except (OSError, ValueError) as exc:
-            subproblems = None
-            notes.append(f"subproblems.json unreadable: {exc}")
-            parts.append(f'<p class="bad">subproblems.json unreadable: {_e(exc)}</p>')
-        if subproblems is not None:
-            parts.append(_img(plot_convergence(subproblems, names, out / "convergence.png"),
-                              "best value against evaluations per subproblem"))
-            nfev = sum(int(s.get("nfev", 0)) for s in subproblems)
-            methods = sorted({str(s.get("method")) for s in subproblems})
-            parts.append(f"<p>{len(subproblems)} subproblems, {nfev} evaluations in total, "
-                         f"method(s): {_e(', '.join(methods))}. |best| is plotted: the J^f subproblems "
-                         "minimise −sup theta, the J^d ones the window minimum.</p>")
+    if sp_error is not None:
+        notes.append(f"subproblems.json unreadable: {sp_error}")
+        parts.append(f'<p class="bad">subproblems.json unreadable: {_e(sp_error)}</p>')
+    elif subproblems is not None:
+        parts.append(_img(plot_convergence(subproblems, names, out / "convergence.png"),
+                          "best value against evaluations per subproblem"))
+        nfev = sum(int(s.get("nfev", 0)) for s in subproblems)
+        methods = sorted({str(s.get("method")) for s in subproblems})
+        parts.append(f"<p>{len(subproblems)} subproblems, {nfev} evaluations in total, "
+                     f"method(s): {_e(', '.join(methods))}. |best| is plotted: the J^f subproblems "
+                     "minimise −sup theta, the J^d ones the window minimum.</p>")
     else:
         parts.append('<p class="note">No <code>subproblems.json</code> in this folder (a linear campaign, '
                      "which samples densely and refines instead of running per-subproblem optimizers): "

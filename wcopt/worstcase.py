@@ -17,9 +17,11 @@ numbers: every scenario of a campaign has the same seed, so each objective
 is deterministic.
 
 Every simulation is committed to the campaign's SQLite store
-(:class:`wcopt.store.EvaluationStore`) as it is made, keyed by its family
+(:class:`wcopt.store.EvaluationStore`), keyed by its family
 and point, with sup theta and the window minimum of all residuals: the
-subproblems of one family (one per residual) share their simulations. A resumed run replays the same
+subproblems of one family (one per residual) share their simulations. A
+serial run commits each batch as it is simulated; joblib and dask runs
+commit a family's rows when its worker returns them. A resumed run replays the same
 deterministic optimizers and answers every point already in the store
 from it, so no committed evaluation is redone and the result equals the
 uninterrupted run. Because one simulation serves every residual, J^f and
@@ -32,9 +34,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib.util
+import logging
 import math
+import os
 import platform
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Callable
@@ -42,7 +47,7 @@ from typing import Callable
 import numpy as np
 
 from . import __version__
-from .errors import ModelError, SimulationError, SpecError
+from .errors import ModelError, SimulationError, SpecError, WcoptError
 from .faults import FAULT_KINDS
 from .maneuvers import MANEUVER_KINDS
 from .nonlinear import BatchSimulator, NonlinearModel, NonlinearScenario
@@ -51,7 +56,8 @@ from .spec import NonlinearCampaign, campaign_hash, locate_error
 from .store import EvaluationStore
 from .thresholds import ThresholdSet, Witness, synthesize_thresholds
 
-__all__ = ["Family", "Subproblem", "load_nonlinear_model", "expand", "run_worstcase"]
+__all__ = ["Family", "Subproblem", "load_nonlinear_model", "model_bundle", "expand", "check_backend",
+           "run_worstcase"]
 
 _MV_FIELDS = ("amplitude_rad_s", "onset_s", "width_s", "dt_s", "duration_s", "f0_hz", "f1_hz", "n_z", "ramp_s")
 _FAULT_FIELDS = ("amplitude", "onset_s", "frequency_hz", "value", "gain", "i_runaway_mA")
@@ -114,7 +120,8 @@ def load_nonlinear_model(path: Path) -> tuple[NonlinearModel, object]:
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"{path}: model file not found")
-    name = f"wcopt_nlmodel_{hashlib.sha1(str(path).encode()).hexdigest()[:10]}"
+    # the module name carries the file's content: an edited model is imported afresh
+    name = f"wcopt_nlmodel_{hashlib.sha1(str(path).encode() + path.read_bytes()).hexdigest()[:12]}"
     if name in sys.modules:
         mod = sys.modules[name]
     else:
@@ -271,72 +278,135 @@ def _solve(sub: Subproblem, fam: Family, ev: _Evaluator, opt, budget: int, resta
 
 
 _WORKER_CACHE: dict = {}
+_WORKER_LOCK = threading.Lock()
 
 
-def _solve_family_task(task):
-    """Worker: all pending subproblems of one family; returns its new rows and results.
+def model_bundle(model_path: Path) -> tuple[tuple[str, str], ...]:
+    """The model file and the Python files beside it, as sorted ``(name, source)`` pairs.
 
-    Picklable plain data in and out, for joblib (loky) and dask workers alike:
-    ``task = (campaign_path, quick, family_index, subproblem_ids, known)``,
-    where ``known`` holds the family's committed evaluations as
-    ``[(x, values), ...]`` so a worker never opens the store (which only the
-    driver writes) and never recomputes a committed point. The simulator is
-    built once per worker process.
+    A model may import its siblings (``elevator_nonlinear.py`` loads
+    ``rcam_aircraft.py``), so the bundle is what a worker needs to rebuild the
+    model without seeing the driver's files, and its hash is what ties a store
+    to the model.
     """
-    campaign_path, quick, fam_index, sub_ids, known = task
-    try:  # one level of parallelism: the workers, not numba threads inside each of them
-        import numba
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):
-        pass
-    key = (campaign_path, quick)
+    model_path = Path(model_path)
+    files = sorted(model_path.parent.glob("*.py"))
+    return tuple((f.name, f.read_text(encoding="utf-8")) for f in files)
+
+
+def _bundle_sha(bundle) -> str:
+    h = hashlib.sha256()
+    for name, text in bundle:
+        h.update(name.encode() + b"\0" + text.encode() + b"\0")
+    return h.hexdigest()
+
+
+def _worker_state(spec: dict):
+    """(campaign, families, subproblems by id, simulator) for a task spec, built once per worker."""
+    key = spec["store_hash"]
     if key not in _WORKER_CACHE:
-        from .spec import load_campaign
-        campaign = load_campaign(campaign_path)
-        model, module = load_nonlinear_model((Path(campaign_path).parent / campaign.model).resolve())
+        from .codegen import kernel_cache_dir
+        # the driver's model files, written where this worker can import them (content-addressed)
+        folder = kernel_cache_dir().parent / "models" / _bundle_sha(spec["bundle"])[:20]
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, text in spec["bundle"]:
+            target = folder / name
+            if not target.exists() or target.read_text(encoding="utf-8") != text:
+                tmp = target.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(text, encoding="utf-8")
+                os.replace(tmp, target)
+        campaign = spec["campaign"]
+        model, module = load_nonlinear_model(folder / spec["model_name"])
         families, subs, _ = expand(campaign, model, module)
+        if [f.id for f in families] != spec["family_ids"]:
+            raise SpecError("worker: the campaign expands to other families than on the driver "
+                            "(different wcopt versions?)")
         _WORKER_CACHE.clear()
         _WORKER_CACHE[key] = (campaign, families, {s.id: s for s in subs}, BatchSimulator(model))
-    campaign, families, sub_by_id, sim = _WORKER_CACHE[key]
-    budget, restarts, polish = _settings(campaign, quick)
-    fam_id = families[fam_index].id
-    mem = {(fam_id, tuple(float(v) for v in x)): vals for x, vals in known}
-    rows_out: list = []
-
-    def sink(rows):
-        for r in rows:
-            mem[(r[0], tuple(r[1]))] = r[2]
-        rows_out.extend(rows)
-
-    ev = _Evaluator(sim, campaign, families, lambda fid, x: mem.get((fid, tuple(x))), sink)
-    results = {sid: _solve(sub_by_id[sid], families[fam_index], ev, campaign.optimizer, budget, restarts, polish)
-               for sid in sub_ids}
-    return fam_index, rows_out, results, ev.n_reused
+    return _WORKER_CACHE[key]
 
 
-def _run_tasks(tasks, backend: str, workers: int, scheduler: str | None):
-    """Yield task results as they complete, from joblib (loky) or dask.distributed."""
-    if backend == "joblib":
-        import joblib
-        yield from joblib.Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-            joblib.delayed(_solve_family_task)(tk) for tk in tasks)
-        return
+def _solve_family_task(spec: dict, task):
+    """Worker: all pending subproblems of one family; returns its new rows and results.
+
+    Picklable plain data in and out, for joblib (loky) and dask workers alike.
+    ``spec`` describes the campaign and carries the model's source files, so
+    a worker needs neither the driver's files nor a shared disk; ``task =
+    (family_index, subproblem_ids, known)``, where ``known`` holds the family's
+    committed evaluations as ``[(x, values), ...]`` so a worker never opens
+    the store (which only the driver writes) and never recomputes a committed
+    point. The simulator is built once per worker process; tasks of one
+    process run one at a time (a dask worker with several threads would
+    otherwise run the parallel kernel from two threads at once).
+    """
+    with _WORKER_LOCK:
+        try:  # one level of parallelism: the workers, not numba threads inside each of them
+            import numba
+            numba.set_num_threads(1)
+        except (ImportError, ValueError):
+            pass
+        fam_index, sub_ids, known = task
+        campaign, families, sub_by_id, sim = _worker_state(spec)
+        budget, restarts, polish = _settings(campaign, spec["quick"])
+        fam_id = families[fam_index].id
+        mem = {(fam_id, tuple(float(v) for v in x)): vals for x, vals in known}
+        rows_out: list = []
+
+        def sink(rows):
+            for r in rows:
+                mem[(r[0], tuple(r[1]))] = r[2]
+            rows_out.extend(rows)
+
+        ev = _Evaluator(sim, campaign, families, lambda fid, x: mem.get((fid, tuple(x))), sink)
+        results = {sid: _solve(sub_by_id[sid], families[fam_index], ev, campaign.optimizer, budget, restarts,
+                               polish) for sid in sub_ids}
+        return fam_index, rows_out, results, ev.n_reused
+
+
+def _dask_client(workers: int, scheduler: str | None):
+    """(client, cluster or None): a client of the given scheduler, or of a new LocalCluster."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise SpecError("--backend dask needs dask.distributed: pip install 'wcopt[dask]' "
                         "(or pip install 'dask[distributed]')") from None
-    cluster = None
     if scheduler:
-        client = Client(scheduler, timeout="20s")
-    else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
+        try:
+            return Client(scheduler, timeout="20s"), None
+        except (OSError, ValueError, TypeError) as exc:   # TimeoutError is an OSError
+            raise SpecError(f"--scheduler {scheduler}: cannot connect to a dask scheduler: "
+                            f"{type(exc).__name__}: {exc}") from None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def _run_tasks(spec: dict, tasks, backend: str, workers: int, scheduler: str | None, on_start=lambda n: None):
+    """Yield task results as they complete, from joblib (loky) or dask.distributed.
+
+    ``on_start(n_workers)`` is called once the workers are known.
+    """
+    if backend == "joblib":
+        import joblib
+        on_start(workers)
+        yield from joblib.Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
+            joblib.delayed(_solve_family_task)(spec, tk) for tk in tasks)
+        return
+    client, cluster = _dask_client(workers, scheduler)
+    from dask.distributed import as_completed
     try:
-        # a task that dies with its worker is retried elsewhere; its rows reach the driver once
-        futures = client.map(_solve_family_task, tasks, pure=False, retries=3)
+        on_start(len(client.scheduler_info().get("workers", {})))
+        spec_f = client.scatter(spec, broadcast=True)
+        # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
+        # a task that raises is not retried: the error is deterministic, and reported once
+        futures = client.map(_solve_family_task, [spec_f] * len(tasks), tasks, pure=False)
         for fut in as_completed(futures):
-            yield fut.result()
+            try:
+                yield fut.result()
+            except WcoptError:
+                raise
+            except Exception as exc:   # KilledWorker, lost connection, ...
+                raise SimulationError(f"dask: a family failed on the cluster: {type(exc).__name__}: {exc}") from None
     finally:
         client.close()
         if cluster is not None:
@@ -373,6 +443,18 @@ def _objective_value(vals: dict, sub: Subproblem) -> float:
     return v if math.isfinite(v) else math.inf
 
 
+def check_backend(workers: int, backend: str | None, scheduler: str | None) -> str:
+    """Validate the execution options; returns the backend (default: serial, or joblib if workers > 1)."""
+    if workers < 1:
+        raise SpecError(f"--workers {workers}: need at least 1")
+    backend = backend or ("serial" if workers == 1 and not scheduler else "joblib" if not scheduler else "dask")
+    if backend not in ("serial", "joblib", "dask"):
+        raise SpecError(f"--backend {backend!r}: use serial, joblib or dask")
+    if scheduler and backend != "dask":
+        raise SpecError("--scheduler needs --backend dask")
+    return backend
+
+
 def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bool = False,
                   progress: Callable[[str], None] = lambda m: None, workers: int = 1,
                   backend: str | None = None, scheduler: str | None = None) -> ThresholdSet:
@@ -407,6 +489,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     ThresholdSet
     """
     t_start = time.perf_counter()
+    backend = check_backend(workers, backend, scheduler)
     campaign_path = Path(campaign_path)
     model_path = (campaign_path.parent / campaign.model).resolve()
     try:
@@ -416,15 +499,9 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
         raise SpecError(locate_error(campaign_path, str(exc))) from None
     opt = campaign.optimizer
     budget, restarts, polish = _settings(campaign, quick)
-    if workers < 1:
-        raise SpecError(f"--workers {workers}: need at least 1")
-    backend = backend or ("serial" if workers == 1 else "joblib")
-    if backend not in ("serial", "joblib", "dask"):
-        raise SpecError(f"--backend {backend!r}: use serial, joblib or dask")
-    if scheduler and backend != "dask":
-        raise SpecError("--scheduler needs --backend dask")
-    # the store is tied to the campaign, the model file's content and the quick flag
-    model_sha = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    # the store is tied to the campaign, the content of the model and its sibling files, and the quick flag
+    bundle = model_bundle(model_path)
+    model_sha = _bundle_sha(bundle)
     chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}".encode()).hexdigest()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -440,6 +517,8 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
             if sid in sub_of:
                 _note_bound(running, model.residuals[sub_of[sid].residual], sub_of[sid].side, abs(res["fun"]))
         n_sim = n_reused = 0
+        if hasattr(progress, "start"):
+            progress.start(len(subs) - len(pending), len(subs))
         if backend == "serial":
             sim = BatchSimulator(model)
             ev = _Evaluator(sim, campaign, families, store.lookup, store.record_many)
@@ -449,7 +528,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                 _note_bound(running, model.residuals[sub.residual], sub.side, abs(best["fun"]))
                 _report(progress, len(subs) - len(pending) + k + 1, len(subs),
                         f"{sub.id}: {('J^f' if sub.side == 'false' else 'J^d')} {abs(best['fun']):.4g} "
-                        f"({ev.n_sim} simulated, {ev.n_reused} from the store)", running, model.residuals)
+                        f"({ev.n_sim} simulated, {ev.n_reused} reused)", running, model.residuals)
             n_sim, n_reused = ev.n_sim, ev.n_reused
         else:
             by_family: dict = {}
@@ -458,10 +537,19 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
             tasks = []
             for f, ids in sorted(by_family.items()):
                 known = [(list(r.x), r.values) for r in store.evaluations(families[f].id)]
-                tasks.append((str(campaign_path.resolve()), quick, f, ids, known))
+                tasks.append((f, ids, known))
+            spec = {"store_hash": chash, "campaign": campaign, "quick": quick, "model_name": model_path.name,
+                    "bundle": bundle, "family_ids": [f.id for f in families]}
             n_done = len(subs) - len(pending)
+
+            def started(n):
+                nonlocal workers
+                workers = n
+                progress(f"{len(tasks)} families to run on {n} {backend} worker(s)")
+
             # each family's rows are committed by this process as soon as its worker returns
-            for fam_index, rows, results, reused in _run_tasks(tasks, backend, workers, scheduler):
+            for fam_index, rows, results, reused in (_run_tasks(spec, tasks, backend, workers, scheduler, started)
+                                                     if tasks else ()):
                 store.record_many(rows)
                 for sid, best in results.items():
                     store.mark_done(sid, best)
@@ -472,7 +560,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                     s = sub_of[sid]
                     _note_bound(running, model.residuals[s.residual], s.side, abs(best["fun"]))
                 _report(progress, n_done, len(subs), f"family {families[fam_index].id} done "
-                        f"({n_sim} simulated, {n_reused} from the store, {backend} x {workers})",
+                        f"({n_sim} simulated, {n_reused} reused, {backend} x {workers})",
                         running, model.residuals)
 
         # per-subproblem results: best value, evaluations, method, convergence history, witness point
