@@ -1,8 +1,10 @@
-"""report.html: self-contained, names every residual, figures exist, witnesses replay exactly."""
+"""report.html: self-contained, names every residual, figures exist, witnesses replay exactly,
+every fault family isolated."""
 
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html as htmlmod
 import json
 import re
@@ -15,7 +17,7 @@ import pytest
 
 from wcopt.cli import main
 from wcopt.export import read_thresholds
-from wcopt.report import witness_traces, write_report_html
+from wcopt.report import family_isolation, witness_traces, write_report_html
 
 DATA = Path(__file__).parent / "data"
 PNG_SIG = b"\x89PNG\r\n\x1a\n"
@@ -33,6 +35,11 @@ def lin_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("report_lin")
     assert main(["run", str(DATA / "tiny.yaml"), "--out", str(out), "--quiet"]) == 0
     return out
+
+
+# a figure as _img writes it: the embedded PNG, then the note naming its file
+_FIGURE = re.compile(r'<img[^>]*src="([^"]+)"[^>]*alt="([^"]*)"[^>]*></p>\s*'
+                     r'<p class="note">Also written as <code>([^<]+)</code>')
 
 
 def _check_html(out: Path, pngs):
@@ -53,6 +60,21 @@ def _check_html(out: Path, pngs):
         assert f">{r.residual}<" in html
     for name in pngs:
         assert (out / name).read_bytes().startswith(PNG_SIG), name
+    # the files the HTML itself says it wrote: each exists, is a PNG, and is the figure embedded above it
+    named = [htmlmod.unescape(n) for n in re.findall(r"Also written as <code>([^<]+)</code>", html)]
+    assert sorted(named) == sorted(pngs) and len(set(named)) == len(named)
+    figures = _FIGURE.findall(html)
+    assert len(figures) == len(imgs) == len(named)
+    for src, alt, name in figures:
+        name = htmlmod.unescape(name)
+        assert alt.strip(), f"{name}: figure without alt text"
+        assert Path(name).name == name and name.endswith(".png"), name
+        data = (out / name).read_bytes()
+        assert data.startswith(PNG_SIG), name
+        if src.startswith("data:"):
+            assert base64.b64decode(src.split(",", 1)[1]) == data, f"{name} differs from the embedded figure"
+        else:
+            assert htmlmod.unescape(src) == name
     return html
 
 
@@ -67,6 +89,7 @@ def test_linear_report_skips_what_is_missing(lin_out):
     assert not (lin_out / "convergence.png").exists()
     assert "No <code>subproblems.json</code>" in html and "No <code>store.sqlite</code>" in html
     assert "DIFFERENT" not in html
+    assert "Per-family isolation needs" in html and 'id="family-isolation"' not in html
 
 
 @pytest.mark.parametrize("which", ["nl", "lin"])
@@ -90,6 +113,104 @@ def test_witness_replay_is_exact(which, nl_out, lin_out):
             k = int(np.argmin(np.abs(tr.t - w.time_s)))
             assert abs(tr.t[k] - w.time_s) < 1e-9 and tr.theta[k] == tr.value, (tr.residual, tr.side)
         assert tr.identical
+
+
+def _family_rows(html: str) -> dict:
+    """The per-family isolation table of report.html as {family: {column: cell text}}."""
+    m = re.search(r'<div id="family-isolation">(.*?)</div>', html, re.S)
+    assert m, "no per-family isolation table"
+    head = [htmlmod.unescape(re.sub(r"<[^>]+>", "", c)) for c in re.findall(r"<th[^>]*>(.*?)</th>", m.group(1))]
+    rows = {}
+    for tr in re.findall(r"<tbody>(.*)</tbody>", m.group(1), re.S)[0].split("</tr>")[:-1]:
+        cells = [htmlmod.unescape(re.sub(r"<[^>]+>", "", c)) for c in re.findall(r"<td[^>]*>(.*?)</td>", tr)]
+        row = dict(zip(head, cells))
+        assert row["family"] not in rows, f"two rows for {row['family']}"
+        rows[row["family"]] = row
+    return rows
+
+
+def _expected_faults(campaign_file: Path) -> dict:
+    """{family id: its fault, or "none"} from the campaign itself (wcopt.worstcase.expand)."""
+    from wcopt.spec import load_campaign
+    from wcopt.worstcase import expand, load_nonlinear_model
+    campaign = load_campaign(campaign_file)
+    model, module = load_nonlinear_model((campaign_file.parent / campaign.model).resolve())
+    families, _, _ = expand(campaign, model, module)
+    return {f.id: "none" if f.column < 0 else model.faults[f.column] for f in families}
+
+
+def test_family_isolation_table(nl_out):
+    """One row per family of nl_tiny, its fault expected, a fired pattern S-bar allows, and all OK."""
+    html = (nl_out / "report.html").read_text(encoding="utf-8")
+    rows = _family_rows(html)
+    sp = json.loads((nl_out / "subproblems.json").read_text())
+    families = list(dict.fromkeys(s["family"] for s in sp))
+    expected = _expected_faults(DATA / "nl_tiny.yaml")
+    assert list(rows) == families and set(families) == set(expected)
+    assert sum("fault-free" in f for f in families) == 1 and len(families) == 3
+    ts = read_thresholds(nl_out / "thresholds.yaml")
+    names = [r.residual for r in ts.residuals]
+    S = np.array(ts.designed)
+    for fam, row in rows.items():
+        assert row["expected"] == expected[fam], fam
+        fired = set() if row["fired"] == "(none)" else set(row["fired"].split())
+        assert fired <= set(names), fam
+        if expected[fam] == "none":
+            assert fired == set(), fam
+        else:
+            col = S[:, ts.faults.index(expected[fam])]
+            assert {n for n, v in zip(names, col) if v == 1} <= fired, fam
+            assert not fired & {n for n, v in zip(names, col) if v == 0}, fam
+        assert row["isolated"] == expected[fam] and row["result"] == "OK", row
+        k, n = map(int, row["points OK"].split("/"))
+        assert k == n >= 1, row
+        assert float(row["margin ratio"]) > 1, row
+    assert "isolation wrong" not in html and "differ from their stored values" not in html
+
+
+def _with_threshold(ts, residual: str, value: float):
+    res = tuple(dataclasses.replace(r, threshold=value) if r.residual == residual else r for r in ts.residuals)
+    return dataclasses.replace(ts, residuals=res)
+
+
+def test_family_isolation_goes_wrong_with_wrong_thresholds(nl_out):
+    """A must-fire threshold above every theta loses the fault; one below J^f makes fault-free fire."""
+    ts = read_thresholds(nl_out / "thresholds.yaml")
+    sp = json.loads((nl_out / "subproblems.json").read_text())
+    expected = _expected_faults(DATA / "nl_tiny.yaml")
+    base = {f.family: f for f in family_isolation(ts, sp)}
+    assert all(f.ok and f.n_correct == f.n_points and f.replay_identical for f in base.values())
+
+    # r5 must fire for fs2 (the bias family) and not for fa: without it the bias signature matches no column
+    r5 = ts.residual("r5")
+    got = {f.family: f for f in family_isolation(_with_threshold(ts, "r5", 1e3 * r5.j_detect), sp)}
+    for fam, f in got.items():
+        if expected[fam] == "fs2":
+            assert not f.ok and f.isolated != "fs2" and "r5" not in f.fired, f
+            assert f.margin < 1 and f.n_correct == 0, f
+        else:
+            assert f.ok and f.fired == base[fam].fired, f
+
+    # r7 below its fault-free J^f: the fault-free family raises an alarm
+    r7 = ts.residual("r7")
+    got = {f.family: f for f in family_isolation(_with_threshold(ts, "r7", 0.5 * r7.j_false), sp)}
+    ff = [f for fam, f in got.items() if expected[fam] == "none"]
+    assert len(ff) == 1 and not ff[0].ok and "r7" in ff[0].fired and ff[0].margin <= 0.5, ff
+
+
+def test_report_shows_wrong_isolation(nl_out, tmp_path):
+    """report.html marks the family WRONG and says so in its notes."""
+    from wcopt.export import write_thresholds
+    out = tmp_path / "run"
+    out.mkdir()
+    shutil.copy(nl_out / "subproblems.json", out / "subproblems.json")
+    ts = read_thresholds(nl_out / "thresholds.yaml")
+    write_thresholds(_with_threshold(ts, "r5", 1e3 * ts.residual("r5").j_detect), out / "thresholds.yaml")
+    html = write_report_html(out).read_text(encoding="utf-8")
+    rows = _family_rows(html)
+    bias = [fam for fam, e in _expected_faults(DATA / "nl_tiny.yaml").items() if e == "fs2"]
+    assert [fam for fam, row in rows.items() if row["result"] == "WRONG"] == bias
+    assert f"isolation wrong in 1 family(ies): {bias[0]}" in html
 
 
 def test_report_command_rebuilds(nl_out, capsys):

@@ -253,3 +253,39 @@ def test_bad_execution_options_fail_before_anything_is_written(tmp_path, capsys,
 def test_execution_options_on_a_linear_campaign_are_refused(tmp_path, capsys):
     code = main(["run", str(DATA / "tiny.yaml"), "--out", str(tmp_path / "o"), "--workers", "2"])
     assert code == 2 and "apply to nonlinear campaigns" in capsys.readouterr().err
+
+
+def test_report_rebuilds_thresholds_from_the_store_alone(uninterrupted, tmp_path, capsys):
+    import shutil
+    import sqlite3
+    from wcopt.export import read_thresholds
+    ts_ref, out_ref = uninterrupted
+    out = tmp_path / "copy"
+    shutil.copytree(out_ref, out)
+    ref_subs = json.loads((out / "subproblems.json").read_text())
+    for name in ("thresholds.yaml", "subproblems.json"):
+        (out / name).unlink()
+    assert main(["report", str(out)]) == 0
+    assert "rebuilt" in capsys.readouterr().out
+    ts = read_thresholds(out / "thresholds.yaml")
+    for a, b in zip(ts.residuals, ts_ref.residuals):
+        assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
+        assert repr(a.witness_false.scenario) == repr(b.witness_false.scenario)   # repr: nan == nan
+        assert repr(a.witness_detect) == repr(b.witness_detect)
+    assert ts.provenance["search"]["simulated_this_run"] == 0        # nothing was simulated
+    new_subs = json.loads((out / "subproblems.json").read_text())
+    assert [(s["id"], s["value"]) for s in new_subs] == [(s["id"], s["value"]) for s in ref_subs]
+    assert (out / "report.html").is_file()
+
+    # a run that has not finished is refused, and nothing is simulated
+    con = sqlite3.connect(out / "store.sqlite")
+    con.execute("DELETE FROM done WHERE subproblem_id = (SELECT subproblem_id FROM done LIMIT 1)")
+    con.commit()
+    con.close()
+    (out / "thresholds.yaml").unlink()
+    n_before = EvaluationStore.open(out / "store.sqlite", None, read_only=True).count()
+    assert main(["report", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has not finished" in err[0] and "resumes it" in err[0]
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        assert st.count() == n_before

@@ -1,8 +1,10 @@
-"""Command line: ``wcopt run | signatures | simulate | gate``.
+"""Command line: ``wcopt run | signatures | simulate | gate | report``.
 
-Exit codes: 0 success; 1 the run finished but ``--strict`` found a residual
-without a threshold, or ``gate`` found a margin regression; 2 bad input (one line on stderr naming the file and
-the field, never a traceback); 130 interrupted.
+Exit codes: 0 success; 1 the command ran and its check failed (``run --strict``
+found a residual without a threshold, ``gate`` a margin regression, ``simulate
+--witness`` a replay that is not bit-identical); 2 bad input or a failed run
+(one line on stderr naming the file and the field, the scenario or the
+scheduler, never a traceback); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -329,8 +331,19 @@ def _cmd_report(args) -> int:
     from .report import write_report_html
 
     out = Path(args.outdir)
-    if not (out / "thresholds.yaml").is_file():
-        raise SpecError(f"{out}: no thresholds.yaml here (give the output folder of `wcopt run`)")
+    if args.campaign or not (out / "thresholds.yaml").is_file() or (
+            (out / "store.sqlite").is_file() and not (out / "subproblems.json").is_file()):
+        if not (out / "store.sqlite").is_file():
+            raise SpecError(f"{out}: no thresholds.yaml and no store.sqlite here (give the output folder of "
+                            f"`wcopt run`)")
+        from .export import format_report, plot_margins, write_thresholds
+        from .worstcase import rebuild_from_store
+        ts = rebuild_from_store(out, args.campaign)
+        write_thresholds(ts, out / "thresholds.yaml")
+        (out / "report.md").write_text(format_report(ts))
+        plot_margins(ts, out / "margins.png")
+        print(f"rebuilt {out / 'thresholds.yaml'}, {out / 'subproblems.json'} and {out / 'report.md'} "
+              f"from {out / 'store.sqlite'}")
     path = write_report_html(out)
     print(f"wrote {path}")
     return 0
@@ -405,8 +418,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     h = sub.add_parser("report", help="rebuild report.html and its PNGs from a run's output folder",
                        description="Write OUTDIR/report.html (self-contained) and margins.png, witness_theta.png "
-                                   "and convergence.png from thresholds.yaml, subproblems.json and the store.")
+                                   "and convergence.png. For a nonlinear run whose thresholds.yaml or "
+                                   "subproblems.json is missing, first rebuild them from store.sqlite "
+                                   "(no simulation; a run that has not finished is refused).")
     h.add_argument("outdir", metavar="OUTDIR", help="output folder of `wcopt run`")
+    h.add_argument("--campaign", help="nonlinear campaigns: rebuild thresholds.yaml and subproblems.json from the "
+                                      "store with this campaign file (default: when they are missing, the "
+                                      "campaign recorded in OUTDIR/run.json)")
     h.set_defaults(func=_cmd_report)
     return p
 

@@ -38,7 +38,8 @@ import numpy as np
 from .errors import SpecError
 from .thresholds import ThresholdSet
 
-__all__ = ["WitnessTrace", "witness_traces", "FamilyIsolation", "family_isolation", "plot_witness_theta", "plot_convergence", "write_report_html"]
+__all__ = ["WitnessTrace", "witness_traces", "FamilyIsolation", "family_isolation", "plot_witness_theta",
+           "plot_convergence", "write_report_html"]
 
 
 @dataclass
@@ -369,13 +370,14 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
     """Replay every family's witness points at J_th and isolate them (eqs. 17-19).
 
     Every distinct witness point of the subproblems of ``subproblems.json``
-    is replayed at ``ts``'s thresholds, all in one
-    :class:`~wcopt.nonlinear.BatchSimulator` batch, with the campaign's noise
-    seed and horizon (those of ``ts``'s witnesses). A point's signature is
-    latched (:func:`_latched`) up to the end of its detection window, or over
-    the whole run for a fault-free family, and isolated with
-    :func:`wcopt.evaluate.isolate` against S-bar. Each family reports its
-    hardest point: the smallest :func:`_margin_ratio` (first on ties).
+    and of the bounds of ``ts`` (:func:`_family_points`) is replayed at
+    ``ts``'s thresholds, all in one :class:`~wcopt.nonlinear.BatchSimulator`
+    batch, with the campaign's noise seed and horizon (those of ``ts``'s
+    witnesses). A point's signature is latched (:func:`_latched`) up to the
+    end of its detection window, or over the whole run for a fault-free
+    family, and isolated with :func:`wcopt.evaluate.isolate` against S-bar.
+    Each family reports its hardest point: the smallest
+    :func:`_margin_ratio` (the first on ties).
 
     Parameters
     ----------
@@ -420,17 +422,13 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
     for s in subproblems:
         by_family.setdefault(s["family"], []).append(s)
     scenarios: list = []
-    families = []   # (id, entries, column, [(point index, [subproblem entries])])
+    families = []   # (id, entries, column, [(index in scenarios, owners)])
     for fid, subs in by_family.items():
         entries = _side_entries(subs, names)
         col = _family_column(fid, entries, S)
         fam = Family(id=fid, column=-1 if col == -1 else 0, fixed=(), variables=(), window_offset_s=offs)
-        points: dict[tuple, list] = {}
-        for s in subs:
-            if s.get("witness") is not None:
-                points.setdefault(tuple(sorted((k, float(v)) for k, v in s["witness"].items())), []).append(s)
         idx = []
-        for key, owners in points.items():
+        for key, owners in _family_points(ts, fid, subs).items():
             scenarios.append(NonlinearScenario(key, ref.seed, ref.duration_s, fam.window(dict(key))))
             idx.append((len(scenarios) - 1, owners))
         families.append((fid, entries, col, idx))
@@ -446,17 +444,54 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
         for k, owners in idx:
             until = scenarios[k].window_s[1] if col != -1 else math.inf
             mask = _latched(res.first_fire_s[k], until)
-            iso = isolate(mask, S, ts.faults)
-            rows.append((_margin_ratio(res.sup[k], res.window_min[k], th, entries), k, mask, iso, owners))
-            for s in owners:
-                j = names.index(s["residual"])
-                got = res.sup[k, j] if s["side"] == "false" else res.window_min[k, j]
-                identical &= float(got) == float(s["value"])
-        margin, k, mask, iso, owners = min(rows, key=lambda row: row[0])
-        point = ", ".join(f"{s['residual']}:{s['side']}" for s in owners)
-        out.append(FamilyIsolation(fid, expected, [n for n, f in zip(names, mask) if f], iso, point, margin,
-                                   len(rows), sum(row[3] == expected for row in rows), identical))
+            rows.append((_margin_ratio(res.sup[k], res.window_min[k], th, entries), mask,
+                         isolate(mask, S, ts.faults), owners))
+            for name, side, value, _ in owners:
+                j = names.index(name)
+                got = res.sup[k, j] if side == "false" else res.window_min[k, j]
+                identical &= float(got) == float(value)
+        margin, mask, iso, owners = min(rows, key=lambda row: row[0])
+        out.append(FamilyIsolation(fid, expected, [n for n, f in zip(names, mask) if f], iso,
+                                   ", ".join(o[3] for o in owners), margin, len(rows),
+                                   sum(row[2] == expected for row in rows), identical))
     return out
+
+
+def _family_points(ts: ThresholdSet, family: str, subs: list) -> dict:
+    """Distinct witness points of one family: its subproblems' and ``ts``'s.
+
+    Parameters
+    ----------
+    ts : ThresholdSet
+        Its J^f/J^d witnesses of ``family`` join the points (the final bounds
+        are taken over every stored evaluation, so they may be none of the
+        subproblems' optima).
+    family : str
+        Family id.
+    subs : list of dict
+        The family's entries of ``subproblems.json``.
+
+    Returns
+    -------
+    dict
+        Sorted ``(parameter, value)`` pairs -> owners, a list of
+        ``(residual, side, stored value, label)``; labels read ``r5:detect``
+        (a subproblem) or ``J^d(r5)`` (a bound of ``thresholds.yaml``).
+    """
+    from .nonlinear import NonlinearScenario
+
+    points: dict[tuple, list] = {}
+    for s in subs:
+        if s.get("witness") is not None:
+            key = tuple(sorted((k, float(v)) for k, v in s["witness"].items()))
+            label = f"{s['residual']}:{s['side']}"
+            points.setdefault(key, []).append((s["residual"], s["side"], s["value"], label))
+    for name, side, w in _witnesses(ts):
+        if w.family == family and isinstance(w.scenario, NonlinearScenario):
+            key = tuple(sorted((k, float(v)) for k, v in w.scenario.parameters))
+            label = f"{'J^f' if side == 'false' else 'J^d'}({name})"
+            points.setdefault(key, []).append((name, side, w.value, label))
+    return points
 
 
 def _plt():
@@ -641,15 +676,16 @@ def _read_subproblems(path: Path) -> tuple[list | None, str | None]:
 
 
 _ISOLATION_RULE = (
-    "One row per family of <code>subproblems.json</code>. Every distinct witness point of the family's "
-    "subproblems is replayed at J_th (one batch). The row shows the <em>hardest</em> one, with the smallest "
-    "margin ratio: for a fault family the hardest to detect, min over the residuals that must fire "
-    "(S̄ = 1) of wmin_j/J_th,j; for a fault-free family the closest to a false alarm, min over the "
-    "residuals of J_th,j/sup_j (below 1: a residual is on the wrong side of its threshold). "
-    "Fired: residuals whose theta_j reached J_th,j by the end of the detection window, latched (eq. 17); "
-    "for a fault-free family, at any time of the run. Isolated: eq. (19) against S̄. Expected: the S̄ "
-    "column the family's J^d/J^f subproblems imply, <code>none</code> for a fault-free family. OK when "
-    "the hardest point isolates the expected fault; the last column counts the family's points that do.")
+    "One row per family of <code>subproblems.json</code>. Every distinct witness point of the family "
+    "(its subproblems' optima and its J^f/J^d bounds in <code>thresholds.yaml</code>) is replayed at "
+    "J_th, all in one batch. The row shows the <em>hardest</em> point, the one with the smallest margin "
+    "ratio: for a fault family the hardest to detect, min over the residuals that must fire (S̄ = 1) of "
+    "wmin_j/J_th,j; for a fault-free family the closest to a false alarm, min over the residuals of "
+    "J_th,j/sup_j (below 1: a residual is on the wrong side of its threshold). Fired: the residuals "
+    "whose theta_j reached J_th,j, latched (eq. 17), by the end of the detection window, or at any time "
+    "of the run for a fault-free family. Isolated: eq. (19) against S̄. Expected: the S̄ column that "
+    "the family's J^d/J^f subproblems imply, <code>none</code> for a fault-free family. OK when the "
+    "hardest point isolates the expected fault; the last column counts the family's points that do.")
 
 
 def _family_isolation_html(ts: ThresholdSet, subproblems: list | None, notes: list) -> str:
@@ -667,17 +703,17 @@ def _family_isolation_html(ts: ThresholdSet, subproblems: list | None, notes: li
         return head + f'<p class="bad">{_e(msg)}</p>'
     rows = []
     for f in fams:
-        result = ('<span class="ok">OK</span>' if f.ok else '<span class="bad">WRONG</span>')
+        result = '<span class="ok">OK</span>' if f.ok else '<span class="bad">WRONG</span>'
         counted = f"{f.n_correct}/{f.n_points}"
         rows.append([f"<code>{_e(f.family)}</code>", _e(" ".join(f.fired) or "(none)"), _e(f.isolated),
                      _e(f.expected), result, _e(f.point), _g(f.margin),
                      counted if f.n_correct == f.n_points else f'<span class="bad">{counted}</span>'])
-    wrong = [f.family for f in fams if not f.ok]
+    wrong = [f.family for f in fams if not f.ok or f.n_correct < f.n_points]
     if wrong:
-        notes.append(f"isolation WRONG for {len(wrong)} famil{'y' if len(wrong) == 1 else 'ies'}: {', '.join(wrong)}")
+        notes.append(f"isolation wrong in {len(wrong)} family(ies): {', '.join(wrong)}")
     if any(not f.replay_identical for f in fams):
-        notes.append("some family witness replays differ from subproblems.json")
-    table = _table(["family", "fired", "isolated", "expected", "result", "hardest point (subproblems)",
+        notes.append("some family witness replays differ from their stored values")
+    table = _table(["family", "fired", "isolated", "expected", "result", "hardest point",
                     "margin ratio", "points OK"], rows, left=(0, 1, 2, 3, 4, 5))
     return head + f'<div id="family-isolation">{table}</div><p class="note">{_ISOLATION_RULE}</p>'
 

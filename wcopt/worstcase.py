@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib.util
+import json
 import logging
 import math
 import os
@@ -57,6 +58,7 @@ from .store import EvaluationStore
 from .thresholds import ThresholdSet, Witness, synthesize_thresholds
 
 __all__ = ["Family", "Subproblem", "load_nonlinear_model", "model_bundle", "expand", "check_backend",
+           "rebuild_from_store",
            "run_worstcase"]
 
 _MV_FIELDS = ("amplitude_rad_s", "onset_s", "width_s", "dt_s", "duration_s", "f0_hz", "f1_hz", "n_z", "ramp_s")
@@ -443,6 +445,57 @@ def _objective_value(vals: dict, sub: Subproblem) -> float:
     return v if math.isfinite(v) else math.inf
 
 
+#: In a run's output folder: the campaign file and the quick flag of the run (JSON).
+RUN_FILE = "run.json"
+
+
+def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
+    """Thresholds, witnesses and ``subproblems.json`` of a finished run, from its store alone.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder of ``wcopt run`` (with ``store.sqlite``).
+    campaign_path : path, optional
+        The campaign file (default: the one recorded in ``out_dir/run.json``).
+
+    Returns
+    -------
+    ThresholdSet
+
+    Raises
+    ------
+    SpecError
+        No store, no campaign, a store of another campaign, or a run that
+        has not finished (nothing is simulated here: ``wcopt run`` resumes it).
+    """
+    from .spec import load_campaign
+    out_dir = Path(out_dir)
+    store_path = out_dir / "store.sqlite"
+    if not store_path.is_file():
+        raise SpecError(f"{out_dir}: no store.sqlite here (give the output folder of `wcopt run`)")
+    quick = False
+    if campaign_path is None:
+        try:
+            info = json.loads((out_dir / RUN_FILE).read_text())
+            campaign_path, quick = Path(info["campaign_file"]), bool(info["quick"])
+        except (OSError, ValueError, KeyError, TypeError):
+            raise SpecError(f"{out_dir / RUN_FILE}: missing or unreadable; give the campaign file "
+                            f"(wcopt report {out_dir} --campaign FILE)") from None
+    campaign_path = Path(campaign_path)
+    campaign = load_campaign(campaign_path)
+    if not isinstance(campaign, NonlinearCampaign):
+        raise SpecError(f"{campaign_path}: not a nonlinear campaign; only those keep a store")
+    model, module = load_nonlinear_model((campaign_path.parent / campaign.model).resolve())
+    _, subs, _ = expand(campaign, model, module)
+    with EvaluationStore.open(store_path, None, read_only=True) as st:
+        n_done = sum(1 for s in subs if s.id in st.done())
+    if n_done < len(subs):
+        raise SpecError(f"{store_path}: the run has not finished ({n_done} of {len(subs)} subproblems); "
+                        f"`wcopt run {campaign_path} --out {out_dir}` resumes it")
+    return run_worstcase(campaign, campaign_path, out_dir, quick=quick)
+
+
 def check_backend(workers: int, backend: str | None, scheduler: str | None) -> str:
     """Validate the execution options; returns the backend (default: serial, or joblib if workers > 1)."""
     if workers < 1:
@@ -506,6 +559,9 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     store = EvaluationStore.open(out_dir / "store.sqlite", chash, campaign.name)
+    # what `wcopt report OUT` needs to rebuild everything from the store alone
+    (out_dir / RUN_FILE).write_text(json.dumps({"campaign_file": str(campaign_path.resolve()), "quick": quick,
+                                                "store_hash": chash}, indent=1))
     try:
         progress(f"{len(families)} families, {len(subs)} subproblems, budget {budget} x {restarts}; "
                  f"loading the simulator (compiled once per machine, then cached)")
@@ -574,7 +630,6 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                             "method": res.get("method"), "seed": res.get("seed"),
                             "witness": fam.parameters(res["x"]) if "x" in res else None,
                             "history": res.get("history", [])})
-        import json
         (out_dir / "subproblems.json").write_text(json.dumps(summary, indent=1, allow_nan=True))
         # final bounds over every stored evaluation of the eligible families
         fam_of = {f.id: i for i, f in enumerate(families)}
