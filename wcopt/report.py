@@ -270,7 +270,8 @@ class FamilyIsolation:
     isolated : str
         :func:`wcopt.evaluate.isolate` of that signature against S-bar.
     point : str
-        The subproblems whose witness the shown point is, e.g. ``"r5:detect"``.
+        Whose witness the shown point is: subproblems (``"r5:detect"``) and
+        bounds of ``thresholds.yaml`` (``"J^d(r5)"``).
     margin : float
         Margin ratio [-] of that point (:func:`_margin_ratio`: for a fault
         family the smallest wmin_j/J_th,j over its must-fire residuals, for a
@@ -280,7 +281,8 @@ class FamilyIsolation:
         Distinct witness points of the family replayed, and how many of them
         isolate to ``expected``.
     replay_identical : bool
-        Every point's replayed bound equals its subproblem's stored value.
+        Every point's replayed bound (sup or window minimum of theta_j)
+        equals its stored value, bit for bit.
     """
 
     family: str
@@ -416,7 +418,8 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
         raise SpecError(f"model residuals {list(sim.model.residuals)} differ from thresholds.yaml's {names}")
     ref = ts.residuals[0].witness_false.scenario    # common random numbers: one seed and horizon per campaign
     win = ts.provenance.get("detection_window", {})
-    offs = (float(win.get("delay_s", 0.0)), float(win.get("delay_s", 0.0)) + float(win.get("length_s", math.inf)))
+    delay = float(win.get("delay_s", 0.0))
+    offs = (delay, delay + float(win.get("length_s", math.inf)))    # as wcopt.worstcase.expand
 
     by_family: dict[str, list] = {}
     for s in subproblems:
