@@ -113,6 +113,9 @@ def main(argv=None) -> int:
             print(f"{label:24} {t:11.1f} {best['serial'] / t:8.2f}x   "
                   + " ".join(f"{x:.1f}" for x in times[label]))
         print(f"dask LocalCluster x2 start-up and shut-down alone: {cluster_seconds():.1f} s")
+        ratio = best["serial"] / best["dask LocalCluster x2"]
+        print(f"target: dask x2 >= 1.6x serial throughput on >= 16 subproblems: {ratio:.2f}x on {n_sub}: "
+              f"{'met' if ratio >= 1.6 and n_sub >= 16 else 'NOT met'}")
         same = all(v == ths["serial"][0] for vs in ths.values() for v in vs)
         print(f"thresholds identical across backends and repeats: {same}")
         if len(args.cells) < 2:
