@@ -289,3 +289,15 @@ def test_report_rebuilds_thresholds_from_the_store_alone(uninterrupted, tmp_path
     assert len(err) == 1 and "has not finished" in err[0] and "resumes it" in err[0]
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
         assert st.count() == n_before
+
+
+def test_model_bundle_holds_the_siblings_the_model_uses(tmp_path):
+    from wcopt.worstcase import model_bundle
+    (tmp_path / "model.py").write_text('helper = _load("helper")\n')
+    (tmp_path / "helper.py").write_text("import deep\n")
+    (tmp_path / "deep.py").write_text("X = 1\n")
+    (tmp_path / "other.py").write_text("unrelated = True\n")
+    (tmp_path / "helpers_old.py").write_text("")            # 'helper' is not the word 'helpers_old'
+    bundle = model_bundle(tmp_path / "model.py")
+    assert [n for n, _ in bundle] == ["deep.py", "helper.py", "model.py"]
+    assert dict(bundle)["helper.py"] == "import deep\n"

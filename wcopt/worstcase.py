@@ -39,6 +39,7 @@ import logging
 import math
 import os
 import platform
+import re
 import sys
 import threading
 import time
@@ -284,16 +285,26 @@ _WORKER_LOCK = threading.Lock()
 
 
 def model_bundle(model_path: Path) -> tuple[tuple[str, str], ...]:
-    """The model file and the Python files beside it, as sorted ``(name, source)`` pairs.
+    """The model file and the sibling Python files it uses, as sorted ``(name, source)`` pairs.
 
     A model may import its siblings (``elevator_nonlinear.py`` loads
-    ``rcam_aircraft.py``), so the bundle is what a worker needs to rebuild the
-    model without seeing the driver's files, and its hash is what ties a store
-    to the model.
+    ``rcam_aircraft.py``). A sibling ``name.py`` belongs to the bundle when
+    ``name`` appears as a word in the source of a file already in it (an
+    ``import name``, or a path string), so unrelated files in the folder do
+    not. The bundle is what a worker needs to rebuild the model without the
+    driver's files, and its hash is what ties a store to the model.
     """
     model_path = Path(model_path)
-    files = sorted(model_path.parent.glob("*.py"))
-    return tuple((f.name, f.read_text(encoding="utf-8")) for f in files)
+    siblings = {f.stem: f for f in model_path.parent.glob("*.py") if f != model_path}
+    texts = {model_path.name: model_path.read_text(encoding="utf-8")}
+    todo = [texts[model_path.name]]
+    while todo:
+        src = todo.pop()
+        for stem, f in siblings.items():
+            if f.name not in texts and re.search(rf"\b{re.escape(stem)}\b", src):
+                texts[f.name] = f.read_text(encoding="utf-8")
+                todo.append(texts[f.name])
+    return tuple(sorted(texts.items()))
 
 
 def _bundle_sha(bundle) -> str:
