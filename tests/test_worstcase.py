@@ -230,6 +230,7 @@ def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and address in err[0] and "cannot connect" in err[0], err
         assert time.time() - t0 < 60
+        assert not out.exists()
 
 
 def test_dask_missing_says_how_to_install(tmp_path, capsys, monkeypatch):

@@ -48,7 +48,6 @@ def _cmd_run(args) -> int:
     if isinstance(campaign, NonlinearCampaign):
         from .progress import Progress
         from .worstcase import run_worstcase
-        out.mkdir(parents=True, exist_ok=True)
         prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")
         try:
             ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=prog, workers=args.workers,

@@ -13,6 +13,7 @@ import os
 import shutil
 import sys
 import time
+from pathlib import Path
 
 __all__ = ["Progress", "format_eta"]
 
@@ -66,11 +67,15 @@ class Progress:
         self.quiet = quiet
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.t0 = time.monotonic()
-        self._log = open(log_path, "a", encoding="utf-8") if log_path else None
+        self._log_path = log_path   # opened at the first message: a run refused up front writes nothing
+        self._log = None
         self._bar = None
         self._first_done = None
 
     def _to_log(self, text: str) -> None:
+        if self._log is None and self._log_path is not None:
+            Path(self._log_path).parent.mkdir(parents=True, exist_ok=True)
+            self._log = open(self._log_path, "a", encoding="utf-8")
         if self._log is not None:
             self._log.write(time.strftime("%Y-%m-%d %H:%M:%S ") + text + "\n")
             self._log.flush()
@@ -127,3 +132,4 @@ class Progress:
         if self._log is not None:
             self._log.close()
             self._log = None
+        self._log_path = None

@@ -394,8 +394,8 @@ def _dask_client(workers: int, scheduler: str | None):
     return Client(cluster), cluster
 
 
-def _run_tasks(spec: dict, tasks, backend: str, workers: int, scheduler: str | None, on_start=lambda n: None):
-    """Yield task results as they complete, from joblib (loky) or dask.distributed.
+def _run_tasks(spec: dict, tasks, backend: str, workers: int, client=None, on_start=lambda n: None):
+    """Yield task results as they complete, from joblib (loky) or a dask.distributed ``client``.
 
     ``on_start(n_workers)`` is called once the workers are known.
     """
@@ -405,25 +405,19 @@ def _run_tasks(spec: dict, tasks, backend: str, workers: int, scheduler: str | N
         yield from joblib.Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
             joblib.delayed(_solve_family_task)(spec, tk) for tk in tasks)
         return
-    client, cluster = _dask_client(workers, scheduler)
     from dask.distributed import as_completed
-    try:
-        on_start(len(client.scheduler_info().get("workers", {})))
-        spec_f = client.scatter(spec, broadcast=True)
-        # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
-        # a task that raises is not retried: the error is deterministic, and reported once
-        futures = client.map(_solve_family_task, [spec_f] * len(tasks), tasks, pure=False)
-        for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except WcoptError:
-                raise
-            except Exception as exc:   # KilledWorker, lost connection, ...
-                raise SimulationError(f"dask: a family failed on the cluster: {type(exc).__name__}: {exc}") from None
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    on_start(len(client.scheduler_info().get("workers", {})))
+    spec_f = client.scatter(spec, broadcast=True)
+    # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
+    # a task that raises is not retried: the error is deterministic, and reported once
+    futures = client.map(_solve_family_task, [spec_f] * len(tasks), tasks, pure=False)
+    for fut in as_completed(futures):
+        try:
+            yield fut.result()
+        except WcoptError:
+            raise
+        except Exception as exc:   # KilledWorker, lost connection, ...
+            raise SimulationError(f"dask: a family failed on the cluster: {type(exc).__name__}: {exc}") from None
 
 
 def _settings(campaign: NonlinearCampaign, quick: bool) -> tuple[int, int, bool]:
@@ -552,8 +546,20 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
     -------
     ThresholdSet
     """
-    t_start = time.perf_counter()
     backend = check_backend(workers, backend, scheduler)
+    if backend != "dask":
+        return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, backend, None)
+    client, cluster = _dask_client(workers, scheduler)   # a bad address fails here, before anything is written
+    try:
+        return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, backend, client)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, backend, client) -> ThresholdSet:
+    t_start = time.perf_counter()
     campaign_path = Path(campaign_path)
     model_path = (campaign_path.parent / campaign.model).resolve()
     try:
@@ -615,7 +621,7 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
                 progress(f"{len(tasks)} families to run on {n} {backend} worker(s)")
 
             # each family's rows are committed by this process as soon as its worker returns
-            for fam_index, rows, results, reused in (_run_tasks(spec, tasks, backend, workers, scheduler, started)
+            for fam_index, rows, results, reused in (_run_tasks(spec, tasks, backend, workers, client, started)
                                                      if tasks else ()):
                 store.record_many(rows)
                 for sid, best in results.items():
