@@ -628,10 +628,12 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
                     store.mark_done(sid, best)
                 n_sim += len(rows)
                 n_reused += reused
-                n_done += len(results)
-                for sid, best in results.items():
+                for sid, best in results.items():   # per subproblem, as a serial run reports them
                     s = sub_of[sid]
                     _note_bound(running, model.residuals[s.residual], s.side, abs(best["fun"]))
+                    n_done += 1
+                    _report(progress, n_done, len(subs), f"{sid}: {'J^f' if s.side == 'false' else 'J^d'} "
+                            f"{abs(best['fun']):.4g} ({best.get('nfev')} evaluations)", running, model.residuals)
                 _report(progress, n_done, len(subs), f"family {families[fam_index].id} done "
                         f"({n_sim} simulated, {n_reused} reused, {backend} x {workers})",
                         running, model.residuals)
