@@ -1,4 +1,4 @@
-"""Command line: ``wcopt run | signatures | simulate | gate | report``.
+"""Command line: ``wcopt run | signatures | simulate | gate | detectability | report``.
 
 Exit codes: 0 success; 1 the command ran and its check failed (``run --strict``
 found a residual without a threshold, ``gate`` a margin regression, ``simulate
@@ -348,6 +348,22 @@ def _cmd_report(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------------ detectability
+def _cmd_detectability(args) -> int:
+    from .detectability import detectability
+    from .model import load_model
+
+    model = load_model(args.model)
+    thresholds = _thresholds_arg(args.thresholds, len(model.thresholds), model.thresholds)
+    d = detectability(model, thresholds, ka_scales=args.ka_scale or (1.0,), duration_s=args.duration)
+    if args.json:
+        from .export import strict_json
+        print(json.dumps(strict_json(d.to_dict()), indent=1, allow_nan=False))
+    else:
+        print(d.format(), end="")
+    return 0
+
+
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``wcopt`` command."""
@@ -414,6 +430,18 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--junit", metavar="FILE", help="write JUnit XML to FILE")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=_cmd_gate)
+
+    d = sub.add_parser("detectability", help="minimum detectable and isolable constant-fault amplitudes",
+                       description="For a linear model: the smallest constant-fault amplitude that fires each "
+                                   "residual (J_th / sup theta of the unit fault, transients included), and the "
+                                   "amplitude range in which each fault is isolated as itself.")
+    d.add_argument("model", help="linear model file, path.py[:function]")
+    d.add_argument("--thresholds", help="thresholds.yaml or comma-separated J_th (default: the model's)")
+    d.add_argument("--ka-scale", type=float, action="append",
+                   help="actuator-gain scale to cover; repeat for several (the worst is kept; default 1)")
+    d.add_argument("--duration", type=float, default=40.0, help="horizon [s] (default 40)")
+    d.add_argument("--json", action="store_true", help="print one JSON object")
+    d.set_defaults(func=_cmd_detectability)
 
     h = sub.add_parser("report", help="rebuild report.html and its PNGs from a run's output folder",
                        description="Write OUTDIR/report.html (self-contained) and margins.png, witness_theta.png "

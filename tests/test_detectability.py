@@ -1,0 +1,99 @@
+"""Minimum detectable amplitudes: exact scaling, sympy steady states, structure, paper-notes' fa remark."""
+
+import json
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from wcopt.cli import main
+from wcopt.detectability import detectability
+from wcopt.errors import SpecError
+from wcopt.evaluate import narendra
+from wcopt.filters import internal_form
+from wcopt.model import load_model
+from wcopt.simulate import Fault, Scenario, simulate
+
+from tests.conftest import ROOT
+
+MODEL = ROOT / "models" / "paper_linear.py"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model(str(MODEL))
+
+
+@pytest.fixture(scope="module")
+def nominal(model):
+    return detectability(model)
+
+
+def test_structural_zeros_never_fire(model, nominal):
+    """inf exactly where the exact fault-to-residual transfer (sympy) is identically zero."""
+    Rf = internal_form(model.plant(), model.filter_bank()).Rf
+    zero = np.array([[sp.simplify(e) == 0 for e in Rf.row(j)] for j in range(Rf.rows)])
+    assert np.array_equal(np.isinf(nominal.min_amplitude), zero)
+
+
+def test_gain_is_at_least_the_steady_state(model, nominal):
+    """sup theta of the unit fault >= (alpha + beta/gamma)|R(0)| (sympy), and equal where the step response
+    does not overshoot; theta settles to within 1 - exp(-gamma 39 s) = 0.04 % in the 40-s horizon."""
+    s = sp.Symbol("s")
+    Rf = internal_form(model.plant(), model.filter_bank()).Rf
+    ss = np.array([[abs(float(sp.limit(e, s, 0))) for e in Rf.row(j)] for j in range(Rf.rows)])
+    ss *= model.alpha + model.beta / model.gamma
+    finite = np.isfinite(nominal.min_amplitude) & (ss > 0)
+    ratio = nominal.gain[finite] / ss[finite]
+    assert np.all(ratio >= 1 - 1e-3)
+    assert np.isclose(ratio.min(), 1.0, atol=2e-3)     # some entries settle without overshoot
+
+
+@pytest.mark.parametrize("fault", ["fs1", "fs2", "fs3", "fa"])
+def test_the_minimum_amplitude_is_where_the_residual_starts_to_fire(model, nominal, fault):
+    i = nominal.faults.index(fault)
+    th = np.asarray(nominal.thresholds)
+    for j in np.flatnonzero(np.isfinite(nominal.min_amplitude[:, i])):
+        a = nominal.min_amplitude[j, i]
+        for factor, fires in ((1.001, True), (0.999, False)):
+            tr = simulate(model, Scenario(faults=(Fault(fault, "bias", factor * a, 1.0),)), 40.0)
+            theta = narendra(tr.r, model.alpha, model.beta, model.gamma, 0.01)
+            assert (theta[j].max() >= th[j]) == fires, (fault, nominal.residuals[j], factor)
+
+
+def test_constant_fa_fires_r7_before_r1_and_r2(nominal):
+    """paper-notes: between the two amplitudes only part of fa's signature appears."""
+    fa = nominal.faults.index("fa")
+    a = dict(zip(nominal.residuals, nominal.min_amplitude[:, fa]))
+    assert a["r7"] < a["r1"] and a["r7"] < a["r2"]
+    lo, hi = nominal.isolation_range[fa]
+    assert lo == max(a["r1"], a["r2"], a["r7"]) and hi == np.inf
+
+
+def test_ka_mismatch_can_end_the_isolation_range(model, nominal):
+    """Off-nominal ka makes a must-not-fire residual respond to fs1: its range gets an upper end."""
+    d = detectability(model, ka_scales=(0.75, 1.0, 1.25))
+    i = d.faults.index("fs1")
+    assert nominal.isolation_range[i][1] == np.inf
+    lo, hi = d.isolation_range[i]
+    assert lo >= nominal.isolation_range[i][0] and np.isfinite(hi) and hi > lo
+    S = np.asarray(model.designed)
+    j = int(np.argmin(np.where(S[:, i] == 0, d.min_amplitude[:, i], np.inf)))
+    assert d.min_amplitude[j, i] == hi
+
+
+def test_bad_input(model):
+    with pytest.raises(SpecError, match="thresholds"):
+        detectability(model, thresholds=[1.0] * 6 + [0.0])
+    with pytest.raises(SpecError, match="ka scales"):
+        detectability(model, ka_scales=(0.0,))
+    with pytest.raises(SpecError, match="onset"):
+        detectability(model, duration_s=1.0, onset_s=2.0)
+
+
+def test_cli(capsys):
+    assert main(["detectability", str(MODEL), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["faults"]["fa"]["min_amplitude"]["r5"] == "inf" and d["faults"]["fa"]["unit"] == "mA"
+    assert main(["detectability", str(ROOT / "models" / "elevator_nonlinear.py")]) == 2
+    assert "LinearModel" in capsys.readouterr().err

@@ -1,0 +1,172 @@
+"""Minimum detectable and isolable amplitudes of constant faults (linear models).
+
+For a linear model with no command and no noise, theta_j (eq. 16) of a
+constant fault of amplitude a is exactly ``|a|`` times theta_j of the unit
+fault: the residual is linear in a, and the Narendra evaluation is
+positively homogeneous. So residual j fires on fault i, at some time of the
+horizon, if and only if
+
+    |a| >= a_min[j, i] = J_th,j / sup_t theta_j(t; unit fault i),
+
+and the sup includes any transient overshoot, not only the steady state
+``(alpha + beta / gamma) |R_ji(0)|``. A fault is isolated as itself
+(eqs. 17-19) once every residual with S-bar = 1 has fired and before any
+residual with S-bar = 0 fires: for
+``max_{j: S=1} a_min <= |a| < min_{j: S=0} a_min``. Between the smallest
+and the largest a_min of the must-fire residuals only part of the
+signature appears (paper-notes: a constant fa fires r7 first, and r1 and
+r2 only at a larger amplitude).
+
+With the actuator gain ka off its nominal value the filter is mismatched,
+but, with no command, the fault response stays linear: each ka scale is
+simulated and the worst (largest) a_min over the scales given is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .errors import SpecError
+from .evaluate import narendra
+from .model import LinearModel
+from .simulate import Fault, Scenario, simulate_batch
+
+__all__ = ["Detectability", "detectability"]
+
+#: Below this fraction of the largest sup theta of the same fault, an entry is rounding, not response.
+_LEAK_RTOL = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class Detectability:
+    """Minimum amplitudes of constant faults per residual, and the isolation range per fault.
+
+    Attributes
+    ----------
+    residuals, faults : tuple of str
+        Names.
+    fault_units : tuple of str
+        Unit of each fault's amplitude.
+    thresholds : tuple of float
+        J_th per residual, in the residual's unit.
+    ka_scales : tuple of float
+        The actuator-gain scales simulated (worst case kept).
+    gain : ndarray, shape (n_residuals, n_faults)
+        sup_t theta_j of the unit fault at the worst ka [residual unit per fault unit].
+    min_amplitude : ndarray, shape (n_residuals, n_faults)
+        J_th,j / gain: the smallest |a| that fires residual j (inf: never). The
+        worst ka is the one that fires latest where S-bar = 1 (detection), and
+        earliest elsewhere (a false or don't-care firing).
+    isolation_range : tuple of (float, float)
+        Per fault, ``[low, high)``: the amplitudes at which it is isolated as
+        itself at every ka scale (``low >= high``: never).
+    duration_s, onset_s : float
+        Horizon and fault onset of the simulations [s].
+    """
+
+    residuals: tuple
+    faults: tuple
+    fault_units: tuple
+    thresholds: tuple
+    ka_scales: tuple
+    gain: np.ndarray
+    min_amplitude: np.ndarray
+    isolation_range: tuple
+    duration_s: float
+    onset_s: float
+
+    def to_dict(self) -> dict:
+        """JSON-like form (inf as ``float('inf')``; see :func:`wcopt.export.strict_json`)."""
+        return {
+            "thresholds": dict(zip(self.residuals, map(float, self.thresholds))),
+            "ka_scales": list(map(float, self.ka_scales)), "duration_s": self.duration_s, "onset_s": self.onset_s,
+            "faults": {f: {"unit": u, "min_amplitude": {r: float(self.min_amplitude[j, i])
+                                                        for j, r in enumerate(self.residuals)},
+                           "isolated_from": float(lo), "isolated_below": float(hi)}
+                       for i, (f, u, (lo, hi)) in enumerate(zip(self.faults, self.fault_units,
+                                                                self.isolation_range))},
+        }
+
+    def format(self) -> str:
+        """A table: minimum amplitude per fault (rows) and residual (columns), then isolation ranges."""
+        w = 10
+        lines = [f"minimum constant-fault amplitude that fires each residual (J_th / sup theta of the unit "
+                 f"fault; over ka scales {', '.join(f'{k:g}' for k in self.ka_scales)}: the latest where S-bar = 1, the "
+                 f"earliest elsewhere)",
+                 f"{'fault':6} {'unit':5}" + "".join(f"{r:>{w}}" for r in self.residuals)]
+        for i, (f, u) in enumerate(zip(self.faults, self.fault_units)):
+            lines.append(f"{f:6} {u:5}" + "".join(f"{_g(self.min_amplitude[j, i]):>{w}}"
+                                                  for j in range(len(self.residuals))))
+        lines.append("")
+        lines.append("isolated as itself (eqs. 17-19) for |amplitude| in:")
+        for f, u, (lo, hi) in zip(self.faults, self.fault_units, self.isolation_range):
+            rng = f"[{_g(lo)}, {_g(hi)}) {u}" if lo < hi else "never (a must-not-fire residual fires first)"
+            lines.append(f"  {f:6} {rng}")
+        return "\n".join(lines) + "\n"
+
+
+def _g(x: float) -> str:
+    return "inf" if math.isinf(x) else f"{x:.4g}"
+
+
+def detectability(model: LinearModel, thresholds: Sequence[float] | None = None,
+                  ka_scales: Sequence[float] = (1.0,), duration_s: float = 40.0, onset_s: float = 1.0,
+                  sample_time_s: float = 0.01) -> Detectability:
+    """Minimum detectable amplitude of every constant fault on every residual.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The model (its designed S-bar and evaluation weights are used).
+    thresholds : sequence of float, optional
+        J_th per residual (default: the model's reference thresholds).
+    ka_scales : sequence of float
+        Actuator-gain scale factors to cover (the worst is kept).
+    duration_s : float
+        Horizon [s]; long enough for theta to settle (several 1/gamma).
+    onset_s : float
+        Fault onset [s].
+    sample_time_s : float
+        Sample time [s].
+
+    Returns
+    -------
+    Detectability
+    """
+    plant = model.plant()
+    faults = plant.inputs["f"]
+    residuals = tuple(model.filter_bank().residuals)
+    th = np.asarray(model.thresholds if thresholds is None else thresholds, dtype=float)
+    if th.shape != (len(residuals),) or not np.all(np.isfinite(th)) or np.any(th <= 0):
+        raise SpecError(f"thresholds: need {len(residuals)} finite positive values, got {th.tolist()}")
+    ka_scales = tuple(float(k) for k in ka_scales)
+    if not ka_scales or any(not math.isfinite(k) or k <= 0 for k in ka_scales):
+        raise SpecError(f"ka scales must be finite and > 0, got {list(ka_scales)}")
+    if not (0 <= onset_s < duration_s) or not math.isfinite(duration_s):
+        raise SpecError(f"need 0 <= onset_s < duration_s, got onset {onset_s} s, horizon {duration_s} s")
+    scenarios = [Scenario(scales=(("ka", k),), faults=(Fault(f, "bias", 1.0, onset_s),))
+                 for k in ka_scales for f in faults]
+    res = simulate_batch(model, scenarios, duration_s, sample_time_s)
+    theta = narendra(res.r, model.alpha, model.beta, model.gamma, sample_time_s)
+    sup = theta.max(axis=-1).reshape(len(ka_scales), len(faults), len(residuals))   # (ka, fault, residual)
+    # a structurally zero entry leaks rounding (about 1e-15 of the others): it never fires
+    sup = np.where(sup > _LEAK_RTOL * sup.max(axis=-1, keepdims=True), sup, 0.0)
+    with np.errstate(divide="ignore"):
+        per_ka = np.where(sup > 0, th[None, None, :] / sup, np.inf)                   # (ka, fault, residual)
+    S = np.asarray(model.designed)
+    # the worst ka for each entry: the latest firing for a residual that must fire, the earliest otherwise
+    a_min = np.where(S == 1, per_ka.max(axis=0).T, per_ka.min(axis=0).T)
+    gain = np.where(S == 1, sup.min(axis=0).T, sup.max(axis=0).T)
+    ranges = []
+    for i in range(len(faults)):
+        must, mustnt = S[:, i] == 1, S[:, i] == 0
+        lo = float(per_ka[:, i, must].max()) if must.any() else math.inf
+        hi = float(per_ka[:, i, mustnt].min()) if mustnt.any() else math.inf
+        ranges.append((lo, hi))
+    units = tuple(plant.units.get(f, "-") for f in faults)
+    return Detectability(residuals, tuple(faults), units, tuple(float(x) for x in th), ka_scales, gain, a_min,
+                         tuple(ranges), float(duration_s), float(onset_s))
