@@ -155,7 +155,9 @@ def main(argv=None):
     t0 = time.perf_counter()
     fast = BatchSimulator(model, "numba")
     fast.run(P[:1], seeds[:1], 0.1)
-    print(f"numba kernel generation + compile: {time.perf_counter() - t0:.1f} s (once per process)")
+    hits = sum(fast._kernel.stats.cache_hits.values())
+    print(f"numba kernel: {time.perf_counter() - t0:.1f} s to "
+          + ("load from the disk cache (compiled once per machine)" if hits else "compile (first time on this machine)"))
 
     t0 = time.perf_counter()
     out_fast = fast.run(P[:args.n], seeds[:args.n], T)
