@@ -156,3 +156,16 @@ def test_every_process_computes_the_same_bits(tmp_path):
     cold, warm = probe(), probe()
     assert cold[:2] == warm[:2] == (1, 0)     # both ran the kernel as loaded from the disk cache
     assert cold[2] == warm[2]
+
+
+def test_one_kernel_signature_whatever_the_input_layout():
+    """Every call must hit the one signature loaded from the disk cache; a second one would be
+    compiled afresh in this process (and could differ in the last bit)."""
+    pytest.importorskip("numba")
+    m = toy_model()
+    sim = BatchSimulator(m, "numba")
+    P = np.asfortranarray(m.parameters([{"k": 3.0}, {"k": 5.0}, {"k": 7.0}]))
+    sim.run(P[::2], np.arange(6)[::3], 1.0, window_s=np.tile([0.2, 0.8], (2, 1))[:, ::1],
+            thresholds=np.array([0.5, 0.1])[:1], traces=np.bool_(True))
+    sim.run(P, [1, 2, 3], 1.0)
+    assert len(sim._kernel.signatures) == 1

@@ -438,7 +438,7 @@ class BatchSimulator:
             raise SpecError(f"scenario {b}: parameter {m.param_names[j]!r} is not finite")
         if m.validate is not None:
             m.validate(P, m.param_names, duration_s)
-        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+        seeds = np.ascontiguousarray(np.asarray(seeds, dtype=np.int64).reshape(-1))   # one kernel signature
         if seeds.size == 1:
             seeds = np.full(N, seeds[0], dtype=np.int64)
         if seeds.size != N or np.any(seeds < 0):
