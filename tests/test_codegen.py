@@ -58,3 +58,13 @@ def test_broken_source_is_not_left_importable(tmp_path, monkeypatch):
         import_source("X = 1 / 0\n", "bad")
     with pytest.raises(ZeroDivisionError):   # not a half-initialized module from sys.modules
         import_source("X = 1 / 0\n", "bad")
+
+
+def test_an_unwritable_cache_is_passed_over(tmp_path, monkeypatch):
+    from wcopt.codegen import cache_root
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv("WCOPT_CACHE", str(blocker / "cache"))      # cannot be created under a file
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "wcopt"
+    assert (tmp_path / "xdg" / "wcopt" / "kernels").is_dir()

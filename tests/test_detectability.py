@@ -97,3 +97,34 @@ def test_cli(capsys):
     assert d["faults"]["fa"]["min_amplitude"]["r5"] == "inf" and d["faults"]["fa"]["unit"] == "mA"
     assert main(["detectability", str(ROOT / "models" / "elevator_nonlinear.py")]) == 2
     assert "LinearModel" in capsys.readouterr().err
+
+
+def test_isolation_follows_eq_19_with_dont_cares_and_ambiguity(model):
+    """Judged by wcopt.evaluate.isolate between breakpoints, not by a max/min rule."""
+    import dataclasses
+    S = np.asarray(model.designed)
+    S2 = S.copy()
+    S2[:, 1] = -1                # fs2 all "don't care": it matches every pattern, so fs1 is never unique
+    d = detectability(dataclasses.replace(model, designed=tuple(map(tuple, S2))))
+    assert d.isolation_range[0] == (np.inf, np.inf) and "several faults" in d.isolation_note[0]
+    S3 = S.copy()
+    S3[S3[:, 3] == 1, 3] = 0     # fa with no must-fire residual: it can never be isolated
+    d3 = detectability(dataclasses.replace(model, designed=tuple(map(tuple, S3))))
+    assert d3.isolation_range[3] == (np.inf, np.inf) and "does not respond" in d3.isolation_note[3]
+    assert d.isolation_range[2] == (np.inf, np.inf)              # fs3's patterns also match fs2
+
+
+def test_thresholds_file_must_fit_the_model(tmp_path, capsys):
+    assert main(["run", str(ROOT / "tests" / "data" / "tiny.yaml"), "--out", str(tmp_path), "--quiet",
+                 "--no-report"]) == 0
+    good = tmp_path / "thresholds.yaml"
+    assert main(["detectability", str(MODEL), "--thresholds", str(good)]) == 0
+    capsys.readouterr()
+    text = good.read_text()
+    for old, new, msg in (("alpha: 0.2", "alpha: 0.5", "its J_th do not apply"),
+                          ("\n  r7:", "\n  r8:", "are not this model")):
+        assert old in text
+        bad = tmp_path / f"bad_{msg[:3]}.yaml"
+        bad.write_text(text.replace(old, new, 1))
+        assert main(["detectability", str(MODEL), "--thresholds", str(bad)]) == 2
+        assert msg in capsys.readouterr().err

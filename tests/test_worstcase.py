@@ -273,10 +273,13 @@ def test_report_rebuilds_thresholds_from_the_store_alone(uninterrupted, tmp_path
         assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
         assert repr(a.witness_false.scenario) == repr(b.witness_false.scenario)   # repr: nan == nan
         assert repr(a.witness_detect) == repr(b.witness_detect)
-    assert ts.provenance["search"]["simulated_this_run"] == 0        # nothing was simulated
+    assert "rebuilt_from_store" in ts.provenance                      # marked, and the search figures are
+    assert ts.provenance["search"] == ts_ref.provenance["search"]     # those of the run that made the store
     new_subs = json.loads((out / "subproblems.json").read_text())
     assert [(s["id"], s["value"]) for s in new_subs] == [(s["id"], s["value"]) for s in ref_subs]
     assert (out / "report.html").is_file()
+    n_rows = EvaluationStore.open(out / "store.sqlite", None, read_only=True).count()
+    assert n_rows == ts_ref.provenance["search"]["simulations"]     # nothing was simulated
 
     # a run that has not finished is refused, and nothing is simulated
     con = sqlite3.connect(out / "store.sqlite")

@@ -110,7 +110,7 @@ def _parse_scales(items) -> tuple:
     return tuple(sorted(scales.items()))
 
 
-def _thresholds_arg(value, n: int, default) -> tuple:
+def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None) -> tuple:
     if value is None:
         return tuple(default)
     p = Path(value)
@@ -118,6 +118,19 @@ def _thresholds_arg(value, n: int, default) -> tuple:
         from .export import read_thresholds
         ts = read_thresholds(p)
         th = ts.thresholds
+        got = [(r.residual, r.unit) for r in ts.residuals]
+        if names is not None and [g[0] for g in got] != list(names):
+            raise SpecError(f"--thresholds {p}: its residuals {[g[0] for g in got]} are not this model's "
+                            f"{list(names)}")
+        if units is not None and [g[1] for g in got] != list(units):
+            raise SpecError(f"--thresholds {p}: its residual units {[g[1] for g in got]} are not this model's "
+                            f"{list(units)}")
+        ev = (ts.provenance or {}).get("evaluation") or {}
+        if weights is not None and ev and tuple(float(ev.get(k, math.nan)) for k in ("alpha", "beta", "gamma")) \
+                != tuple(float(w) for w in weights):
+            raise SpecError(f"--thresholds {p}: computed for alpha, beta, gamma = "
+                            f"{ev.get('alpha')}, {ev.get('beta')}, {ev.get('gamma')}, not this model's "
+                            f"{', '.join(f'{w:g}' for w in weights)}: its J_th do not apply")
     else:
         try:
             th = tuple(float(x) for x in value.split(","))
@@ -191,7 +204,8 @@ def _cmd_simulate(args) -> int:
                             Command(args.command, args.amplitude, args.command_onset, args.width),
                             flts, args.seed, args.noise_scale)
     if thresholds is None:
-        thresholds = _thresholds_arg(args.thresholds, bank.n_residuals, model.thresholds)
+        thresholds = _thresholds_arg(args.thresholds, bank.n_residuals, model.thresholds, bank.residuals,
+                                     model.residual_units, (model.alpha, model.beta, model.gamma))
     S = np.array(model.designed)
     traj = simulate(model, scenario, duration, dt)
     ev = evaluate(traj.r, traj.t, alpha, beta, gamma, thresholds, S, bank.residuals, faults)
@@ -354,7 +368,9 @@ def _cmd_detectability(args) -> int:
     from .model import load_model
 
     model = load_model(args.model)
-    thresholds = _thresholds_arg(args.thresholds, len(model.thresholds), model.thresholds)
+    thresholds = _thresholds_arg(args.thresholds, len(model.thresholds), model.thresholds,
+                                 model.filter_bank().residuals, model.residual_units,
+                                 (model.alpha, model.beta, model.gamma))
     d = detectability(model, thresholds, ka_scales=args.ka_scale or (1.0,), duration_s=args.duration)
     if args.json:
         from .export import strict_json

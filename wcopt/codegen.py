@@ -26,7 +26,7 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["generate_source", "compile_function", "import_source", "kernel_cache_dir"]
+__all__ = ["generate_source", "compile_function", "import_source", "cache_root", "kernel_cache_dir"]
 
 _OPS = {getattr(ca, k): k[3:] for k in dir(ca) if k.startswith("OP_")}
 
@@ -138,17 +138,34 @@ def generate_source(f: ca.Function, dialect: str = "scalar", name: str | None = 
     return "\n".join(lines) + "\n"
 
 
+def cache_root() -> Path:
+    """wcopt's writable cache folder: ``$WCOPT_CACHE``, else the user cache, else a temporary folder.
+
+    Generated kernels (with numba's compiled code next to them) go to its
+    ``kernels/`` and the model files that dask tasks carry to its ``models/``.
+    A folder that cannot be written (a read-only home, a read-only shared
+    cache) is passed over for the next one.
+    """
+    candidates = [os.environ.get("WCOPT_CACHE"),
+                  os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+                               "wcopt"),
+                  os.path.join(tempfile.gettempdir(), f"wcopt-cache-{os.getuid() if hasattr(os, 'getuid') else 0}")]
+    for base in filter(None, candidates):
+        path = Path(base)
+        try:
+            (path / "kernels").mkdir(parents=True, exist_ok=True)
+            probe = path / "kernels" / f".probe-{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+            return path
+        except OSError:
+            continue
+    raise OSError("no writable cache folder for wcopt's kernels: set WCOPT_CACHE to a writable folder")
+
+
 def kernel_cache_dir() -> Path:
-    """Folder for generated kernels (``$WCOPT_CACHE`` or the user cache)."""
-    base = os.environ.get("WCOPT_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "wcopt")
-    path = Path(base) / "kernels"
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        path = Path(tempfile.gettempdir()) / "wcopt-kernels"
-        path.mkdir(parents=True, exist_ok=True)
-    return path
+    """Folder for generated kernels (``cache_root() / "kernels"``)."""
+    return cache_root() / "kernels"
 
 
 def import_source(text: str, stem: str):

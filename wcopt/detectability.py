@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import SpecError
-from .evaluate import narendra
+from .evaluate import isolate, narendra
 from .model import LinearModel
 from .simulate import Fault, Scenario, simulate_batch
 
@@ -62,8 +62,13 @@ class Detectability:
         worst ka is the one that fires latest where S-bar = 1 (detection), and
         earliest elsewhere (a false or don't-care firing).
     isolation_range : tuple of (float, float)
-        Per fault, ``[low, high)``: the amplitudes at which it is isolated as
-        itself at every ka scale (``low >= high``: never).
+        Per fault, ``[low, high)``: the lowest amplitude interval in which the
+        fired pattern isolates it as itself (eq. 19, with the -1 entries as
+        don't care and a pattern that matches several faults as "unknown") at
+        every ka scale; ``(inf, inf)``: never.
+    isolation_note : tuple of str
+        Per fault, why it is never isolated, or that it is isolated in more
+        intervals than the first ("" otherwise).
     duration_s, onset_s : float
         Horizon and fault onset of the simulations [s].
     """
@@ -76,6 +81,7 @@ class Detectability:
     gain: np.ndarray
     min_amplitude: np.ndarray
     isolation_range: tuple
+    isolation_note: tuple
     duration_s: float
     onset_s: float
 
@@ -86,9 +92,10 @@ class Detectability:
             "ka_scales": list(map(float, self.ka_scales)), "duration_s": self.duration_s, "onset_s": self.onset_s,
             "faults": {f: {"unit": u, "min_amplitude": {r: float(self.min_amplitude[j, i])
                                                         for j, r in enumerate(self.residuals)},
-                           "isolated_from": float(lo), "isolated_below": float(hi)}
-                       for i, (f, u, (lo, hi)) in enumerate(zip(self.faults, self.fault_units,
-                                                                self.isolation_range))},
+                           "isolated_from": float(lo), "isolated_below": float(hi),
+                           "note": note}
+                       for i, (f, u, (lo, hi), note) in enumerate(zip(self.faults, self.fault_units,
+                                                                      self.isolation_range, self.isolation_note))},
         }
 
     def format(self) -> str:
@@ -103,9 +110,9 @@ class Detectability:
                                                   for j in range(len(self.residuals))))
         lines.append("")
         lines.append("isolated as itself (eqs. 17-19) for |amplitude| in:")
-        for f, u, (lo, hi) in zip(self.faults, self.fault_units, self.isolation_range):
-            rng = f"[{_g(lo)}, {_g(hi)}) {u}" if lo < hi else "never (a must-not-fire residual fires first)"
-            lines.append(f"  {f:6} {rng}")
+        for f, u, (lo, hi), note in zip(self.faults, self.fault_units, self.isolation_range, self.isolation_note):
+            rng = f"[{_g(lo)}, {_g(hi)}) {u}" if lo < hi else ""
+            lines.append(f"  {f:6} {rng}" + (f"{'; ' if rng else ''}{note}" if note else ""))
         return "\n".join(lines) + "\n"
 
 
@@ -161,12 +168,46 @@ def detectability(model: LinearModel, thresholds: Sequence[float] | None = None,
     # the worst ka for each entry: the latest firing for a residual that must fire, the earliest otherwise
     a_min = np.where(S == 1, per_ka.max(axis=0).T, per_ka.min(axis=0).T)
     gain = np.where(S == 1, sup.min(axis=0).T, sup.max(axis=0).T)
-    ranges = []
-    for i in range(len(faults)):
-        must, mustnt = S[:, i] == 1, S[:, i] == 0
-        lo = float(per_ka[:, i, must].max()) if must.any() else math.inf
-        hi = float(per_ka[:, i, mustnt].min()) if mustnt.any() else math.inf
-        ranges.append((lo, hi))
+    ranges, notes = [], []
+    for i, name in enumerate(faults):
+        spans = [(0.0, math.inf)]
+        for k in range(len(ka_scales)):   # isolated at every ka scale: intersect
+            spans = _intersect(spans, _isolated_spans(per_ka[k, i], S, faults, name))
+        ranges.append(spans[0] if spans else (math.inf, math.inf))
+        if spans:
+            notes.append("" if len(spans) == 1 else f"also isolated in {len(spans) - 1} more interval(s)")
+        elif not np.isfinite(per_ka[:, i, S[:, i] == 1]).all() or not (S[:, i] == 1).any():
+            notes.append("never: a residual that must fire does not respond to it")
+        else:
+            notes.append("never: a residual that must not fire fires first, or the pattern matches several faults")
     units = tuple(plant.units.get(f, "-") for f in faults)
     return Detectability(residuals, tuple(faults), units, tuple(float(x) for x in th), ka_scales, gain, a_min,
-                         tuple(ranges), float(duration_s), float(onset_s))
+                         tuple(ranges), tuple(notes), float(duration_s), float(onset_s))
+
+
+def _isolated_spans(a_min, S, faults, name) -> list:
+    """Amplitude intervals ``[lo, hi)`` in which the fired pattern isolates ``name`` (eq. 19).
+
+    Residual j fires for ``|a| >= a_min[j]``, so the pattern is constant between consecutive finite
+    ``a_min`` values; each interval is judged by :func:`wcopt.evaluate.isolate`.
+    """
+    cuts = sorted({0.0, *(float(v) for v in a_min if math.isfinite(v))}) + [math.inf]
+    spans = []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        if isolate(np.asarray(a_min) <= lo, S, faults) == name:
+            if spans and spans[-1][1] == lo:
+                spans[-1] = (spans[-1][0], hi)
+            else:
+                spans.append((lo, hi))
+    return spans
+
+
+def _intersect(a: list, b: list) -> list:
+    """Intersection of two sorted lists of disjoint ``[lo, hi)`` intervals."""
+    out = []
+    for lo1, hi1 in a:
+        for lo2, hi2 in b:
+            lo, hi = max(lo1, lo2), min(hi1, hi2)
+            if lo < hi:
+                out.append((lo, hi))
+    return sorted(out)

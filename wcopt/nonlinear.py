@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
@@ -340,7 +341,8 @@ def _host_cpu() -> str:
 def _kernel_is_cached(module) -> bool:
     """Whether numba's disk cache holds an index for the module's kernel."""
     path = getattr(getattr(module.kernel, "_cache", None), "cache_path", None)
-    return bool(path) and any(Path(path).glob(Path(module.__file__).stem + ".kernel-*.nbi"))
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    return bool(path) and any(Path(path).glob(f"{Path(module.__file__).stem}.kernel-*.{tag}.nbi"))
 
 
 def _compile_in_child(path: str) -> None:
@@ -427,7 +429,7 @@ class BatchSimulator:
         BatchOutput
         """
         m = self.model
-        P = np.ascontiguousarray(P, dtype=float)
+        P = np.array(P, dtype=float, order="C", copy=True)   # writable, C-ordered: one kernel signature
         N = P.shape[0]
         if P.ndim != 2 or P.shape[1] != len(m.param_names):
             raise SpecError(f"P must have shape (n_scenarios, {len(m.param_names)}), got {P.shape}")
@@ -438,12 +440,12 @@ class BatchSimulator:
             raise SpecError(f"scenario {b}: parameter {m.param_names[j]!r} is not finite")
         if m.validate is not None:
             m.validate(P, m.param_names, duration_s)
-        seeds = np.ascontiguousarray(np.asarray(seeds, dtype=np.int64).reshape(-1))   # one kernel signature
+        seeds = np.array(np.asarray(seeds, dtype=np.int64).reshape(-1), order="C", copy=True)
         if seeds.size == 1:
             seeds = np.full(N, seeds[0], dtype=np.int64)
         if seeds.size != N or np.any(seeds < 0):
             raise SpecError("seeds: need one non-negative seed per scenario")
-        dt = m.frame_s
+        dt = float(m.frame_s)
         n_frames = int(round(duration_s / dt)) + 1
         if not math.isfinite(duration_s) or n_frames < 2:
             raise SpecError(f"duration_s {duration_s} must be finite and span at least one frame")
@@ -468,7 +470,7 @@ class BatchSimulator:
         tr_r, tr_th = np.zeros(shape), np.zeros(shape)
         h = dt / m.n_substeps
         if self.engine == "numba":
-            self._kernel(P, seeds, n_frames, m.n_substeps, dt, h, k0, k1, thr, traces,
+            self._kernel(P, seeds, n_frames, int(m.n_substeps), dt, h, k0, k1, thr, bool(traces),
                          out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"], out["first_k"],
                          out["stall"], out["diverged"], tr_r, tr_th)
         else:

@@ -95,6 +95,21 @@ class Progress:
         """The work begins: ``done`` of ``total`` units are already finished (a resume)."""
         self._first_done = done
         self.t0 = time.monotonic()
+        if self.tty and not self.quiet:
+            self._make_bar(total)
+
+    def _make_bar(self, total: int) -> None:
+        from tqdm import tqdm
+        if self._bar is not None:
+            self._bar.close()
+        # a terminal that reports no size (a bare pty) would make tqdm hide the bar: fall back
+        # to $COLUMNS/$LINES or 100 x 24
+        dynamic = _terminal_size(self.stream)[0] > 0
+        cols, rows = shutil.get_terminal_size((100, 24))
+        self._bar = tqdm(total=total, initial=self._first_done or 0, file=self.stream, dynamic_ncols=dynamic,
+                         ncols=None if dynamic else cols, nrows=None if dynamic else rows,
+                         unit="subproblem", desc="wcopt", leave=True, mininterval=0.2)
+        self._bar.refresh()
 
     def update(self, done: int, total: int, text: str, bounds: str = "") -> None:
         """Overall progress after a step: ``done`` of ``total`` units of work."""
@@ -109,14 +124,7 @@ class Progress:
             return
         if self.tty:
             if self._bar is None:
-                from tqdm import tqdm
-                # a terminal that reports no size (a bare pty) would make tqdm hide the bar: fall back
-                # to $COLUMNS/$LINES or 100 x 24
-                dynamic = _terminal_size(self.stream)[0] > 0
-                cols, rows = shutil.get_terminal_size((100, 24))
-                self._bar = tqdm(total=total, initial=self._first_done, file=self.stream, dynamic_ncols=dynamic,
-                                 ncols=None if dynamic else cols, nrows=None if dynamic else rows,
-                                 unit="subproblem", desc="wcopt", leave=True, mininterval=0.2)
+                self._make_bar(total)
             self._bar.total = total
             self._bar.set_postfix_str(bounds, refresh=False)
             self._bar.update(done - self._bar.n)

@@ -714,7 +714,8 @@ class EvaluationStore:
         if campaign_hash is not None and header.campaign_hash != campaign_hash:
             raise SpecError(
                 f"evaluation store {path} belongs to another campaign (store hash "
-                f"{header.campaign_hash[:12]}, this campaign {campaign_hash[:12]}): use another "
+                f"{header.campaign_hash[:12]}, this campaign {campaign_hash[:12]}; the hash covers the "
+                "campaign, the model file and the files it imports, and --quick): use another "
                 "output folder, or delete the store to start this campaign over")
         return header
 

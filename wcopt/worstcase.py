@@ -318,9 +318,9 @@ def _worker_state(spec: dict):
     """(campaign, families, subproblems by id, simulator) for a task spec, built once per worker."""
     key = spec["store_hash"]
     if key not in _WORKER_CACHE:
-        from .codegen import kernel_cache_dir
+        from .codegen import cache_root
         # the driver's model files, written where this worker can import them (content-addressed)
-        folder = kernel_cache_dir().parent / "models" / _bundle_sha(spec["bundle"])[:20]
+        folder = cache_root() / "models" / _bundle_sha(spec["bundle"])[:20]
         folder.mkdir(parents=True, exist_ok=True)
         for name, text in spec["bundle"]:
             target = folder / name
@@ -397,27 +397,33 @@ def _dask_client(workers: int, scheduler: str | None):
 def _run_tasks(spec: dict, tasks, backend: str, workers: int, client=None, on_start=lambda n: None):
     """Yield task results as they complete, from joblib (loky) or a dask.distributed ``client``.
 
-    ``on_start(n_workers)`` is called once the workers are known.
+    ``on_start(n_workers)`` is called once the workers are known. A failure
+    that is not wcopt's own (a dead worker pool, a lost cluster) ends the run
+    as a :class:`~wcopt.errors.SimulationError`, one line.
     """
-    if backend == "joblib":
-        import joblib
-        on_start(workers)
-        yield from joblib.Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-            joblib.delayed(_solve_family_task)(spec, tk) for tk in tasks)
-        return
-    from dask.distributed import as_completed
-    on_start(len(client.scheduler_info().get("workers", {})))
-    spec_f = client.scatter(spec, broadcast=True)
-    # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
-    # a task that raises is not retried: the error is deterministic, and reported once
-    futures = client.map(_solve_family_task, [spec_f] * len(tasks), tasks, pure=False)
-    for fut in as_completed(futures):
+    try:
+        if backend == "joblib":
+            import joblib
+            on_start(workers)
+            yield from joblib.Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
+                joblib.delayed(_solve_family_task)(spec, tk) for tk in tasks)
+            return
+        from dask.distributed import as_completed
         try:
+            client.wait_for_workers(1, timeout=60)
+        except (TimeoutError, OSError):
+            raise SpecError(f"dask scheduler {client.scheduler.address}: no worker joined within 60 s") from None
+        on_start(len(client.scheduler_info().get("workers", {})))
+        spec_f = client.scatter(spec, broadcast=True)
+        # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
+        # a task that raises is not retried: the error is deterministic, and reported once
+        futures = client.map(_solve_family_task, [spec_f] * len(tasks), tasks, pure=False)
+        for fut in as_completed(futures):
             yield fut.result()
-        except WcoptError:
-            raise
-        except Exception as exc:   # KilledWorker, lost connection, ...
-            raise SimulationError(f"dask: a family failed on the cluster: {type(exc).__name__}: {exc}") from None
+    except WcoptError:
+        raise
+    except Exception as exc:   # KilledWorker, TerminatedWorkerError, a lost connection, ...
+        raise SimulationError(f"{backend}: a family failed in a worker: {type(exc).__name__}: {exc}") from None
 
 
 def _settings(campaign: NonlinearCampaign, quick: bool) -> tuple[int, int, bool]:
@@ -479,14 +485,15 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
     store_path = out_dir / "store.sqlite"
     if not store_path.is_file():
         raise SpecError(f"{out_dir}: no store.sqlite here (give the output folder of `wcopt run`)")
-    quick = False
-    if campaign_path is None:
-        try:
-            info = json.loads((out_dir / RUN_FILE).read_text())
-            campaign_path, quick = Path(info["campaign_file"]), bool(info["quick"])
-        except (OSError, ValueError, KeyError, TypeError):
+    try:
+        info = json.loads((out_dir / RUN_FILE).read_text())
+        recorded, quick = Path(info["campaign_file"]), bool(info["quick"])
+    except (OSError, ValueError, KeyError, TypeError):
+        if campaign_path is None:
             raise SpecError(f"{out_dir / RUN_FILE}: missing or unreadable; give the campaign file "
                             f"(wcopt report {out_dir} --campaign FILE)") from None
+        info, recorded, quick = {}, None, False
+    campaign_path = recorded if campaign_path is None else campaign_path
     campaign_path = Path(campaign_path)
     campaign = load_campaign(campaign_path)
     if not isinstance(campaign, NonlinearCampaign):
@@ -498,7 +505,15 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
     if n_done < len(subs):
         raise SpecError(f"{store_path}: the run has not finished ({n_done} of {len(subs)} subproblems); "
                         f"`wcopt run {campaign_path} --out {out_dir}` resumes it")
-    return run_worstcase(campaign, campaign_path, out_dir, quick=quick)
+    ts = run_worstcase(campaign, campaign_path, out_dir, quick=quick)
+    # the search's own figures are those of the run that made the store, not of this rebuild
+    prov = dict(ts.provenance)
+    original = info.get("provenance") or {}
+    for key in ("search", "wall_time_s"):
+        if key in original:
+            prov[key] = original[key]
+    prov["rebuilt_from_store"] = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime()) + "Z"
+    return dataclasses.replace(ts, provenance=prov)
 
 
 def check_backend(workers: int, backend: str | None, scheduler: str | None) -> str:
@@ -577,8 +592,12 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
     out_dir.mkdir(parents=True, exist_ok=True)
     store = EvaluationStore.open(out_dir / "store.sqlite", chash, campaign.name)
     # what `wcopt report OUT` needs to rebuild everything from the store alone
+    try:
+        earlier = json.loads((out_dir / RUN_FILE).read_text()).get("provenance")
+    except (OSError, ValueError, AttributeError):
+        earlier = None
     (out_dir / RUN_FILE).write_text(json.dumps({"campaign_file": str(campaign_path.resolve()), "quick": quick,
-                                                "store_hash": chash}, indent=1))
+                                                "store_hash": chash, "provenance": earlier}, indent=1))
     try:
         progress(f"{len(families)} families, {len(subs)} subproblems, budget {budget} x {restarts}; "
                  f"loading the simulator (compiled once per machine, then cached)")
@@ -590,10 +609,10 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
             if sid in sub_of:
                 _note_bound(running, model.residuals[sub_of[sid].residual], sub_of[sid].side, abs(res["fun"]))
         n_sim = n_reused = 0
-        if hasattr(progress, "start"):
-            progress.start(len(subs) - len(pending), len(subs))
         if backend == "serial":
-            sim = BatchSimulator(model)
+            sim = BatchSimulator(model)     # before the clock starts: a first compile is not search work
+            if hasattr(progress, "start"):
+                progress.start(len(subs) - len(pending), len(subs))
             ev = _Evaluator(sim, campaign, families, store.lookup, store.record_many)
             for k, sub in enumerate(pending):
                 best = _solve(sub, families[sub.family], ev, opt, budget, restarts, polish)
@@ -604,6 +623,8 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
                         f"({ev.n_sim} simulated, {ev.n_reused} reused)", running, model.residuals)
             n_sim, n_reused = ev.n_sim, ev.n_reused
         else:
+            if hasattr(progress, "start"):
+                progress.start(len(subs) - len(pending), len(subs))
             by_family: dict = {}
             for s in pending:
                 by_family.setdefault(s.family, []).append(s.id)
@@ -695,8 +716,21 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
         "wall_time_s": round(time.perf_counter() - t_start, 3),
         "model_kind": "nonlinear",
     }
+    _record_provenance(out_dir / RUN_FILE, provenance)
     return synthesize_thresholds(model.residuals, model.residual_units, wf, wd, model.faults, S,
                                  campaign.threshold_policy.kind, campaign.threshold_policy.factor, provenance)
+
+
+def _record_provenance(path: Path, provenance: dict) -> None:
+    """Keep the provenance of the run that did the search in ``run.json`` (a rebuild or a finished
+    resume, which simulate nothing, leave it as it is)."""
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError):
+        info = {}
+    if provenance["search"]["simulated_this_run"] > 0 or not info.get("provenance"):
+        info["provenance"] = {k: provenance[k] for k in ("search", "wall_time_s")}
+        path.write_text(json.dumps(info, indent=1))
 
 
 def _witness(best, campaign: NonlinearCampaign, model_path: Path) -> Witness:
