@@ -14,7 +14,6 @@ write those files there and display them inline.
 from __future__ import annotations
 
 import math
-import os
 import re
 import shutil
 import struct

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import base64
 import datetime
-import hashlib
 import html
 import json
 import math
@@ -114,7 +113,8 @@ def _nonlinear_simulator(path: Path):
     path = Path(path).resolve()
     if not path.is_file():
         raise SpecError(f"{path}: model file not found")
-    key = (str(path), hashlib.sha256(path.read_bytes()).hexdigest())
+    from .worstcase import model_bundle
+    key = (str(path), model_bundle(path))   # the model and the sibling files it imports
     if key not in _SIMULATORS:
         model, _ = load_nonlinear_model(path)
         _SIMULATORS[key] = (model, BatchSimulator(model))

@@ -123,8 +123,10 @@ def load_nonlinear_model(path: Path) -> tuple[NonlinearModel, object]:
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"{path}: model file not found")
-    # the module name carries the file's content: an edited model is imported afresh
-    name = f"wcopt_nlmodel_{hashlib.sha1(str(path).encode() + path.read_bytes()).hexdigest()[:12]}"
+    # the module name carries the content of the model and of the files it imports: an edit to
+    # any of them imports it afresh
+    digest = hashlib.sha1(str(path).encode() + _bundle_sha(model_bundle(path)).encode()).hexdigest()[:12]
+    name = f"wcopt_nlmodel_{digest}"
     if name in sys.modules:
         mod = sys.modules[name]
     else:
