@@ -102,7 +102,8 @@ class Detectability:
         """A table: minimum amplitude per fault (rows) and residual (columns), then isolation ranges."""
         w = 10
         lines = [f"minimum constant-fault amplitude that fires each residual (J_th / sup theta of the unit "
-                 f"fault; over ka scales {', '.join(f'{k:g}' for k in self.ka_scales)}: the latest where S-bar = 1, the "
+                 f"fault; over ka scales {', '.join(f'{k:g}' for k in self.ka_scales)}: the latest where "
+                 f"S-bar = 1, the "
                  f"earliest elsewhere)",
                  f"{'fault':6} {'unit':5}" + "".join(f"{r:>{w}}" for r in self.residuals)]
         for i, (f, u) in enumerate(zip(self.faults, self.fault_units)):

@@ -37,8 +37,8 @@ from . import __version__
 from .errors import SpecError
 from .thresholds import ResidualThreshold, ThresholdSet
 
-__all__ = ["SCHEMA_VERSION", "json_number", "strict_json", "thresholds_to_dict", "thresholds_from_dict", "write_thresholds",
-           "read_thresholds", "format_report", "plot_margins"]
+__all__ = ["SCHEMA_VERSION", "json_number", "strict_json", "thresholds_to_dict", "thresholds_from_dict",
+           "write_thresholds", "read_thresholds", "format_report", "plot_margins"]
 
 
 def json_number(x):

@@ -349,7 +349,6 @@ def _compile_in_child(path: str) -> None:
     """Compile a kernel file in a child process, which writes numba's disk cache."""
     import os
     import subprocess
-    import sys
 
     root = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
@@ -532,7 +531,8 @@ class BatchSimulator:
                 stall += np.where(alive, st[0].astype(np.int64), 0)
                 xc, xc2 = xc2.copy(), xc
             alive &= np.all(np.isfinite(xc), axis=0)
-        out.update(sup=sup, sup_k=sup_k, wmin=wmin, wmin_k=wmin_k, wend=wend, first_k=first, stall=stall, diverged=~alive)
+        out.update(sup=sup, sup_k=sup_k, wmin=wmin, wmin_k=wmin_k, wend=wend, first_k=first, stall=stall,
+                   diverged=~alive)
 
     def check(self, output: BatchOutput, describe=lambda b: f"scenario {b}") -> None:
         """Raise :class:`SimulationError` naming the first diverged scenario."""

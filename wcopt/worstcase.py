@@ -443,6 +443,11 @@ def _report(progress, done: int, total: int, text: str, running: dict, residuals
         progress(f"[{done}/{total}] {text} | J^f/J^d {bounds}")
 
 
+def _result_text(sub: Subproblem, best: dict) -> str:
+    """``"<subproblem id>: J^f 0.1234"``: a finished subproblem for the progress lines."""
+    return f"{sub.id}: {'J^f' if sub.side == 'false' else 'J^d'} {abs(best['fun']):.4g}"
+
+
 def _note_bound(running: dict, residual: str, side: str, value: float) -> None:
     key = (residual, side)
     if side == "false":
@@ -500,14 +505,8 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
     campaign = load_campaign(campaign_path)
     if not isinstance(campaign, NonlinearCampaign):
         raise SpecError(f"{campaign_path}: not a nonlinear campaign; only those keep a store")
-    model, module = load_nonlinear_model((campaign_path.parent / campaign.model).resolve())
-    _, subs, _ = expand(campaign, model, module)
-    with EvaluationStore.open(store_path, None, read_only=True) as st:
-        n_done = sum(1 for s in subs if s.id in st.done())
-    if n_done < len(subs):
-        raise SpecError(f"{store_path}: the run has not finished ({n_done} of {len(subs)} subproblems); "
-                        f"`wcopt run {campaign_path} --out {out_dir}` resumes it")
-    ts = run_worstcase(campaign, campaign_path, out_dir, quick=quick)
+    ts = _run_worstcase(campaign, campaign_path, out_dir, quick, lambda m: None, 1, "serial", None,
+                        finished_only=True)
     # the search's own figures are those of the run that made the store, not of this rebuild
     prov = dict(ts.provenance)
     original = info.get("provenance") or {}
@@ -522,7 +521,8 @@ def check_backend(workers: int, backend: str | None, scheduler: str | None) -> s
     """Validate the execution options; returns the backend (default: serial, or joblib if workers > 1)."""
     if workers < 1:
         raise SpecError(f"--workers {workers}: need at least 1")
-    backend = backend or ("serial" if workers == 1 and not scheduler else "joblib" if not scheduler else "dask")
+    if backend is None:
+        backend = "dask" if scheduler else "serial" if workers == 1 else "joblib"
     if backend not in ("serial", "joblib", "dask"):
         raise SpecError(f"--backend {backend!r}: use serial, joblib or dask")
     if scheduler and backend != "dask":
@@ -575,7 +575,9 @@ def run_worstcase(campaign: NonlinearCampaign, campaign_path, out_dir, quick: bo
             cluster.close()
 
 
-def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, backend, client) -> ThresholdSet:
+def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, backend, client,
+                   finished_only: bool = False) -> ThresholdSet:
+    """:func:`run_worstcase` once the backend is up; ``finished_only``: refuse to search (a rebuild)."""
     t_start = time.perf_counter()
     campaign_path = Path(campaign_path)
     model_path = (campaign_path.parent / campaign.model).resolve()
@@ -605,6 +607,9 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
                  f"loading the simulator (compiled once per machine, then cached)")
         done = store.done()
         pending = [s for s in subs if s.id not in done]
+        if finished_only and pending:
+            raise SpecError(f"{out_dir / 'store.sqlite'}: the run has not finished ({len(subs) - len(pending)} "
+                            f"of {len(subs)} subproblems); `wcopt run {campaign_path} --out {out_dir}` resumes it")
         sub_of = {s.id: s for s in subs}
         running: dict = {}
         for sid, res in done.items():   # resumed: start from the bounds already found
@@ -621,8 +626,8 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
                 store.mark_done(sub.id, best)
                 _note_bound(running, model.residuals[sub.residual], sub.side, abs(best["fun"]))
                 _report(progress, len(subs) - len(pending) + k + 1, len(subs),
-                        f"{sub.id}: {('J^f' if sub.side == 'false' else 'J^d')} {abs(best['fun']):.4g} "
-                        f"({ev.n_sim} simulated, {ev.n_reused} reused)", running, model.residuals)
+                        f"{_result_text(sub, best)} ({ev.n_sim} simulated, {ev.n_reused} reused)", running,
+                        model.residuals)
             n_sim, n_reused = ev.n_sim, ev.n_reused
         else:
             if hasattr(progress, "start"):
@@ -655,8 +660,8 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, workers, b
                     s = sub_of[sid]
                     _note_bound(running, model.residuals[s.residual], s.side, abs(best["fun"]))
                     n_done += 1
-                    _report(progress, n_done, len(subs), f"{sid}: {'J^f' if s.side == 'false' else 'J^d'} "
-                            f"{abs(best['fun']):.4g} ({best.get('nfev')} evaluations)", running, model.residuals)
+                    _report(progress, n_done, len(subs),
+                            f"{_result_text(s, best)} ({best.get('nfev')} evaluations)", running, model.residuals)
                 _report(progress, n_done, len(subs), f"family {families[fam_index].id} done "
                         f"({n_sim} simulated, {n_reused} reused, {backend} x {workers})",
                         running, model.residuals)
