@@ -253,9 +253,12 @@ def test_interior_optimum_is_found(brute_force):
 def test_a_coarse_grid_overestimates_the_interior_optimum(brute_force):
     u, wmin = brute_force
     c = load_campaign(INTERIOR)
-    grid = c.model_copy(update={"optimizer": c.optimizer.model_copy(update={"method": "grid", "budget": 9,
-                                                                            "polish": False})})
+    grid = c.model_copy(update={"optimizer": c.optimizer.model_copy(update={
+        "method": "grid", "budget": 9, "polish": False, "restarts": 1, "max_restarts": 1})})
     ts = wcopt.run(grid, campaign_path=INTERIOR)
     assert ts.provenance["search"]["method"] == "grid"
     for j in DETECT_FS2:
         assert ts.residuals[j].j_detect > 1.05 * wmin[:, j].min()
+        # one run of a coarse grid cannot show convergence, and says so
+        conv = ts.residuals[j].evidence_detect.convergence
+        assert not conv.converged and "one restart only" in conv.reason

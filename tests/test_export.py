@@ -36,7 +36,7 @@ def test_roundtrip(exported):
     assert [r.residual for r in back.residuals] == [r.residual for r in ts.residuals]
     assert same_content(back, ts)
     doc = yaml.safe_load(path.read_text())
-    assert doc["schema_version"] == 1 and doc["kind"] == "wcopt-thresholds"
+    assert doc["schema_version"] == 2 and doc["kind"] == "wcopt-thresholds"
     assert len(doc["provenance"]["campaign"]["sha256"]) == 64
     assert doc["wcopt_version"]
 
@@ -138,11 +138,20 @@ def test_report_figures_leave_the_backend_alone(svg_backend, tmp_path):
     ts = small_threshold_set()
     fig = witness_theta_figure(ts, [])
     assert isinstance(fig, Figure) and len(fig.axes) == len(ts.residuals)
-    subproblems = [{"residual": "r1", "side": "false", "history": [[1, 0.1], [10, 0.2]]},
-                   {"residual": "r3", "side": "detect", "history": [[1, -2.0], [5, -1.0]]}]
+    subproblems = [{"id": "a/r1:false", "residual": "r1", "side": "false", "value": 0.2, "runs": [
+                        {"seed": 0, "method": "direct-l", "history": [[1, -0.1], [10, -0.2]]},
+                        {"seed": 1, "method": "crs2", "history": [[1, -0.15], [10, -0.19]]}]},
+                   {"id": "b/r1:false", "residual": "r1", "side": "false", "value": 0.1,
+                    "history": [[1, -0.1]], "seed": 0, "method": "grid"},   # a file without runs
+                   {"id": "c/r3:detect", "residual": "r3", "side": "detect", "value": 1.0,
+                    "history": [[1, 2.0], [5, 1.0]], "seed": 0, "method": "direct-l"}]
     fig = convergence_figure(subproblems, ["r1", "<r&1>", "r3"])
     assert isinstance(fig, Figure)
-    assert [ax.get_title() for ax in fig.axes] == ["J^f subproblems: sup theta", "J^d subproblems: window min"]
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in panels] == ["r1", "<r&1>", "r3"]     # one panel per residual
+    # r1: both restarts of the defining subproblem and the best restart of the next one
+    assert [ln.get_label() for ln in panels[0].lines] == ["J^f 1: direct-l #0", "J^f 1: crs2 #1", "J^f 2: grid #0"]
+    assert not panels[1].lines and [ln.get_linestyle() for ln in panels[2].lines] == ["--"]
     for plot, args in ((plot_witness_theta, (ts, [])), (plot_convergence, (subproblems, ["r1"]))):
         png = plot(*args, tmp_path / f"{plot.__name__}.png")
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

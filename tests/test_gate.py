@@ -220,7 +220,7 @@ def test_different_campaign_is_a_warning_not_a_failure(capsys, base, tmp_path):
 
 
 # ------------------------------------------------------------------ bad input
-@pytest.mark.parametrize("case", ["missing new", "missing baseline", "campaign file", "schema 2", "bad yaml",
+@pytest.mark.parametrize("case", ["missing new", "missing baseline", "campaign file", "schema 3", "bad yaml",
                                   "residuals list", "negative tolerance", "nan tolerance"])
 def test_bad_input_exit_2_one_line(capsys, base, tmp_path, case):
     path, doc = base
@@ -232,8 +232,8 @@ def test_bad_input_exit_2_one_line(capsys, base, tmp_path, case):
         argv, named = [path, "--baseline", tmp_path / "nope.yaml"], "nope.yaml"
     elif case == "campaign file":
         argv, named = [DATA / "tiny.yaml", "--baseline", path], "tiny.yaml"
-    elif case == "schema 2":
-        d["schema_version"] = 2
+    elif case == "schema 3":
+        d["schema_version"] = 3
         argv, named = [write_doc(tmp_path, "v2", d), "--baseline", path], "v2.yaml"
     elif case == "bad yaml":
         p = tmp_path / "broken.yaml"

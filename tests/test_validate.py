@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.stats import binom
 
+from wcopt.confirm import confirmation_seeds
 from wcopt.errors import SpecError
 from wcopt.export import read_thresholds
 from wcopt.model import load_model
@@ -88,20 +89,23 @@ def test_counts_and_certificate(validated):
 def test_exceedances_join_the_bounds_and_replay(validated):
     out, before, res = validated
     v = json.loads(res.stdout)
+    c = load_campaign(CAMPAIGN)
+    run_seeds = set(c.noise.search_seeds) | set(confirmation_seeds(c.noise))
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
-        fresh = [r for r in st.evaluations() if r.seed != 1]
-    assert len(fresh) == v["committed"] > 0         # nl_tiny has noise: fresh seeds go beyond the frozen one
+        fresh = [r for r in st.evaluations() if r.seed not in run_seeds]
+    assert len(fresh) == v["committed"] > 0         # nl_tiny has noise: fresh seeds go beyond the run's ones
     assert _cli("run", str(CAMPAIGN), "--out", str(out), "--quiet", "--no-report").returncode == 0
     after = read_thresholds(out / "thresholds.yaml")
     for r, b, a in zip(v["residuals"], before.residuals, after.residuals):
+        # the exceedances join the bounds (and their points are confirmed in turn, which may add more)
         if r["n_false"]:
-            assert a.j_false == max(b.j_false, float(r["max_false"]))
+            assert a.j_false >= max(b.j_false, float(r["max_false"]))
         if r["n_detect"]:
-            assert a.j_detect == min(b.j_detect, float(r["min_detect"]))
+            assert a.j_detect <= min(b.j_detect, float(r["min_detect"]))
     moved = [a for a, b in zip(after.residuals, before.residuals) if a.j_false != b.j_false]
     assert moved
-    for a in moved:     # the witness carries its own fresh seed, and replays bit for bit
-        assert a.witness_false.scenario.seed != 1
+    for a in moved:     # the witness carries its own seed, not a search seed, and replays bit for bit
+        assert a.witness_false.scenario.seed not in c.noise.search_seeds
         rep = _cli("simulate", str(ROOT / "models" / "elevator_nonlinear.py"), "--witness",
                    f"{out / 'thresholds.yaml'}:{a.residual}:false")
         assert rep.returncode == 0 and "identical" in rep.stdout

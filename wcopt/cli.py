@@ -282,7 +282,7 @@ def _cmd_gate(args) -> int:
     tolerance = check_tolerance(args.tolerance)
     old = load_thresholds(args.baseline)
     new = load_thresholds(args.new)
-    report = compare_thresholds(new, old, tolerance, args.relative)
+    report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged)
     if args.junit:
         path = Path(args.junit)
         try:
@@ -440,12 +440,15 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("gate", help="fail CI when a margin regressed against a baseline",
                        description="Compare per residual the margin J^d - J^f of NEW against a baseline. "
                                    "Exit 0: no regression; 1: a margin shrank beyond the tolerance, a residual "
-                                   "became infeasible or went missing; 2: bad input.")
+                                   "became infeasible or went missing (or, with --require-converged, a bound "
+                                   "did not converge); 2: bad input.")
     q.add_argument("new", metavar="NEW.yaml", help="thresholds.yaml to check")
     q.add_argument("--baseline", required=True, metavar="OLD.yaml", help="baseline thresholds.yaml")
     q.add_argument("--tolerance", default="0", metavar="X",
                    help="allowed shrink of a margin, in the residual's unit (default 0)")
     q.add_argument("--relative", action="store_true", help="the tolerance is a fraction of |old margin|")
+    q.add_argument("--require-converged", action="store_true",
+                   help="also fail a residual whose J^f or J^d search did not converge (thresholds.yaml evidence)")
     q.add_argument("--junit", metavar="FILE", help="write JUnit XML to FILE")
     q.add_argument("--json", action="store_true", help="print one JSON object")
     q.set_defaults(func=_cmd_gate)

@@ -7,7 +7,9 @@ compared with that of OLD. A residual *regresses* when
   (absolute, in the residual's unit) or ``old - new > tol * |old|``
   (relative);
 * it was feasible in OLD and is infeasible in NEW (whatever the tolerance);
-* it is in OLD and missing from NEW.
+* it is in OLD and missing from NEW;
+* with ``require_converged``, the search behind a bound of NEW did not
+  converge (``UNCONVERGED``), or NEW records no convergence (schema 1).
 
 A residual only in NEW is reported as ``new``, not a failure. Two infinite
 margins (no fault to detect) compare as equal; a margin that goes from
@@ -26,6 +28,7 @@ Everything here is a pure function of two :class:`ThresholdSet`; only
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -41,7 +44,7 @@ __all__ = ["STATUSES", "GateEntry", "GateReport", "compare_thresholds", "format_
            "load_thresholds", "check_tolerance"]
 
 #: The status of a residual in a gate report.
-STATUSES = ("ok", "REGRESSED", "improved", "new", "missing")
+STATUSES = ("ok", "REGRESSED", "improved", "new", "missing", "UNCONVERGED")
 
 
 def _g(x: Optional[float]) -> str:
@@ -92,7 +95,7 @@ class GateEntry:
     @property
     def regressed(self) -> bool:
         """True when this residual fails the gate."""
-        return self.status in ("REGRESSED", "missing")
+        return self.status in ("REGRESSED", "missing", "UNCONVERGED")
 
     def to_dict(self) -> dict:
         """Strict-JSON-safe form (infinities as ``"inf"``, undefined as None)."""
@@ -234,8 +237,24 @@ def _campaign_warnings(new: ThresholdSet, old: ThresholdSet) -> list:
     return out
 
 
+def _unconverged(entry: GateEntry, r) -> GateEntry:
+    """``entry`` failed as UNCONVERGED when a bound of the new residual ``r`` did not converge."""
+    if r is None or entry.regressed:
+        return entry
+    state = r.converged()
+    if state is True:
+        return entry
+    if state is None:
+        why = "no convergence record (a schema-1 file)"
+    else:
+        why = "; ".join(f"{side} not converged: {e.convergence.reason}" for side, e in
+                        (("J^f", r.evidence_false), ("J^d", r.evidence_detect))
+                        if e is not None and not e.convergence.converged)
+    return dataclasses.replace(entry, status="UNCONVERGED", reason=why)
+
+
 def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 0.0,
-                       relative: bool = False) -> GateReport:
+                       relative: bool = False, require_converged: bool = False) -> GateReport:
     """Compare the margins of NEW against the baseline OLD, per residual name.
 
     Parameters
@@ -247,6 +266,8 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
         as a fraction of ``|old margin|``. Finite and >= 0.
     relative : bool
         Interpret ``tolerance`` as a fraction.
+    require_converged : bool
+        Fail a residual of NEW whose J^f or J^d search did not converge.
 
     Returns
     -------
@@ -262,6 +283,8 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
     by_old = {r.residual: r for r in old.residuals}
     entries = [_compare_one(name, r, by_new.get(name), tol, bool(relative)) for name, r in by_old.items()]
     entries += [_compare_one(name, None, r, tol, bool(relative)) for name, r in by_new.items() if name not in by_old]
+    if require_converged:
+        entries = [_unconverged(e, by_new.get(e.name)) for e in entries]
     warnings = _campaign_warnings(new, old)
     for name, r in by_old.items():
         if name in by_new and by_new[name].unit != r.unit:
@@ -329,8 +352,11 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
         case = ET.SubElement(suite, "testcase", {"classname": "wcopt.gate", "name": _x(f"margin.{e.name}"),
                                                  "time": "0.000"})
         if e.regressed:
+            kind = "wcopt.Unconverged" if e.status == "UNCONVERGED" else "wcopt.MarginRegression"
             if e.status == "missing":
                 msg = f"{e.name}: missing from the new file (old margin {_g(e.old_margin)} {e.unit})"
+            elif e.status == "UNCONVERGED":
+                msg = f"{e.name}: {e.reason}"
             else:
                 msg = f"{e.name}: margin {_g(e.old_margin)} -> {_g(e.new_margin)} {e.unit}"
                 if e.change is not None:
@@ -341,7 +367,7 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
                     msg += "; became infeasible"
                 elif e.change is None:
                     msg += f"; {e.reason}"
-            fail = ET.SubElement(case, "failure", {"message": _x(msg), "type": "wcopt.MarginRegression"})
+            fail = ET.SubElement(case, "failure", {"message": _x(msg), "type": kind})
             fail.text = _x(f"residual {e.name} [{e.unit}]\n"
                            f"old margin: {e.old_margin!r} (feasible: {e.old_feasible})\n"
                            f"new margin: {e.new_margin!r} (feasible: {e.new_feasible})\n"

@@ -325,8 +325,8 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
     Every distinct witness point of the subproblems of ``subproblems.json``
     and of the bounds of ``ts`` (:func:`_family_points`) is replayed at
     ``ts``'s thresholds, all in one :class:`~wcopt.nonlinear.BatchSimulator`
-    batch, with the campaign's noise seed and horizon (those of ``ts``'s
-    witnesses). A point's signature is latched (:func:`_latched`) up to the
+    batch, under the search's noise seeds (a witness of ``ts`` under its
+    own) and the campaign's horizon. A point's signature is latched (:func:`_latched`) up to the
     end of its detection window, or over the whole run for a fault-free
     family, and isolated with :func:`wcopt.evaluate.isolate` against S-bar.
     Each family reports its hardest point: the smallest
@@ -363,81 +363,87 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
     _, sim = _simulator(ts)
     if list(sim.model.residuals) != names:
         raise SpecError(f"model residuals {list(sim.model.residuals)} differ from thresholds.yaml's {names}")
-    ref = ts.residuals[0].witness_false.scenario    # common random numbers: one seed and horizon per campaign
+    ref = ts.residuals[0].witness_false.scenario    # one horizon per campaign
+    seeds = tuple(ts.provenance.get("search", {}).get("noise_seeds") or (ref.seed,))
 
     by_family: dict[str, list] = {}
     for s in subproblems:
         by_family.setdefault(s["family"], []).append(s)
     scenarios: list = []
-    families = []   # (id, entries, column, [(index in scenarios, owners)])
+    families = []   # (id, entries, column, point indices, owners with the indices of their points)
     for fid, subs in by_family.items():
         entries = _side_entries(subs, names)
         col = _family_column(fid, entries, S)
-        idx = []
-        for key, (window, owners) in _family_points(ts, fid, subs).items():
-            scenarios.append(Scenario(key, ref.seed, ref.duration_s, window))
-            idx.append((len(scenarios) - 1, owners))
-        families.append((fid, entries, col, idx))
+        points, owners = _family_points(ts, fid, subs, seeds)
+        first = len(scenarios)
+        scenarios += [Scenario(params, seed, ref.duration_s, window) for (params, seed), window in points.items()]
+        index = {key: first + i for i, key in enumerate(points)}
+        families.append((fid, entries, col, list(index.values()),
+                         [(o[:4], [index[k] for k in o[4]]) for o in owners]))
     res = _replay_batch(sim, scenarios, th) if scenarios else None
 
     out = []
-    for fid, entries, col, idx in families:
+    for fid, entries, col, idx, owners in families:
         if not idx:
             continue
         expected = "none" if col == -1 else "?" if col is None else ts.faults[col]
         rows = []
-        identical = True
-        for k, owners in idx:
+        for k in idx:
             until = scenarios[k].window_s[1] if col != -1 else math.inf
             mask = _latched(res.first_fire_s[k], until)
+            labels = ", ".join(o[3] for o, ks in owners if k in ks)
             rows.append((_margin_ratio(res.sup[k], res.window_min[k], th, entries), mask,
-                         isolate(mask, S, ts.faults), owners))
-            for name, side, value, _ in owners:
-                j = names.index(name)
-                got = res.sup[k, j] if side == "false" else res.window_min[k, j]
-                identical &= float(got) == float(value)
-        margin, mask, iso, owners = min(rows, key=lambda row: row[0])
-        out.append(FamilyIsolation(fid, expected, [n for n, f in zip(names, mask) if f], iso,
-                                   ", ".join(o[3] for o in owners), margin, len(rows),
-                                   sum(row[2] == expected for row in rows), identical))
+                         isolate(mask, S, ts.faults), labels))
+        identical = True
+        for (name, side, value, _), ks in owners:   # a subproblem's value: the worst of its noise seeds
+            j = names.index(name)
+            got = max(res.sup[k, j] for k in ks) if side == "false" else min(res.window_min[k, j] for k in ks)
+            identical &= float(got) == float(value)
+        margin, mask, iso, labels = min(rows, key=lambda row: row[0])
+        out.append(FamilyIsolation(fid, expected, [n for n, f in zip(names, mask) if f], iso, labels, margin,
+                                   len(rows), sum(row[2] == expected for row in rows), identical))
     return out
 
 
-def _family_points(ts: ThresholdSet, family: str, subs: list) -> dict:
-    """Distinct witness points of one family: its subproblems' and ``ts``'s.
+def _family_points(ts: ThresholdSet, family: str, subs: list, seeds: tuple) -> tuple[dict, list]:
+    """Distinct witness points of one family, with their noise seeds: its subproblems' and ``ts``'s.
 
     Parameters
     ----------
     ts : ThresholdSet
-        Its J^f/J^d witnesses of ``family`` join the points (the final bounds
-        are taken over every stored evaluation, so they may be none of the
-        subproblems' optima).
+        Its J^f/J^d witnesses of ``family`` join the points, each with its
+        own seed (the final bounds are taken over every stored evaluation,
+        so they may be none of the subproblems' optima).
     family : str
         Family id.
     subs : list of dict
         The family's entries of ``subproblems.json``.
+    seeds : tuple of int
+        The search's noise seeds: a subproblem's value is the worst over them.
 
     Returns
     -------
-    dict
-        Sorted ``(parameter, value)`` pairs -> (detection window [s], owners),
-        owners a list of ``(residual, side, stored value, label)``; labels
-        read ``r5:detect`` (a subproblem) or ``J^d(r5)`` (a bound of
-        ``thresholds.yaml``).
+    points : dict
+        ``(sorted (parameter, value) pairs, seed)`` -> detection window [s].
+    owners : list
+        ``(residual, side, stored value, label, point keys)``; labels read
+        ``r5:detect`` (a subproblem) or ``J^d(r5)`` (a bound of ``thresholds.yaml``).
     """
     points: dict[tuple, tuple] = {}
+    owners: list = []
     for s in subs:
         if s.get("witness") is not None and s.get("window_s") is not None:   # older files lack window_s
-            key = tuple(sorted((k, float(v)) for k, v in s["witness"].items()))
-            window = tuple(float(w) for w in s["window_s"])
-            points.setdefault(key, (window, []))[1].append((s["residual"], s["side"], s["value"],
-                                                            f"{s['residual']}:{s['side']}"))
+            params = tuple(sorted((k, float(v)) for k, v in s["witness"].items()))
+            keys = [(params, int(seed)) for seed in seeds]
+            for key in keys:
+                points.setdefault(key, tuple(float(w) for w in s["window_s"]))
+            owners.append((s["residual"], s["side"], s["value"], f"{s['residual']}:{s['side']}", keys))
     for name, side, w in _witnesses(ts):
         if w.family == family:
-            key = tuple(sorted((k, float(v)) for k, v in w.scenario.parameters))
-            label = f"{'J^f' if side == 'false' else 'J^d'}({name})"
-            points.setdefault(key, (tuple(w.scenario.window_s), []))[1].append((name, side, w.value, label))
-    return points
+            key = (tuple(sorted((k, float(v)) for k, v in w.scenario.parameters)), int(w.scenario.seed))
+            points.setdefault(key, tuple(w.scenario.window_s))
+            owners.append((name, side, w.value, f"{'J^f' if side == 'false' else 'J^d'}({name})", [key]))
+    return points, owners
 
 
 def _figure(figsize):
@@ -538,56 +544,76 @@ def plot_witness_theta(ts: ThresholdSet, traces: list[WitnessTrace], path) -> Pa
     return Path(path)
 
 
-def convergence_figure(subproblems: list, residuals):
-    """|best value| against evaluations of every subproblem.
+#: Subproblems drawn per residual and bound in the convergence panels: the one that defines it, then the next.
+_PANEL_SUBPROBLEMS = 3
 
-    One thin line per subproblem, coloured by residual; J^f subproblems on
-    the left, J^d on the right. Built with :class:`matplotlib.figure.Figure`
-    alone (no pyplot, the backend is left as it is).
+
+def _defining(subproblems: list, residual: str, side: str) -> list:
+    """The subproblems of one residual and bound, the one that defines it first (largest J^f, smallest J^d)."""
+    subs = [s for s in subproblems if s.get("residual") == residual and s.get("side") == side
+            and s.get("value") is not None and math.isfinite(abs(float(s["value"])))]
+    subs.sort(key=lambda s: (-float(s["value"]) if side == "false" else float(s["value"]), s.get("id", "")))
+    return subs[:_PANEL_SUBPROBLEMS]
+
+
+def _restarts(s: dict) -> list:
+    """(label, history) of each restart of a subproblem entry (older files: the best restart only)."""
+    runs = s.get("runs") or [{"seed": s.get("seed"), "method": s.get("method"), "history": s.get("history") or []}]
+    return [(f"{r.get('method')} #{r.get('seed')}", r.get("history") or []) for r in runs]
+
+
+def convergence_figure(subproblems: list, residuals):
+    """One panel per residual: the subproblems that define its bounds, and their restarts.
+
+    In each panel, |best value| against evaluations for every restart of
+    the (up to 3) subproblems with the largest J^f values (solid) and the
+    smallest J^d values (dashed); one colour per subproblem, the first
+    being the one that defines the bound. Built with
+    :class:`matplotlib.figure.Figure` alone (no pyplot, the backend is left
+    as it is).
 
     Parameters
     ----------
     subproblems : list of dict
-        Entries of ``subproblems.json`` (``residual``, ``side``, ``history``
-        of ``[evaluations, best value]`` pairs).
+        Entries of ``subproblems.json`` (``id``, ``residual``, ``side``,
+        ``value``, ``runs`` with their ``history`` of ``[evaluations, best
+        value]`` pairs).
     residuals : sequence of str
-        Residual names in bank order (fixes colours and legend order).
+        Residual names in bank order: one panel each.
 
     Returns
     -------
     matplotlib.figure.Figure
-        Axes of shape ``(1, 2)``: J^f subproblems, J^d subproblems.
     """
     import matplotlib
-    residuals = list(residuals) + sorted({s["residual"] for s in subproblems} - set(residuals))
+    residuals = list(residuals)
+    ncols = max(1, min(4, len(residuals)))
+    nrows = max(1, math.ceil(len(residuals) / ncols))
+    fig = _figure((3.2 * ncols, 2.7 * nrows))
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
     cmap = matplotlib.colormaps["tab10"]
-    colour = {r: cmap(i % 10) for i, r in enumerate(residuals)}
-    fig = _figure((10, 3.8))
-    axes = fig.subplots(1, 2, squeeze=False)
-    for ax, side, title in zip(axes[0], ("false", "detect"), ("J^f subproblems: sup theta", "J^d subproblems: window min")):
-        seen = set()
-        for s in subproblems:
-            if s.get("side") != side or not s.get("history"):
-                continue
-            h = np.array(s["history"], dtype=float).reshape(-1, 2)
-            y = np.abs(h[:, 1])
-            ok = np.isfinite(y) & (y > 0)
-            if not ok.any():
-                continue
-            lab = s["residual"] if s["residual"] not in seen else None
-            seen.add(s["residual"])
-            ax.plot(h[ok, 0], y[ok], lw=0.7, alpha=0.8, color=colour[s["residual"]], label=lab)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("evaluations")
-        ax.set_ylabel("|best value|")
-        ax.set_title(title, fontsize=9)
-        if seen:
-            hs, ls = ax.get_legend_handles_labels()
-            order = sorted(range(len(ls)), key=lambda i: residuals.index(ls[i]))
-            ax.legend([hs[i] for i in order], [ls[i] for i in order], fontsize=7, ncol=2)
+    for ax, name in zip(axes, residuals):
+        drawn = 0
+        for side, style in (("false", "-"), ("detect", "--")):
+            for k, s in enumerate(_defining(subproblems, name, side)):
+                for label, hist in _restarts(s):
+                    h = np.array(hist, dtype=float).reshape(-1, 2)
+                    y = np.abs(h[:, 1])
+                    ok = np.isfinite(y) & (y > 0)
+                    if ok.any():
+                        ax.plot(h[ok, 0], y[ok], style, lw=0.9, color=cmap(k + 3 * (side == "detect")),
+                                label=f"{'J^f' if side == 'false' else 'J^d'} {k + 1}: {label}")
+                        drawn += 1
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("evaluations", fontsize=8)
+        if drawn:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.legend(fontsize=5, ncol=1)
         else:
             ax.text(0.5, 0.5, "no subproblem", ha="center", va="center", transform=ax.transAxes)
+    for ax in axes[len(residuals):]:
+        ax.set_visible(False)
     fig.tight_layout()
     return fig
 
@@ -767,14 +793,16 @@ def _witness_html(ts: ThresholdSet, out: Path, notes: list) -> list[str]:
         return parts + [f'<p class="bad">{_e(msg)}</p>']
     parts.append(_img(plot_witness_theta(ts, traces, out / "witness_theta.png"),
                       "theta_j(t) of the J^f and J^d witnesses"))
+    words = {(r.residual, side): w.words() for r in ts.residuals
+             for side, w in (("false", r.witness_false), ("detect", r.witness_detect)) if w is not None}
     rows = []
     for tr in traces:
         same = ('<span class="ok">identical</span>' if tr.identical
                 else f'<span class="bad">DIFFERENT ({_g(tr.replayed)})</span>')
         rows.append([_e(tr.residual), "J^f (sup)" if tr.side == "false" else "J^d (window min)",
-                     f"<code>{_e(tr.family)}</code>", _g(tr.value), same,
+                     _e(words.get((tr.residual, tr.side), tr.family)), _g(tr.value), same,
                      _e(", ".join(tr.fired) or "(none)") if tr.isolated else "–", _e(tr.isolated or "–")])
-    parts.append(_table(["residual", "bound", "witness family", "value", "replay", "fired at J_th", "isolated"],
+    parts.append(_table(["residual", "bound", "witness scenario", "value", "replay", "fired at J_th", "isolated"],
                         rows, left=(0, 1, 2, 5, 6)))
     if any(not tr.identical for tr in traces):
         notes.append("some witness replays differ from the stored values")
@@ -806,13 +834,51 @@ def _convergence_html(ts: ThresholdSet, out: Path, subproblems, sp_error, notes:
         notes.append("no subproblems.json: convergence skipped")
         return parts + ['<p class="note">No <code>subproblems.json</code> in this folder: no convergence plot.</p>']
     names = [r.residual for r in ts.residuals]
-    nfev = sum(int(s.get("nfev") or 0) for s in subproblems)
-    methods = sorted({str(s.get("method")) for s in subproblems})
+    nfev = sum(sum(int(r.get("nfev") or 0) for r in (s.get("runs") or [s])) for s in subproblems)
+    methods = sorted({str(r.get("method")) for s in subproblems for r in (s.get("runs") or [s])})
     return parts + [_img(plot_convergence(subproblems, names, out / "convergence.png"),
-                         "best value against evaluations per subproblem"),
-                    f"<p>{len(subproblems)} subproblems, {nfev} evaluations in total, "
-                    f"method(s): {_e(', '.join(methods))}. |best| is plotted: the J^f subproblems "
-                    "minimise −sup theta, the J^d ones the window minimum.</p>"]
+                         "per residual: the subproblems that define its bounds, and their restarts"),
+                    f"<p>{len(subproblems)} subproblems, {nfev} evaluations over all restarts, "
+                    f"method(s): {_e(', '.join(methods))}. Each panel shows, for one residual, every restart "
+                    "of the three subproblems with the largest J^f (solid) and the smallest J^d (dashed); "
+                    "the first of each is the one that defines the bound.</p>"]
+
+
+def _evidence_rows(ts: ThresholdSet) -> list:
+    rows = []
+    for r in ts.residuals:
+        for label, value, ev in (("J^f", r.j_false, r.evidence_false), ("J^d", r.j_detect, r.evidence_detect)):
+            if ev is None:
+                continue
+            c, n = ev.convergence, ev.noise
+            conv = ('<span class="ok">yes</span>' if c.converged else f'<span class="bad">NO</span>: {_e(c.reason)}')
+            br = ev.bracket(value)
+            proof = (f"{_g(ev.proven)} (width {100 * br[2]:.3g} %)" if br else "–") + f"<br><small>{_e(ev.proof)}</small>"
+            val = ev.validation
+            vtxt = "–" if not val else (f"{val.get('beyond_bound')} of {val.get('scenarios')} beyond "
+                                        f"(worst {_g(val.get('worst'))})")
+            rows.append([_e(r.residual), label, _g(value), _g(n.search_value), _e(n.statement), proof,
+                         f"{c.evaluations} evals, {c.restarts} restarts, spread "
+                         f"{'–' if c.spread is None else _g(100 * c.spread) + ' %'}", conv,
+                         _e(vtxt)])
+    return rows
+
+
+def _evidence_html(ts: ThresholdSet) -> list[str]:
+    """Per residual and bound: search, noise coverage, proof, convergence and validation."""
+    rows = _evidence_rows(ts)
+    if not rows:
+        return ["<h2>Evidence behind the bounds</h2>",
+                '<p class="note">This thresholds.yaml (schema 1) records no evidence.</p>']
+    return ["<h2>Evidence behind the bounds</h2>",
+            _table(["residual", "bound", "value", "search only", "random inputs", "proven", "search",
+                    "converged", "validation"], rows, left=(0, 1, 4, 5, 6, 7, 8)),
+            '<p class="note">value: the reported bound, over every stored evaluation (the search\'s '
+            "realizations, the confirmation's fresh ones, validation exceedances). search only: the bound "
+            "over the search's own noise realizations. proven: a bound proven for every scenario of the "
+            "campaign (J^f from above, J^d from below), where a proof exists. converged: the restarts of "
+            "the subproblem that defines the bound agree within the tolerance and no other subproblem "
+            "could still reach it.</p>"]
 
 
 def _store_html(out: Path, notes: list) -> list[str]:
@@ -888,7 +954,8 @@ def write_report_html(out_dir) -> Path:
     parts = [f"<h1>{_e(title)}</h1>",
              f'<p class="note">Built {datetime.datetime.now().isoformat(timespec="seconds")} from '
              f"<code>{_e(out)}</code>. Model kind: {_e(prov.get('model_kind', 'unknown'))}.</p>"]
-    parts += _summary_html(ts, out) + _witness_html(ts, out, notes) + _signature_html(ts, subproblems, notes)
+    parts += _summary_html(ts, out) + _evidence_html(ts) + _witness_html(ts, out, notes)
+    parts += _signature_html(ts, subproblems, notes)
     parts += _validation_html(out, notes)
     parts += _convergence_html(ts, out, subproblems, sp_error, notes) + _store_html(out, notes)
     rows = [[f"<code>{_e(k)}</code>", _e(json.dumps(v) if isinstance(v, (list, tuple)) else v)]

@@ -25,7 +25,7 @@ import threading
 from .errors import SimulationError, SpecError, WcoptError
 from .model import bundle_sha, load_model
 from .scenarios import expand
-from .search import solve_family
+from .search import run_points, solve_family
 
 __all__ = ["check_backend", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner"]
 
@@ -108,16 +108,16 @@ def in_worker(spec: dict, fn, *args):
 def _solve_family(state, spec: dict, task):
     fam_index, sub_ids, known = task
     fam_id = state[1][fam_index].id
-    mem = {(fam_id, tuple(float(v) for v in x)): vals for x, vals in known}
+    mem = {(fam_id, tuple(float(v) for v in x), int(seed)): vals for x, seed, vals in known}
     rows_out: list = []
 
     def sink(rows):
         for r in rows:
-            mem[(r[0], tuple(r[1]))] = r[2]
+            mem[(r[0], tuple(r[1]), int(r[3]))] = r[2]
         rows_out.extend(rows)
 
-    results, ev = solve_family(state, fam_index, sub_ids, spec["quick"], lambda fid, x: mem.get((fid, tuple(x))),
-                               sink)
+    results, ev = solve_family(state, fam_index, sub_ids, spec["quick"],
+                               lambda fid, x, seed: mem.get((fid, tuple(x), int(seed))), sink)
     return fam_index, rows_out, results, ev.n_reused
 
 
@@ -128,11 +128,48 @@ def solve_family_task(spec: dict, task):
     ``spec`` describes the campaign and carries the model's source files, so
     a worker needs neither the driver's files nor a shared disk; ``task =
     (family_index, subproblem_ids, known)``, where ``known`` holds the family's
-    committed evaluations as ``[(x, values), ...]`` so a worker never opens
+    committed evaluations as ``[(x, seed, values), ...]`` so a worker never opens
     the store (which only the driver writes) and never recomputes a committed
     point.
     """
     return in_worker(spec, _solve_family, spec, task)
+
+
+def _simulate(state, duration_s: float, draws, thresholds):
+    """The batch output of ``(family index, x, seed)`` draws; ``state`` as :func:`in_worker` gives it."""
+    _, families, _, sim = state
+    return run_points(sim, duration_s, [(families[f], x, seed) for f, x, seed in draws], thresholds)[0]
+
+
+def _simulate_task(spec: dict, draws):
+    """Worker (joblib or dask): simulate draws with the simulator built once per process."""
+    return in_worker(spec, _simulate, spec["campaign"].duration_s, draws, spec["thresholds"])
+
+
+def simulate_draws(runner, setup, campaign, batches, thresholds=None):
+    """Batch outputs (:class:`~wcopt.contract.BatchOutput`) of batches of draws, in order.
+
+    Parameters
+    ----------
+    runner : SerialRunner, JoblibRunner or DaskRunner
+        Where they run: here (serial) or in the runner's workers.
+    setup : wcopt.worstcase._Setup
+        The campaign expanded against its model.
+    campaign : Campaign
+        Its campaign.
+    batches : sequence of list of (int, sequence of float, int)
+        ``(family index, point, noise seed)`` draws.
+    thresholds : array_like, optional
+        J_th per residual, for the first-crossing times.
+    """
+    if runner.name == "serial":
+        sim = runner.state[3] if runner.state else setup.model.simulator()
+        state = (campaign, setup.families, None, sim)
+        return (_simulate(state, campaign.duration_s, b, thresholds) for b in batches)
+    runner.spec = {"store_hash": setup.store_hash, "campaign": campaign, "model_name": setup.model_path.name,
+                   "model_function": setup.model_func, "bundle": setup.bundle, "thresholds": thresholds,
+                   "family_ids": [f.id for f in setup.families]}
+    return runner.map(_simulate_task, batches)
 
 
 def _failures(backend: str, results):

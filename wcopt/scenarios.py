@@ -48,6 +48,13 @@ class Family:
         Kernel parameter of the fault onset ("" when fault-free).
     window_offset_s : tuple of float
         Detection window relative to the fault onset (delay, delay + length) [s].
+    labels : tuple of (str, str)
+        Each variable as the campaign names it (``ka_scale``,
+        ``doublet.width_s``, ``fa.i_runaway_mA``) and its unit.
+    distributions : tuple
+        Each variable's distribution for random draws (``wcopt validate``):
+        None (uniform over the box) or the campaign's
+        :class:`~wcopt.spec.Distribution`.
     """
 
     id: str
@@ -56,6 +63,17 @@ class Family:
     variables: tuple
     onset: str
     window_offset_s: tuple
+    labels: tuple = ()
+    distributions: tuple = ()
+
+    def describe(self, x) -> str:
+        """The family and a point of it in words, e.g. ``approach, doublet, fs1 bias (+): ka_scale 0.75, ...``."""
+        head = ", ".join(p.split(":", 1)[-1].replace(":", " ").replace(" +", " (+)").replace(" -", " (-)")
+                         for p in self.id.split("/"))
+        labels = self.labels or tuple((v[0], "") for v in self.variables)
+        vals = ", ".join(f"{name} {float(xi):.4g}{'' if unit in ('', '-') else ' ' + unit}"
+                         for (name, unit), xi in zip(labels, x))
+        return head + (f": {vals}" if vals else "")
 
     def parameters(self, x) -> dict:
         """Kernel parameter overrides at a point x."""
@@ -86,8 +104,13 @@ class Subproblem:
 _Option = tuple
 
 
-def _assign(values: dict, declared, where: str, sign: float = 1.0, nominal: bool = False) -> list[_Option]:
-    """The options of a group of declared parameters given campaign values (sets branch)."""
+def _assign(values: dict, declared, where: str, sign: float = 1.0, nominal: bool = False,
+            prefix: str = "") -> list[_Option]:
+    """The options of a group of declared parameters given campaign values (sets branch).
+
+    A variable is ``(kernel name, lower, upper, multiplier, (label, unit), distribution)``;
+    :func:`_family` splits it into the family's fields.
+    """
     known = {p.name: p for p in declared}
     for name in values:
         if name not in known:
@@ -112,7 +135,8 @@ def _assign(values: dict, declared, where: str, sign: float = 1.0, nominal: bool
         elif v.is_fixed:
             options = [(lab, {**fx, p.target: mult * v.min}, vs) for lab, fx, vs in options]
         else:
-            options = [(lab, fx, vs + [(p.target, v.min, v.max, mult)]) for lab, fx, vs in options]
+            var = (p.target, v.min, v.max, mult, (prefix + p.name, p.unit), v.distribution)
+            options = [(lab, fx, vs + [var]) for lab, fx, vs in options]
     return options
 
 
@@ -184,7 +208,7 @@ def _fault_options(campaign, decl, jf: int, flt) -> list[tuple]:
     column = [f.name for f in decl.faults].index(flt.fault)
     out = []
     for sign in flt.signs:
-        opts = _assign(flt.values, kind.parameters, where, float(sign), nominal=True)
+        opts = _assign(flt.values, kind.parameters, where, float(sign), nominal=True, prefix=f"{flt.fault}.")
         opts = [(lab, {**dict(fault.fixed), **dict(kind.fixed), **fx}, vs) for lab, fx, vs in opts]
         out.append((column, f"f{jf}:{flt.fault}:{flt.kind}", "+" if sign > 0 else "-", onset.target, opts))
     return out
@@ -205,7 +229,7 @@ def _maneuver_options(campaign, decl) -> list[tuple[str, list[_Option]]]:
     out = []
     for im, mv in enumerate(campaign.maneuvers):
         kind = _maneuver_kind(decl, mv, f"maneuvers.{im}")
-        opts = _assign(mv.values, kind.parameters, f"maneuvers.{im}", nominal=True)
+        opts = _assign(mv.values, kind.parameters, f"maneuvers.{im}", nominal=True, prefix=f"{mv.kind}.")
         out.append((f"m{im}:{mv.kind}", [(lab, {**dict(kind.fixed), **fx}, vs) for lab, fx, vs in opts]))
     return out
 
@@ -229,14 +253,18 @@ def _families(campaign, model) -> list[Family]:
             for mset, mfix, mvars in mopts:
                 fixed = {**cfix, **base, **pfix, **mfix}
                 head = (cell, plab, mlab + mset)
-                families.append(Family(name(*head, "fault-free"), -1, tuple(sorted(fixed.items())),
-                                       tuple(pvars + mvars), "", offs))
+                families.append(_family(name(*head, "fault-free"), -1, fixed, pvars + mvars, "", offs))
                 for column, flab, sign, onset, fopts in faults:
                     for fset, ffix, fvars in fopts:
-                        families.append(Family(name(*head, f"{flab}{fset}:{sign}"), column,
-                                               tuple(sorted({**fixed, **ffix}.items())),
-                                               tuple(pvars + mvars + fvars), onset, offs))
+                        families.append(_family(name(*head, f"{flab}{fset}:{sign}"), column, {**fixed, **ffix},
+                                                pvars + mvars + fvars, onset, offs))
     return families
+
+
+def _family(fid: str, column: int, fixed: dict, variables: list, onset: str, offsets: tuple) -> Family:
+    """A :class:`Family` from :func:`_assign`'s variables."""
+    return Family(fid, column, tuple(sorted(fixed.items())), tuple(v[:4] for v in variables), onset, offsets,
+                  tuple(v[4] for v in variables), tuple(v[5] for v in variables))
 
 
 def expand(campaign, model) -> tuple[list[Family], list[Subproblem], np.ndarray]:

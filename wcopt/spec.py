@@ -26,12 +26,48 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 
 from .errors import SpecError
 
-__all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Noise",
+__all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Coverage", "Distribution", "Noise",
            "ThresholdPolicy", "Optimizer", "Campaign", "load_campaign", "campaign_hash", "locate_error"]
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Distribution(_Strict):
+    """How ``wcopt validate`` draws a search variable inside its box (the search worst-cases the whole box).
+
+    ``uniform`` (the default without a distribution); ``normal``: a normal
+    law of ``mean`` and ``std`` truncated to the box; ``triangular``: peak at
+    ``mode``. Units: the parameter's.
+    """
+
+    kind: Literal["uniform", "normal", "triangular"] = Field(description="The law.")
+    mean: Optional[float] = Field(None, description="normal: mean.")
+    std: Optional[float] = Field(None, gt=0, description="normal: standard deviation (> 0).")
+    mode: Optional[float] = Field(None, description="triangular: the peak.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        need = {"uniform": (), "normal": ("mean", "std"), "triangular": ("mode",)}[self.kind]
+        for name in ("mean", "std", "mode"):
+            v = getattr(self, name)
+            if name in need and (v is None or not math.isfinite(v)):
+                raise ValueError(f"a {self.kind} distribution needs a finite {name}")
+            if name not in need and v is not None:
+                raise ValueError(f"a {self.kind} distribution takes no {name}")
+        return self
+
+    def ppf(self, u: float, lo: float, hi: float) -> float:
+        """The value of quantile ``u`` in [0, 1) of this law on the box [lo, hi]."""
+        if self.kind == "uniform" or lo == hi:
+            return lo + (hi - lo) * u
+        if self.kind == "triangular":
+            c = (self.mode - lo) / (hi - lo)
+            return lo + (hi - lo) * (math.sqrt(u * c) if u < c else 1 - math.sqrt((1 - u) * (1 - c)))
+        from scipy.stats import truncnorm
+        a, b = (lo - self.mean) / self.std, (hi - self.mean) / self.std
+        return float(min(max(truncnorm.ppf(u, a, b, loc=self.mean, scale=self.std), lo), hi))
 
 
 class Value(_Strict):
@@ -40,6 +76,8 @@ class Value(_Strict):
     min: float = Field(description="Lower bound (unit of the parameter).")
     max: float = Field(description="Upper bound (unit of the parameter).")
     values: tuple[float, ...] = Field((), description="A discrete set; each value makes its own families.")
+    distribution: Optional[Distribution] = Field(None, description="How `wcopt validate` draws it in the box "
+                                                                   "(default uniform).")
 
     @model_validator(mode="before")
     @classmethod
@@ -63,6 +101,14 @@ class Value(_Strict):
             raise ValueError("values must be finite")
         if self.min > self.max:
             raise ValueError(f"empty range: min {self.min} > max {self.max}")
+        d = self.distribution
+        if d is not None:
+            if self.min == self.max or self.values:
+                raise ValueError("a distribution needs a range {min, max}, not a number or a list")
+            inside = {"normal": d.mean, "triangular": d.mode}.get(d.kind)
+            if inside is not None and not self.min <= inside <= self.max:
+                raise ValueError(f"the distribution's {'mean' if d.kind == 'normal' else 'mode'} {inside:g} "
+                                 f"is outside the box [{self.min:g}, {self.max:g}]")
         return self
 
     @property
@@ -139,11 +185,44 @@ class DetectionWindow(_Strict):
     length_s: float = Field(10.0, gt=0, le=3600, description="Window length after the delay [s].")
 
 
+class Coverage(_Strict):
+    """What the bounds cover of the random inputs (noise, turbulence).
+
+    At each point that defines a bound, ``n = ceil(ln beta / ln(1 - p))``
+    fresh realizations confirm it: J^f is at least the upper p-quantile of
+    sup theta over the noise there (J^d at most the lower one) with
+    confidence 1 - beta.
+    """
+
+    p: float = Field(0.01, gt=0, lt=1, description="Per-scenario exceedance probability covered [-].")
+    beta: float = Field(1e-3, gt=0, lt=1, description="Risk of the confirmation; confidence 1 - beta [-].")
+    candidates: int = Field(2, ge=1, le=50, description="Best points confirmed per residual and bound.")
+
+    @property
+    def realizations(self) -> int:
+        """Fresh realizations per confirmed point, ``ceil(ln beta / ln(1 - p))``."""
+        return math.ceil(math.log(self.beta) / math.log1p(-self.p) - 1e-9)
+
+
 class Noise(_Strict):
-    """Sensor noise: the model's standard deviations times ``scale``, seeded."""
+    """Random inputs (sensor noise, turbulence): the model's standard deviations times ``scale``.
+
+    The search evaluates each point under ``realizations`` noise seeds,
+    ``seed .. seed + realizations - 1``, the same for every point (common
+    random numbers: the objective is deterministic) and takes the worst of
+    them; ``coverage`` then confirms the points that define the bounds with
+    fresh seeds.
+    """
 
     scale: float = Field(1.0, ge=0, le=1e3, description="Multiplier of the model's noise std [-] (0: off).")
-    seed: int = Field(1, ge=0, lt=2**63, description="Seed; the same noise in every scenario (common random numbers).")
+    seed: int = Field(1, ge=0, lt=2**62, description="First noise seed of the search.")
+    realizations: int = Field(2, ge=1, le=64, description="Noise realizations per searched point (common to all).")
+    coverage: Coverage = Field(default_factory=Coverage, description="Confirmation of the bounds with fresh noise.")
+
+    @property
+    def search_seeds(self) -> tuple[int, ...]:
+        """The search's noise seeds."""
+        return tuple(range(self.seed, self.seed + self.realizations))
 
 
 class ThresholdPolicy(_Strict):
@@ -158,9 +237,17 @@ class Optimizer(_Strict):
 
     method: Literal["direct-l", "crs2", "mlsl", "isres", "differential_evolution", "dual_annealing",
                     "monte_carlo", "latin_hypercube", "grid"] = Field("direct-l", description="Algorithm (wcopt.optimize).")
-    budget: int = Field(60, ge=1, le=100000, description="Simulations per subproblem and restart.")
-    restarts: int = Field(1, ge=1, le=20, description="Independent runs per subproblem (seeds 0..restarts-1).")
+    budget: int = Field(60, ge=1, le=100000, description="Points per subproblem and restart.")
+    restarts: int = Field(2, ge=1, le=20, description="Independent runs per subproblem, at least (seeds 0, 1, ...).")
+    max_restarts: int = Field(4, ge=1, le=50, description="More runs while the best two disagree, up to this many.")
+    tolerance: float = Field(0.02, gt=0, le=1, description="Converged: the best two runs agree within this share [-].")
     polish: bool = Field(True, description="Local polish (BOBYQA) of the best point.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.max_restarts < self.restarts:
+            raise ValueError(f"max_restarts ({self.max_restarts}) must be >= restarts ({self.restarts})")
+        return self
 
 
 class Campaign(_Strict):
@@ -184,7 +271,7 @@ class Campaign(_Strict):
     parameters: dict[str, Value] = Field(default_factory=dict, description="Uncertain model parameters.")
     maneuvers: tuple[Maneuver, ...] = Field((), description="Manoeuvre (command) families; none: the model's defaults.")
     faults: tuple[FaultFamily, ...] = Field(min_length=1, description="Fault families.")
-    noise: Noise = Field(default_factory=Noise, description="Sensor noise (common random numbers).")
+    noise: Noise = Field(default_factory=Noise, description="Random inputs and what the bounds cover of them.")
     detection_window: DetectionWindow = Field(default_factory=DetectionWindow, description="Detection window.")
     threshold_policy: ThresholdPolicy = Field(default_factory=ThresholdPolicy, description="Threshold placement.")
     optimizer: Optimizer = Field(default_factory=Optimizer, description="Optimizer settings.")

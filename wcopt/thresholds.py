@@ -24,12 +24,15 @@ from typing import Optional, Sequence
 from . import __version__
 from .errors import SpecError
 from .contract import Scenario
+from .evidence import BoundEvidence
 
 __all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "ThresholdSet", "place_threshold",
            "synthesize_thresholds"]
 
-#: Version of the ``thresholds.yaml`` schema that :meth:`ThresholdSet.to_dict` writes.
-SCHEMA_VERSION = 1
+#: Version of the ``thresholds.yaml`` schema that :meth:`ThresholdSet.to_dict` writes (2: with the
+#: evidence behind each bound; version 1 files, without it, are still read).
+SCHEMA_VERSION = 2
+_READABLE = (1, 2)
 
 _KIND = "wcopt-thresholds"
 _TABLE_COLUMNS = ("unit", "j_false", "j_detect", "threshold", "margin", "feasible", "note")
@@ -56,24 +59,32 @@ class Witness:
         The bound's value, in the residual's unit.
     time_s : float
         When theta attains it [s].
+    description : str
+        The scenario in words: operating point, manoeuvre and fault by name,
+        the searched values with their units, the noise seed.
     """
 
     family: str
     scenario: Scenario
     value: float
     time_s: float
+    description: str = ""
 
     def to_dict(self) -> dict:
         """JSON/YAML-safe form."""
         return {"family": self.family, "value": float(self.value), "time_s": float(self.time_s),
-                "scenario": self.scenario.to_dict()}
+                "description": self.description, "scenario": self.scenario.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Witness":
         """Inverse of :meth:`to_dict`."""
         sc = d["scenario"]
         scenario = Scenario.from_dict(sc)
-        return cls(d["family"], scenario, float(d["value"]), float(d["time_s"]))
+        return cls(d["family"], scenario, float(d["value"]), float(d["time_s"]), str(d.get("description", "")))
+
+    def words(self) -> str:
+        """:attr:`description`, or the family id and the scenario's parameters where none was recorded."""
+        return self.description or f"{self.family}, {self.scenario.describe()}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,6 +114,9 @@ class ResidualThreshold:
         Scenario attaining J^d (None when there is no fault to detect).
     note : str
         Explanation (why infeasible, or how the threshold was placed).
+    evidence_false, evidence_detect : wcopt.evidence.BoundEvidence or None
+        What stands behind J^f and J^d: convergence, noise coverage, proof,
+        validation (None in files of schema 1, and for J^d without a fault).
     """
 
     residual: str
@@ -115,14 +129,19 @@ class ResidualThreshold:
     witness_false: Witness
     witness_detect: Optional[Witness]
     note: str
+    evidence_false: Optional[BoundEvidence] = None
+    evidence_detect: Optional[BoundEvidence] = None
 
     def to_dict(self) -> dict:
         """JSON/YAML-safe form."""
+        ev = {k: e.to_dict() for k, e in (("j_false", self.evidence_false), ("j_detect", self.evidence_detect))
+              if e is not None}
         return {
             "unit": self.unit, "j_false": _num(self.j_false), "j_detect": _num(self.j_detect),
             "threshold": _num(self.threshold), "margin": _num(self.margin), "feasible": self.feasible,
             "note": self.note, "witness_false": self.witness_false.to_dict(),
             "witness_detect": self.witness_detect.to_dict() if self.witness_detect else None,
+            "evidence": ev,
         }
 
     @classmethod
@@ -130,9 +149,19 @@ class ResidualThreshold:
         """Inverse of :meth:`to_dict`."""
         def f(x):
             return math.nan if x is None else float(x)
+        if not isinstance(d["feasible"], bool):
+            raise ValueError(f"{name}.feasible must be true or false, not {d['feasible']!r}")
+        ev = d.get("evidence") or {}
         return cls(name, d["unit"], f(d["j_false"]), f(d["j_detect"]), f(d["threshold"]), f(d["margin"]),
-                   bool(d["feasible"]), Witness.from_dict(d["witness_false"]),
-                   Witness.from_dict(d["witness_detect"]) if d.get("witness_detect") else None, d.get("note", ""))
+                   d["feasible"], Witness.from_dict(d["witness_false"]),
+                   Witness.from_dict(d["witness_detect"]) if d.get("witness_detect") else None, d.get("note", ""),
+                   BoundEvidence.from_dict(ev["j_false"]) if ev.get("j_false") else None,
+                   BoundEvidence.from_dict(ev["j_detect"]) if ev.get("j_detect") else None)
+
+    def converged(self) -> bool | None:
+        """Whether the searches behind both bounds converged (None: not recorded, schema 1)."""
+        evs = [e for e in (self.evidence_false, self.evidence_detect) if e is not None]
+        return None if not evs else all(e.convergence.converged for e in evs)
 
 
 _PROVENANCE_KEYS = ("campaign", "model", "wcopt_version", "python", "dependencies", "evaluation", "horizon",
@@ -311,9 +340,9 @@ class ThresholdSet:
         """
         if not isinstance(d, dict) or d.get("kind") != _KIND:
             raise SpecError(f"{source}: not a wcopt thresholds file (kind: {_KIND} missing)")
-        if d.get("schema_version") != SCHEMA_VERSION:
+        if d.get("schema_version") not in _READABLE:
             raise SpecError(f"{source}: schema_version {d.get('schema_version')!r} is not supported "
-                            f"(this wcopt reads {SCHEMA_VERSION})")
+                            f"(this wcopt reads {', '.join(map(str, _READABLE))})")
         try:
             res = tuple(ResidualThreshold.from_dict(k, v) for k, v in d["residuals"].items())
             return cls(res, tuple(d["faults"]), tuple(tuple(r) for r in d["designed_matrix"]),
@@ -418,7 +447,7 @@ def place_threshold(j_false: float, j_detect: float, policy: str = "midpoint",
 
 def synthesize_thresholds(residuals: Sequence[str], units: Sequence[str], false_bounds, detect_bounds,
                           faults, designed, policy: str = "midpoint", factor: float = 1.2,
-                          provenance: dict | None = None) -> ThresholdSet:
+                          provenance: dict | None = None, evidence=None) -> ThresholdSet:
     """Assemble a :class:`ThresholdSet` from bounds and their witnesses.
 
     Parameters
@@ -437,20 +466,24 @@ def synthesize_thresholds(residuals: Sequence[str], units: Sequence[str], false_
         See :func:`place_threshold`.
     provenance : dict, optional
         Stored as is.
+    evidence : sequence of (BoundEvidence, BoundEvidence or None), optional
+        What stands behind J^f and J^d of each residual.
 
     Returns
     -------
     ThresholdSet
     """
     out = []
-    for name, unit, wf, wd in zip(residuals, units, false_bounds, detect_bounds):
+    evidence = evidence if evidence is not None else [(None, None)] * len(residuals)
+    for name, unit, wf, wd, (ef, ed) in zip(residuals, units, false_bounds, detect_bounds, evidence):
         jf = wf.value
         jd = wd.value if wd is not None else math.inf
         th, note = place_threshold(jf, jd, policy, factor)
         feasible = jf < jd
         if not feasible:
-            note = (f"infeasible: J^d = {jd:.4g} ({wd.family}, {wd.scenario.describe()}) <= "
-                    f"J^f = {jf:.4g} ({wf.family}, {wf.scenario.describe()})")
-        out.append(ResidualThreshold(name, unit, jf, jd, th, jd - jf, feasible, wf, wd, note))
+            note = (f"infeasible: J^d = {jd:.4g} ({wd.words() if wd else 'no fault to detect'}) <= "
+                    f"J^f = {jf:.4g} ({wf.words()})")
+        out.append(ResidualThreshold(name, unit, jf, jd, th, jd - jf, feasible, wf, wd, note, ef,
+                                     ed if wd is not None else None))
     return ThresholdSet(tuple(out), tuple(faults), tuple(tuple(int(v) for v in row) for row in designed),
                         Provenance.from_dict(provenance or {}))

@@ -162,13 +162,26 @@ class _Tally:
 
 
 def _draws(families, n: int, seed: int):
-    """(family index, point, noise seed) of n draws: families in turn, points uniform in their boxes."""
+    """(family index, point, noise seed) of n draws: families in turn, points drawn in their boxes.
+
+    Each variable is uniform over its box unless the campaign gives it a
+    distribution (:class:`wcopt.spec.Distribution`, by its quantile function).
+    """
     rng = np.random.default_rng([seed, 0x76616C])     # "val": a stream of its own
     for i in range(n):
         f = i % len(families)
-        box = families[f].variables
-        x = [lo + (hi - lo) * u for (_, lo, hi, _), u in zip(box, rng.random(len(box)))]
+        fam = families[f]
+        laws = fam.distributions or (None,) * len(fam.variables)
+        x = [lo + (hi - lo) * u if law is None else law.ppf(float(u), lo, hi)
+             for (_, lo, hi, _), law, u in zip(fam.variables, laws, rng.random(len(fam.variables)))]
         yield f, x, int(rng.integers(2, 2**62))
+
+
+def _laws(families) -> str:
+    """How the draws were made, in words."""
+    named = sorted({f"{lab} {law.kind}" for fam in families for (lab, _), law in zip(fam.labels, fam.distributions)
+                    if law is not None})
+    return "uniform in their boxes" if not named else f"uniform in their boxes except {', '.join(named)}"
 
 
 def _open_run(out_dir: Path):
@@ -201,19 +214,6 @@ def _bound(k: int, n: int, beta: float) -> float:
         return -math.expm1(math.log(beta) / n)          # 1 - beta^(1/n)
     from scipy.stats import beta as beta_dist
     return float(beta_dist.ppf(1 - beta, k + 1, n - k)) if k < n else 1.0
-
-
-def _simulate(state, duration_s: float, draws, th):
-    """The batch output of some draws (no traces); ``state`` as :func:`wcopt.runner.in_worker` gives it."""
-    from .search import run_points
-    _, families, _, sim = state
-    return run_points(sim, duration_s, [(families[f], x, seed) for f, x, seed in draws], th)[0]
-
-
-def _simulate_task(spec: dict, draws):
-    """Worker (joblib or dask): simulate draws with the simulator built once per process."""
-    from .runner import in_worker
-    return in_worker(spec, _simulate, spec["campaign"].duration_s, draws, spec["thresholds"])
 
 
 def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
@@ -251,17 +251,6 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
     return crossings, len(rows)
 
 
-def _results(setup, campaign, batches, th, runner):
-    """Batch outputs in order, simulated here (serial) or by the runner's workers."""
-    if runner.name == "serial":
-        state = (campaign, setup.families, None, setup.model.simulator())
-        return (_simulate(state, campaign.duration_s, b, th) for b in batches)
-    runner.spec = {"store_hash": setup.store_hash, "campaign": campaign, "model_name": setup.model_path.name,
-                   "model_function": setup.model_func, "bundle": setup.bundle, "thresholds": th,
-                   "family_ids": [f.id for f in setup.families]}
-    return runner.map(_simulate_task, batches)
-
-
 def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
              progress=lambda message: None, workers: int = 1, backend: str | None = None,
              scheduler: str | None = None) -> Validation:
@@ -295,7 +284,7 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
         ``out_dir`` (the store is left as it is).
     """
     from .export import strict_json
-    from .runner import open_runner
+    from .runner import open_runner, simulate_draws
     n = sample_size(epsilon, beta)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"--seed {seed!r}: must be an integer >= 0")
@@ -313,7 +302,7 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
     try:
         draws = list(_draws(setup.families, n, seed))
         batches = [draws[i:i + _BATCH] for i in range(0, n, _BATCH)]
-        for i, res in enumerate(_results(setup, campaign, batches, th, runner)):
+        for i, res in enumerate(simulate_draws(runner, setup, campaign, batches, th)):
             c, k = _batch(res, setup, campaign, batches[i], th, tallies, store)
             crossings, committed = crossings + c, committed + k
             progress(f"validated {min((i + 1) * _BATCH, n)}/{n} scenarios: {crossings} cross J_th")
@@ -323,9 +312,30 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
             runner.close()
     p_u = _bound(crossings, n, beta)
     statement = (f"with confidence 1 - {beta:g}, a scenario drawn from this campaign (families in equal shares, "
-                 f"variables uniform in their boxes, fresh noise) crosses J_th with probability at most {p_u:.3g}"
+                 f"variables {_laws(setup.families)}, fresh noise) crosses J_th with probability at most {p_u:.3g}"
                  + (f" ({crossings} crossings in {n} draws)" if crossings else f" (0 crossings in {n} draws)"))
     v = Validation(float(epsilon), float(beta), n, seed, crossings, p_u, statement,
                    tuple(t.result() for t in tallies), committed)
     (out_dir / VALIDATION_FILE).write_text(json.dumps(strict_json(v.to_dict()), indent=1, allow_nan=False))
+    _record_in_thresholds(out_dir / "thresholds.yaml", ts, v)
     return v
+
+
+def _record_in_thresholds(path: Path, ts, v: Validation) -> None:
+    """Write each bound's validation figures into the evidence of ``thresholds.yaml`` (schema 2)."""
+    import dataclasses
+
+    from .evidence import with_validation
+    from .export import write_thresholds
+    by_name = {r.residual: r for r in v.residuals}
+    out = []
+    for r in ts.residuals:
+        rv = by_name[r.residual]
+        common = {"epsilon": v.epsilon, "beta": v.beta, "seed": v.seed}
+        ef = with_validation(r.evidence_false, {**common, "scenarios": rv.n_false, "worst": rv.max_false,
+                                                "beyond_bound": rv.above_j_false,
+                                                "beyond_threshold": rv.false_alarms})
+        ed = with_validation(r.evidence_detect, {**common, "scenarios": rv.n_detect, "worst": rv.min_detect,
+                                                 "beyond_bound": rv.below_j_detect, "beyond_threshold": rv.missed})
+        out.append(dataclasses.replace(r, evidence_false=ef, evidence_detect=ed))
+    write_thresholds(dataclasses.replace(ts, residuals=tuple(out)), path)

@@ -35,6 +35,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import platform
 import time
 from pathlib import Path
@@ -48,6 +49,8 @@ from .contract import Scenario
 from .model import bundle_sha, load_model, model_bundle, parse_model_ref
 from .runner import SerialRunner, open_runner
 from .scenarios import Subproblem, expand
+from .confirm import Confirmation, confirm
+from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from .search import SubproblemResult, settings
 from .spec import Campaign, campaign_hash, locate_error
 from .store import EvaluationStore
@@ -226,7 +229,7 @@ def _search(store, setup: _Setup, campaign: Campaign, quick: bool, progress, run
     for s in pending:
         by_family.setdefault(s.family, []).append(s.id)
     tasks = [(f, ids, [] if runner.name == "serial" else
-              [(list(r.x), r.values) for r in store.evaluations(families[f].id)])
+              [(list(r.x), r.seed, r.values) for r in store.evaluations(families[f].id)])
              for f, ids in sorted(by_family.items())]
     runner.spec = {"store_hash": setup.store_hash, "campaign": campaign, "quick": quick,
                    "model_name": setup.model_path.name, "model_function": setup.model_func,
@@ -275,7 +278,11 @@ def _write_subproblems(path: Path, store, setup: _Setup) -> None:
                         "side": sub.side, "value": res.value if res else math.nan, "nfev": res and res.nfev,
                         "method": res and res.method, "seed": res and res.seed, "witness": point,
                         "window_s": list(fam.window(point)) if res else None,
-                        "history": [list(h) for h in res.history] if res else []})
+                        "description": fam.describe(res.x) if res else None,
+                        "history": [list(h) for h in res.history] if res else [],
+                        "converged": res.converged if res else None, "spread": res.spread if res else None,
+                        "runs": [{"seed": r.seed, "method": r.method, "value": abs(r.fun), "nfev": r.nfev,
+                                  "history": [list(h) for h in r.history]} for r in res.runs] if res else []})
     path.write_text(json.dumps(summary, indent=1, allow_nan=True))
 
 
@@ -315,10 +322,11 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
     t_start = time.perf_counter()
     campaign_path, out_dir = Path(campaign_path), Path(out_dir)
     setup = _prepare(campaign, campaign_path, quick)
-    budget, restarts, polish = settings(campaign, quick)
+    cfg = settings(campaign, quick)
     store = _open_store(out_dir, setup, campaign, campaign_path, quick)
     try:
-        progress(f"{len(setup.families)} families, {len(setup.subs)} subproblems, budget {budget} x {restarts}; "
+        progress(f"{len(setup.families)} families, {len(setup.subs)} subproblems, budget {cfg.budget} x "
+                 f"{cfg.restarts}-{cfg.max_restarts} restarts x {len(cfg.seeds)} noise realizations; "
                  f"loading the simulator (compiled once per machine, then cached)")
         done = store.done()
         pending = [s for s in setup.subs if s.id not in done]
@@ -328,22 +336,112 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                             f"`wcopt run {campaign_path} --out {out_dir}` resumes it")
         before = store.count()
         n_sim, n_reused = _search(store, setup, campaign, quick, progress, runner, pending)
+        conf = Confirmation(0, 0, 0)
+        if cfg.confirm:
+            conf = confirm(store, setup, campaign, runner, progress, simulate=not finished_only)
+            if finished_only and conf.simulated:
+                raise SpecError(f"{out_dir / 'store.sqlite'}: the run has not finished (its confirmation "
+                                f"lacks {conf.simulated} simulations); `wcopt run {campaign_path} --out "
+                                f"{out_dir}` resumes it")
+            n_sim += conf.simulated
         if runner.name == "serial":
             n_sim = store.count() - before
         _write_subproblems(out_dir / "subproblems.json", store, setup)
         wf, wd = _final_bounds(store, setup, campaign)
+        evidence = _evidence(store, setup, campaign, cfg, conf)
         n_eval = store.count()
     finally:
         store.close()
-    search = {"method": campaign.optimizer.method, "budget_per_subproblem": budget, "restarts": restarts,
-              "polish": polish, "subproblems": len(setup.subs), "families": len(setup.families),
-              "simulations": n_eval, "simulated_this_run": n_sim, "reused_from_store": n_reused,
-              "workers": runner.workers, "backend": runner.name}
+    search = {"method": campaign.optimizer.method, "budget_per_subproblem": cfg.budget,
+              "restarts": cfg.restarts, "max_restarts": cfg.max_restarts, "tolerance": cfg.tolerance,
+              "polish": cfg.polish, "noise_seeds": list(cfg.seeds), "subproblems": len(setup.subs),
+              "families": len(setup.families), "simulations": n_eval, "simulated_this_run": n_sim,
+              "reused_from_store": n_reused, "confirmed_points": conf.points,
+              "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name}
     provenance = _provenance(campaign, campaign_path, setup, quick, search, time.perf_counter() - t_start)
     _record_provenance(out_dir / RUN_FILE, provenance)
     return synthesize_thresholds(setup.model.residuals, setup.model.residual_units, wf, wd, setup.model.faults,
                                  setup.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor,
-                                 provenance)
+                                 provenance, evidence)
+
+
+def _evidence(store, setup: _Setup, campaign: Campaign, cfg, conf: Confirmation) -> list:
+    """(J^f evidence, J^d evidence or None) per residual: convergence, noise coverage, proof."""
+    done = {sid: SubproblemResult.from_dict(r) for sid, r in store.done().items()}
+    seeds = set(cfg.seeds)
+    search_rows = [r for r in store.evaluations() if r.seed in seeds]
+    proofs = _proofs(setup, campaign, cfg)
+    out = []
+    for j in range(len(setup.model.residuals)):
+        pair = []
+        for side in ("false", "detect"):
+            results = {s.id: done[s.id] for s in setup.subs if s.residual == j and s.side == side}
+            if not results:
+                pair.append(None)
+                continue
+            value = _search_value(search_rows, setup, j, side)
+            noise = noise_coverage(campaign.noise, conf.points, value, side) if cfg.confirm else \
+                NoiseCoverage(len(cfg.seeds), None, None, 0, 0, None if math.isnan(value) else value,
+                              "no random input (noise scale 0)" if campaign.noise.scale == 0 else
+                              "not confirmed with fresh noise (quick run): the bound holds for the search's "
+                              "noise realization only")
+            proven, proof = proofs.get((j, side), (None, "not proven: no proof method for this model"))
+            pair.append(BoundEvidence(convergence(results, side), noise, proven, proof))
+        out.append(tuple(pair))
+    return out
+
+
+def _search_value(rows, setup: _Setup, j: int, side: str) -> float:
+    """The bound of residual j over the search's own rows (before confirmation)."""
+    fam_of = {f.id: f for f in setup.families}
+    want = 0 if side == "false" else 1
+    vals = [float(r.values["sup" if side == "false" else "wmin"][j]) for r in rows if r.subproblem_id in fam_of
+            and (0 if fam_of[r.subproblem_id].column < 0 else setup.S[j, fam_of[r.subproblem_id].column]) == want]
+    vals = [v for v in vals if math.isfinite(v)]
+    return (max(vals) if side == "false" else min(vals)) if vals else math.nan
+
+
+def _proofs(setup: _Setup, campaign: Campaign, cfg) -> dict:
+    """``{(residual index, side): (proven value or None, statement)}`` where a proof method applies.
+
+    Linear models: :func:`wcopt.l1bound.prove_bracket`, its noise terms at
+    probability ``coverage.beta`` per scenario. Quick runs prove nothing.
+    """
+    if getattr(setup.model, "linear", None) is None:
+        return {}
+    if not cfg.confirm and campaign.noise.scale > 0:
+        return {(j, side): (None, "not proven: quick run") for j in range(len(setup.model.residuals))
+                for side in ("false", "detect")}
+    out = {}
+    for j, b in enumerate(_proven(setup, campaign)):
+        out[j, "false"] = (b.j_false_upper, b.statement + (f" ({b.j_false_reason})" if b.j_false_reason else ""))
+        out[j, "detect"] = (b.j_detect_lower, b.j_detect_reason or b.statement)
+    return out
+
+
+def _proven(setup: _Setup, campaign: Campaign) -> tuple:
+    """:func:`wcopt.l1bound.prove_bracket` of a linear campaign, cached by content in the kernel cache.
+
+    The proof is a pure function of the campaign, the model's files and
+    wcopt's version: a resume, a rebuild or another output folder reuses it.
+    """
+    from .codegen import cache_root
+    from .l1bound import ProvenBound, prove_bracket
+    key = hashlib.sha256(f"{campaign_hash(campaign)}:{setup.model_sha}:{__version__}:l1".encode()).hexdigest()
+    path = cache_root() / "proofs" / f"{key[:32]}.json"
+    try:
+        return tuple(ProvenBound.from_dict(d) for d in json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError, KeyError):
+        pass
+    bounds = prove_bracket(setup.model, campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps([b.to_dict() for b in bounds]))
+        os.replace(tmp, path)
+    except OSError:
+        pass                      # a cache that cannot be written only costs time
+    return bounds
 
 
 def _provenance(campaign, campaign_path, setup: _Setup, quick: bool, search: dict, wall_s: float) -> Provenance:
@@ -377,7 +475,7 @@ def _witness(best, campaign: Campaign) -> Witness:
     params = fam.parameters(x)
     sc = Scenario(tuple(sorted(params.items())), int(seed), campaign.duration_s,
                   tuple(float(w) for w in fam.window(params)))
-    return Witness(fam.id, sc, float(v), float(t))
+    return Witness(fam.id, sc, float(v), float(t), f"{fam.describe(x)}; noise seed {int(seed)}")
 
 
 def _versions() -> dict:

@@ -13,5 +13,5 @@ faults:
   - {fault: fs2, kind: bias, amplitude: 2.85, onset_s: 4.0}
   - {fault: fa, kind: runaway, onset_s: 4.0}
 detection_window: {delay_s: 0.5, length_s: 3.0}
-noise: {scale: 1.0, seed: 1}
+noise: {scale: 1.0, seed: 1, realizations: 2, coverage: {p: 0.2, beta: 0.05, candidates: 1}}   # 14 fresh realizations per confirmed point: small, for tests
 optimizer: {method: direct-l, budget: 16, restarts: 1, polish: false}

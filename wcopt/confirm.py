@@ -1,0 +1,122 @@
+"""Confirm the bounds with fresh noise: the points that define them, under n new realizations.
+
+The search worst-cases the deterministic factors under the campaign's
+``noise.realizations`` seeds (common random numbers). The random inputs
+are then covered as ``noise.coverage`` states: for each residual and side,
+the ``candidates`` best distinct points of the search are simulated under
+``n = ceil(ln beta / ln(1 - p))`` fresh noise seeds, the same for every
+point. At a point x, the largest of n i.i.d. realizations of sup theta_j
+lies below the upper p-quantile of sup theta_j(x, noise) only with
+probability (1 - p)^n <= beta; so J^f, taken over every stored evaluation
+(these included), is at least that quantile at every confirmed point with
+confidence 1 - beta, and J^d at most the lower p-quantile of the window
+minimum. The rows go into the store like any other: a resumed run
+simulates only what is missing, and the witnesses carry their seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .runner import simulate_draws
+from .search import row_values
+
+__all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
+
+#: Scenarios per confirmation batch.
+_BATCH = 1024
+
+
+@dataclass(frozen=True, slots=True)
+class Confirmation:
+    """What the confirmation did.
+
+    Attributes
+    ----------
+    points : int
+        Distinct points confirmed.
+    realizations : int
+        Fresh noise seeds per point (n).
+    simulated : int
+        Simulations this run (the rest were in the store).
+    """
+
+    points: int
+    realizations: int
+    simulated: int
+
+
+def confirmation_seeds(noise) -> tuple[int, ...]:
+    """The n fresh noise seeds of a campaign's ``noise`` block, disjoint from its search seeds."""
+    n = noise.coverage.realizations
+    rng = np.random.default_rng([noise.seed, 0x636F6E66])     # "conf": a stream of its own
+    search, out = set(noise.search_seeds), []
+    while len(out) < n:
+        s = int(rng.integers(2**32, 2**62))
+        if s not in search and s not in out:
+            out.append(s)
+    return tuple(out)
+
+
+def _entry(setup, fam, j: int) -> int:
+    return 0 if fam.column < 0 else int(setup.S[j, fam.column])
+
+
+def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
+    """The points to confirm: per residual and side, the ``coverage.candidates`` best (family index, x).
+
+    Ranked on every stored row except the confirmation's own, so a resumed
+    confirmation picks the same points.
+    """
+    fam_of = {f.id: i for i, f in enumerate(setup.families)}
+    skip = set(confirmation_seeds(noise))
+    worst: dict = {}
+    for r in records:
+        if r.subproblem_id in fam_of and r.seed not in skip:
+            key = (fam_of[r.subproblem_id], tuple(r.x))
+            sup, wmin = np.asarray(r.values["sup"], float), np.asarray(r.values["wmin"], float)
+            old = worst.get(key)
+            worst[key] = (sup, wmin) if old is None else (np.maximum(old[0], sup), np.minimum(old[1], wmin))
+    keys = sorted(worst)                        # canonical order: ties resolve the same way every run
+    chosen: list = []
+    for j in range(len(setup.model.residuals)):
+        for side in (0, 1):
+            pool = [k for k in keys if _entry(setup, setup.families[k[0]], j) == side]
+            if side == 0:
+                pool.sort(key=lambda k: -worst[k][0][j])
+            else:
+                pool = [k for k in pool if np.isfinite(worst[k][1][j])]
+                pool.sort(key=lambda k: worst[k][1][j])
+            chosen += [k for k in pool[:noise.coverage.candidates] if k not in chosen]
+    return chosen
+
+
+def confirm(store, setup, campaign, runner, progress=lambda message: None, simulate: bool = True) -> Confirmation:
+    """Simulate the candidates' missing confirmation rows and commit them to ``store``.
+
+    With ``simulate=False`` nothing runs: ``simulated`` counts what is missing.
+    """
+    noise = campaign.noise
+    points = candidates(store.evaluations(), setup, noise)
+    seeds = confirmation_seeds(noise)
+    draws = [(f, list(x), s) for f, x in points for s in seeds
+             if store.lookup(setup.families[f].id, list(x), s) is None]
+    batches = [draws[i:i + _BATCH] for i in range(0, len(draws), _BATCH)]
+    if not simulate:
+        return Confirmation(len(points), len(seeds), len(draws))
+    if draws:
+        progress(f"confirming {len(points)} points under {len(seeds)} fresh noise realizations "
+                 f"({len(draws)} simulations)")
+    for i, res in enumerate(simulate_draws(runner, setup, campaign, batches)):
+        batch = batches[i]
+        if res.diverged.any():
+            from .errors import SimulationError
+            f, x, s = batch[int(np.flatnonzero(res.diverged)[0])]
+            raise SimulationError(f"confirmation: simulation diverged in family {setup.families[f].id} at "
+                                  f"{dict(zip([v[0] for v in setup.families[f].variables], x))}, seed {s}")
+        store.record_many([(setup.families[f].id, [float(v) for v in x], row_values(res, k), s, 0.0)
+                           for k, (f, x, s) in enumerate(batch)])
+        progress(f"confirmed {min((i + 1) * _BATCH, len(draws))}/{len(draws)}")
+    return Confirmation(len(points), len(seeds), len(draws))

@@ -1,0 +1,229 @@
+"""What stands behind each bound: convergence of the search, the noise it covers, a proof.
+
+One :class:`BoundEvidence` per residual and side (J^f, J^d), written into
+``thresholds.yaml`` (schema 2) and shown by ``report.html``:
+
+* :class:`Convergence`. A J^f bound is the largest best value of its
+  subproblems (J^d the smallest). It is *converged* when the subproblem
+  that defines it converged (its best two restarts agree within the
+  tolerance) and no other subproblem could still reach it: every other
+  one converged, or its best value moved by its own restart spread stays
+  on the safe side of the bound.
+* :class:`NoiseCoverage`. The search's noise realizations and the
+  confirmation with fresh ones (:mod:`wcopt.confirm`), with the statement
+  that holds.
+* ``proven``: a bound proven for every scenario of the campaign (linear
+  models, :mod:`wcopt.l1bound`), or None.
+* ``validation``: the figures of ``wcopt validate`` once it has run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Optional
+
+__all__ = ["Convergence", "NoiseCoverage", "BoundEvidence", "convergence", "noise_coverage", "with_validation"]
+
+
+def _num(x):
+    return None if x is None or (isinstance(x, float) and math.isnan(x)) else float(x)
+
+
+def _float(x) -> float | None:
+    """A float, or None for "none" (nan or None): None keeps equality after a YAML round trip."""
+    return None if x is None or (isinstance(x, float) and math.isnan(x)) else float(x)
+
+
+@dataclass(frozen=True, slots=True)
+class Convergence:
+    """Whether the search for one bound converged.
+
+    Attributes
+    ----------
+    subproblems : int
+        Subproblems that bound it.
+    evaluations : int
+        Points they evaluated over all restarts (each under every search noise seed).
+    defining : str
+        Id of the subproblem whose best value is the bound.
+    restarts : int
+        Restarts of that subproblem.
+    spread : float or None
+        Relative gap between its best two restarts [-] (None with one).
+    tolerance : float
+        Agreement asked [-].
+    converged : bool
+        See the module docstring.
+    reason : str
+        Why not (empty when converged).
+    """
+
+    subproblems: int
+    evaluations: int
+    defining: str
+    restarts: int
+    spread: Optional[float]
+    tolerance: Optional[float]
+    converged: bool
+    reason: str
+
+    def to_dict(self) -> dict:
+        """YAML-safe form."""
+        return {"subproblems": self.subproblems, "evaluations": self.evaluations, "defining": self.defining,
+                "restarts": self.restarts, "spread": _num(self.spread), "tolerance": _num(self.tolerance),
+                "converged": self.converged, "reason": self.reason}
+
+    @classmethod
+    def from_dict(cls, d) -> "Convergence":
+        """Inverse of :meth:`to_dict`."""
+        return cls(int(d["subproblems"]), int(d["evaluations"]), str(d["defining"]), int(d["restarts"]),
+                   _float(d["spread"]), _float(d["tolerance"]), _strict_bool(d["converged"], "converged"),
+                   str(d.get("reason", "")))
+
+
+def _strict_bool(v, name: str) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError(f"{name} must be true or false, not {v!r}")
+    return v
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseCoverage:
+    """The random inputs a bound covers.
+
+    Attributes
+    ----------
+    realizations : int
+        Noise realizations per searched point (common random numbers).
+    p, beta : float or None
+        Per-scenario exceedance probability covered, and the risk [-] (None: not confirmed).
+    confirmations : int
+        Fresh realizations at each confirmed point, ``ceil(ln beta / ln(1 - p))``.
+    points : int
+        Points confirmed (for every residual and side together).
+    search_value : float or None
+        The bound over the search's realizations only (before confirmation).
+    statement : str
+        What holds, in words.
+    """
+
+    realizations: int
+    p: Optional[float]
+    beta: Optional[float]
+    confirmations: int
+    points: int
+    search_value: Optional[float]
+    statement: str
+
+    def to_dict(self) -> dict:
+        """YAML-safe form."""
+        return {"realizations": self.realizations, "p": self.p, "beta": self.beta,
+                "confirmations": self.confirmations, "points": self.points,
+                "search_value": _num(self.search_value), "statement": self.statement}
+
+    @classmethod
+    def from_dict(cls, d) -> "NoiseCoverage":
+        """Inverse of :meth:`to_dict`."""
+        return cls(int(d["realizations"]), _float(d["p"]), _float(d["beta"]), int(d["confirmations"]),
+                   int(d["points"]), _float(d["search_value"]), str(d["statement"]))
+
+
+@dataclass(frozen=True, slots=True)
+class BoundEvidence:
+    """Everything behind one bound (J^f or J^d) of one residual.
+
+    Attributes
+    ----------
+    convergence : Convergence
+    noise : NoiseCoverage
+    proven : float or None
+        A bound proven for the whole campaign (J^f: from above; J^d: from below), or None.
+    proof : str
+        What the proof covers and how it was made, or why there is none.
+    validation : dict or None
+        ``wcopt validate``'s figures for this bound: ``scenarios``, ``worst``, ``beyond_bound``,
+        ``beyond_threshold``, ``epsilon``, ``beta``, ``statement``.
+    """
+
+    convergence: Convergence
+    noise: NoiseCoverage
+    proven: Optional[float] = None
+    proof: str = "not proven: no proof for this model"
+    validation: Optional[dict] = None
+
+    def bracket(self, found: float) -> tuple[float, float, float] | None:
+        """``(found, proven, relative width)``, or None without a proof."""
+        if self.proven is None:
+            return None
+        lo, hi = sorted((float(found), float(self.proven)))
+        return found, self.proven, (hi - lo) / max(abs(hi), abs(lo), 1e-300)
+
+    def to_dict(self) -> dict:
+        """YAML-safe form."""
+        return {"convergence": self.convergence.to_dict(), "noise": self.noise.to_dict(),
+                "proven": _num(self.proven), "proof": self.proof, "validation": self.validation}
+
+    @classmethod
+    def from_dict(cls, d) -> "BoundEvidence":
+        """Inverse of :meth:`to_dict`."""
+        v = d.get("validation")
+        return cls(Convergence.from_dict(d["convergence"]), NoiseCoverage.from_dict(d["noise"]),
+                   None if d.get("proven") is None else float(d["proven"]), str(d.get("proof", "")),
+                   dict(v) if v is not None else None)
+
+
+def convergence(results: dict, side: str) -> Convergence:
+    """The convergence record of one bound from its subproblems' results.
+
+    Parameters
+    ----------
+    results : dict of str to wcopt.search.SubproblemResult
+        The subproblems that bound it (by id), all finished.
+    side : {"false", "detect"}
+        J^f (the largest value defines it) or J^d (the smallest).
+    """
+    sign = 1.0 if side == "false" else -1.0
+    ids = sorted(results, key=lambda s: (-sign * results[s].value, s))
+    best = results[ids[0]]
+    bound = best.value
+    reasons = []
+    if not best.converged:
+        reasons.append(_why(ids[0], best))
+    for sid in ids[1:]:
+        r = results[sid]
+        reach = r.value * (1 + sign * r.spread) if math.isfinite(r.spread) else sign * math.inf
+        if not r.converged and sign * (reach - bound) >= 0:
+            reasons.append(_why(sid, r) + " and could reach the bound")
+    n_more = max(0, len(reasons) - 3)
+    reason = "; ".join(reasons[:3]) + (f"; and {n_more} more" if n_more else "")
+    return Convergence(len(results), sum(r.evaluations for r in results.values()), ids[0], len(best.runs),
+                       _float(best.spread), _float(best.tolerance), not reasons, reason)
+
+
+def _why(sid: str, r) -> str:
+    if len(r.runs) < 2:
+        return f"{sid}: one restart only, nothing to compare"
+    return f"{sid}: best two of {len(r.runs)} restarts differ by {100 * r.spread:.3g} % (> {100 * r.tolerance:g} %)"
+
+
+def noise_coverage(noise, points: int, search_value: float, side: str) -> NoiseCoverage:
+    """The noise record of one bound for a campaign's ``noise`` block."""
+    cov = noise.coverage
+    n = cov.realizations
+    if noise.scale == 0:
+        statement = "no random input (noise scale 0): every scenario is deterministic"
+    elif side == "false":
+        statement = (f"at each of the {points} confirmed points, with confidence 1 - {cov.beta:g}, a fresh noise "
+                     f"realization exceeds J^f with probability at most {cov.p:g} ({n} fresh realizations, "
+                     f"none above)")
+    else:
+        statement = (f"at each of the {points} confirmed points, with confidence 1 - {cov.beta:g}, a fresh noise "
+                     f"realization stays below J^d in the window with probability at most {cov.p:g} "
+                     f"({n} fresh realizations, none below)")
+    return NoiseCoverage(noise.realizations, cov.p, cov.beta, n, points, _float(search_value), statement)
+
+
+def with_validation(ev: BoundEvidence | None, figures: dict) -> BoundEvidence | None:
+    """``ev`` with ``wcopt validate``'s figures for it."""
+    return None if ev is None else replace(ev, validation=dict(figures))
