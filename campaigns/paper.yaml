@@ -36,7 +36,12 @@ faults:
   - {fault: fs2, kind: bias, amplitude: 2.85, signs: [1, -1], onset_s: 5.0}      # deg
   - {fault: fs3, kind: bias, amplitude: 5.0, signs: [1, -1], onset_s: 5.0}       # mm
   - {fault: fa, kind: runaway, i_runaway_mA: {min: 1.8, max: 2.2}, onset_s: 5.0} # ~20 deg/s
-noise: {scale: 1.0, seed: 1}
+# random inputs: each searched point under 2 noise realizations (seeds 1, 2, common to all points); the
+# points that define each bound are confirmed under 688 fresh ones, so that with confidence 1 - beta a
+# fresh realization there exceeds J^f (falls below J^d) with probability at most p
+noise: {scale: 1.0, seed: 1, realizations: 2, coverage: {p: 0.01, beta: 1.0e-3, candidates: 2}}
 detection_window: {delay_s: 1.0, length_s: 10.0}
 threshold_policy: {kind: midpoint}
-optimizer: {method: direct-l, budget: 60, restarts: 1, polish: true}
+# each subproblem: DIRECT-L, then seeded CRS2 restarts (the third on with twice the budget, then four
+# times) until the best two agree within 2 %, at most 4 runs
+optimizer: {method: direct-l, budget: 60, restarts: 2, max_restarts: 4, tolerance: 0.02, polish: true}

@@ -255,10 +255,21 @@ def _cli(*argv):
 
 
 def test_campaign_runs_gates_and_replays(tmp_path):
-    """wcopt run campaigns/ema.yaml, gate against itself, replay the r1 J^f witness bit for bit."""
+    """wcopt run campaigns/ema.yaml, gate against itself, replay the r1 J^f witness bit for bit.
+
+    The confirmation asks for fewer fresh realizations than the shipped file (14, not 688): the test
+    is about the model going through the engine, and tests/test_confirm.py about the confirmation.
+    """
+    import yaml
+
     from wcopt.export import read_thresholds
+    c = yaml.safe_load(CAMPAIGN.read_text())
+    c["model"] = str(MODEL)
+    c["noise"] = {**c["noise"], "coverage": {"p": 0.2, "beta": 0.05, "candidates": 1}}
+    camp = tmp_path / "ema.yaml"
+    camp.write_text(yaml.safe_dump(c, sort_keys=False))
     out = tmp_path / "ema"
-    res = _cli("run", str(CAMPAIGN), "--out", str(out), "--quiet", "--no-report")
+    res = _cli("run", str(camp), "--out", str(out), "--quiet", "--no-report")
     assert res.returncode == 0, res.stderr
     ts = read_thresholds(out / "thresholds.yaml")
     assert ts.all_feasible

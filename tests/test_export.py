@@ -150,7 +150,9 @@ def test_report_figures_leave_the_backend_alone(svg_backend, tmp_path):
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert [ax.get_title() for ax in panels] == ["r1", "<r&1>", "r3"]     # one panel per residual
     # r1: both restarts of the defining subproblem and the best restart of the next one
-    assert [ln.get_label() for ln in panels[0].lines] == ["J^f 1: direct-l #0", "J^f 1: crs2 #1", "J^f 2: grid #0"]
+    lines = panels[0].lines
+    assert [ln.get_label() for ln in lines][::2] == ["J^f 1 (2 runs)", "J^f 2 (1 runs)"] and len(lines) == 3
+    assert lines[0].get_color() == lines[1].get_color() != lines[2].get_color()    # a colour per subproblem
     assert not panels[1].lines and [ln.get_linestyle() for ln in panels[2].lines] == ["--"]
     for plot, args in ((plot_witness_theta, (ts, [])), (plot_convergence, (subproblems, ["r1"]))):
         png = plot(*args, tmp_path / f"{plot.__name__}.png")

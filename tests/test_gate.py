@@ -298,3 +298,31 @@ def test_api_report_is_frozen_and_pure(base):
     assert x1 == x2
     root = ET.fromstring(x1.encode())
     assert [c.get("name") for c in root.iter("testcase") if c.find("failure") is not None] == ["margin.r7"]
+
+
+# ------------------------------------------------------------------ --require-converged
+def test_require_converged_fails_an_unconverged_bound(capsys, base, tmp_path):
+    doc = copy.deepcopy(base[1])
+    for r in doc["residuals"].values():
+        for ev in r["evidence"].values():
+            ev["convergence"].update(converged=True, reason="")
+    good = write_doc(tmp_path, "good", doc)
+    doc["residuals"]["r3"]["evidence"]["j_false"]["convergence"].update(
+        converged=False, reason="m0:step/fault-free/r3:false: best two of 4 restarts differ by 9 % (> 2 %)")
+    bad = write_doc(tmp_path, "bad", doc)
+    assert gate(capsys, good, "--baseline", good, "--require-converged")[0] == 0
+    assert gate(capsys, bad, "--baseline", good)[0] == 0          # without the flag: margins only
+    xml = tmp_path / "u.xml"
+    code, out, _ = gate(capsys, bad, "--baseline", good, "--require-converged", "--junit", xml)
+    assert code == 1 and status_of(out)["r3"] == "UNCONVERGED" and "differ by 9 %" in out
+    assert {k: v for k, v in status_of(out).items() if k != "r3"} == {r: "ok" for r in doc["residuals"] if r != "r3"}
+    (fail,) = junit(xml)[1].iter("failure")
+    assert fail.get("type") == "wcopt.Unconverged" and "J^f not converged" in fail.get("message")
+
+
+def test_require_converged_fails_a_file_without_a_convergence_record(capsys, tmp_path):
+    old = DATA / "thresholds_schema1.yaml"          # schema 1: still read, but it records no convergence
+    assert read_thresholds(old).residuals[0].converged() is None
+    assert gate(capsys, old, "--baseline", old)[0] == 0
+    code, out, _ = gate(capsys, old, "--baseline", old, "--require-converged")
+    assert code == 1 and set(status_of(out).values()) == {"UNCONVERGED"} and "no convergence record" in out

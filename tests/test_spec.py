@@ -1,5 +1,6 @@
 """Campaign schema version 2: value syntax, file:line errors, version-1 files, names, hash."""
 
+import numpy as np
 import pytest
 
 from wcopt.errors import SpecError
@@ -99,6 +100,24 @@ def test_values_in_a_campaign(tmp_path):
      "unknown field"),
     ("width_s: [1.0, 2.0]", "width_s: [1.0, false]", 7, "maneuvers.0.width_s", "one or more numbers"),
     ("signs: [1, -1]", "signs: [1, 2]", 12, "faults.0.signs.1", "-1 or 1"),
+    # distributions for `wcopt validate` must fit their boxes
+    ("{min: 0.8, max: 1.2}", "{min: 0.8, max: 1.2, distribution: {kind: normal, mean: 1.5, std: 0.1}}", 5,
+     "parameters.ka_scale", "mean 1.5 is outside the box [0.8, 1.2]"),
+    ("{min: 0.8, max: 1.2}", "{min: 0.8, max: 1.2, distribution: {kind: triangular, mode: 0.7}}", 5,
+     "parameters.ka_scale", "mode 0.7 is outside the box"),
+    ("{min: 0.8, max: 1.2}", "{min: 0.8, max: 1.2, distribution: {kind: normal, mean: 1.0, std: 0}}", 5,
+     "parameters.ka_scale.distribution.std", "greater than 0"),
+    ("{min: 0.8, max: 1.2}", "{min: 0.8, max: 1.2, distribution: {kind: normal, mean: 1.0}}", 5,
+     "parameters.ka_scale.distribution", "needs a finite std"),
+    ("{min: 0.8, max: 1.2}", "{min: 0.8, max: 1.2, distribution: {kind: uniform, mode: 1.0}}", 5,
+     "parameters.ka_scale.distribution", "takes no mode"),
+    ("{min: 0.8, max: 1.2}", "{min: 1.0, max: 1.0, distribution: {kind: uniform}}", 5,
+     "parameters.ka_scale", "needs a range"),
+    # what the bounds cover of the noise, and the restarts
+    ("signs: [1, -1]", "signs: [1, -1]\nnoise: {coverage: {p: 1.5}}", 13, "noise.coverage.p", "less than 1"),
+    ("signs: [1, -1]", "signs: [1, -1]\nnoise: {realizations: 0}", 13, "noise.realizations", "greater than"),
+    ("signs: [1, -1]", "signs: [1, -1]\noptimizer: {restarts: 3, max_restarts: 2}", 13, "optimizer",
+     "max_restarts (2) must be >= restarts (3)"),
 ])
 def test_bad_values_name_file_line_and_field(tmp_path, old, new, line, field, message):
     assert old in BASE
@@ -258,3 +277,15 @@ def test_campaign_is_frozen():
         c.name = "x"
     with pytest.raises(Exception):
         c.faults[0].kind = "ramp"
+
+
+def test_distributions_draw_inside_their_boxes_by_their_laws():
+    from scipy.stats import kstest, triang, truncnorm
+    u = (np.arange(4000) + 0.5) / 4000
+    normal = Value.model_validate({"min": 0.8, "max": 1.2, "distribution": {"kind": "normal", "mean": 1.1, "std": 0.1}})
+    x = np.array([normal.distribution.ppf(v, 0.8, 1.2) for v in u])
+    assert 0.8 <= x.min() and x.max() <= 1.2
+    assert kstest(x, truncnorm(-3, 1, loc=1.1, scale=0.1).cdf).statistic < 0.01
+    tri = Value.model_validate({"min": 0.0, "max": 2.0, "distribution": {"kind": "triangular", "mode": 0.5}})
+    x = np.array([tri.distribution.ppf(v, 0.0, 2.0) for v in u])
+    assert kstest(x, triang(0.25, loc=0.0, scale=2.0).cdf).statistic < 0.01

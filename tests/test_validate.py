@@ -63,6 +63,23 @@ def test_draws_share_families_and_stay_in_their_boxes():
     assert draws == list(_draws(fams, 301, seed=5)) and draws != list(_draws(fams, 301, seed=6))
 
 
+def test_draws_follow_the_campaigns_distributions(tmp_path):
+    from scipy.stats import kstest, truncnorm
+    text = CAMPAIGN.read_text().replace("ka_scale: {min: 0.75, max: 1.25}",
+                                        "ka_scale: {min: 0.75, max: 1.25, distribution: {kind: normal, "
+                                        "mean: 1.0, std: 0.1}}")
+    path = tmp_path / "nl_dist.yaml"
+    path.write_text(text.replace("../../models/", str(ROOT / "models") + "/"))
+    fams, _, _ = expand(load_campaign(path), load_model(str(ROOT / "models" / "elevator_nonlinear.py")))
+    assert [lab for lab, _ in fams[0].labels] == ["ka_scale", "doublet.amplitude_rad_s"]
+    draws = list(_draws(fams, 3000, seed=2))
+    ka = np.array([x[0] for _, x, _ in draws])
+    amp = np.array([x[1] for _, x, _ in draws])
+    assert kstest(ka, truncnorm(-2.5, 2.5, loc=1.0, scale=0.1).cdf).pvalue > 1e-3      # as the campaign says
+    assert kstest(amp, "uniform", args=(0.01, 0.02)).pvalue > 1e-3                     # uniform without one
+    assert kstest(ka, "uniform", args=(0.75, 0.5)).pvalue < 1e-6                        # and not uniform
+
+
 @pytest.fixture(scope="module")
 def validated(tmp_path_factory):
     out = tmp_path_factory.mktemp("val")

@@ -596,20 +596,21 @@ def convergence_figure(subproblems: list, residuals):
         drawn = 0
         for side, style in (("false", "-"), ("detect", "--")):
             for k, s in enumerate(_defining(subproblems, name, side)):
-                for label, hist in _restarts(s):
+                runs = _restarts(s)
+                for i, (_, hist) in enumerate(runs):
                     h = np.array(hist, dtype=float).reshape(-1, 2)
                     y = np.abs(h[:, 1])
                     ok = np.isfinite(y) & (y > 0)
-                    if ok.any():
-                        ax.plot(h[ok, 0], y[ok], style, lw=0.9, color=cmap(k + 3 * (side == "detect")),
-                                label=f"{'J^f' if side == 'false' else 'J^d'} {k + 1}: {label}")
+                    if ok.any():     # one colour per subproblem, one legend entry for all its restarts
+                        label = f"{'J^f' if side == 'false' else 'J^d'} {k + 1} ({len(runs)} runs)" if i == 0 else None
+                        ax.plot(h[ok, 0], y[ok], style, lw=0.9, color=cmap(k + 3 * (side == "detect")), label=label)
                         drawn += 1
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("evaluations", fontsize=8)
         if drawn:
             ax.set_xscale("log")
             ax.set_yscale("log")
-            ax.legend(fontsize=5, ncol=1)
+            ax.legend(fontsize=6, ncol=2, loc="best")
         else:
             ax.text(0.5, 0.5, "no subproblem", ha="center", va="center", transform=ax.transAxes)
     for ax in axes[len(residuals):]:

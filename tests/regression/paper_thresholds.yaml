@@ -1,13 +1,13 @@
-schema_version: 1
+schema_version: 2
 kind: wcopt-thresholds
 wcopt_version: 0.1.0
 provenance:
-  campaign: {name: paper, file: campaigns/paper.yaml, sha256: 86cd230071042ac0b1ca99e5bd0a8ce4312c4d2cf7f4642309644d8ddc4e64ea,
+  campaign: {name: paper, file: campaigns/paper.yaml, sha256: 6d3fa060ae868d5aaa2bc28578e0edd2895aeee09be62985f173146e6d651733,
     quick: false}
   model:
     file: /work/main/models/elevator_nonlinear.py
     function: build
-    sha256: 5f51d492be374de3720ffe85f053719a38e25140cedbf055ab09f71a2e3012b4
+    sha256: 6ddeff2c42757d7e54cb4ac2b0910d5b20dbd386836d2acf11ff0b970a3eab7a
     reference_thresholds: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 5.0]
   wcopt_version: 0.1.0
   python: 3.11.7
@@ -16,10 +16,25 @@ provenance:
   evaluation: {alpha: 0.2, beta: 0.2, gamma: 0.2}
   horizon: {duration_s: 20.0, sample_time_s: 0.01}
   detection_window: {delay_s: 1.0, length_s: 10.0}
-  search: {method: direct-l, budget_per_subproblem: 60, restarts: 1, polish: true, subproblems: 216, families: 32,
-    simulations: 7726, simulated_this_run: 7726, reused_from_store: 5234, workers: 1, backend: serial}
-  wall_time_s: 50.394
-  model_kind: nonlinear
+  search:
+    method: direct-l
+    budget_per_subproblem: 60
+    restarts: 2
+    max_restarts: 4
+    tolerance: 0.02
+    polish: true
+    noise_seeds: [1, 2]
+    subproblems: 216
+    families: 32
+    simulations: 47494
+    simulated_this_run: 47494
+    reused_from_store: 31762
+    confirmed_points: 27
+    confirmation_realizations: 688
+    workers: 2
+    backend: joblib
+  wall_time_s: 105.031
+  model_kind: NonlinearModel
 faults: [fs1, fs2, fs3, fa]
 designed_matrix:
 - [1, 1, 0, 1]
@@ -32,262 +47,402 @@ designed_matrix:
 residuals:
   r1:
     unit: mm
-    j_false: 0.12330417224903541
-    j_detect: 0.762669813260585
-    threshold: 0.44298699275481024
-    margin: 0.6393656410115496
+    j_false: 0.13847196482303561
+    j_detect: 0.7569026088480255
+    threshold: 0.44768728683553055
+    margin: 0.6184306440249899
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m0:doublet/fault-free
-      value: 0.12330417224903541
-      time_s: 2.47
+      value: 0.13847196482303561
+      time_s: 2.13
+      description: 'approach, doublet, fault-free: ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
+        0.03 rad/s, doublet.width_s 1 s; noise seed 3013160140445685277'
       scenario:
         parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, gamma: 0.2, i_h_rad: -0.2612125922971091,
-          ka_scale: 0.75, maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.03, mv_dt_s: 0.8,
-          mv_duration_s: 5.0, mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0,
-          mv_width_s: 1.2953028324447498, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          ka_scale: 0.75, maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.03, mv_onset_s: 1.0,
+          mv_width_s: 1.0, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
           throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        seed: 3013160140445685277
         duration_s: 20.0
         window_s: [.nan, .nan]
     witness_detect:
-      family: approach/m1:pullup/f1:bias-y2:-
-      value: 0.762669813260585
+      family: approach/m1:pullup/f1:fs2:bias:-
+      value: 0.7569026088480255
       time_s: 6.0
+      description: 'approach, pullup, fs2 bias (-): ka_scale 1.25, dP_scale 1, pullup.n_z 1.5 g; noise
+        seed 3175877872834149627'
       scenario:
         parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 20680000.0, fault_amplitude: -2.85, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 1.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.25, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5, noise_scale: 1.0,
-          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
+          fault_onset_s: 5.0, fault_sensor: 1.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.25,
+          maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0,
+          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
           u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        seed: 3175877872834149627
         duration_s: 20.0
         window_s: [6.0, 16.0]
+    evidence:
+      j_false:
+        convergence: {subproblems: 12, evaluations: 1800, defining: 'approach/m0:doublet/f2:fs3:bias:+/r1:false',
+          restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.1317381250916772,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 20, evaluations: 3232, defining: 'approach/m1:pullup/f1:fs2:bias:-/r1:detect',
+          restarts: 2, spread: 0.004589820597845824, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.762669813260585,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
   r2:
     unit: mm
-    j_false: 0.1239098182616202
-    j_detect: 1.645929416785738
-    threshold: 0.8849196175236791
-    margin: 1.5220195985241176
+    j_false: 0.13627744708793688
+    j_detect: 1.6396266924455898
+    threshold: 0.8879520697667633
+    margin: 1.503349245357653
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m0:doublet/fault-free
-      value: 0.1239098182616202
-      time_s: 2.44
+      value: 0.13627744708793688
+      time_s: 2.16
+      description: 'approach, doublet, fault-free: ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
+        0.03 rad/s, doublet.width_s 1 s; noise seed 878181434869832294'
       scenario:
         parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, gamma: 0.2, i_h_rad: -0.2612125922971091,
-          ka_scale: 0.75, maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.03, mv_dt_s: 0.8,
-          mv_duration_s: 5.0, mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0,
-          mv_width_s: 1.2953028324447498, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          ka_scale: 0.75, maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.03, mv_onset_s: 1.0,
+          mv_width_s: 1.0, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
           throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        seed: 878181434869832294
         duration_s: 20.0
         window_s: [.nan, .nan]
     witness_detect:
-      family: approach/m1:pullup/f0:bias-y1:+
-      value: 1.645929416785738
+      family: approach/m1:pullup/f0:fs1:bias:+
+      value: 1.6396266924455898
       time_s: 6.0
+      description: 'approach, pullup, fs1 bias (+): ka_scale 1.25, dP_scale 0.9, pullup.n_z 1.5 g; noise
+        seed 1596821348159702823'
       scenario:
         parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, fault_amplitude: 5.0, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 0.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.25, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5, noise_scale: 1.0,
-          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
+          fault_onset_s: 5.0, fault_sensor: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.25,
+          maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0,
+          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
           u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        seed: 1596821348159702823
         duration_s: 20.0
         window_s: [6.0, 16.0]
+    evidence:
+      j_false:
+        convergence: {subproblems: 12, evaluations: 2139, defining: 'approach/m0:doublet/f1:fs2:bias:+/r2:false',
+          restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.1291585071866576,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 20, evaluations: 3348, defining: 'approach/m1:pullup/f0:fs1:bias:+/r2:detect',
+          restarts: 2, spread: 0.004585481133613222, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.6448573026512305,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
   r3:
     unit: deg
-    j_false: 0.0076298731720735894
-    j_detect: 0.98769706343403
-    threshold: 0.4976634683030518
-    margin: 0.9800671902619563
+    j_false: 0.011006136600322009
+    j_detect: 0.9833209515851914
+    threshold: 0.4971635440927567
+    margin: 0.9723148149848694
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
-      family: approach/m1:pullup/f2:bias-y3:+
-      value: 0.0076298731720735894
-      time_s: 15.13
+      family: approach/m1:pullup/fault-free
+      value: 0.011006136600322009
+      time_s: 19.36
+      description: 'approach, pullup, fault-free: ka_scale 1.065, dP_scale 0.9632, pullup.n_z 1.433 g;
+        noise seed 1110319505835403101'
       scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19416222.222222224, fault_amplitude: 5.0, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 2.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 0.8888888888888888, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.3, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5, noise_scale: 1.0,
-          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
-          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
-        duration_s: 20.0
-        window_s: [6.0, 16.0]
-    witness_detect:
-      family: approach/m1:pullup/f1:bias-y2:+
-      value: 0.98769706343403
-      time_s: 6.0
-      scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19339629.62962963, fault_amplitude: 2.85, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 1.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.1666666666666665, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.3, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5, noise_scale: 1.0,
-          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
-          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
-        duration_s: 20.0
-        window_s: [6.0, 16.0]
-  r4:
-    unit: mm
-    j_false: 0.004418147682963601
-    j_detect: 1.7310711689612635
-    threshold: 0.8677446583221136
-    margin: 1.7266530212782998
-    feasible: true
-    note: midpoint of (J^f, J^d]
-    witness_false:
-      family: approach/m1:pullup/f1:bias-y2:-
-      value: 0.004418147682963601
-      time_s: 10.61
-      scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19416222.222222224, fault_amplitude: -2.85, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 1.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 0.8333333333333334, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.2851851851851852, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5,
-          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
-          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
-        duration_s: 20.0
-        window_s: [6.0, 16.0]
-    witness_detect:
-      family: approach/m0:doublet/f2:bias-y3:-
-      value: 1.7310711689612635
-      time_s: 6.0
-      scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 20641703.7037037, fault_amplitude: -5.0, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 2.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.1666666666666665, maneuver_code: 2.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.013333333333333332, mv_dt_s: 0.8, mv_duration_s: 5.0,
-          mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5,
-          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
-          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
-        duration_s: 20.0
-        window_s: [6.0, 16.0]
-  r5:
-    unit: mm
-    j_false: 0.011918358643012248
-    j_detect: 1.5187239042243086
-    threshold: 0.7653211314336604
-    margin: 1.5068055455812963
-    feasible: true
-    note: midpoint of (J^f, J^d]
-    witness_false:
-      family: approach/m0:doublet/fault-free
-      value: 0.011918358643012248
-      time_s: 12.66
-      scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 20335333.333333332, gamma: 0.2, i_h_rad: -0.2612125922971091,
-          ka_scale: 0.8888888888888888, maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.02222222222222222,
-          mv_dt_s: 0.8, mv_duration_s: 5.0, mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0,
-          mv_ramp_s: 1.0, mv_width_s: 1.8333333333333333, noise_scale: 1.0, rho_kgm3: 1.1901056828586871,
-          theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929,
-          w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19918926.903975543, gamma: 0.2, i_h_rad: -0.2612125922971091,
+          ka_scale: 1.0653594714293566, maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.4325979045611967,
+          mv_onset_s: 1.0, mv_ramp_s: 1.0, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 1110319505835403101
         duration_s: 20.0
         window_s: [.nan, .nan]
     witness_detect:
-      family: cruise/m0:doublet/f1:bias-y2:+
-      value: 1.5187239042243086
+      family: approach/m0:doublet/f1:fs2:bias:+
+      value: 0.9833209515851914
       time_s: 6.0
+      description: 'approach, doublet, fs2 bias (+): ka_scale 1, dP_scale 0.9265, doublet.amplitude_rad_s
+        0.02 rad/s, doublet.width_s 1.5 s; noise seed 1133208302618104904'
       scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18726888.888888888, fault_amplitude: 2.85, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 1.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2111864014982297, ka_scale: 0.8333333333333334, maneuver_code: 2.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.028888888888888888, mv_dt_s: 0.8, mv_duration_s: 5.0,
-          mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5,
-          noise_scale: 1.0, rho_kgm3: 0.9091218612162898, theta0_rad: 0.051917009757839624, throttle_rad: 0.07808833197620767,
-          u0_mps: 89.87873532589576, w0_mps: 4.670432123216985, x_cg: 0.23}
-        seed: 1
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19160913.580246914, fault_amplitude: 2.85, fault_code: 1.0,
+          fault_onset_s: 5.0, fault_sensor: 1.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.0,
+          maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.019999999999999997, mv_onset_s: 1.0,
+          mv_width_s: 1.5, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 1133208302618104904
         duration_s: 20.0
         window_s: [6.0, 16.0]
-  r6:
-    unit: deg
-    j_false: 0.008914050901230349
-    j_detect: 0.9868330828362986
-    threshold: 0.49787356686876444
-    margin: 0.9779190319350682
+    evidence:
+      j_false:
+        convergence: {subproblems: 16, evaluations: 1908, defining: 'cruise/m0:doublet/f2:fs3:bias:+/r3:false',
+          restarts: 2, spread: 0.00266952746514309, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008301945192461448,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 16, evaluations: 1900, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r3:detect',
+          restarts: 2, spread: 1.5644655460314156e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9871713863681907,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+  r4:
+    unit: mm
+    j_false: 0.0066330281051423644
+    j_detect: 1.7289445694796208
+    threshold: 0.8677887987923816
+    margin: 1.7223115413744785
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
-      family: cruise/m0:doublet/f0:bias-y1:+
-      value: 0.008914050901230349
-      time_s: 12.66
+      family: approach/m1:pullup/fault-free
+      value: 0.0066330281051423644
+      time_s: 10.17
+      description: 'approach, pullup, fault-free: ka_scale 1.065, dP_scale 0.9632, pullup.n_z 1.433 g;
+        noise seed 724224480172473638'
       scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19646000.0, fault_amplitude: 5.0, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 0.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2111864014982297, ka_scale: 1.0, maneuver_code: 2.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.026666666666666665, mv_dt_s: 0.8, mv_duration_s: 5.0,
-          mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5,
-          noise_scale: 1.0, rho_kgm3: 0.9091218612162898, theta0_rad: 0.051917009757839624, throttle_rad: 0.07808833197620767,
-          u0_mps: 89.87873532589576, w0_mps: 4.670432123216985, x_cg: 0.23}
-        seed: 1
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19918926.903975543, gamma: 0.2, i_h_rad: -0.2612125922971091,
+          ka_scale: 1.0653594714293566, maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.4325979045611967,
+          mv_onset_s: 1.0, mv_ramp_s: 1.0, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 724224480172473638
         duration_s: 20.0
-        window_s: [6.0, 16.0]
+        window_s: [.nan, .nan]
     witness_detect:
-      family: approach/m0:doublet/f1:bias-y2:+
-      value: 0.9868330828362986
+      family: approach/m0:doublet/f2:fs3:bias:+
+      value: 1.7289445694796208
       time_s: 6.0
-      scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 20028962.962962963, fault_amplitude: 2.85, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 1.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.0555555555555556, maneuver_code: 2.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.013333333333333332, mv_dt_s: 0.8, mv_duration_s: 5.0,
-          mv_f0_hz: 0.1, mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.8333333333333333,
-          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
-          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
-        duration_s: 20.0
-        window_s: [6.0, 16.0]
-  r7:
-    unit: mm/s
-    j_false: 6.06790392807446
-    j_detect: 45.065314850667974
-    threshold: 25.566609389371216
-    margin: 38.99741092259352
-    feasible: true
-    note: midpoint of (J^f, J^d]
-    witness_false:
-      family: approach/m1:pullup/f0:bias-y1:+
-      value: 6.06790392807446
-      time_s: 5.18
+      description: 'approach, doublet, fs3 bias (+): ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
+        0.03 rad/s, doublet.width_s 1 s; noise seed 3573067741212546256'
       scenario:
         parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, fault_amplitude: 5.0, fault_code: 1.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 2.05, fault_onset_s: 5.0, fault_sensor: 0.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 0.75, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5, noise_scale: 1.0,
-          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
+          fault_onset_s: 5.0, fault_sensor: 2.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 0.75,
+          maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.03, mv_onset_s: 1.0, mv_width_s: 1.0,
+          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
           u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        seed: 3573067741212546256
+        duration_s: 20.0
+        window_s: [6.0, 16.0]
+    evidence:
+      j_false:
+        convergence: {subproblems: 16, evaluations: 1920, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r4:false',
+          restarts: 2, spread: 0.012734022723309294, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.004458734765229574,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 16, evaluations: 1910, defining: 'approach/m1:pullup/f2:fs3:bias:-/r4:detect',
+          restarts: 2, spread: 6.392418793487916e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.7310682857212667,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+  r5:
+    unit: mm
+    j_false: 0.0150383477128221
+    j_detect: 1.513049687174776
+    threshold: 0.7640440174437991
+    margin: 1.4980113394619539
+    feasible: true
+    note: midpoint of (J^f, J^d]
+    witness_false:
+      family: approach/m1:pullup/fault-free
+      value: 0.0150383477128221
+      time_s: 14.370000000000001
+      description: 'approach, pullup, fault-free: ka_scale 0.75, dP_scale 0.9334, pullup.n_z 1.405 g;
+        noise seed 323460577851783217'
+      scenario:
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19302456.59898821, gamma: 0.2, i_h_rad: -0.2612125922971091,
+          ka_scale: 0.75, maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.404759754708321,
+          mv_onset_s: 1.0, mv_ramp_s: 1.0, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 323460577851783217
+        duration_s: 20.0
+        window_s: [.nan, .nan]
+    witness_detect:
+      family: approach/m1:pullup/f1:fs2:bias:+
+      value: 1.513049687174776
+      time_s: 6.0
+      description: 'approach, pullup, fs2 bias (+): ka_scale 1, dP_scale 0.9607, pullup.n_z 1.3 g; noise
+        seed 1330097878937569307'
+      scenario:
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19867267.489711933, fault_amplitude: 2.85, fault_code: 1.0,
+          fault_onset_s: 5.0, fault_sensor: 1.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.0,
+          maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.3, mv_onset_s: 1.0, mv_ramp_s: 1.0,
+          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
+          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 1330097878937569307
+        duration_s: 20.0
+        window_s: [6.0, 16.0]
+    evidence:
+      j_false:
+        convergence: {subproblems: 8, evaluations: 952, defining: 'approach/m0:doublet/fault-free/r5:false',
+          restarts: 2, spread: 0.01384865935683354, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.012263391368882541,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 24, evaluations: 2848, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r5:detect',
+          restarts: 2, spread: 8.981168424190684e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.5185547395571788,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+  r6:
+    unit: deg
+    j_false: 0.01041694298869314
+    j_detect: 0.9826992198809764
+    threshold: 0.49655808143483476
+    margin: 0.9722822768922833
+    feasible: true
+    note: midpoint of (J^f, J^d]
+    witness_false:
+      family: approach/m1:pullup/f0:fs1:bias:+
+      value: 0.01041694298869314
+      time_s: 10.38
+      description: 'approach, pullup, fs1 bias (+): ka_scale 1.25, dP_scale 0.9919, pullup.n_z 1.304 g;
+        noise seed 3655010378544861189'
+      scenario:
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 20513388.728802565, fault_amplitude: 5.0, fault_code: 1.0,
+          fault_onset_s: 5.0, fault_sensor: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.25,
+          maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.304135543501141, mv_onset_s: 1.0,
+          mv_ramp_s: 1.0, noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504,
+          throttle_rad: 0.07765486184024477, u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 3655010378544861189
         duration_s: 20.0
         window_s: [6.0, 16.0]
     witness_detect:
-      family: approach/m1:pullup/f3:runaway-y1:+
-      value: 45.065314850667974
+      family: approach/m1:pullup/f1:fs2:bias:+
+      value: 0.9826992198809764
       time_s: 6.0
+      description: 'approach, pullup, fs2 bias (+): ka_scale 1, dP_scale 0.9607, pullup.n_z 1.3 g; noise
+        seed 1330097878937569307'
       scenario:
-        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, fault_amplitude: 0.0, fault_code: 7.0,
-          fault_frequency_hz: 1.0, fault_gain: 1.0, fault_i_runaway_mA: 1.8, fault_onset_s: 5.0, fault_sensor: 0.0,
-          fault_value: 0.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 0.75, maneuver_code: 5.0,
-          mass_kg: 120000.0, mv_amplitude_rad_s: 0.02, mv_dt_s: 0.8, mv_duration_s: 3.0, mv_f0_hz: 0.1,
-          mv_f1_hz: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, mv_width_s: 1.5, noise_scale: 1.0,
-          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 19867267.489711933, fault_amplitude: 2.85, fault_code: 1.0,
+          fault_onset_s: 5.0, fault_sensor: 1.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 1.0,
+          maneuver_code: 5.0, mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.3, mv_onset_s: 1.0, mv_ramp_s: 1.0,
+          noise_scale: 1.0, rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
           u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
-        seed: 1
+        seed: 1330097878937569307
         duration_s: 20.0
         window_s: [6.0, 16.0]
+    evidence:
+      j_false:
+        convergence: {subproblems: 16, evaluations: 1909, defining: 'cruise/m0:doublet/f0:fs1:bias:+/r6:false',
+          restarts: 2, spread: 0.004283227282587232, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008937114754731742,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 16, evaluations: 1920, defining: 'approach/m0:doublet/f1:fs2:bias:+/r6:detect',
+          restarts: 2, spread: 8.106342282142325e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9868330828362986,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+  r7:
+    unit: mm/s
+    j_false: 7.023440214066686
+    j_detect: 44.61657978138795
+    threshold: 25.82000999772732
+    margin: 37.59313956732126
+    feasible: true
+    note: midpoint of (J^f, J^d]
+    witness_false:
+      family: cruise/m0:doublet/f0:fs1:bias:+
+      value: 7.023440214066686
+      time_s: 5.17
+      description: 'cruise, doublet, fs1 bias (+): ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
+        0.03 rad/s, doublet.width_s 1.998 s; noise seed 682797822292203238'
+      scenario:
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, fault_amplitude: 5.0, fault_code: 1.0,
+          fault_onset_s: 5.0, fault_sensor: 0.0, gamma: 0.2, i_h_rad: -0.2111864014982297, ka_scale: 0.75,
+          maneuver_code: 2.0, mass_kg: 120000.0, mv_amplitude_rad_s: 0.03, mv_onset_s: 1.0, mv_width_s: 1.9984026422393844,
+          noise_scale: 1.0, rho_kgm3: 0.9091218612162898, theta0_rad: 0.051917009757839624, throttle_rad: 0.07808833197620767,
+          u0_mps: 89.87873532589576, w0_mps: 4.670432123216985, x_cg: 0.23}
+        seed: 682797822292203238
+        duration_s: 20.0
+        window_s: [6.0, 16.0]
+    witness_detect:
+      family: approach/m1:pullup/f3:fa:runaway:+
+      value: 44.61657978138795
+      time_s: 6.0
+      description: 'approach, pullup, fa runaway (+): ka_scale 0.75, dP_scale 0.9, pullup.n_z 1.5 g, fa.i_runaway_mA
+        1.8 mA; noise seed 554373844060806594'
+      scenario:
+        parameters: {alpha: 0.2, beta: 0.2, dP_Pa: 18612000.0, fault_code: 7.0, fault_i_runaway_mA: 1.8,
+          fault_onset_s: 5.0, gamma: 0.2, i_h_rad: -0.2612125922971091, ka_scale: 0.75, maneuver_code: 5.0,
+          mass_kg: 120000.0, mv_duration_s: 3.0, mv_n_z: 1.5, mv_onset_s: 1.0, mv_ramp_s: 1.0, noise_scale: 1.0,
+          rho_kgm3: 1.1901056828586871, theta0_rad: 0.10874845482556504, throttle_rad: 0.07765486184024477,
+          u0_mps: 69.58648983820929, w0_mps: 7.5973963959236706, x_cg: 0.23}
+        seed: 554373844060806594
+        duration_s: 20.0
+        window_s: [6.0, 16.0]
+    evidence:
+      j_false:
+        convergence: {subproblems: 20, evaluations: 3354, defining: 'cruise/m0:doublet/f0:fs1:bias:+/r7:false',
+          restarts: 3, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 6.871700640276049,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null
+      j_detect:
+        convergence: {subproblems: 4, evaluations: 1200, defining: 'approach/m1:pullup/f3:fa:runaway:+/r7:detect',
+          restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 45.065314850667974,
+          statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
+            stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
+            below)'}
+        proven: null
+        proof: 'not proven: no proof method for this model'
+        validation: null

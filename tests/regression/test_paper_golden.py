@@ -1,9 +1,13 @@
 """campaigns/paper.yaml against its golden thresholds, to the last bit.
 
 ``paper_thresholds.yaml`` was written by ``wcopt run campaigns/paper.yaml``
-before the single-engine change (commit 3625f03) on this platform (x86_64,
-Python 3.11, numba 0.68). Re-baseline it only on purpose, in a commit that
-says why the stored values change.
+on this platform (x86_64, Python 3.11, numba 0.68), last re-baselined when
+the search began to evaluate every point under two noise realizations,
+restart until its runs agree, and confirm the bounds with 688 fresh
+realizations (issue 10). Re-baseline it only on purpose, in a commit that
+says why the stored values change. The run uses two joblib workers: the
+thresholds do not depend on the backend (tests/test_worstcase.py), and it
+halves the wall time.
 """
 
 import math
@@ -38,7 +42,7 @@ def _same(a, b):
 def test_paper_campaign_equals_golden_to_the_last_bit(tmp_path):
     out = tmp_path / "paper"
     res = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(ROOT / "campaigns" / "paper.yaml"),
-                          "--out", str(out), "--quiet", "--no-report"], capture_output=True, text=True, cwd=ROOT)
+                          "--out", str(out), "--quiet", "--no-report", "--workers", "2"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     got, want = _bounds(out / "thresholds.yaml"), _bounds(GOLDEN)
     assert list(got) == list(want)
