@@ -164,6 +164,19 @@ def test_no_run_or_unfinished_run_is_refused_and_the_store_kept(tmp_path):
         assert st.count() == n
 
 
+def test_a_distribution_that_does_not_fit_its_box_is_one_line(tmp_path):
+    text = CAMPAIGN.read_text().replace("ka_scale: {min: 0.75, max: 1.25}",
+                                        "ka_scale: {min: 0.75, max: 1.25, distribution: {kind: normal, "
+                                        "mean: 1.3, std: 0.1}}")
+    bad = tmp_path / "nl_bad.yaml"
+    bad.write_text(text.replace("../../models/", str(ROOT / "models") + "/"))
+    for argv in (["run", str(bad), "--out", str(tmp_path / "o")], ["validate", str(tmp_path / "o")]):
+        res = _cli(*argv)
+        assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert f"{bad}:" in _cli("run", str(bad)).stderr and "outside the box [0.75, 1.25]" in _cli("run", str(bad)).stderr
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("backend", ["joblib", "dask"])
 def test_workers_give_the_serial_validation(tmp_path, backend):
     runs = []

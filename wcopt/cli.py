@@ -25,6 +25,21 @@ __all__ = ["main", "build_parser"]
 
 
 # ------------------------------------------------------------------ run
+def _print_evidence(ts) -> None:
+    """Unconverged bounds, and the proven brackets [found, proven] with their widths, under the table."""
+    for r in ts.residuals:
+        for side, value, ev in (("J^f", r.j_false, r.evidence_false), ("J^d", r.j_detect, r.evidence_detect)):
+            if ev is None:
+                continue
+            br = ev.bracket(value)
+            if br:
+                lo, hi = sorted(br[:2])
+                print(f"{r.residual:8} {side} bracket [{lo:.6g}, {hi:.6g}] {r.unit}, width {100 * br[2]:.3g} % "
+                      f"({'found, proven' if side == 'J^f' else 'proven, found'})")
+            if not ev.convergence.converged:
+                print(f"{r.residual:8} {side} not converged: {ev.convergence.reason}")
+
+
 def _cmd_run(args) -> int:
     from .api import write_outputs
     from .progress import Progress
@@ -56,6 +71,7 @@ def _cmd_run(args) -> int:
         for r in ts.residuals:
             print(f"{r.residual:8} {r.unit:5} {r.j_false:10.4g} {r.j_detect:10.4g} {r.threshold:10.4g} "
                   f"{r.margin:10.4g}  {'yes' if r.feasible else 'NO: ' + r.note}")
+        _print_evidence(ts)
         print("wrote " + ", ".join(str(p) for p in written))
     return 1 if (args.strict and not ts.all_feasible) else 0
 

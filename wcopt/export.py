@@ -113,15 +113,15 @@ def format_report(ts: ThresholdSet) -> str:
     for r in ts.residuals:
         lines.append(f"| {r.residual} | {r.unit} | {_g(r.j_false)} | {_g(r.j_detect)} | {_g(r.threshold)} | "
                      f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
+    lines += _evidence_lines(ts)
     lines += ["", "## Witnesses", ""]
     for r in ts.residuals:
-        lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s in "
-                     f"`{r.witness_false.family}` {r.witness_false.scenario.describe()}")
+        lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s: "
+                     f"{r.witness_false.words()}")
         if r.witness_detect is not None:
             when = (f"at t = {r.witness_detect.time_s:.2f} s" if math.isfinite(r.witness_detect.time_s)
                     else "in the detection window")
-            lines.append(f"  J^d = {_g(r.j_detect)} {when} in "
-                         f"`{r.witness_detect.family}` {r.witness_detect.scenario.describe()}")
+            lines.append(f"  J^d = {_g(r.j_detect)} {when}: {r.witness_detect.words()}")
         lines.append(f"  {r.note}")
     ref = p.get("model", {}).get("reference_thresholds")
     if ref and len(ref) == len(ts.residuals):
@@ -137,6 +137,24 @@ def format_report(ts: ThresholdSet) -> str:
                  "a scenario that must not fire it reaches a higher theta than a fault it must detect "
                  "(see the witnesses above).")
     return "\n".join(lines) + "\n"
+
+
+def _evidence_lines(ts: ThresholdSet) -> list[str]:
+    """The "What the bounds rest on" section: search only, proven bracket, convergence, per bound."""
+    rows = [(r, side, value, ev) for r in ts.residuals
+            for side, value, ev in (("J^f", r.j_false, r.evidence_false), ("J^d", r.j_detect, r.evidence_detect))
+            if ev is not None]
+    if not rows:
+        return []
+    out = ["", "## What the bounds rest on", "",
+           "| residual | bound | value | search only | proven | width | converged |", "|---|---|---|---|---|---|---|"]
+    for r, side, value, ev in rows:
+        br = ev.bracket(value)
+        conv = "yes" if ev.convergence.converged else f"**no**: {ev.convergence.reason}"
+        out.append(f"| {r.residual} | {side} | {_g(value)} | {_g(ev.noise.search_value)} | "
+                   f"{_g(ev.proven) if br else 'not proven'} | {f'{100 * br[2]:.3g} %' if br else '-'} | {conv} |")
+    out += ["", f"Random inputs: {rows[0][3].noise.statement}."]
+    return out
 
 
 def margins_figure(ts: ThresholdSet):
