@@ -147,7 +147,8 @@ def test_relative_tolerance_scales_with_each_old_margin(base):
     ts = read_thresholds(base[0])
     # shrink every finite margin by 5 % of itself: passes at 10 %, fails at 4 %
     shrunk = dataclasses.replace(ts, residuals=tuple(
-        dataclasses.replace(r, margin=r.margin * 0.95) if math.isfinite(r.margin) else r for r in ts.residuals))
+        dataclasses.replace(r, margin=r.margin * 0.95, j_detect=r.j_false + r.margin * 0.95)
+        if math.isfinite(r.margin) else r for r in ts.residuals))
     assert compare_thresholds(shrunk, ts, 0.1, relative=True).passed
     assert not compare_thresholds(shrunk, ts, 0.1, relative=False).passed     # r7's 2.4 mm/s > 0.1
     rep = compare_thresholds(shrunk, ts, 0.04, relative=True)
@@ -194,29 +195,73 @@ def test_missing_residual_fails_and_new_residual_does_not(capsys, base, tmp_path
     code, out, _ = gate(capsys, fewer, "--baseline", path, "--tolerance", 1e3, "--junit", xml)
     assert code == 1 and status_of(out)["r5"] == "missing"
     _, suite = junit(xml)
-    assert [c.get("name") for c in suite.iter("testcase") if c.find("failure") is not None] == ["margin.r5"]
-    code, out, _ = gate(capsys, path, "--baseline", fewer)
-    assert code == 0 and status_of(out)["r5"] == "new"
-    assert "gate: PASSED" in out
+    assert [c.get("name") for c in suite.iter("testcase") if c.find("failure") is not None] == [
+        "margin.r5", "files.residuals"]
+    code, out, _ = gate(capsys, path, "--baseline", fewer)     # a new residual fails closed ...
+    assert code == 1 and status_of(out)["r5"] == "new" and "residual sets differ" in out
+    code, out, _ = gate(capsys, path, "--baseline", fewer, "--allow", "residuals")   # ... unless allowed
+    assert code == 0 and status_of(out)["r5"] == "new" and "gate: PASSED" in out
 
 
-# ------------------------------------------------------------------ campaign changes are warnings
-def test_different_campaign_is_a_warning_not_a_failure(capsys, base, tmp_path):
+# ------------------------------------------------------------------ the files must match, unless allowed
+def test_a_different_campaign_fails_unless_allowed(capsys, base, tmp_path):
     path, doc = base
     d = copy.deepcopy(doc)
     d["provenance"]["campaign"]["sha256"] = "0" * 64
     d["designed_matrix"][2] = [1, 1, 1, 0]
     other = write_doc(tmp_path, "other", d)
-    code, out, err = gate(capsys, other, "--baseline", path)
+    xml = tmp_path / "c.xml"
+    code, out, err = gate(capsys, other, "--baseline", path, "--junit", xml)
+    assert code == 1 and "campaign hashes differ" in out and "designed matrices differ (rows r3)" in out
+    failed = [c for c in junit(xml)[1].iter("testcase") if c.find("failure") is not None]
+    assert [c.get("name") for c in failed] == ["files.campaign", "files.campaign"]
+    assert {c.find("failure").get("type") for c in failed} == {"wcopt.FilesDiffer"}
+    code, out, err = gate(capsys, other, "--baseline", path, "--allow", "campaign")
     assert code == 0, err
     warnings = [x for x in out.splitlines() if x.startswith("warning:")]
-    assert len(warnings) == 2
-    assert "campaign hashes differ" in warnings[0] and "000000000000" in warnings[0]
-    assert "designed matrices differ" in warnings[1] and "r3" in warnings[1]
-    code, out, _ = gate(capsys, other, "--baseline", path, "--json")
+    assert len(warnings) == 2 and "000000000000" in warnings[0] and "(allowed: --allow campaign)" in warnings[1]
+    code, out, _ = gate(capsys, other, "--baseline", path, "--json", "--allow", "campaign")
     assert len(json.loads(out)["warnings"]) == 2
     code, out, _ = gate(capsys, path, "--baseline", path)
     assert "warning" not in out
+
+
+@pytest.mark.parametrize("edit,kind", [
+    (lambda d: d["provenance"]["model"].update(sha256="f" * 64), "model"),
+    (lambda d: d["residuals"]["r3"].update(unit="in"), "units"),
+    (lambda d: d.update(residuals={}), "residuals"),
+])
+def test_other_model_units_or_no_residuals_fail_unless_allowed(capsys, base, tmp_path, edit, kind):
+    d = copy.deepcopy(base[1])
+    edit(d)
+    other = write_doc(tmp_path, kind, d)
+    code, out, _ = gate(capsys, other, "--baseline", base[0])
+    assert code == 1 and f"--allow {kind}" in out
+    # allowed, the difference only warns; an empty new file still fails: every residual is missing
+    assert gate(capsys, other, "--baseline", base[0], "--allow", kind)[0] == (1 if kind == "residuals" else 0)
+    if kind == "residuals":      # an empty baseline against a full file: every residual is new
+        assert gate(capsys, base[0], "--baseline", other)[0] == 1
+        assert gate(capsys, base[0], "--baseline", other, "--allow", kind)[0] == 0
+
+
+@pytest.mark.parametrize("field,value,needle", [
+    ("margin", float("nan"), "not a number"), ("margin", None, "not a number"),
+    ("j_false", float("nan"), "not a number"), ("margin", float("inf"), "infinite although a fault"),
+    ("margin", 123.0, "does not equal J^d - J^f"), ("feasible", False, "contradicts feasible"),
+])
+def test_a_margin_that_cannot_be_compared_fails_closed(capsys, base, tmp_path, field, value, needle):
+    """On either side: a NaN baseline margin used to pass."""
+    d = copy.deepcopy(base[1])
+    d["residuals"]["r3"][field] = value
+    odd = write_doc(tmp_path, "odd", d)
+    for argv in ((odd, "--baseline", base[0]), (base[0], "--baseline", odd)):
+        code, out, _ = gate(capsys, *argv)
+        assert code == 1 and status_of(out)["r3"] == "REGRESSED" and needle in out, out
+
+
+def test_unknown_allow_is_bad_input(capsys, base):
+    code, _, err = gate(capsys, base[0], "--baseline", base[0], "--allow", "everything")
+    assert code == 2 and "--allow everything: use one of campaign, model, units, residuals" in err
 
 
 # ------------------------------------------------------------------ bad input
@@ -285,7 +330,8 @@ def test_json_output(capsys, base, tmp_path):
 def test_api_report_is_frozen_and_pure(base):
     ts = read_thresholds(base[0])
     worse = dataclasses.replace(ts, residuals=tuple(
-        dataclasses.replace(r, margin=r.margin - 1.0) if r.residual == "r7" else r for r in ts.residuals))
+        dataclasses.replace(r, margin=r.margin - 1.0, j_detect=r.j_detect - 1.0) if r.residual == "r7" else r
+        for r in ts.residuals))
     rep = compare_thresholds(worse, ts, tolerance=0.5)
     assert not rep.passed and rep.regressions == 1 and rep.regressed == ("r7",)
     assert rep.entry("r7").allowed == 0.5 and rep.entry("r7").change == pytest.approx(-1.0)

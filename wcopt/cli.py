@@ -206,6 +206,16 @@ def _witness_scenario(ref: str):
     return w, ts
 
 
+def _check_witness_model(ref: str, ts) -> None:
+    """Refuse to replay a witness on a model other than the run's (by the hash of its files)."""
+    from .model import bundle_sha, model_bundle, parse_model_ref
+    recorded = ts.provenance.get("model", {}).get("sha256")
+    path, _ = parse_model_ref(ref)
+    if recorded and path.is_file() and bundle_sha(model_bundle(path)) != recorded:
+        raise SpecError(f"{path}: not the model of this witness (its files hash to another value than the "
+                        f"{str(recorded)[:12]} recorded in the thresholds file): a replay would not be the run's")
+
+
 def _cmd_simulate(args) -> int:
     from .evaluate import isolate
     from .model import load_model
@@ -215,6 +225,7 @@ def _cmd_simulate(args) -> int:
     S = np.array(model.designed)
     if args.witness:
         witness, ts = _witness_scenario(args.witness)
+        _check_witness_model(args.model, ts)
         scenario, S = witness.scenario, np.array(ts.designed)   # isolate with the campaign's S-bar
         th = ts.thresholds if all(math.isfinite(x) for x in ts.thresholds) else model.thresholds
     else:
@@ -292,13 +303,14 @@ def _plot_simulation(out, thresholds, residuals, units, path) -> None:
 def _cmd_gate(args) -> int:
     import time
 
-    from .gate import check_tolerance, compare_thresholds, format_gate, junit_xml, load_thresholds
+    from .gate import check_allowed, check_tolerance, compare_thresholds, format_gate, junit_xml, load_thresholds
 
     t0 = time.perf_counter()
     tolerance = check_tolerance(args.tolerance)
+    check_allowed(args.allow)
     old = load_thresholds(args.baseline)
     new = load_thresholds(args.new)
-    report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged)
+    report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged, args.allow)
     if args.junit:
         path = Path(args.junit)
         try:
@@ -463,6 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--tolerance", default="0", metavar="X",
                    help="allowed shrink of a margin, in the residual's unit (default 0)")
     q.add_argument("--relative", action="store_true", help="the tolerance is a fraction of |old margin|")
+    q.add_argument("--allow", action="append", default=[], metavar="CHANGE",
+                   help="a difference between the files that only warns: campaign, model, units or residuals "
+                        "(repeat or comma-separate); without it, each fails the gate")
     q.add_argument("--require-converged", action="store_true",
                    help="also fail a residual whose J^f or J^d search did not converge (thresholds.yaml evidence)")
     q.add_argument("--junit", metavar="FILE", help="write JUnit XML to FILE")
@@ -526,8 +541,9 @@ def main(argv=None) -> int:
     try:
         return int(args.func(args) or 0)
     except WcoptError as exc:
+        from .untrusted import printable     # names and units from files never reach the terminal raw
         for line in str(exc).splitlines() or ["error"]:
-            print(f"wcopt: error: {line}", file=sys.stderr)
+            print(f"wcopt: error: {printable(line)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("wcopt: interrupted", file=sys.stderr)

@@ -74,21 +74,9 @@ def read_thresholds(path) -> ThresholdSet:
     file, wrong schema, wrong structure) is one :class:`SpecError` line
     naming the file.
     """
+    from .untrusted import load_yaml
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise SpecError(f"{path}: not a wcopt thresholds file (not UTF-8 text)") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise SpecError(f"{path}: invalid YAML{where}: {exc.problem or exc.context}") from None
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{path}: invalid YAML: {' '.join(str(exc).split())}") from None
+    data, _ = load_yaml(path, "wcopt thresholds file")
     try:
         return ThresholdSet.from_dict(data, str(path))
     except SpecError as exc:

@@ -11,16 +11,19 @@ compared with that of OLD. A residual *regresses* when
 * with ``require_converged``, the search behind a bound of NEW did not
   converge (``UNCONVERGED``), or NEW records no convergence (schema 1).
 
-A residual only in NEW is reported as ``new``, not a failure. Two infinite
-margins (no fault to detect) compare as equal; a margin that goes from
-infinite to finite has shrunk without bound and regresses (a relative
-tolerance of an infinite margin is taken as zero). A margin that grew by
-more than the tolerance is ``improved``; otherwise ``ok``. An undefined
-(``null``) margin in NEW where OLD had one regresses.
+The gate fails closed. A margin that is undefined (``null``, NaN) or
+non-finite on either side fails, except +inf with no fault to detect
+(``j_detect`` inf, ``j_false`` finite); two such infinite margins compare
+as equal, and a margin that goes from infinite to finite has shrunk without
+bound and regresses (a relative tolerance of an infinite margin is taken as
+zero). A margin that grew by more than the tolerance is ``improved``;
+otherwise ``ok``.
 
-Different campaign hashes, fault lists, designed matrices or residual units
-are reported as warnings: the comparison still runs, since a team may
-change its campaign on purpose.
+The files themselves must match (:data:`CHANGES`): the same residuals
+(a residual only in NEW, or an empty file, fails), units, campaign (hash,
+faults, designed matrix) and model (hash). Each difference fails the gate
+unless the user allows that kind of change (``--allow campaign`` ...), in
+which case it is a warning; the JUnit XML names each failing check.
 
 Everything here is a pure function of two :class:`ThresholdSet`; only
 :func:`load_thresholds` touches the file system.
@@ -40,8 +43,11 @@ from .errors import SpecError
 from .export import json_number, read_thresholds
 from .thresholds import ThresholdSet
 
-__all__ = ["STATUSES", "GateEntry", "GateReport", "compare_thresholds", "format_gate", "junit_xml",
-           "load_thresholds", "check_tolerance"]
+__all__ = ["STATUSES", "CHANGES", "GateEntry", "GateReport", "compare_thresholds", "format_gate", "junit_xml",
+           "load_thresholds", "check_tolerance", "check_allowed"]
+
+#: Kinds of difference between the two files that fail the gate unless allowed.
+CHANGES = ("campaign", "model", "units", "residuals")
 
 #: The status of a residual in a gate report.
 STATUSES = ("ok", "REGRESSED", "improved", "new", "missing", "UNCONVERGED")
@@ -119,18 +125,22 @@ class GateReport:
     relative : bool
         Whether the tolerance is a fraction of ``|old margin|``.
     warnings : tuple of str
-        Differences of campaign, faults, designed matrix or units.
+        Differences between the files that the user allowed.
+    failures : tuple of (str, str)
+        ``(kind, text)`` of each difference between the files that fails the
+        gate (kind: one of :data:`CHANGES`).
     """
 
     entries: tuple
     tolerance: float
     relative: bool
     warnings: tuple = ()
+    failures: tuple = ()
 
     @property
     def regressions(self) -> int:
-        """Number of residuals that fail the gate (regressed or missing)."""
-        return sum(e.regressed for e in self.entries)
+        """Number of failures: residuals that fail the gate, and differences between the files."""
+        return sum(e.regressed for e in self.entries) + len(self.failures)
 
     @property
     def regressed(self) -> tuple:
@@ -153,6 +163,7 @@ class GateReport:
         """Strict-JSON-safe form: ``passed``, ``regressions``, ``warnings``, ``residuals``..."""
         return {"passed": self.passed, "regressions": self.regressions, "regressed": list(self.regressed),
                 "tolerance": self.tolerance, "relative": self.relative, "warnings": list(self.warnings),
+                "failures": [{"kind": k, "reason": t} for k, t in self.failures],
                 "residuals": [e.to_dict() for e in self.entries]}
 
 
@@ -173,6 +184,20 @@ def _tol_text(allowed: float, tolerance: float, relative: bool, unit: str) -> st
     return f"tolerance {allowed:.4g} {unit}"
 
 
+def _margin_problem(r) -> str:
+    """Why a residual's margin cannot be compared ("" when it can): fail closed on anything not finite."""
+    m, jf, jd = r.margin, r.j_false, r.j_detect
+    if math.isnan(m) or math.isnan(jf) or math.isnan(jd):
+        return "is not a number"
+    if math.isinf(m) and not (m > 0 and math.isinf(jd) and jd > 0 and math.isfinite(jf)):
+        return "is infinite although a fault is to be detected (or J^f is not finite)"
+    if not math.isclose(m, jd - jf, rel_tol=1e-9, abs_tol=1e-12) and math.isfinite(m):
+        return f"does not equal J^d - J^f = {_g(jd - jf)}"
+    if bool(r.feasible) != (jf < jd):
+        return f"contradicts feasible: {str(r.feasible).lower()}"
+    return ""
+
+
 def _compare_one(name, old, new, tolerance: float, relative: bool) -> GateEntry:
     if new is None:
         return GateEntry(name, old.unit, old.margin, None, None, old.feasible, None, None, "missing",
@@ -181,14 +206,10 @@ def _compare_one(name, old, new, tolerance: float, relative: bool) -> GateEntry:
         return GateEntry(name, new.unit, None, new.margin, None, None, new.feasible, None, "new",
                          "not in the baseline")
     om, nm, unit = old.margin, new.margin, new.unit
-    if math.isnan(om) or math.isnan(nm):
-        if math.isnan(nm) and not math.isnan(om):
-            status, reason = "REGRESSED", "new margin is undefined (null)"
-        elif math.isnan(om) and not math.isnan(nm):
-            status, reason = "ok", "baseline margin is undefined (null): nothing to compare"
-        else:
-            status, reason = "ok", "both margins undefined (null)"
-        return GateEntry(name, unit, om, nm, None, old.feasible, new.feasible, None, status, reason)
+    bad = [f"{which} margin {_g(m) if not math.isnan(m) else 'undefined (null)'} {why}"
+           for which, m, r in (("new", nm, new), ("baseline", om, old)) for why in [_margin_problem(r)] if why]
+    if bad:
+        return GateEntry(name, unit, om, nm, None, old.feasible, new.feasible, None, "REGRESSED", "; ".join(bad))
     if om == nm:  # includes inf == inf: equal, whatever the tolerance
         change = 0.0
     else:
@@ -215,25 +236,34 @@ def _compare_one(name, old, new, tolerance: float, relative: bool) -> GateEntry:
     return GateEntry(name, unit, om, nm, change, old.feasible, new.feasible, allowed, status, reason)
 
 
-def _campaign_warnings(new: ThresholdSet, old: ThresholdSet) -> list:
+def _hash(ts: ThresholdSet, what: str):
+    return (ts.provenance.get(what) or {}).get("sha256")
+
+
+def _differences(new: ThresholdSet, old: ThresholdSet) -> list:
+    """``(kind, text)`` of every difference between the two files (kinds: :data:`CHANGES`)."""
     out = []
-    hn = (new.provenance.get("campaign") or {}).get("sha256")
-    ho = (old.provenance.get("campaign") or {}).get("sha256")
-    if hn != ho:
-        out.append(f"campaign hashes differ (baseline {str(ho)[:12] if ho else 'none'}, "
-                   f"new {str(hn)[:12] if hn else 'none'}): margins come from different campaigns")
+    for what in ("campaign", "model"):
+        hn, ho = _hash(new, what), _hash(old, what)
+        if hn != ho:
+            out.append((what, f"{what} hashes differ (baseline {str(ho)[:12] if ho else 'none'}, "
+                              f"new {str(hn)[:12] if hn else 'none'}): margins come from different {what}s"))
     if tuple(new.faults) != tuple(old.faults):
-        out.append(f"fault lists differ (baseline {list(old.faults)}, new {list(new.faults)})")
-    dn = tuple(tuple(r) for r in new.designed)
-    do = tuple(tuple(r) for r in old.designed)
+        out.append(("campaign", f"fault lists differ (baseline {list(old.faults)}, new {list(new.faults)})"))
+    dn, do = tuple(tuple(r) for r in new.designed), tuple(tuple(r) for r in old.designed)
+    names_n, names_o = [r.residual for r in new.residuals], [r.residual for r in old.residuals]
     if dn != do:
-        names_n = [r.residual for r in new.residuals]
-        names_o = [r.residual for r in old.residuals]
-        if len(dn) == len(do) == len(names_n) and names_n == names_o:
-            rows = [names_n[i] for i in range(len(dn)) if dn[i] != do[i]]
-            out.append(f"designed matrices differ (rows {', '.join(rows)})")
-        else:
-            out.append("designed matrices differ")
+        rows = ([names_n[i] for i in range(len(dn)) if dn[i] != do[i]]
+                if len(dn) == len(do) == len(names_n) and names_n == names_o else [])
+        out.append(("campaign", "designed matrices differ" + (f" (rows {', '.join(rows)})" if rows else "")))
+    if not names_n or not names_o:
+        out.append(("residuals", f"{'the new file' if not names_n else 'the baseline'} has no residual"))
+    elif set(names_n) != set(names_o):
+        out.append(("residuals", f"residual sets differ (baseline {names_o}, new {names_n})"))
+    by_new = {r.residual: r for r in new.residuals}
+    for r in old.residuals:
+        if r.residual in by_new and by_new[r.residual].unit != r.unit:
+            out.append(("units", f"{r.residual}: unit changed from {r.unit!r} to {by_new[r.residual].unit!r}"))
     return out
 
 
@@ -253,8 +283,17 @@ def _unconverged(entry: GateEntry, r) -> GateEntry:
     return dataclasses.replace(entry, status="UNCONVERGED", reason=why)
 
 
+def check_allowed(allow) -> frozenset:
+    """The kinds of change a user allows, checked against :data:`CHANGES`."""
+    allowed = frozenset(a.strip() for item in (allow or ()) for a in str(item).split(",") if a.strip())
+    unknown = sorted(allowed - set(CHANGES))
+    if unknown:
+        raise SpecError(f"--allow {', '.join(unknown)}: use one of {', '.join(CHANGES)}")
+    return allowed
+
+
 def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 0.0,
-                       relative: bool = False, require_converged: bool = False) -> GateReport:
+                       relative: bool = False, require_converged: bool = False, allow=()) -> GateReport:
     """Compare the margins of NEW against the baseline OLD, per residual name.
 
     Parameters
@@ -268,6 +307,8 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
         Interpret ``tolerance`` as a fraction.
     require_converged : bool
         Fail a residual of NEW whose J^f or J^d search did not converge.
+    allow : iterable of str
+        Kinds of difference between the files (:data:`CHANGES`) that only warn.
 
     Returns
     -------
@@ -285,23 +326,28 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
     entries += [_compare_one(name, None, r, tol, bool(relative)) for name, r in by_new.items() if name not in by_old]
     if require_converged:
         entries = [_unconverged(e, by_new.get(e.name)) for e in entries]
-    warnings = _campaign_warnings(new, old)
-    for name, r in by_old.items():
-        if name in by_new and by_new[name].unit != r.unit:
-            warnings.append(f"{name}: unit changed from {r.unit!r} to {by_new[name].unit!r}; margins compared as numbers")
-    return GateReport(tuple(entries), tol, bool(relative), tuple(warnings))
+    allowed = check_allowed(allow)
+    diffs = _differences(new, old)
+    warnings = tuple(f"{text} (allowed: --allow {kind})" for kind, text in diffs if kind in allowed)
+    failures = tuple((kind, text) for kind, text in diffs if kind not in allowed)
+    if "residuals" in allowed:      # an allowed new residual is reported, not failed
+        entries = [dataclasses.replace(e, reason=e.reason + " (allowed)") if e.status == "new" else e
+                   for e in entries]
+    return GateReport(tuple(entries), tol, bool(relative), warnings, failures)
 
 
 def _verdict(report: GateReport) -> str:
     n = len(report.entries)
     if report.passed:
         return f"gate: PASSED, {n} residual(s) compared, no margin regression"
-    return f"gate: FAILED, {report.regressions} regression(s) in {n} residual(s): {', '.join(report.regressed)}"
+    what = list(report.regressed) + [f"{k} changed" for k, _ in report.failures]
+    return f"gate: FAILED, {report.regressions} failure(s) in {n} residual(s): {', '.join(what)}"
 
 
 def format_gate(report: GateReport) -> str:
     """Warnings, a table per residual and a verdict line, as text."""
     lines = [f"warning: {w}" for w in report.warnings]
+    lines += [f"FAILED: {t} (pass --allow {k} if this change is intended)" for k, t in report.failures]
     tol = (f"tolerance {report.tolerance:g} x |old margin|" if report.relative
            else f"tolerance {report.tolerance:g} (residual's unit)")
     lines.append(f"margins J^d - J^f, new vs baseline, {tol}")
@@ -339,7 +385,7 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
     time_s : float
         Wall time to record [s] (the gate's own; testcases get 0).
     """
-    n, f = len(report.entries), report.regressions
+    n, f = len(report.entries) + len(report.failures), report.regressions
     t = f"{max(float(time_s), 0.0):.3f}"
     root = ET.Element("testsuites", {"name": "wcopt", "tests": str(n), "failures": str(f), "errors": "0",
                                      "time": t})
@@ -374,6 +420,11 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
                            f"allowed shrink: {e.allowed!r}\nstatus: {e.status}\n")
         elif e.reason:
             ET.SubElement(case, "system-out").text = _x(f"{e.status}: {e.reason}")
+    for kind, text in report.failures:     # differences between the files, one testcase each
+        case = ET.SubElement(suite, "testcase", {"classname": "wcopt.gate", "name": f"files.{kind}",
+                                                 "time": "0.000"})
+        fail = ET.SubElement(case, "failure", {"message": _x(text), "type": "wcopt.FilesDiffer"})
+        fail.text = _x(f"{text}\npass --allow {kind} to the gate if this change is intended\n")
     out = [f"warning: {w}" for w in report.warnings] + [_verdict(report)]
     ET.SubElement(suite, "system-out").text = _x("\n".join(out))
     ET.indent(root)

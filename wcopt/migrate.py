@@ -148,11 +148,9 @@ def migrate_campaign(path, out_dir=None) -> tuple[str, list[str]]:
     SpecError
         Unreadable file, not a version-1 campaign, or a case version 2 cannot say.
     """
+    from .untrusted import load_yaml
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise SpecError(f"{path}: cannot read a campaign: {' '.join(str(exc).split())}") from None
+    data, _ = load_yaml(path, "campaign")
     if not isinstance(data, dict) or data.get("version", 1) != 1:
         raise SpecError(f"{path}: not a version-1 campaign")
     notes: list[str] = []

@@ -37,7 +37,7 @@ from .errors import SpecError
 from .thresholds import ThresholdSet
 
 __all__ = ["WitnessTrace", "witness_traces", "FamilyIsolation", "family_isolation", "witness_theta_figure",
-           "plot_witness_theta", "convergence_figure", "plot_convergence", "write_report_html"]
+           "plot_witness_theta", "convergence_figure", "plot_convergence", "write_report_html", "run_model"]
 
 
 @dataclass
@@ -100,25 +100,69 @@ def _finite_thresholds(ts: ThresholdSet):
 _SIMULATORS: dict = {}
 
 
-def _simulator(ts: ThresholdSet):
-    """(model, simulator) of the model that ``ts``'s provenance names, built once per process.
+def _simulator(ts: ThresholdSet, model: str | None = None):
+    """(model, simulator) for replays, built once per process.
 
-    Building a compiled kernel costs seconds; ``wcopt report`` and the tests
-    replay several folders of the same model in one process.
+    ``model`` is ``"path.py[:function]"``: :func:`write_report_html` passes
+    the model that the run's campaign names (:func:`run_model`), never a
+    path read from ``thresholds.yaml``. Without it (the Python API, on a
+    :class:`ThresholdSet` the caller made), the file that ``ts``'s
+    provenance names is used. Building a compiled kernel costs seconds;
+    ``wcopt report`` and the tests replay several folders of one model.
     """
     from .model import load_model, model_bundle, parse_model_ref
 
-    info = ts.provenance.get("model", {})
-    if not info.get("file"):
-        raise SpecError("thresholds.yaml: provenance.model.file is missing; cannot replay the witnesses")
-    path, func = parse_model_ref(f"{info['file']}:{info.get('function', 'build')}")
+    if model is None:
+        info = ts.provenance.get("model", {})
+        if not info.get("file"):
+            raise SpecError("thresholds.yaml: provenance.model.file is missing; cannot replay the witnesses")
+        model = f"{info['file']}:{info.get('function', 'build')}"
+    path, func = parse_model_ref(model)
     if not path.is_file():
         raise SpecError(f"{path}: model file not found")
     key = (str(path), func, model_bundle(path))   # the model and the sibling files it imports
     if key not in _SIMULATORS:
-        model = load_model(f"{path}:{func}")
-        _SIMULATORS[key] = (model, model.simulator())
+        built = load_model(f"{path}:{func}")
+        _SIMULATORS[key] = (built, built.simulator())
     return _SIMULATORS[key]
+
+
+def run_model(out_dir, ts: ThresholdSet) -> str:
+    """The model of a run folder: the one its campaign names, checked against the recorded hash.
+
+    Parameters
+    ----------
+    out_dir : path
+        A ``wcopt run`` folder (its ``run.json`` names the campaign file).
+    ts : ThresholdSet
+        Its thresholds (``provenance.model.sha256``: the hash of the model's files at run time).
+
+    Returns
+    -------
+    str
+        ``"path.py:function"``.
+
+    Raises
+    ------
+    SpecError
+        No readable ``run.json`` or campaign, or model files that changed since the run.
+    """
+    from .model import bundle_sha, model_bundle, parse_model_ref
+    from .spec import load_campaign
+    from .untrusted import load_json
+    from .worstcase import RUN_FILE
+    info = load_json(Path(out_dir) / RUN_FILE, "run.json")
+    if not isinstance(info, dict) or not isinstance(info.get("campaign_file"), str):
+        raise SpecError(f"{Path(out_dir) / RUN_FILE}: no campaign_file: the run's model is not known")
+    campaign_path = Path(info["campaign_file"])
+    path, func = parse_model_ref(load_campaign(campaign_path).model, campaign_path.parent)
+    if not path.is_file():
+        raise SpecError(f"{path}: model file not found (named by {campaign_path})")
+    recorded = ts.provenance.get("model", {}).get("sha256")
+    if bundle_sha(model_bundle(path)) != recorded:
+        raise SpecError(f"{path}: the model's files changed since the run (hash {str(recorded)[:12]} recorded): "
+                        "replays would not be the run's")
+    return f"{path}:{func}"
 
 
 def _replay_batch(sim, scenarios, thresholds, traces: bool = False):
@@ -167,8 +211,8 @@ def _latched(first_fire_s, until_s: float = math.inf) -> np.ndarray:
     return np.isfinite(first) & (first <= until_s + 1e-9)
 
 
-def witness_traces(ts: ThresholdSet) -> list[WitnessTrace]:
-    """Replay every witness of ``ts`` and return its theta_j(t).
+def witness_traces(ts: ThresholdSet, model: str | None = None) -> list[WitnessTrace]:
+    """Replay every witness of ``ts`` and return its theta_j(t) (``model``: see :func:`_simulator`).
 
     The witnesses are replayed through the model's own batched simulator,
     one batch per horizon. ``replayed`` is the sup of theta_j (J^f) or its minimum in the
@@ -181,7 +225,7 @@ def witness_traces(ts: ThresholdSet) -> list[WitnessTrace]:
         return []
     S = np.array(ts.designed)
     th = _finite_thresholds(ts)
-    model, sim = _simulator(ts)
+    model, sim = _simulator(ts, model)
     out: list[WitnessTrace | None] = [None] * len(items)
     by_duration: dict[float, list[int]] = {}
     for i, (_, _, w) in enumerate(items):
@@ -319,7 +363,7 @@ def _margin_ratio(sup, wmin, thresholds, entries) -> float:
     return float(r.min()) if r.size else math.inf
 
 
-def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolation]:
+def family_isolation(ts: ThresholdSet, subproblems: list, model: str | None = None) -> list[FamilyIsolation]:
     """Replay every family's witness points at J_th and isolate them (eqs. 17-19).
 
     Every distinct witness point of the subproblems of ``subproblems.json``
@@ -360,7 +404,7 @@ def family_isolation(ts: ThresholdSet, subproblems: list) -> list[FamilyIsolatio
         raise SpecError("per-family isolation needs a finite threshold for every residual")
     names = [r.residual for r in ts.residuals]
     S = np.array(ts.designed, dtype=int)
-    _, sim = _simulator(ts)
+    _, sim = _simulator(ts, model)
     if list(sim.model.residuals) != names:
         raise SpecError(f"model residuals {list(sim.model.residuals)} differ from thresholds.yaml's {names}")
     ref = ts.residuals[0].witness_false.scenario    # one horizon per campaign
@@ -653,7 +697,9 @@ td.s1{background:#cfe8cf}td.s0{background:#fff}td.sm{background:#eee}
 
 
 def _e(x) -> str:
-    return html.escape(str(x), quote=True)
+    """HTML-escaped text, control characters from files replaced (:func:`wcopt.untrusted.printable`)."""
+    from .untrusted import printable
+    return html.escape(printable(x), quote=True)
 
 
 def _g(x) -> str:
@@ -710,12 +756,16 @@ def _read_subproblems(path: Path) -> tuple[list | None, str | None]:
     error : str or None
         Why it is unreadable.
     """
+    from .untrusted import load_json
     if not path.is_file():
         return None, None
     try:
-        return json.loads(path.read_text()), None
-    except (OSError, ValueError) as exc:
+        data = load_json(path, "subproblems.json")
+    except SpecError as exc:
         return None, str(exc)
+    if not isinstance(data, list) or not all(isinstance(s, dict) for s in data):
+        return None, f"{path}: not a list of subproblem entries"
+    return data, None
 
 
 _ISOLATION_RULE = (
@@ -731,7 +781,7 @@ _ISOLATION_RULE = (
     "hardest point isolates the expected fault; the last column counts the family's points that do.")
 
 
-def _family_isolation_html(ts: ThresholdSet, subproblems: list | None, notes: list) -> str:
+def _family_isolation_html(ts: ThresholdSet, subproblems: list | None, notes: list, model) -> str:
     """The per-family isolation table (:func:`family_isolation`), or why it is absent."""
     head = "<h3>Isolation per fault family</h3>"
     if subproblems is None:
@@ -739,7 +789,9 @@ def _family_isolation_html(ts: ThresholdSet, subproblems: list | None, notes: li
                        "a run's <code>subproblems.json</code> records; there is none "
                        "readable here, so only the witnesses above are isolated.</p>")
     try:
-        fams = family_isolation(ts, subproblems)
+        if isinstance(model, Exception):
+            raise model
+        fams = family_isolation(ts, subproblems, model)
     except Exception as exc:  # a missing or changed model must not lose the rest of the report
         msg = f"family isolation skipped: {type(exc).__name__}: {exc}"
         notes.append(msg)
@@ -784,10 +836,12 @@ def _summary_html(ts: ThresholdSet, out: Path) -> list[str]:
             "<h2>Margins</h2>", _img(plot_margins(ts, out / "margins.png"), "J^f, J^d and J_th per residual")]
 
 
-def _witness_html(ts: ThresholdSet, out: Path, notes: list) -> list[str]:
+def _witness_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]:
     parts = ["<h2>Witnesses: theta_j(t) against J_th</h2>"]
     try:
-        traces = witness_traces(ts)
+        if isinstance(model, Exception):
+            raise model
+        traces = witness_traces(ts, model)
     except Exception as exc:  # a missing or changed model must not lose the rest of the report
         msg = f"witness replay skipped: {type(exc).__name__}: {exc}"
         notes.append(msg)
@@ -810,7 +864,7 @@ def _witness_html(ts: ThresholdSet, out: Path, notes: list) -> list[str]:
     return parts
 
 
-def _signature_html(ts: ThresholdSet, subproblems, notes: list) -> list[str]:
+def _signature_html(ts: ThresholdSet, subproblems, notes: list, model) -> list[str]:
     rows = [[_e(name)] + [(_e(v), {1: "s1", 0: "s0"}.get(v, "sm")) for v in row]
             for name, row in zip([r.residual for r in ts.residuals], ts.designed)]
     parts = ["<h2>Designed fault-signature matrix S̄</h2>", _table(["residual"] + list(ts.faults), rows),
@@ -822,7 +876,7 @@ def _signature_html(ts: ThresholdSet, subproblems, notes: list) -> list[str]:
              f"<code>{_e(r.witness_detect.family)}</code>" if r.witness_detect else "– (no fault to detect)"]
             for r in ts.residuals]
     parts.append(_table(["residual", "J^f witness family", "J^d witness family"], rows, left=(0, 1, 2)))
-    parts.append(_family_isolation_html(ts, subproblems, notes))
+    parts.append(_family_isolation_html(ts, subproblems, notes, model))
     return parts
 
 
@@ -904,8 +958,9 @@ def _validation_html(out: Path, notes: list) -> list[str]:
     path = out / "validation.json"
     if not path.is_file():
         return []
+    from .untrusted import load_json
     try:
-        v = json.loads(path.read_text())
+        v = load_json(path, "validation.json")
         rows = [[_e(r["residual"]), _e(r["unit"]), _g(r["j_false"]), _g(r["max_false"]), r["above_j_false"],
                  r["false_alarms"], _g(r["j_detect"]), _g(r["min_detect"]), r["below_j_detect"], r["missed"]]
                 for r in v["residuals"]]
@@ -917,7 +972,7 @@ def _validation_html(out: Path, notes: list) -> list[str]:
                 f'<p class="note">{v["n_scenarios"]} i.i.d. scenarios, seed {v["seed"]}; max θ over the '
                 "side that must not fire, min θ in the window over the side that must; "
                 f"{v['committed']} scenarios beyond a bound were committed to the store.</p>"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (SpecError, ValueError, KeyError, TypeError) as exc:
         notes.append(f"validation.json unreadable: {exc}")
         return [f'<p class="bad">validation.json unreadable: {_e(exc)}</p>']
 
@@ -955,8 +1010,12 @@ def write_report_html(out_dir) -> Path:
     parts = [f"<h1>{_e(title)}</h1>",
              f'<p class="note">Built {datetime.datetime.now().isoformat(timespec="seconds")} from '
              f"<code>{_e(out)}</code>. Model kind: {_e(prov.get('model_kind', 'unknown'))}.</p>"]
-    parts += _summary_html(ts, out) + _evidence_html(ts) + _witness_html(ts, out, notes)
-    parts += _signature_html(ts, subproblems, notes)
+    try:       # replays use the model the run's campaign names, never a path from thresholds.yaml
+        model = run_model(out, ts)
+    except SpecError as exc:
+        model = exc
+    parts += _summary_html(ts, out) + _evidence_html(ts) + _witness_html(ts, out, notes, model)
+    parts += _signature_html(ts, subproblems, notes, model)
     parts += _validation_html(out, notes)
     parts += _convergence_html(ts, out, subproblems, sp_error, notes) + _store_html(out, notes)
     rows = [[f"<code>{_e(k)}</code>", _e(json.dumps(v) if isinstance(v, (list, tuple)) else v)]

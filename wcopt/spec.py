@@ -371,20 +371,13 @@ def load_campaign(path) -> Campaign:
     Raises
     ------
     SpecError
-        ``file:line: field: message`` for a missing file, a YAML syntax
-        error, an unknown key or an invalid value.
+        ``file:line: field: message`` for a missing file, a file that is not
+        UTF-8 text, too large or too deep, a YAML syntax error, a repeated
+        key, an unknown key or an invalid value (:mod:`wcopt.untrusted`).
     """
+    from .untrusted import load_yaml
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read campaign: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}" if mark else str(path)
-        raise SpecError(f"{where}: invalid YAML: {getattr(exc, 'problem', exc)}") from None
+    data, text = load_yaml(path, "campaign")
     if not isinstance(data, dict):
         raise SpecError(f"{path}: a campaign must be a YAML mapping")
     old = _old_style(data)

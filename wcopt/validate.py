@@ -190,10 +190,13 @@ def _open_run(out_dir: Path):
     from .spec import load_campaign
     from .store import EvaluationStore
     from .worstcase import RUN_FILE, _prepare
+    from .untrusted import load_json
     try:
-        info = json.loads((out_dir / RUN_FILE).read_text())
-        campaign_path, quick = Path(info["campaign_file"]), bool(info["quick"])
-    except (OSError, ValueError, KeyError, TypeError):
+        info = load_json(out_dir / RUN_FILE, "run.json")
+        campaign_path, quick = Path(info["campaign_file"]), info["quick"]
+        if not isinstance(quick, bool):
+            raise TypeError("quick")
+    except (SpecError, ValueError, KeyError, TypeError):
         raise SpecError(f"{out_dir}: no finished `wcopt run` here ({RUN_FILE} missing or unreadable)") from None
     campaign = load_campaign(campaign_path)
     setup = _prepare(campaign, campaign_path, quick)

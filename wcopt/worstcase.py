@@ -111,10 +111,13 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
     store_path = out_dir / "store.sqlite"
     if not store_path.is_file():
         raise SpecError(f"{out_dir}: no store.sqlite here (give the output folder of `wcopt run`)")
+    from .untrusted import load_json
     try:
-        info = json.loads((out_dir / RUN_FILE).read_text())
-        recorded, quick = Path(info["campaign_file"]), bool(info["quick"])
-    except (OSError, ValueError, KeyError, TypeError):
+        info = load_json(out_dir / RUN_FILE, "run.json")
+        recorded, quick = Path(info["campaign_file"]), info["quick"]
+        if not isinstance(quick, bool):
+            raise TypeError("quick")
+    except (SpecError, ValueError, KeyError, TypeError):
         if campaign_path is None:
             raise SpecError(f"{out_dir / RUN_FILE}: missing or unreadable; give the campaign file "
                             f"(wcopt report {out_dir} --campaign FILE)") from None

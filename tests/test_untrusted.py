@@ -1,0 +1,113 @@
+"""wcopt.untrusted: hostile files become one line naming the file (and line), never a traceback."""
+
+import subprocess
+import sys
+
+import pytest
+
+from wcopt.errors import SpecError
+from wcopt.untrusted import MAX_DEPTH, load_json, load_yaml, printable, read_text
+
+from tests.conftest import DATA, ROOT
+
+
+@pytest.mark.parametrize("content,needle", [
+    (bytes(range(256)) * 4, "binary data"),
+    ("name: caf\xe9\n".encode("latin-1"), "not UTF-8 text"),
+    (b"[" * 100000 + b"]" * 100000, "nested more than"),
+    (b"a: 1\nb: 2\na: 3\n", "duplicate key 'a' (first at line 1)"),
+    (b"a: [1, 2\n", "invalid YAML"),
+    (b"a: !!python/object/apply:os.system ['echo hi']\n", "invalid YAML"),
+])
+def test_hostile_yaml_is_one_line(tmp_path, content, needle):
+    p = tmp_path / "x.yaml"
+    p.write_bytes(content)
+    with pytest.raises(SpecError) as e:
+        load_yaml(p, "campaign")
+    msg = str(e.value)
+    assert needle in msg and msg.startswith(str(p)) and len(msg.splitlines()) == 1
+
+
+def test_duplicate_keys_name_their_line(tmp_path):
+    p = tmp_path / "d.yaml"
+    p.write_text("version: 2\nname: a\nmodel: m.py\nname: b\n")
+    with pytest.raises(SpecError, match=r"d.yaml:4: invalid YAML: duplicate key 'name' \(first at line 2\)"):
+        load_yaml(p)
+
+
+def test_size_and_missing(tmp_path):
+    with pytest.raises(SpecError, match="no such campaign"):
+        read_text(tmp_path / "none.yaml", "campaign")
+    with pytest.raises(SpecError, match="not a file"):
+        read_text(tmp_path, "campaign")
+    big = tmp_path / "big.yaml"
+    big.write_text("a: 1\n" * 1000)
+    with pytest.raises(SpecError, match="more than a campaign may hold"):
+        read_text(big, "campaign", max_bytes=100)
+
+
+def test_json_duplicates_and_depth(tmp_path):
+    p = tmp_path / "r.json"
+    p.write_text('{"quick": false, "quick": true}')
+    with pytest.raises(SpecError, match="duplicate key 'quick'"):
+        load_json(p)
+    p.write_text("[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1))
+    with pytest.raises(SpecError, match="nested more than"):
+        load_json(p)
+
+
+def test_printable_removes_escapes_and_bells():
+    assert printable("r1\x1b[31m\x07 \u202eunit\n") == "r1?[31m? ?unit\n"
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe\x00garbage", b"a: 1\na: 2\n", b"[" * 100000])
+def test_cli_commands_say_one_line_and_exit_2(tmp_path, content):
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(content)
+    good = DATA / "thresholds_schema1.yaml"
+    for argv in (["run", str(bad)], ["gate", str(bad), "--baseline", str(good)],
+                 ["gate", str(good), "--baseline", str(bad)], ["migrate", str(bad)]):
+        res = subprocess.run([sys.executable, "-m", "wcopt.cli", *argv], capture_output=True, text=True, cwd=ROOT)
+        assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, (argv, res.stderr)
+        assert "Traceback" not in res.stderr and str(bad) in res.stderr
+
+
+def test_report_never_imports_the_model_a_thresholds_file_names(tmp_path):
+    """`wcopt report DIR` replays with the model of the run's campaign; a path in thresholds.yaml is data."""
+    import yaml
+
+    import wcopt
+    out = tmp_path / "run"
+    wcopt.run(DATA / "tiny.yaml", out=out, report=False, quick=True)
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil.py"
+    evil.write_text(f"open({str(marker)!r}, 'w').write('ran')\ndef build():\n    raise SystemExit(0)\n")
+    doc = yaml.safe_load((out / "thresholds.yaml").read_text())
+    doc["provenance"]["model"]["file"] = str(evil)
+    (out / "thresholds.yaml").write_text(yaml.safe_dump(doc))
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "report", str(out)], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    assert not marker.exists()
+    html = (out / "report.html").read_text()
+    assert "identical" in html and str(evil) not in html.split("<h2>Provenance</h2>")[0]
+
+
+def test_witness_replay_refuses_another_model(tmp_path):
+    import shutil
+
+    import wcopt
+    out = tmp_path / "run"
+    wcopt.run(DATA / "tiny.yaml", out=out, report=False, quick=True)
+    other = tmp_path / "m" / "paper_linear.py"
+    other.parent.mkdir()
+    shutil.copy(ROOT / "models" / "paper_linear.py", other)
+    ref = f"{out / 'thresholds.yaml'}:r1:false"
+    ok = subprocess.run([sys.executable, "-m", "wcopt.cli", "simulate", str(other), "--witness", ref],
+                        capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0 and "identical" in ok.stdout        # a copy has the same content: same model
+    other.write_text(other.read_text() + "\n# edited\n")
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "simulate", str(other), "--witness", ref],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 2 and "not the model of this witness" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1

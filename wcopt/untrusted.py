@@ -1,0 +1,163 @@
+"""One boundary for untrusted files: size, encoding, depth and duplicate keys, checked before use.
+
+Campaigns, thresholds and baselines arrive in pull requests; ``run.json``,
+``subproblems.json`` and ``validation.json`` sit in folders anyone can
+edit. Every one of them is read here:
+
+* the file must exist, be a regular file and hold at most ``max_bytes``;
+* it must be UTF-8 text without NUL bytes;
+* its nesting (brackets and braces, and the parsed tree) is at most
+  :data:`MAX_DEPTH` deep, so a hostile file cannot exhaust the stack;
+* a mapping may not repeat a key (YAML and JSON would keep the last one
+  silently);
+* YAML is read with a :class:`yaml.SafeLoader` subclass only.
+
+Each failure is one :class:`~wcopt.errors.SpecError` line that names the
+file (and the line, where there is one). Text that came from a file goes
+through :func:`printable` before it reaches a terminal or HTML.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import yaml
+
+from .errors import SpecError
+
+__all__ = ["MAX_BYTES", "MAX_DEPTH", "read_text", "load_yaml", "load_json", "printable"]
+
+#: Largest file read [bytes] (a campaign is a few kB, a thresholds file some 100 kB).
+MAX_BYTES = 16 * 2**20
+#: Deepest nesting accepted (a campaign or thresholds file needs fewer than 10 levels).
+MAX_DEPTH = 64
+
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def printable(text) -> str:
+    """``text`` without control characters (escape, bell, bidi overrides...): tabs and newlines kept."""
+    return _CONTROL.sub("?", str(text))
+
+
+def read_text(path, what: str = "file", max_bytes: int = MAX_BYTES) -> str:
+    """The UTF-8 text of a file, or one SpecError line: missing, not a file, too large, not text."""
+    path = Path(path)
+    try:
+        if not path.is_file():
+            raise SpecError(f"{path}: no such {what}" if not path.exists() else f"{path}: not a file")
+        size = path.stat().st_size
+        if size > max_bytes:
+            raise SpecError(f"{path}: {size} bytes, more than a {what} may hold ({max_bytes} bytes)")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+    if b"\x00" in data:
+        raise SpecError(f"{path}: not a {what}: binary data (NUL bytes)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise SpecError(f"{path}:{line}: not a {what}: not UTF-8 text (byte {exc.start})") from None
+
+
+def _nesting(text: str) -> int:
+    """Deepest bracket/brace nesting outside quotes and comments (an upper bound's first line of defence)."""
+    depth = deepest = 0
+    quote = ""
+    comment = False
+    for ch in text:
+        if comment:
+            comment = ch != "\n"
+        elif quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "#":
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    return deepest
+
+
+def _tree_depth(tree) -> int:
+    deepest, todo = 0, [(tree, 1)]
+    while todo:
+        node, d = todo.pop()
+        deepest = max(deepest, d)
+        if isinstance(node, dict):
+            todo += [(v, d + 1) for v in node.values()]
+        elif isinstance(node, (list, tuple)):
+            todo += [(v, d + 1) for v in node]
+    return deepest
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a mapping with a repeated key."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                hash(key)
+            except TypeError:
+                raise yaml.constructor.ConstructorError(None, None, "a mapping key must be a plain value",
+                                                        key_node.start_mark) from None
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first at line {seen[key] + 1})", key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep)
+
+
+def _check_depth(path: Path, text: str, what: str) -> None:
+    if _nesting(text) > MAX_DEPTH:
+        raise SpecError(f"{path}: not a {what}: nested more than {MAX_DEPTH} levels deep")
+
+
+def load_yaml(path, what: str = "YAML file", max_bytes: int = MAX_BYTES):
+    """(data, text) of a YAML file read through the checks of this module."""
+    path = Path(path)
+    text = read_text(path, what, max_bytes)
+    _check_depth(path, text, what)
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)    # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        raise SpecError(f"{where}: invalid YAML: {printable(exc.problem or exc.context)}") from None
+    except yaml.YAMLError as exc:
+        raise SpecError(f"{path}: invalid YAML: {printable(' '.join(str(exc).split()))}") from None
+    except RecursionError:
+        raise SpecError(f"{path}: not a {what}: nested too deeply") from None
+    if _tree_depth(data) > MAX_DEPTH:
+        raise SpecError(f"{path}: not a {what}: nested more than {MAX_DEPTH} levels deep")
+    return data, text
+
+
+def _unique_pairs(pairs):
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise ValueError(f"duplicate key {k!r}")
+        out[k] = v
+    return out
+
+
+def load_json(path, what: str = "JSON file", max_bytes: int = MAX_BYTES):
+    """The data of a JSON file read through the checks of this module."""
+    path = Path(path)
+    text = read_text(path, what, max_bytes)
+    _check_depth(path, text, what)
+    try:
+        return json.loads(text, object_pairs_hook=_unique_pairs)
+    except json.JSONDecodeError as exc:
+        raise SpecError(f"{path}:{exc.lineno}: invalid JSON: {exc.msg}") from None
+    except (ValueError, RecursionError) as exc:
+        raise SpecError(f"{path}: invalid JSON: {printable(exc)}") from None
