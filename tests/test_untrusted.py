@@ -111,3 +111,21 @@ def test_witness_replay_refuses_another_model(tmp_path):
                          capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2 and "not the model of this witness" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("source,needle", [
+    (b"def build():\n    raise SystemExit(0)\n", "called exit(0); a model must return"),
+    (b"print('hello')\ndef build():\n    return 1\n", "printed to standard output"),
+    (b"def build():\n    raise ValueError('bad\\x1b[31m')\n", "failed: ValueError: bad?[31m"),
+    (b"x = 'caf\xe9'\n", "not UTF-8 text"),
+    (b"x = 1\n", "has no function 'build'"),
+    (b"import time\ndef build():\n    while True:\n        time.sleep(0.05)\n", "took more than 1 s"),
+])
+def test_misbehaving_model_files_are_one_line(tmp_path, source, needle):
+    import os
+    m = tmp_path / "m.py"
+    m.write_bytes(source)
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "simulate", str(m), "--json"], capture_output=True,
+                         text=True, cwd=ROOT, env={**os.environ, "WCOPT_MODEL_TIMEOUT": "1"})
+    assert res.returncode == 2 and res.stdout == "" and needle in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "\x1b" not in res.stderr

@@ -53,7 +53,7 @@ def _cmd_run(args) -> int:
     prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")
     try:
         ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=prog, workers=args.workers,
-                           backend=args.backend, scheduler=args.scheduler)
+                           backend=args.backend, scheduler=args.scheduler, max_simulations=args.max_simulations)
     finally:
         prog.close()
     written = write_outputs(ts, out, not args.no_report)
@@ -232,6 +232,8 @@ def _cmd_simulate(args) -> int:
         scenario = _adhoc_scenario(args, model)
         th = _thresholds_arg(args.thresholds, len(model.residuals), model.thresholds, model.residuals,
                              model.residual_units)
+    from .budget import check_trace_memory
+    check_trace_memory(scenario.duration_s, model.frame_s, 3 * len(model.residuals) + 8)
     out = model.simulator().run(model.parameters([dict(scenario.parameters)]), [scenario.seed],
                                 scenario.duration_s, window_s=[list(scenario.window_s)], thresholds=th,
                                 traces=True)
@@ -429,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress messages")
     r.add_argument("--strict", action="store_true", help="exit 1 when a residual has no threshold")
     r.add_argument("--no-report", action="store_true", help="skip report.html (it replays every witness)")
+    r.add_argument("--max-simulations", type=float, default=None, metavar="N",
+                   help="refuse a campaign that may need more simulations (default 20,000,000)")
     r.add_argument("--workers", type=int, default=1,
                    help="local worker processes (joblib, or the LocalCluster of "
                         "--backend dask); results do not depend on it")

@@ -8,11 +8,16 @@ CLI name it as ``path/to/file.py`` or ``path/to/file.py:function``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
+import io
 import math
+import os
 import re
+import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
@@ -135,15 +140,25 @@ def model_bundle(model_path: Path) -> tuple[tuple[str, str], ...]:
     """
     model_path = Path(model_path)
     siblings = {f.stem: f for f in model_path.parent.glob("*.py") if f != model_path}
-    texts = {model_path.name: model_path.read_text(encoding="utf-8")}
+    texts = {model_path.name: _source(model_path)}
     todo = [texts[model_path.name]]
     while todo:
         src = todo.pop()
         for stem, f in siblings.items():
             if f.name not in texts and re.search(rf"\b{re.escape(stem)}\b", src):
-                texts[f.name] = f.read_text(encoding="utf-8")
+                texts[f.name] = _source(f)
                 todo.append(texts[f.name])
     return tuple(sorted(texts.items()))
+
+
+def _source(path: Path) -> str:
+    """A model file's source: UTF-8 text of bounded size (:func:`wcopt.untrusted.read_text`), as ModelError."""
+    from .errors import SpecError
+    from .untrusted import read_text
+    try:
+        return read_text(path, "Python model file")
+    except SpecError as exc:
+        raise ModelError(str(exc)) from None
 
 
 def bundle_sha(bundle) -> str:
@@ -152,6 +167,45 @@ def bundle_sha(bundle) -> str:
     for name, text in bundle:
         h.update(name.encode() + b"\0" + text.encode() + b"\0")
     return h.hexdigest()
+
+
+#: Longest a model file may take to import, or its function to build [s] (``WCOPT_MODEL_TIMEOUT``).
+MODEL_TIMEOUT_S = 120.0
+
+
+@contextlib.contextmanager
+def _guarded(where: str):
+    """Run a model's own code: a time limit, no stdout, and SystemExit or any error as one ModelError line.
+
+    A model that prints would mix its text with ``--json``; one that calls
+    ``exit(0)`` would end wcopt with success and nothing written.
+    """
+    out = io.StringIO()
+    limit = float(os.environ.get("WCOPT_MODEL_TIMEOUT", MODEL_TIMEOUT_S))
+    alarm = hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
+
+    def expire(signum, frame):
+        raise TimeoutError(f"took more than {limit:g} s (WCOPT_MODEL_TIMEOUT)")
+
+    old = signal.signal(signal.SIGALRM, expire) if alarm else None
+    if alarm:
+        signal.setitimer(signal.ITIMER_REAL, limit)
+    try:
+        with contextlib.redirect_stdout(out):
+            yield
+    except ModelError:
+        raise
+    except SystemExit as exc:
+        raise ModelError(f"{where}: called exit({exc.code!r}); a model must return, not exit") from None
+    except Exception as exc:  # a model file's own bug: report, don't trace
+        raise ModelError(f"{where}: failed: {type(exc).__name__}: {' '.join(str(exc).split())}") from None
+    finally:
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old)
+    if out.getvalue():
+        raise ModelError(f"{where}: printed to standard output ({out.getvalue()[:60]!r}...); a model must not "
+                         "print (its text would mix with wcopt's output)")
 
 
 def import_model_file(path: Path):
@@ -168,11 +222,11 @@ def import_model_file(path: Path):
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module   # before it runs: dataclasses look their module up
         try:
-            spec.loader.exec_module(module)
-        except Exception as exc:  # a model file's own bug: report, don't trace
+            with _guarded(f"{path}: import"):
+                spec.loader.exec_module(module)
+        except ModelError:
             del sys.modules[name]
-            why = str(exc) if isinstance(exc, ModelError) else f"failed to import: {type(exc).__name__}: {exc}"
-            raise ModelError(f"{path}: {why}") from None
+            raise
     return sys.modules[name]
 
 
@@ -182,11 +236,12 @@ def _build(ref: str, base: Path | None):
     if not callable(builder):
         raise ModelError(f"{path}: has no function {func!r}")
     try:
-        return builder(), f"{path}:{func}"
+        with _guarded(f"{path}:{func}"):
+            model = builder()
     except ModelError as exc:
-        raise ModelError(f"{path}:{func}: {exc}") from None
-    except Exception as exc:
-        raise ModelError(f"{path}:{func}: failed: {type(exc).__name__}: {exc}") from None
+        text = str(exc)
+        raise ModelError(text if text.startswith(f"{path}:{func}") else f"{path}:{func}: {text}") from None
+    return model, f"{path}:{func}"
 
 
 def load_linear_model(ref: str, base: Path | None = None, command: str = "this command") -> LinearModel:

@@ -49,6 +49,7 @@ from .contract import Scenario
 from .model import bundle_sha, load_model, model_bundle, parse_model_ref
 from .runner import SerialRunner, open_runner
 from .scenarios import Subproblem, expand
+from .budget import check_run, run_estimate
 from .confirm import Confirmation, confirm
 from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from .search import SubproblemResult, settings
@@ -139,7 +140,8 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
 
 def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = False,
                   progress: Callable[[str], None] = lambda m: None, workers: int = 1,
-                  backend: str | None = None, scheduler: str | None = None) -> ThresholdSet:
+                  backend: str | None = None, scheduler: str | None = None,
+                  max_simulations: float | None = None) -> ThresholdSet:
     """Run (or resume) a worst-case campaign on any model.
 
     Parameters
@@ -165,6 +167,9 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
         thresholds do not depend on the backend or the number of workers.
     scheduler : str, optional
         Address of a running dask scheduler, e.g. ``tcp://host:8786``.
+    max_simulations : float, optional
+        Refuse a campaign that may need more (default :data:`wcopt.budget.MAX_SIMULATIONS`
+        or ``WCOPT_MAX_SIMULATIONS``).
 
     Returns
     -------
@@ -172,7 +177,8 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     """
     runner = open_runner(workers, backend, scheduler)   # a bad address fails here, before anything is written
     try:
-        return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner)
+        return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
+                              max_simulations=max_simulations)
     finally:
         if hasattr(runner, "close"):
             runner.close()
@@ -320,12 +326,15 @@ def _final_bounds(store, setup: _Setup, campaign: Campaign) -> tuple[list, list]
 
 
 def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
-                   finished_only: bool = False) -> ThresholdSet:
+                   finished_only: bool = False, max_simulations: float | None = None) -> ThresholdSet:
     """:func:`run_worstcase` once the runner is up; ``finished_only``: refuse to search (a rebuild)."""
     t_start = time.perf_counter()
     campaign_path, out_dir = Path(campaign_path), Path(out_dir)
     setup = _prepare(campaign, campaign_path, quick)
     cfg = settings(campaign, quick)
+    if not finished_only:     # refused before anything is written
+        check_run(run_estimate(len(setup.subs), len(setup.model.residuals), cfg, campaign.noise.coverage),
+                  max_simulations)
     store = _open_store(out_dir, setup, campaign, campaign_path, quick)
     try:
         progress(f"{len(setup.families)} families, {len(setup.subs)} subproblems, budget {cfg.budget} x "

@@ -1,0 +1,105 @@
+"""Resource budgets, checked before any work: what a command is about to commit, against stated limits.
+
+A hostile or mistaken input (a huge grid, a horizon of 10^9 s, 10^5
+workers) must be refused with its figure and the limit, not discovered as
+a ``MemoryError`` or a hang. The limits can be raised on purpose: the
+``WCOPT_MAX_SIMULATIONS`` and ``WCOPT_MAX_MEMORY_GIB`` environment
+variables, or ``wcopt run --max-simulations``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+from .errors import SpecError
+
+__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "RunEstimate", "run_estimate", "check_run", "check_trace_memory",
+           "check_workers", "max_local_workers"]
+
+#: Simulations one `wcopt run` may commit without being told more.
+MAX_SIMULATIONS = 20_000_000
+#: Memory [GiB] one batch of traces may take without being told more.
+MAX_MEMORY_GIB = 4.0
+
+
+def _limit(name: str, default: float) -> float:
+    try:
+        v = float(os.environ.get(name, default))
+    except ValueError:
+        raise SpecError(f"{name}={os.environ[name]!r}: expected a number") from None
+    if not v > 0:
+        raise SpecError(f"{name}={v:g}: must be > 0")
+    return v
+
+
+@dataclass(frozen=True, slots=True)
+class RunEstimate:
+    """What a run may commit at most.
+
+    Attributes
+    ----------
+    simulations : int
+        Upper bound on simulations: every restart at its budget, each point
+        under every search seed, and the confirmation.
+    subproblems : int
+        Subproblems of the campaign.
+    """
+
+    simulations: int
+    subproblems: int
+
+
+def run_estimate(n_subproblems: int, n_residuals: int, cfg, coverage) -> RunEstimate:
+    """The most simulations a run with these settings (:class:`wcopt.search.Settings`) can make."""
+    per_point = len(cfg.seeds)
+    restarts = sum(cfg.budget * 2 ** max(0, k - 1) for k in range(cfg.max_restarts))
+    confirm = 2 * n_residuals * coverage.candidates * coverage.realizations if cfg.confirm else 0
+    return RunEstimate(int(n_subproblems * restarts * per_point + confirm), int(n_subproblems))
+
+
+def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> None:
+    """Refuse a run that may exceed the simulation budget, with the figure and the limit."""
+    limit = max_simulations if max_simulations is not None else _limit("WCOPT_MAX_SIMULATIONS", MAX_SIMULATIONS)
+    if estimate.simulations > limit:
+        raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations "
+                        f"({estimate.subproblems} subproblems), more than the limit of {int(limit):,}; "
+                        "lower optimizer.budget, max_restarts or noise.realizations, or raise the limit "
+                        "(--max-simulations N or WCOPT_MAX_SIMULATIONS)")
+
+
+def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scenarios: int = 1) -> int:
+    """Frames of a horizon whose traces fit the memory budget; one SpecError line otherwise.
+
+    Parameters
+    ----------
+    duration_s, frame_s : float
+        Horizon and frame [s].
+    n_series : int
+        Time series kept per scenario (residuals, theta, inputs...).
+    n_scenarios : int
+        Scenarios in the batch.
+    """
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise SpecError(f"--duration {duration_s!r}: must be a finite number > 0 [s]")
+    frames = math.floor(duration_s / frame_s) + 1
+    need = frames * n_series * n_scenarios * 8 * 2
+    limit = _limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
+    if need > limit * 2**30:
+        raise SpecError(f"--duration {duration_s:g} s: {frames:,} frames of {frame_s:g} s would need about "
+                        f"{need / 2**30:,.1f} GiB of traces, more than the limit of {limit:g} GiB "
+                        "(WCOPT_MAX_MEMORY_GIB)")
+    return frames
+
+
+def max_local_workers() -> int:
+    """Most local worker processes: 4 per core."""
+    return 4 * (os.cpu_count() or 1)
+
+
+def check_workers(workers: int, scheduler: str | None) -> None:
+    """Refuse more local workers than :func:`max_local_workers` (a remote scheduler has its own)."""
+    if not scheduler and workers > max_local_workers():
+        raise SpecError(f"--workers {workers}: more local processes than this machine can run "
+                        f"({os.cpu_count()} cores; at most {max_local_workers()})")
