@@ -3,16 +3,20 @@
 Runs the same scenarios (the elevator actuator in the RCAM loop, RK4 at 1 ms
 for the actuator, FDI at 10 ms, 20 s, 7 residuals) through:
 
-1. the batched simulator (generated numba kernel, parallel over scenarios);
-2. the numpy simulation vectorized across scenarios (same generated code);
-3. scipy ``solve_ivp`` one scenario at a time (DOP853, rtol 1e-11, the
+1. the SIMD lane kernel (engine ``lanes``: blocks of L scenarios as vector lanes);
+2. the scalar kernel (engine ``numba``: generated numba code, parallel over scenarios);
+3. the numpy simulation vectorized across scenarios (same generated code; the reference);
+4. scipy ``solve_ivp`` one scenario at a time (DOP853, rtol 1e-11, the
    actuator integrated frame by frame with the same held inputs).
 
-It checks that they agree on sup theta, prints scenarios per second and the
-ratios, the memory of a 10,000-scenario batch, and an estimate of the
-floating-point ceiling of this machine for this work.
+It checks that they agree (sup theta, window minimum, stall counts, which
+residuals fire), that the lane kernel is bit-identical run to run, in another
+process and whatever the batch's size, order and padding, prints scenarios per
+second and the ratios, the share of the machine's SIMD limit, the memory of a
+10,000-scenario batch, and with ``--asm`` the packed share of the lane loops'
+machine code.
 
-Usage: ``python benchmarks/simulate.py [--n 2000] [--n-numpy 500] [--n-ivp 2]``
+Usage: ``python benchmarks/simulate.py [--n 4000] [--n-numpy 1000] [--n-ivp 2] [--asm]``
 """
 
 from __future__ import annotations
@@ -21,7 +25,9 @@ import argparse
 import os
 import platform
 import resource
+import hashlib
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -49,6 +55,50 @@ def scenarios(en, model, n, seed=0, duration_s=20.0):
             d.update(en.fault_parameters("bias", int(rng.integers(3)), amplitude=rng.uniform(1, 5), onset_s=onset))
         ov.append(d)
     return model.parameters(ov), np.arange(n) + 1
+
+
+def windows(n, duration_s=20.0):
+    """Detection windows: from the fault onset (5 s, or mid-horizon) for 5 s."""
+    onset = min(5.0, duration_s / 2)
+    return np.tile([onset, min(duration_s, onset + 5.0)], (n, 1))
+
+
+def digest(out):
+    """sha256 of a batch's summaries (their bits)."""
+    return hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in
+                                   (out.sup, out.window_min, out.first_fire_s, out.stall_count))).hexdigest()[:16]
+
+
+_PROBE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from simulate import load_model_module, scenarios, windows, digest
+from wcopt.nonlinear import BatchSimulator
+en = load_model_module(); model = en.build()
+n, T = int(sys.argv[2]), float(sys.argv[3])
+P, seeds = scenarios(en, model, n, duration_s=T)
+print(digest(BatchSimulator(model, "lanes").run(P, seeds, T, window_s=windows(n, T))))
+"""
+
+
+def reproducibility(lanes, P, seeds, T, n):
+    """Bit-identity of the lane kernel: rerun, reversed order, a batch of another size (other padding),
+    another process. Returns a dict of booleans."""
+    W = windows(n, T)
+    a = lanes.run(P[:n], seeds[:n], T, window_s=W)
+    b = lanes.run(P[:n], seeds[:n], T, window_s=W)
+    rev = lanes.run(P[:n][::-1], seeds[:n][::-1], T, window_s=W)
+    m = n - 5 if n > 5 else n
+    part = lanes.run(P[:m], seeds[:m], T, window_s=W[:m])
+    res = subprocess.run([sys.executable, "-c", _PROBE, str(Path(__file__).parent), str(n), str(T)],
+                         capture_output=True, text=True)
+    same = lambda x, y: all(np.array_equal(getattr(x, f), getattr(y, f), equal_nan=True)
+                            for f in ("sup", "window_min", "first_fire_s", "stall_count"))
+    return {"run to run": same(a, b),
+            "reversed order": np.array_equal(a.sup[::-1], rev.sup) and np.array_equal(a.window_min[::-1], rev.window_min),
+            f"batch of {m} (other padding)": np.array_equal(a.sup[:m], part.sup)
+            and np.array_equal(a.window_min[:m], part.window_min),
+            "another process": res.returncode == 0 and res.stdout.split()[-1] == digest(a)}
 
 
 def solve_ivp_one(en, model, p, seed, duration_s):
@@ -116,6 +166,14 @@ def flop_ceiling():
     return tuple(res)
 
 
+def lanes_hoisted(sim):
+    """Operations per frame the lane kernel hoists out of the time loop (from its source's header)."""
+    import re
+    text = Path(sys.modules[sim._kernel.py_func.__module__].__file__).read_text()
+    m = re.search(r"sample (\d+) \((\d+) hoisted\), substep (\d+) \((\d+) hoisted\)", text)
+    return int(m.group(2)) + sim.model.n_substeps * int(m.group(4)) if m else 0
+
+
 def cpu_name():
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
@@ -134,6 +192,7 @@ def main(argv=None):
     ap.add_argument("--n-ivp", type=int, default=2, help="scenarios for solve_ivp")
     ap.add_argument("--duration", type=float, default=20.0, help="horizon [s]")
     ap.add_argument("--memory-n", type=int, default=10000, help="scenarios of the memory test (0: skip)")
+    ap.add_argument("--asm", action="store_true", help="count packed instructions in the lane loops (compiles, ~10 s)")
     args = ap.parse_args(argv)
 
     import numba
@@ -152,62 +211,95 @@ def main(argv=None):
           f"{n_frames} frames")
 
     t0 = time.perf_counter()
+    lanes = BatchSimulator(model, "lanes")
+    t_lanes = time.perf_counter() - t0
+    hits = sum(lanes._kernel.stats.cache_hits.values())
+    print(f"lane kernel ({lanes.identity}): {t_lanes:.1f} s to "
+          + ("load from the disk cache (compiled once per machine)" if t_lanes < 5 else
+             "generate, compile (in a child process, first time on this machine) and load")
+          + ("" if hits else "; NOT served from the disk cache"))
+    t0 = time.perf_counter()
     fast = BatchSimulator(model, "numba")
-    fast.run(P[:1], seeds[:1], 0.1)
-    hits = sum(fast._kernel.stats.cache_hits.values())
-    print(f"numba kernel: {time.perf_counter() - t0:.1f} s to "
-          + ("load from the disk cache (compiled once per machine)" if hits else "compile (first time on this machine)"))
+    print(f"scalar kernel ({fast.identity}): {time.perf_counter() - t0:.1f} s to load or compile")
+    W = windows(len(P), T)
 
-    t0 = time.perf_counter()
-    out_fast = fast.run(P[:args.n], seeds[:args.n], T)
-    rate_fast = args.n / (time.perf_counter() - t0)
+    def timed(sim, n):
+        sim.run(P[:1], seeds[:1], T, window_s=W[:1])
+        t0 = time.perf_counter()
+        out = sim.run(P[:n], seeds[:n], T, window_s=W[:n])
+        return out, n / (time.perf_counter() - t0)
 
+    out_lanes, rate_lanes = timed(lanes, args.n)
+    out_fast, rate_fast = timed(fast, args.n)
     ref = BatchSimulator(model, "numpy")
-    t0 = time.perf_counter()
-    out_np = ref.run(P[:args.n_numpy], seeds[:args.n_numpy], T)
-    rate_np = args.n_numpy / (time.perf_counter() - t0)
+    out_np, rate_np = timed(ref, args.n_numpy)
 
     t0 = time.perf_counter()
     sup_ivp = np.array([solve_ivp_one(en, model, P[i], seeds[i], T) for i in range(args.n_ivp)])
     rate_ivp = args.n_ivp / (time.perf_counter() - t0)
 
     def rel(a, b):
-        return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-12)))
+        ok = np.isfinite(b)
+        return float(np.max(np.abs(a[ok] - b[ok]) / np.maximum(np.abs(b[ok]), 1e-12), initial=0.0))
 
-    d_np = rel(out_fast.sup[:args.n_numpy], out_np.sup)
-    d_ivp = rel(out_fast.sup[:args.n_ivp], sup_ivp)
+    nn = args.n_numpy
+    d_np = rel(out_lanes.sup[:nn], out_np.sup)
+    d_wmin = rel(out_lanes.window_min[:nn], out_np.window_min)
+    d_scalar = rel(out_lanes.sup, out_fast.sup)
+    d_ivp = rel(out_lanes.sup[:args.n_ivp], sup_ivp)
+    stalls_same = bool(np.array_equal(out_lanes.stall_count[:nn], out_np.stall_count))
+    fired_same = bool(np.array_equal(np.isfinite(out_lanes.first_fire_s[:nn]), np.isfinite(out_np.first_fire_s)))
+    fire_times_same = bool(np.array_equal(out_lanes.first_fire_s[:nn], out_np.first_fire_s, equal_nan=True))
     print()
-    print(f"{'method':42} {'scenarios/s':>12} {'vs batched':>11}")
-    print(f"{'batched (numba, generated, ' + str(numba.get_num_threads()) + ' threads)':42} {rate_fast:12.1f} {1.0:11.1f}")
-    print(f"{'numpy vectorized across scenarios':42} {rate_np:12.2f} {rate_fast / rate_np:10.1f}x")
-    print(f"{'solve_ivp per scenario (DOP853)':42} {rate_ivp:12.4f} {rate_fast / rate_ivp:10.0f}x")
+    print(f"{'method':44} {'scenarios/s':>12} {'lanes faster by':>16}")
+    rows = ((f"lane kernel (SIMD, L={lanes.identity.split()[1][1:]}, {numba.get_num_threads()} threads)",
+             rate_lanes), (f"scalar kernel (numba, {numba.get_num_threads()} threads)", rate_fast),
+            ("numpy vectorized across scenarios", rate_np), ("solve_ivp per scenario (DOP853)", rate_ivp))
+    for label, rate in rows:
+        print(f"{label:44} {rate:12.2f} {rate_lanes / rate:15.1f}x")
     print()
-    print(f"agreement on sup theta: batched vs numpy max rel diff {d_np:.2e}; "
-          f"batched vs solve_ivp {d_ivp:.2e}")
-    print(f"stalls: {int(out_fast.stall_count.sum())}, diverged: {int(out_fast.diverged.sum())}")
+    print(f"agreement, lanes vs numpy over {nn} scenarios: sup theta {d_np:.2e}, window min {d_wmin:.2e} (max rel); "
+          f"stall counts {'identical' if stalls_same else 'DIFFER'}; fired residuals "
+          f"{'identical' if fired_same else 'DIFFER'} (first-fire times {'identical' if fire_times_same else 'differ'})")
+    print(f"agreement, lanes vs scalar kernel over {args.n}: sup theta {d_scalar:.2e}; lanes vs solve_ivp {d_ivp:.2e}")
+    print(f"stalls: {int(out_lanes.stall_count.sum())}, diverged: {int(out_lanes.diverged.sum())}, "
+          f"residuals fired: {int(np.isfinite(out_lanes.first_fire_s).sum())}")
+    repro = reproducibility(lanes, P, seeds, T, min(args.n, 200))
+    print("bit-identical: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in repro.items()))
 
     g_scalar, g_simd = flop_ceiling()
     ops_scen = ops_frame * n_frames
     print(f"floating-point limit, measured on all threads: scalar {g_scalar:.1f} GFLOP/s, SIMD {g_simd:.1f} GFLOP/s; "
           f"{ops_scen / 1e6:.1f} M casadi operations per scenario -> at most "
           f"{g_scalar * 1e9 / ops_scen:,.0f} scenarios/s as scalar code, {g_simd * 1e9 / ops_scen:,.0f} with SIMD lanes; "
-          f"the batched kernel reaches {100 * rate_fast * ops_scen / (g_scalar * 1e9):.0f} % of the scalar limit "
-          f"(an operation is a sqrt, a comparison or a select as often as a multiply-add)")
+          f"the scalar kernel reaches {100 * rate_fast * ops_scen / (g_scalar * 1e9):.0f} % of the scalar limit, "
+          f"the lane kernel {100 * rate_lanes * ops_scen / (g_simd * 1e9):.0f} % of the SIMD limit "
+          f"(an operation is a sqrt, a comparison or a select as often as a multiply-add; the lane kernel "
+          f"skips the {lanes_hoisted(lanes)} parameter-only operations per frame)")
+    if args.asm:
+        from wcopt.lanes import inspect_machine_code
+        mc = inspect_machine_code(sys.modules[lanes._kernel.py_func.__module__].__file__)
+        print("machine code of the lane loops (numba inspect_asm): " + ", ".join(
+            f"{f} {p} packed / {sc} scalar double instructions ({100 * sh:.0f} % packed, {w}-bit)"
+            for f, p, sc, sh, w in zip(mc.functions, mc.packed, mc.scalar, mc.packed_share, mc.widest_bits)))
 
     if args.memory_n:
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         Pm, sm = scenarios(en, model, args.memory_n, seed=1, duration_s=T)
         t0 = time.perf_counter()
-        outm = fast.run(Pm, sm, T)
+        outm = lanes.run(Pm, sm, T)
         dtm = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(f"{args.memory_n} scenarios x {T:g} s: {dtm:.1f} s ({args.memory_n / dtm:.0f}/s), "
+        print(f"{args.memory_n} scenarios x {T:g} s (lanes): {dtm:.1f} s ({args.memory_n / dtm:.0f}/s), "
               f"peak RSS {after:.0f} MiB (was {before:.0f} MiB before the batch); "
               f"outputs kept: {sum(a.nbytes for a in (outm.sup, outm.window_min, outm.first_fire_s)) / 2**20:.1f} MiB")
 
-    for label, ok in ((">= 5x the numpy reference", rate_fast >= 5 * rate_np),
-                      (">= 1000x solve_ivp per scenario", rate_fast >= 1000 * rate_ivp),
-                      ("sup theta agrees with numpy to 1e-9", d_np <= 1e-9)):
+    for label, ok in (("lanes >= 3.5x the scalar kernel", rate_lanes >= 3.5 * rate_fast),
+                      ("lanes >= 10x the numpy reference", rate_lanes >= 10 * rate_np),
+                      ("lanes >= 1000x solve_ivp per scenario", rate_lanes >= 1000 * rate_ivp),
+                      ("sup theta and window min agree with numpy to 1e-9", max(d_np, d_wmin) <= 1e-9),
+                      ("stall counts and fired residuals identical", stalls_same and fired_same),
+                      ("bit-identical run to run, process, batch, order, padding", all(repro.values()))):
         print(f"target {label}: {'met' if ok else 'NOT met'}")
     return 0
 

@@ -40,7 +40,7 @@ def toy_model(frame_s=0.01, n_sub=10):
                           ("e",), frame_s, n_sub, ("r",), ("f",), ((1,),), (0.5,), ("mm",))
 
 
-@pytest.fixture(scope="module", params=["numba", "numpy"])
+@pytest.fixture(scope="module", params=["lanes", "numba", "numpy"])
 def sim(request):
     return BatchSimulator(toy_model(), engine=request.param)
 
@@ -71,20 +71,28 @@ def test_contract_types_are_the_engine_s(sim):
     assert isinstance(out, contract.BatchOutput) and out.sup.shape == (1, 1) and out.r.shape == (0, 0, 0)
 
 
-def test_engines_agree():
+@pytest.mark.parametrize("engine", ["lanes", "numba"])
+def test_engines_agree(engine):
     m = toy_model()
     P = m.parameters([{"k": k, "U": U, "sigma": 0.1} for k in (3.0, 15.0) for U in (-2.0, 1.0)])
-    a = BatchSimulator(m, "numba").run(P, [3, 4, 5, 6], 2.0, window_s=np.tile([1.0, 1.5], (4, 1)))
+    a = BatchSimulator(m, engine).run(P, [3, 4, 5, 6], 2.0, window_s=np.tile([1.0, 1.5], (4, 1)))
     b = BatchSimulator(m, "numpy").run(P, [3, 4, 5, 6], 2.0, window_s=np.tile([1.0, 1.5], (4, 1)))
     for f in ("sup", "window_min", "window_end"):
-        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-12)
+        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-11)
     np.testing.assert_array_equal(a.sup_time_s, b.sup_time_s)
     np.testing.assert_array_equal(a.window_min_time_s, b.window_min_time_s)
 
 
-def test_scenario_independent_of_batch():
+def test_default_engine_is_lanes():
+    assert BatchSimulator(toy_model()).engine == "lanes"
+    with pytest.raises(SpecError, match="unknown engine"):
+        BatchSimulator(toy_model(), "simd")
+
+
+@pytest.mark.parametrize("engine", ["lanes", "numba"])
+def test_scenario_independent_of_batch(engine):
     m = toy_model()
-    sim = BatchSimulator(m, "numba")
+    sim = BatchSimulator(m, engine)
     P = m.parameters([{"k": k, "sigma": 0.2} for k in (3.0, 7.0, 15.0)])
     full = sim.run(P, [9, 10, 11], 2.0)
     one = sim.run(P[1:2], [10], 2.0)
@@ -137,7 +145,7 @@ _PROBE = textwrap.dedent("""
     from wcopt.nonlinear import BatchSimulator
     m = load_model(sys.argv[1])
     sim = m.simulator()
-    assert isinstance(sim, BatchSimulator) and sim.engine == "numba"
+    assert isinstance(sim, BatchSimulator) and sim.engine == "lanes"
     P = np.tile([m.param_defaults[n] for n in m.param_names], (4, 1))
     P[:, m.param_names.index("ka_scale")] = [0.75, 0.9, 1.1, 1.25]
     out = sim.run(P, [1, 2, 3, 4], 3.0, window_s=np.tile([1.0, 2.5], (4, 1)))
@@ -169,12 +177,13 @@ def test_every_process_computes_the_same_bits(tmp_path):
     assert cold[2] == warm[2]
 
 
-def test_one_kernel_signature_whatever_the_input_layout():
+@pytest.mark.parametrize("engine", ["lanes", "numba"])
+def test_one_kernel_signature_whatever_the_input_layout(engine):
     """Every call must hit the one signature loaded from the disk cache; a second one would be
     compiled afresh in this process (and could differ in the last bit)."""
     pytest.importorskip("numba")
     m = toy_model()
-    sim = BatchSimulator(m, "numba")
+    sim = BatchSimulator(m, engine)
     P = np.asfortranarray(m.parameters([{"k": 3.0}, {"k": 5.0}, {"k": 7.0}]))
     sim.run(P[::2], np.arange(6)[::3], 1.0, window_s=np.tile([0.2, 0.8], (2, 1))[:, ::1],
             thresholds=np.array([0.5, 0.1])[:1], traces=np.bool_(True))

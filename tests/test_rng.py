@@ -24,3 +24,23 @@ def test_channels_and_seeds_are_independent():
     a, b, c = normal_array(1, k, 0), normal_array(1, k, 1), normal_array(2, k, 0)
     assert abs(np.corrcoef(a, b)[0, 1]) < 0.02 and abs(np.corrcoef(a, c)[0, 1]) < 0.02
     assert abs(np.corrcoef(a[:-1], a[1:])[0, 1]) < 0.02       # no serial correlation
+
+
+def test_lane_generator_draws_the_same_normals_to_a_few_ulp():
+    """normal_lane hashes the same keys; only its log and cos (wcopt.vecmath) differ from libm's."""
+    import pytest
+    pytest.importorskip("numba")
+    import numba
+    from wcopt.rng import normal_lane, seed_key
+
+    @numba.njit
+    def draw(seed, steps, channel):
+        key = seed_key(seed)
+        out = np.empty(steps.size)
+        for i in range(steps.size):
+            out[i] = normal_lane(key, steps[i], channel)
+        return out
+
+    k = np.arange(50_000)
+    for seed, c in ((1, 0), (2**62 + 7, 5)):
+        np.testing.assert_allclose(draw(seed, k, c), normal_array(seed, k, c), rtol=0, atol=4e-15)

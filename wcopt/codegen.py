@@ -8,7 +8,12 @@ emits Python source in one of two dialects:
 * ``"scalar"``: straight-line scalar code on floats, for ``numba.njit``;
   the batched kernel calls it once per scenario and step;
 * ``"numpy"``: the same operations on arrays whose last axis is the
-  scenario, i.e. a numpy simulation vectorized across scenarios.
+  scenario, i.e. a numpy simulation vectorized across scenarios;
+* lanes (:func:`generate_lane_source`): the same operations inside one loop
+  over the L lanes of a flat structure-of-arrays buffer (element
+  ``B[row * L + lane]``), libm calls replaced by :mod:`wcopt.vecmath`, so
+  that LLVM vectorizes the loop; work that depends only on the parameters
+  is split off into a function run once per block.
 
 Both dialects evaluate the same operations in the same order, so they agree
 with each other and with casadi to rounding (tests hold them to 1e-12).
@@ -22,11 +27,13 @@ import importlib.util
 import os
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["generate_source", "compile_function", "import_source", "cache_root", "kernel_cache_dir"]
+__all__ = ["generate_source", "generate_lane_source", "LaneSource", "compile_function", "import_source",
+           "cache_root", "kernel_cache_dir"]
 
 _OPS = {getattr(ca, k): k[3:] for k in dir(ca) if k.startswith("OP_")}
 
@@ -136,6 +143,151 @@ def generate_source(f: ca.Function, dialect: str = "scalar", name: str | None = 
     if len(lines) == 1:
         lines.append("    pass")
     return "\n".join(lines) + "\n"
+
+
+# lane dialect: the scalar templates, with vectorizable elementary functions and plain selects
+_LANE = dict({**{k: v[0] for k, v in _BINARY.items()}, **{k: v[0] for k, v in _UNARY.items()}},
+             ATAN2="_vm.atan2({0}, {1})", SIN="_vm.sin({0})", COS="_vm.cos({0})", EXP="_vm.exp({0})",
+             EXPM1="_vm.expm1({0})", LOG="_vm.log({0})", FLOOR="_vm.floor({0})",
+             AND="1.0 if (({0} != 0.0) & ({1} != 0.0)) else 0.0",
+             OR="1.0 if (({0} != 0.0) | ({1} != 0.0)) else 0.0")
+
+#: Imports a lane source needs (besides :data:`SOURCE_HEADER`).
+LANE_HEADER = "from wcopt import vecmath as _vm\n"
+
+
+@dataclass(frozen=True, slots=True)
+class LaneSource:
+    """Python source of one casadi function in the lane dialect.
+
+    Attributes
+    ----------
+    frame : str
+        ``def name(B)``: the per-step operations, in one loop over the lanes.
+    hoisted : str
+        ``def name_hoisted(B)``: the operations that depend on the hoisted
+        input (the parameters) and constants only; run once per block, it
+        writes ``n_hoisted_rows`` rows from ``hoist_row`` on.
+    n_ops : int
+        Operations of the function (casadi instructions but inputs, outputs and constants).
+    n_hoisted_ops : int
+        Of those, the ones moved into ``hoisted``.
+    n_hoisted_rows : int
+        Buffer rows the hoisted values take.
+    """
+
+    frame: str
+    hoisted: str
+    n_ops: int
+    n_hoisted_ops: int
+    n_hoisted_rows: int
+
+    def to_dict(self) -> dict:
+        """JSON-safe fields."""
+        return {k: getattr(self, k) for k in self.__slots__}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LaneSource":
+        """Inverse of :meth:`to_dict`."""
+        return cls(**d)
+
+
+def _instructions(f: ca.Function):
+    """(op, output slot, input slots, constant) of every instruction."""
+    for n in range(f.n_instructions()):
+        op = _OPS[f.instruction_id(n)]
+        c = float(f.instruction_constant(n)) if op == "CONST" else None
+        yield op, f.instruction_output(n), f.instruction_input(n), c
+
+
+def _const(c: float) -> str:
+    return repr(c) if c == c and abs(c) != float("inf") else f"float('{c}')"
+
+
+def generate_lane_source(f: ca.Function, name: str, lanes: int, in_rows, out_rows, hoist_input: int | None = None,
+                         hoist_row: int = 0) -> LaneSource:
+    """Lane-dialect source of a casadi SX function on a flat block buffer.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX function with dense column-vector inputs and outputs.
+    name : str
+        Name of the generated function (``name`` and ``name_hoisted``).
+    lanes : int
+        L, the lanes of a block (a compile-time constant of the loop).
+    in_rows, out_rows : sequence of int
+        First buffer row of every input and output: element ``i`` of input
+        ``j`` is ``B[(in_rows[j] + i) * L + lane]``.
+    hoist_input : int, optional
+        Index of an input that is constant over the simulation (the
+        parameters); the operations that depend on it and on constants only
+        go into ``name_hoisted``.
+    hoist_row : int
+        First buffer row of the hoisted values.
+
+    Returns
+    -------
+    LaneSource
+        Fields ``frame``, ``hoisted``, ``n_ops``, ``n_hoisted_ops``, ``n_hoisted_rows``.
+    """
+    if not f.is_a("SXFunction"):
+        raise TypeError(f"{f.name()} is not an SX function; expand it first (f.expand())")
+    _check_dense(f)
+    L = int(lanes)
+    slot = {}                     # work slot -> (variable, hoistable)
+    frame, hoisted, rows = [], [], {}
+    n_ops = n_hoisted = 0
+
+    def use(j, hoist_ctx):
+        var, hoistable = slot[j]
+        if hoist_ctx or not hoistable or var[0] in "cp":   # constants and parameters: defined in both
+            return var
+        if var not in rows:       # first use in the frame of a hoisted value: store it there, load it here
+            rows[var] = hoist_row + len(rows)
+            hoisted.append(f"        B[{rows[var] * L} + l] = {var}")
+            frame.append(f"        {var}_ = B[{rows[var] * L} + l]")
+        return var + "_"
+
+    for n, (op, i_out, i_in, c) in enumerate(_instructions(f)):
+        if op == "INPUT":
+            hoist = i_in[0] == hoist_input
+            var = f"p{n}" if hoist else f"v{n}"
+            line = f"        {var} = B[{(in_rows[i_in[0]] + i_in[1]) * L} + l]"
+            frame.append(line)
+            if hoist:
+                hoisted.append(line)
+            slot[i_out[0]] = (var, hoist)
+        elif op == "OUTPUT":
+            frame.append(f"        B[{(out_rows[i_out[0]] + i_out[1]) * L} + l] = {use(i_in[0], False)}")
+        elif op == "CONST":
+            slot[i_out[0]] = (f"c{n}", True)
+            for block in (frame, hoisted):
+                block.append(f"        c{n} = {_const(c)}")
+        elif op in _LANE:
+            n_ops += 1
+            args = [j for j in i_in if j >= 0][:2 if op in _BINARY else 1]
+            hoist = hoist_input is not None and all(slot[j][1] for j in args)
+            var = f"v{n}"
+            expr = _LANE[op].format(*(use(j, hoist) for j in args))
+            (hoisted if hoist else frame).append(f"        {var} = {expr}")
+            n_hoisted += hoist
+            slot[i_out[0]] = (var, hoist)
+        else:
+            raise NotImplementedError(f"casadi operation OP_{op} is not supported by wcopt.codegen")
+
+    def body(fname, lines):
+        return "\n".join([f"def {fname}(B):", f"    for l in range({L}):"] + (lines or ["        pass"])) + "\n"
+    return LaneSource(body(name, frame), body(name + "_hoisted", hoisted), n_ops, n_hoisted, len(rows))
+
+
+def _check_dense(f: ca.Function) -> None:
+    for i in range(f.n_in()):
+        if not f.sparsity_in(i).is_dense() or f.size2_in(i) != 1:
+            raise ValueError(f"input {i} of {f.name()} must be a dense column vector")
+    for i in range(f.n_out()):
+        if not f.sparsity_out(i).is_dense() or f.size2_out(i) != 1:
+            raise ValueError(f"output {i} of {f.name()} must be a dense column vector")
 
 
 def cache_root() -> Path:

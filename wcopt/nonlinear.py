@@ -13,12 +13,21 @@ A :class:`NonlinearModel` is written once in casadi as three SX functions:
 
 :class:`BatchSimulator` generates Python from those SX graphs
 (:mod:`wcopt.codegen`) and runs N scenarios through one time loop:
-``n_frames`` frames of ``n_substeps`` substeps each. Two engines run the
+``n_frames`` frames of ``n_substeps`` substeps each. Three engines run the
 same generated operations:
 
-* ``"numba"``: compiled, parallel over scenarios (``prange``), one scenario's
-  state in registers/stack; the default;
+* ``"lanes"``: compiled SIMD lane kernel (:mod:`wcopt.lanes`): blocks of L
+  scenarios as the lanes of packed vector instructions, parameter-only work
+  hoisted out of the time loop, elementary functions from
+  :mod:`wcopt.vecmath`; parallel over blocks; the default;
+* ``"numba"``: the scalar kernel, parallel over scenarios (``prange``), one
+  scenario's state in registers/stack, libm's elementary functions;
 * ``"numpy"``: vectorized across scenarios (the reference; no numba needed).
+
+The engines agree to about 1e-11 relative (``lanes`` differs from the other
+two by the few ulp of its elementary functions); each is bit-identical run
+to run, in every process, whatever the batch. :func:`kernel_identity`
+names the code that computed a result, for the store's hash.
 
 Noise is counter-based (:mod:`wcopt.rng`), keyed by (seed, frame, channel):
 nothing grows with the horizon. Only per-scenario summaries are kept unless
@@ -41,7 +50,10 @@ from .errors import SimulationError, SpecError
 from .contract import BatchOutput, Declaration, Scenario, check_batch, check_diverged, parameter_matrix
 from .rng import normal_array, normal_scalar
 
-__all__ = ["NonlinearModel", "BatchSimulator", "BatchOutput", "Scenario"]
+__all__ = ["NonlinearModel", "BatchSimulator", "BatchOutput", "Scenario", "kernel_identity", "ENGINES"]
+
+#: The engines of :class:`BatchSimulator`, the default first.
+ENGINES = ("lanes", "numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -191,8 +203,88 @@ def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
 """
 
 
-def _numba_kernel(model: NonlinearModel, dims) -> Callable:
-    """The model's batched kernel, always as loaded from numba's disk cache.
+def _dims(model: NonlinearModel) -> tuple:
+    """(n_xc, n_xd, n_hold, n_noise, n_residuals)."""
+    m = model
+    return (m.init.size1_out(0), m.init.size1_out(1), m.sample.size1_out(1), m.sample.size1_in(2),
+            m.sample.size1_out(2))
+
+
+def _file_digest(module) -> str:
+    return hashlib.sha256(Path(module.__file__).read_bytes()).hexdigest()[:16]
+
+
+#: Lanes of the second lane kernel, which runs what is left of a batch after its blocks of
+#: :data:`wcopt.lanes.LANES` (a search evaluates a point or two at a time: 64 lanes would be
+#: mostly padding). Its results are bit-identical to the wide kernel's (tested): one vector of
+#: 8 doubles per statement, the same instructions per lane. Narrower kernels are not (LLVM then
+#: emits scalar code, with other contractions).
+SMALL_LANES = 8
+
+
+def _kernel_text(model: NonlinearModel, engine: str, lanes_n: int | None = None) -> tuple:
+    """(module source, file stem, LLVM options) of a model's compiled kernel (``lanes_n``: lane width)."""
+    import numba
+
+    from . import codegen, lanes, rng, vecmath
+    dims = _dims(model)
+    # numba does not see edits to functions a cached one calls: the sources of the noise generator
+    # and the elementary functions and the numba version are part of the file's hash; one file per
+    # kind of CPU, so that a kernel cache shared by a cluster's nodes never serves a node code
+    # built for another CPU (numba would recompile it in-process)
+    label = "batched" if engine == "numba" else engine     # the scalar kernel's file as it always was
+    head = (f"# wcopt {label} kernel of model {model.name!r}; wcopt.rng {_file_digest(rng)}; "
+            f"numba {numba.__version__}; cpu {_host_cpu()}\n")
+    if engine == "lanes":
+        head += (f"# {vecmath.VERSION} {_file_digest(vecmath)}; codegen {_file_digest(codegen)}; "
+                 f"llvm {' '.join(lanes.LLVM_OPTIONS)}\n")
+        n = lanes.LANES if lanes_n is None else int(lanes_n)
+        return head + lanes.lane_kernel_source(model, dims, n), f"lanes{n}", lanes.LLVM_OPTIONS
+    text = (head + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n".format(*dims)
+            + f"NP = {len(model.param_names)}\n\n"
+            + "\n".join(generate_source(f, "scalar", name=n) for f, n in
+                        ((model.init, "init_f"), (model.sample, "sample_f"), (model.substep, "substep_f")))
+            + _KERNEL_SOURCE)
+    return text, "batch", ()
+
+
+def kernel_identity(model: NonlinearModel, engine: str | None = None) -> str:
+    """Short name of the code that computes a model's results, for a store's hash.
+
+    Two results computed under the same identity are bit-identical; a change
+    of engine, lane width, elementary functions, generated code, numba or CPU
+    changes it (without compiling anything).
+
+    Parameters
+    ----------
+    model : NonlinearModel
+        The model.
+    engine : {"lanes", "numba", "numpy"}, optional
+        Default: :class:`BatchSimulator`'s default on this machine.
+
+    Returns
+    -------
+    str
+        E.g. ``"lanes L64 vecmath-1 sapphirerapids 3f2a9c01d4e5b6a7"``: engine, lane
+        width, elementary functions, CPU, digest of the kernel's source.
+    """
+    engine = _engine(engine)
+    if engine == "numpy":
+        from . import rng
+        src = "".join(generate_source(f, "numpy") for f in (model.init, model.sample, model.substep))
+        digest = hashlib.sha256((src + _file_digest(rng) + np.__version__).encode()).hexdigest()[:16]
+        return f"numpy libm numpy-{np.__version__} {_host_cpu().split()[0]} {digest}"
+    from . import lanes, vecmath
+    text = _kernel_text(model, engine)[0]
+    if engine == "lanes":
+        text += _kernel_text(model, engine, SMALL_LANES)[0]
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    what = f"L{lanes.LANES}+{SMALL_LANES} {vecmath.VERSION}" if engine == "lanes" else "scalar libm"
+    return f"{engine} {what} {_host_cpu().split()[0]} {digest}"
+
+
+def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None) -> Callable:
+    """A model's compiled kernel, always as loaded from numba's disk cache.
 
     Freshly compiled and cache-loaded ``parallel=True`` code are optimized
     differently by numba and can differ in the last bit (measured on the
@@ -204,24 +296,10 @@ def _numba_kernel(model: NonlinearModel, dims) -> Callable:
     """
     import warnings
 
-    import numba
-
-    from . import rng
-    # numba does not see edits to functions a cached one calls: the noise
-    # generator's source and the numba version are part of the file's hash
-    rng_digest = hashlib.sha256(Path(rng.__file__).read_bytes()).hexdigest()[:16]
-    # one file per kind of CPU, so that a kernel cache shared by a cluster's nodes never serves a
-    # node code built for another CPU (numba would recompile it in-process)
-    text = (f"# wcopt batched kernel of model {model.name!r}; wcopt.rng {rng_digest}; numba {numba.__version__}; "
-            f"cpu {_host_cpu()}\n"
-            + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n".format(*dims)
-            + f"NP = {len(model.param_names)}\n\n"
-            + "\n".join(generate_source(f, "scalar", name=n) for f, n in
-                        ((model.init, "init_f"), (model.sample, "sample_f"), (model.substep, "substep_f")))
-            + _KERNEL_SOURCE)
-    module = import_source(text, "batch")
+    text, stem, options = _kernel_text(model, engine, lanes_n)
+    module = import_source(text, stem)
     if not module.kernel.signatures and not _kernel_is_cached(module):
-        _compile_in_child(module.__file__)
+        _compile_in_child(module.__file__, stem, options)
     if not _warm(module):
         warnings.warn("numba could not cache the batched kernel (is the kernel cache folder writable? see "
                       "WCOPT_CACHE); this process runs freshly compiled code, which may differ in the last bit "
@@ -247,8 +325,12 @@ def _kernel_is_cached(module) -> bool:
     return bool(path) and any(Path(path).glob(f"{Path(module.__file__).stem}.kernel-*.{tag}.nbi"))
 
 
-def _compile_in_child(path: str) -> None:
-    """Compile a kernel file in a child process, which writes numba's disk cache."""
+def _compile_in_child(path: str, stem: str, llvm_options=()) -> None:
+    """Compile a kernel file in a child process, which writes numba's disk cache.
+
+    ``llvm_options`` (e.g. ``-force-vector-width=8``) are set in the child
+    only: they shape the cached machine code and nothing else in this process.
+    """
     import os
     import subprocess
 
@@ -256,9 +338,12 @@ def _compile_in_child(path: str) -> None:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
     # imported exactly as this process imports it (same file, same module name: numba's cache
     # records the module by name)
-    code = ("import sys\nfrom pathlib import Path\nfrom wcopt.codegen import import_source\n"
-            "from wcopt.nonlinear import _warm\n_warm(import_source(Path(sys.argv[1]).read_text(), 'batch'))\n")
-    res = subprocess.run([sys.executable, "-c", code, path], env=env, capture_output=True, text=True)
+    code = ("import sys\nfrom pathlib import Path\nimport llvmlite.binding as llvm\n"
+            "for o in sys.argv[3:]:\n    llvm.set_option('', o)\n"
+            "from wcopt.codegen import import_source\n"
+            "from wcopt.nonlinear import _warm\n_warm(import_source(Path(sys.argv[1]).read_text(), sys.argv[2]))\n")
+    res = subprocess.run([sys.executable, "-c", code, path, stem, *llvm_options], env=env, capture_output=True,
+                         text=True)
     if res.returncode != 0:
         raise SimulationError(f"compiling the batched kernel {path} failed:\n{res.stderr[-3000:]}")
 
@@ -275,6 +360,17 @@ def _warm(module) -> bool:
     return sum(kernel.stats.cache_hits.values()) > 0
 
 
+def _engine(engine: str | None) -> str:
+    """The engine asked for, or the default; refuses unknown ones and numba engines without numba."""
+    if engine is None:
+        engine = "lanes" if normal_scalar is not None else "numpy"
+    if engine not in ENGINES:
+        raise SpecError(f"unknown engine {engine!r}; use one of {', '.join(ENGINES)}")
+    if engine != "numpy" and normal_scalar is None:
+        raise SpecError(f"engine {engine!r} needs numba installed (pip install numba)")
+    return engine
+
+
 class BatchSimulator:
     """Runs many scenarios of a :class:`NonlinearModel` in lock-step.
 
@@ -282,29 +378,36 @@ class BatchSimulator:
     ----------
     model : NonlinearModel
         The model.
-    engine : {"numba", "numpy"}
-        ``numba`` (compiled, parallel; default when installed) or the numpy
-        reference vectorized across scenarios.
+    engine : {"lanes", "numba", "numpy"}, optional
+        ``lanes`` (SIMD lane kernel; default when numba is installed),
+        ``numba`` (scalar compiled kernel) or the numpy reference vectorized
+        across scenarios (default without numba).
+
+    Attributes
+    ----------
+    identity : str
+        :func:`kernel_identity` of the model and engine.
     """
 
     def __init__(self, model: NonlinearModel, engine: str | None = None):
         self.model = model
-        if engine is None:
-            engine = "numba" if normal_scalar is not None else "numpy"
-        if engine not in ("numba", "numpy"):
-            raise SpecError(f"unknown engine {engine!r}; use 'numba' or 'numpy'")
-        if engine == "numba" and normal_scalar is None:
-            raise SpecError("engine 'numba' needs numba installed (pip install numba)")
-        self.engine = engine
-        m = model
-        self.dims = (m.init.size1_out(0), m.init.size1_out(1), m.sample.size1_out(1),
-                     m.sample.size1_in(2), m.sample.size1_out(2))
-        if engine == "numba":
-            self._fns = None
-            self._kernel = _numba_kernel(m, self.dims)
-        else:
-            self._fns = tuple(compile_function(f, "numpy") for f in (m.init, m.sample, m.substep))
+        self.engine = _engine(engine)
+        self.dims = _dims(model)
+        if self.engine == "numpy":
+            self._fns = tuple(compile_function(f, "numpy") for f in (model.init, model.sample, model.substep))
             self._kernel = None
+        else:
+            self._fns = None
+            self._kernel = _load_kernel(model, self.engine)
+        self._small = _load_kernel(model, "lanes", SMALL_LANES) if self.engine == "lanes" else None
+        self._identity = None
+
+    @property
+    def identity(self) -> str:
+        """Short name of the code computing this simulator's results (:func:`kernel_identity`)."""
+        if self._identity is None:
+            self._identity = kernel_identity(self.model, self.engine)
+        return self._identity
 
     def run(self, P: np.ndarray, seeds, duration_s: float, window_s=None, thresholds=None,
             traces: bool = False) -> BatchOutput:
@@ -342,15 +445,26 @@ class BatchSimulator:
         shape = (N, nr, n_frames) if traces else (0, 0, 0)
         tr_r, tr_th = np.zeros(shape), np.zeros(shape)
         h = dt / m.n_substeps
-        if self.engine == "numba":
-            self._kernel(P, seeds, n_frames, int(m.n_substeps), dt, h, k0, k1, thr, bool(traces),
-                         out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"], out["first_k"],
-                         out["stall"], out["diverged"], tr_r, tr_th)
+        if self._kernel is not None:
+            for kernel, rows in self._blocks(N):
+                tr = (tr_r[rows], tr_th[rows]) if traces else (tr_r, tr_th)
+                kernel(P[rows], seeds[rows], n_frames, int(m.n_substeps), dt, h, k0[rows], k1[rows], thr[rows],
+                       bool(traces), *(out[k][rows] for k in ("sup", "sup_k", "wmin", "wmin_k", "wend", "first_k",
+                                                              "stall", "diverged")), *tr)
         else:
             self._run_numpy(P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th)
         return BatchOutput.from_frames(out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"],
                                        out["first_k"], out["stall"], out["diverged"], tr_r, tr_th, dt,
                                        n_frames)
+
+    def _blocks(self, n: int):
+        """(kernel, rows) covering a batch of n: whole wide blocks, then the rest on the narrow kernel."""
+        from .lanes import LANES
+        if self._small is None:
+            return [(self._kernel, slice(0, n))]
+        wide = (n // LANES) * LANES
+        return [(k, r) for k, r in ((self._kernel, slice(0, wide)), (self._small, slice(wide, n)))
+                if r.stop > r.start]
 
     def _run_numpy(self, P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th):
         init_f, sample_f, substep_f = self._fns

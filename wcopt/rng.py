@@ -8,7 +8,11 @@ independent 64-bit words, turned into uniforms on (0, 1) with 53 bits and
 then into one standard normal by Box-Muller.
 
 The numba (scalar) and numpy (vectorized) forms perform the same integer
-and floating-point operations and agree bit for bit.
+and floating-point operations and agree bit for bit. The lane form
+(:data:`normal_lane`, for the SIMD lane kernel) draws from the same keys
+with the same integer hashing, but takes its log and cos from
+:mod:`wcopt.vecmath`, so it vectorizes; it agrees with the others to a few
+ulp (not bit for bit).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import math
 
 import numpy as np
 
-__all__ = ["normal_scalar", "normal_array"]
+__all__ = ["normal_scalar", "normal_array", "normal_lane", "seed_key"]
 
 _M1 = 0xBF58476D1CE4E5B9
 _M2 = 0x94D049BB133111EB
@@ -70,6 +74,42 @@ def _build_scalar():
 
 #: ``normal_scalar(seed, step, channel) -> float``, numba-compiled (None without numba).
 normal_scalar = _build_scalar()
+
+
+def _build_lane():
+    try:
+        import numba
+    except ImportError:  # pragma: no cover
+        return None, None
+    from . import vecmath
+    M1, M2, G = np.uint64(_M1), np.uint64(_M2), np.uint64(_GOLDEN)
+    s30, s27, s31, s11, one = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11), np.uint64(1)
+
+    # not cached: the lane kernel links their IR and LLVM inlines them (cached code cannot be)
+    @numba.njit(inline="always")
+    def mix(z):
+        z = (z ^ (z >> s30)) * M1
+        z = (z ^ (z >> s27)) * M2
+        return z ^ (z >> s31)
+
+    @numba.njit
+    def seed_key(seed):
+        return mix(np.uint64(seed) * G + one)
+
+    @numba.njit
+    def normal_lane(key, step, channel):
+        h = mix(mix(key + np.uint64(step) * G) + np.uint64(channel))
+        h2 = mix(h + G)
+        u1 = (float(h >> s11) + 0.5) * _INV53
+        u2 = (float(h2 >> s11) + 0.5) * _INV53
+        return math.sqrt(-2.0 * vecmath.log(u1)) * vecmath.cos(_TWO_PI * u2)
+
+    return seed_key, normal_lane
+
+
+#: ``seed_key(seed) -> uint64``: the seed's part of the key, computed once per scenario (None without numba).
+#: ``normal_lane(seed_key(seed), step, channel) -> float``: branch-free, vectorizable (None without numba).
+seed_key, normal_lane = _build_lane()
 
 
 def _mix_np(z: np.ndarray) -> np.ndarray:

@@ -572,7 +572,8 @@ class EvaluationStore:
             raise SpecError(
                 f"evaluation store {path} belongs to another campaign (store hash "
                 f"{header.campaign_hash[:12]}, this campaign {campaign_hash[:12]}; the hash covers the "
-                "campaign, the model file and the files it imports, and --quick): use another "
+                "campaign, the model file and the files it imports, --quick, and the kernel that computes "
+                "the results: its engine, lane width, elementary functions and CPU): use another "
                 "output folder, or delete the store to start this campaign over")
         return header
 

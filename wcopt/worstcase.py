@@ -197,6 +197,7 @@ class _Setup:
     bundle: tuple
     model_sha: str
     store_hash: str
+    kernel: str = ""
 
 
 def _prepare(campaign: Campaign, campaign_path: Path, quick: bool) -> _Setup:
@@ -209,8 +210,23 @@ def _prepare(campaign: Campaign, campaign_path: Path, quick: bool) -> _Setup:
     # the store is tied to the campaign, the content of the model and its sibling files, and the quick flag
     bundle = model_bundle(model_path)
     model_sha = bundle_sha(bundle)
-    chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}".encode()).hexdigest()
-    return _Setup(model, model_path, model_func, families, subs, S, bundle, model_sha, chash)
+    kernel = kernel_identity(model)
+    chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}:{kernel}".encode()).hexdigest()
+    return _Setup(model, model_path, model_func, families, subs, S, bundle, model_sha, chash, kernel)
+
+
+def kernel_identity(model) -> str:
+    """The code that computes a model's results (:func:`wcopt.nonlinear.kernel_identity`), for the store hash.
+
+    A store made by another kernel (engine, lane width, elementary functions,
+    CPU) holds other bits, so it is refused rather than mixed in. A linear
+    model's exact zero-order-hold simulation gives the same bits on either
+    engine.
+    """
+    if getattr(model, "linear", None) is not None:
+        return "linear-zoh"
+    from .nonlinear import kernel_identity as nonlinear_identity
+    return nonlinear_identity(model)
 
 
 def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path: Path, quick: bool):
@@ -462,7 +478,8 @@ def _provenance(campaign, campaign_path, setup: _Setup, quick: bool, search: dic
         campaign={"name": campaign.name, "file": str(campaign_path), "sha256": campaign_hash(campaign),
                   "quick": quick},
         model={"file": str(setup.model_path), "function": setup.model_func,
-               "sha256": setup.model_sha, "reference_thresholds": [float(x) for x in model.thresholds]},
+               "sha256": setup.model_sha, "reference_thresholds": [float(x) for x in model.thresholds],
+               "kernel": setup.kernel},
         wcopt_version=__version__, python=platform.python_version(), dependencies=_versions(),
         evaluation=campaign.evaluation.model_dump(),
         horizon={"duration_s": campaign.duration_s, "sample_time_s": model.frame_s},
