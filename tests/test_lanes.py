@@ -73,7 +73,7 @@ def test_bits_do_not_depend_on_batch_order_or_padding(toy):
     again = lanes.run(P, seeds, 1.0, traces=True)
     order = np.random.default_rng(2).permutation(70)
     shuffled = lanes.run(P[order], seeds[order], 1.0)
-    one = lanes.run(P[37:38], seeds[37:38], 1.0)           # alone in a block of 63 padding lanes
+    one = lanes.run(P[37:38], seeds[37:38], 1.0)   # alone in a narrow 8-lane block, vs its lane in a wide one
     assert np.array_equal(full.sup, again.sup) and np.array_equal(full.theta, again.theta)
     assert np.array_equal(full.sup[order], shuffled.sup)
     assert np.array_equal(full.sup[37], one.sup[0])
@@ -134,7 +134,8 @@ def test_lane_source_matches_casadi():
 def test_identity_names_engine_width_functions_and_cpu():
     m = transcendental_model()
     ident = kernel_identity(m, "lanes")
-    assert ident.startswith(f"lanes L{LANES} {vecmath.VERSION} ") and len(ident) < 80
+    from wcopt.nonlinear import SMALL_LANES
+    assert ident.startswith(f"lanes L{LANES}+{SMALL_LANES} {vecmath.VERSION} ") and len(ident) < 80
     assert kernel_identity(m) == ident == BatchSimulator(m, "lanes").identity
     others = {kernel_identity(m, "numba"), kernel_identity(m, "numpy")}
     assert ident not in others and len(others) == 2

@@ -9,6 +9,7 @@ provenance:
     function: build
     sha256: 6ddeff2c42757d7e54cb4ac2b0910d5b20dbd386836d2acf11ff0b970a3eab7a
     reference_thresholds: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 5.0]
+    kernel: lanes L64+8 vecmath-1 rocketlake e6661dffa2b35c58
   wcopt_version: 0.1.0
   python: 3.11.7
   dependencies: {numpy: 2.4.6, scipy: 1.17.1, casadi: 3.8.2, nlopt: 2.11.0, numba: 0.68.1, pydantic: 2.13.4,
@@ -26,14 +27,14 @@ provenance:
     noise_seeds: [1, 2]
     subproblems: 216
     families: 32
-    simulations: 47494
-    simulated_this_run: 47494
-    reused_from_store: 31762
+    simulations: 47508
+    simulated_this_run: 47508
+    reused_from_store: 31758
     confirmed_points: 27
     confirmation_realizations: 688
     workers: 2
     backend: joblib
-  wall_time_s: 105.031
+  wall_time_s: 122.324
   model_kind: NonlinearModel
 faults: [fs1, fs2, fs3, fa]
 designed_matrix:
@@ -48,9 +49,9 @@ residuals:
   r1:
     unit: mm
     j_false: 0.13847196482303561
-    j_detect: 0.7569026088480255
-    threshold: 0.44768728683553055
-    margin: 0.6184306440249899
+    j_detect: 0.7569026088480256
+    threshold: 0.4476872868355306
+    margin: 0.61843064402499
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
@@ -69,7 +70,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m1:pullup/f1:fs2:bias:-
-      value: 0.7569026088480255
+      value: 0.7569026088480256
       time_s: 6.0
       description: 'approach, pullup, fs2 bias (-): ka_scale 1.25, dP_scale 1, pullup.n_z 1.5 g; noise
         seed 3175877872834149627'
@@ -86,7 +87,7 @@ residuals:
       j_false:
         convergence: {subproblems: 12, evaluations: 1800, defining: 'approach/m0:doublet/f2:fs3:bias:+/r1:false',
           restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.1317381250916772,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.13173812509167715,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -94,7 +95,7 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 20, evaluations: 3232, defining: 'approach/m1:pullup/f1:fs2:bias:-/r1:detect',
-          restarts: 2, spread: 0.004589820597845824, tolerance: 0.02, converged: true, reason: ''}
+          restarts: 2, spread: 0.004589820597845536, tolerance: 0.02, converged: true, reason: ''}
         noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.762669813260585,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
@@ -105,9 +106,9 @@ residuals:
   r2:
     unit: mm
     j_false: 0.13627744708793688
-    j_detect: 1.6396266924455898
-    threshold: 0.8879520697667633
-    margin: 1.503349245357653
+    j_detect: 1.6396266924455902
+    threshold: 0.8879520697667636
+    margin: 1.5033492453576534
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
@@ -126,7 +127,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m1:pullup/f0:fs1:bias:+
-      value: 1.6396266924455898
+      value: 1.6396266924455902
       time_s: 6.0
       description: 'approach, pullup, fs1 bias (+): ka_scale 1.25, dP_scale 0.9, pullup.n_z 1.5 g; noise
         seed 1596821348159702823'
@@ -143,16 +144,16 @@ residuals:
       j_false:
         convergence: {subproblems: 12, evaluations: 2139, defining: 'approach/m0:doublet/f1:fs2:bias:+/r2:false',
           restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.1291585071866576,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.12915850718665772,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
         proof: 'not proven: no proof method for this model'
         validation: null
       j_detect:
-        convergence: {subproblems: 20, evaluations: 3348, defining: 'approach/m1:pullup/f0:fs1:bias:+/r2:detect',
-          restarts: 2, spread: 0.004585481133613222, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.6448573026512305,
+        convergence: {subproblems: 20, evaluations: 3353, defining: 'approach/m1:pullup/f0:fs1:bias:+/r2:detect',
+          restarts: 2, spread: 0.004585481133613756, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.6448573026512308,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -161,15 +162,15 @@ residuals:
         validation: null
   r3:
     unit: deg
-    j_false: 0.011006136600322009
+    j_false: 0.011006136600316303
     j_detect: 0.9833209515851914
-    threshold: 0.4971635440927567
-    margin: 0.9723148149848694
+    threshold: 0.4971635440927539
+    margin: 0.972314814984875
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/fault-free
-      value: 0.011006136600322009
+      value: 0.011006136600316303
       time_s: 19.36
       description: 'approach, pullup, fault-free: ka_scale 1.065, dP_scale 0.9632, pullup.n_z 1.433 g;
         noise seed 1110319505835403101'
@@ -199,8 +200,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 16, evaluations: 1908, defining: 'cruise/m0:doublet/f2:fs3:bias:+/r3:false',
-          restarts: 2, spread: 0.00266952746514309, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008301945192461448,
+          restarts: 2, spread: 0.002669527465138325, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008301945192461408,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -208,8 +209,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 16, evaluations: 1900, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r3:detect',
-          restarts: 2, spread: 1.5644655460314156e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9871713863681907,
+          restarts: 2, spread: 1.564465546076401e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9871713863681902,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -218,7 +219,7 @@ residuals:
         validation: null
   r4:
     unit: mm
-    j_false: 0.0066330281051423644
+    j_false: 0.006633028105142349
     j_detect: 1.7289445694796208
     threshold: 0.8677887987923816
     margin: 1.7223115413744785
@@ -226,7 +227,7 @@ residuals:
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/fault-free
-      value: 0.0066330281051423644
+      value: 0.006633028105142349
       time_s: 10.17
       description: 'approach, pullup, fault-free: ka_scale 1.065, dP_scale 0.9632, pullup.n_z 1.433 g;
         noise seed 724224480172473638'
@@ -256,8 +257,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 16, evaluations: 1920, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r4:false',
-          restarts: 2, spread: 0.012734022723309294, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.004458734765229574,
+          restarts: 2, spread: 0.012734022723304662, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.004458734765229561,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -265,8 +266,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 16, evaluations: 1910, defining: 'approach/m1:pullup/f2:fs3:bias:-/r4:detect',
-          restarts: 2, spread: 6.392418793487916e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.7310682857212667,
+          restarts: 2, spread: 6.392418793462264e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.731068285721267,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -275,15 +276,15 @@ residuals:
         validation: null
   r5:
     unit: mm
-    j_false: 0.0150383477128221
-    j_detect: 1.513049687174776
-    threshold: 0.7640440174437991
-    margin: 1.4980113394619539
+    j_false: 0.01503834771282164
+    j_detect: 1.5130496871747763
+    threshold: 0.7640440174437989
+    margin: 1.4980113394619547
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/fault-free
-      value: 0.0150383477128221
+      value: 0.01503834771282164
       time_s: 14.370000000000001
       description: 'approach, pullup, fault-free: ka_scale 0.75, dP_scale 0.9334, pullup.n_z 1.405 g;
         noise seed 323460577851783217'
@@ -297,7 +298,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m1:pullup/f1:fs2:bias:+
-      value: 1.513049687174776
+      value: 1.5130496871747763
       time_s: 6.0
       description: 'approach, pullup, fs2 bias (+): ka_scale 1, dP_scale 0.9607, pullup.n_z 1.3 g; noise
         seed 1330097878937569307'
@@ -313,8 +314,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 8, evaluations: 952, defining: 'approach/m0:doublet/fault-free/r5:false',
-          restarts: 2, spread: 0.01384865935683354, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.012263391368882541,
+          restarts: 2, spread: 0.013848659356834436, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.012263391368882076,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -322,8 +323,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 24, evaluations: 2848, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r5:detect',
-          restarts: 2, spread: 8.981168424190684e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.5185547395571788,
+          restarts: 2, spread: 8.981168424293022e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.5185547395571783,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -332,15 +333,15 @@ residuals:
         validation: null
   r6:
     unit: deg
-    j_false: 0.01041694298869314
-    j_detect: 0.9826992198809764
-    threshold: 0.49655808143483476
-    margin: 0.9722822768922833
+    j_false: 0.010416942988693424
+    j_detect: 0.9826992198809763
+    threshold: 0.4965580814348349
+    margin: 0.9722822768922829
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/f0:fs1:bias:+
-      value: 0.01041694298869314
+      value: 0.010416942988693424
       time_s: 10.38
       description: 'approach, pullup, fs1 bias (+): ka_scale 1.25, dP_scale 0.9919, pullup.n_z 1.304 g;
         noise seed 3655010378544861189'
@@ -355,7 +356,7 @@ residuals:
         window_s: [6.0, 16.0]
     witness_detect:
       family: approach/m1:pullup/f1:fs2:bias:+
-      value: 0.9826992198809764
+      value: 0.9826992198809763
       time_s: 6.0
       description: 'approach, pullup, fs2 bias (+): ka_scale 1, dP_scale 0.9607, pullup.n_z 1.3 g; noise
         seed 1330097878937569307'
@@ -371,8 +372,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 16, evaluations: 1909, defining: 'cruise/m0:doublet/f0:fs1:bias:+/r6:false',
-          restarts: 2, spread: 0.004283227282587232, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008937114754731742,
+          restarts: 2, spread: 0.004283227282587618, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.00893711475473189,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -380,8 +381,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 16, evaluations: 1920, defining: 'approach/m0:doublet/f1:fs2:bias:+/r6:detect',
-          restarts: 2, spread: 8.106342282142325e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9868330828362986,
+          restarts: 2, spread: 8.106342282119825e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9868330828362989,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -390,15 +391,15 @@ residuals:
         validation: null
   r7:
     unit: mm/s
-    j_false: 7.023440214066686
-    j_detect: 44.61657978138795
-    threshold: 25.82000999772732
-    margin: 37.59313956732126
+    j_false: 7.023440214066688
+    j_detect: 44.61657978138796
+    threshold: 25.820009997727325
+    margin: 37.59313956732127
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: cruise/m0:doublet/f0:fs1:bias:+
-      value: 7.023440214066686
+      value: 7.023440214066688
       time_s: 5.17
       description: 'cruise, doublet, fs1 bias (+): ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
         0.03 rad/s, doublet.width_s 1.998 s; noise seed 682797822292203238'
@@ -413,7 +414,7 @@ residuals:
         window_s: [6.0, 16.0]
     witness_detect:
       family: approach/m1:pullup/f3:fa:runaway:+
-      value: 44.61657978138795
+      value: 44.61657978138796
       time_s: 6.0
       description: 'approach, pullup, fa runaway (+): ka_scale 0.75, dP_scale 0.9, pullup.n_z 1.5 g, fa.i_runaway_mA
         1.8 mA; noise seed 554373844060806594'
@@ -430,7 +431,7 @@ residuals:
       j_false:
         convergence: {subproblems: 20, evaluations: 3354, defining: 'cruise/m0:doublet/f0:fs1:bias:+/r7:false',
           restarts: 3, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 6.871700640276049,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 6.871700640276048,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -439,7 +440,7 @@ residuals:
       j_detect:
         convergence: {subproblems: 4, evaluations: 1200, defining: 'approach/m1:pullup/f3:fa:runaway:+/r7:detect',
           restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 45.065314850667974,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 45.065314850668,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}

@@ -1,10 +1,11 @@
 """campaigns/paper.yaml against its golden thresholds, to the last bit.
 
 ``paper_thresholds.yaml`` was written by ``wcopt run campaigns/paper.yaml``
-on this platform (x86_64, Python 3.11, numba 0.68), last re-baselined when
-the search began to evaluate every point under two noise realizations,
-restart until its runs agree, and confirm the bounds with 688 fresh
-realizations (issue 10). Re-baseline it only on purpose, in a commit that
+on this platform (x86_64, Python 3.11, numba 0.68), re-baselined when the
+search began to evaluate every point under two noise realizations, restart
+until its runs agree, and confirm the bounds with 688 fresh realizations
+(issue 10), and again when the SIMD lane kernel became the default engine
+(issue 11: values moved by at most 5.2e-13 relative). Re-baseline it only on purpose, in a commit that
 says why the stored values change. The run uses two joblib workers: the
 thresholds do not depend on the backend (tests/test_worstcase.py), and it
 halves the wall time.
