@@ -129,3 +129,23 @@ def test_misbehaving_model_files_are_one_line(tmp_path, source, needle):
                          text=True, cwd=ROOT, env={**os.environ, "WCOPT_MODEL_TIMEOUT": "1"})
     assert res.returncode == 2 and res.stdout == "" and needle in res.stderr, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "\x1b" not in res.stderr
+
+
+def test_out_that_is_a_file_and_a_store_row_of_the_wrong_shape(tmp_path):
+    import wcopt
+    f = tmp_path / "afile"
+    f.write_text("x")
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(DATA / "tiny.yaml"), "--quick", "--out",
+                          str(f)], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 2 and "exists and is not a folder" in res.stderr and f.read_text() == "x"
+    out = tmp_path / "run"
+    wcopt.run(DATA / "tiny.yaml", out=out, report=False, quick=True)
+    from wcopt.store import EvaluationStore
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        h, first = st.campaign_hash, st.evaluations()[0]
+    with EvaluationStore.open(out / "store.sqlite", h) as st:      # a well-encoded row of the wrong shape
+        st.record(first.subproblem_id, [0.123], {"sup": [1.0]}, seed=5, wall_time_s=0.0)
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(DATA / "tiny.yaml"), "--quick", "--out",
+                          str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 2 and "does not hold 7 residuals' sup, sup_t, wmin and wmin_t" in res.stderr
+    assert "Traceback" not in res.stderr

@@ -110,12 +110,7 @@ def generate_source(f: ca.Function, dialect: str = "scalar", name: str | None = 
         raise TypeError(f"{f.name()} is not an SX function; expand it first (f.expand())")
     if dialect not in ("scalar", "numpy"):
         raise ValueError(f"unknown dialect {dialect!r}")
-    for i in range(f.n_in()):
-        if not f.sparsity_in(i).is_dense() or f.size2_in(i) != 1:
-            raise ValueError(f"input {i} of {f.name()} must be a dense column vector")
-    for i in range(f.n_out()):
-        if not f.sparsity_out(i).is_dense() or f.size2_out(i) != 1:
-            raise ValueError(f"output {i} of {f.name()} must be a dense column vector")
+    _check_dense(f)
     k = 0 if dialect == "scalar" else 1
     name = name or f.name()
     ins = [f"in_{i}" for i in range(f.n_in())]

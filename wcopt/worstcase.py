@@ -229,8 +229,33 @@ def kernel_identity(model) -> str:
     return nonlinear_identity(model)
 
 
+def _make_out_dir(out_dir: Path) -> None:
+    """Create the output folder, or one SpecError line (a file of that name, no permission, a full disk)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SpecError(f"--out {out_dir}: exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".wcopt-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise SpecError(f"--out {out_dir}: cannot write there: {exc.strerror or exc}") from None
+
+
+def _check_rows(records, setup: _Setup, path: Path) -> list:
+    """Store rows as the engine wrote them (per residual: sup, sup_t, wmin, wmin_t), or one SpecError line."""
+    n = len(setup.model.residuals)
+    for r in records:
+        v = r.values
+        if not (isinstance(v, dict) and all(isinstance(v.get(k), list) and len(v[k]) == n
+                                            for k in ("sup", "sup_t", "wmin", "wmin_t"))):
+            raise SpecError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) does not hold {n} residuals' "
+                            "sup, sup_t, wmin and wmin_t: the store was not written by this campaign's run")
+    return records
+
+
 def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path: Path, quick: bool):
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _make_out_dir(out_dir)
     store = EvaluationStore.open(out_dir / "store.sqlite", setup.store_hash, campaign.name)
     # what `wcopt report OUT` needs to rebuild everything from the store alone
     try:
@@ -318,8 +343,8 @@ def _final_bounds(store, setup: _Setup, campaign: Campaign) -> tuple[list, list]
     # canonical order (family, point), not commit order: ties between families (a fault that
     # leaves a residual untouched gives the same theta as the fault-free family) then resolve
     # the same way whatever the backend, the number of workers or a resume
-    records = sorted((r for r in store.evaluations() if r.subproblem_id in fam_of),
-                     key=lambda r: (fam_of[r.subproblem_id], r.x))
+    rows = _check_rows(store.evaluations(), setup, store.path)
+    records = sorted((r for r in rows if r.subproblem_id in fam_of), key=lambda r: (fam_of[r.subproblem_id], r.x))
     wf, wd = [], []
     for j in range(len(setup.model.residuals)):
         best_f, best_d = None, None
@@ -334,8 +359,7 @@ def _final_bounds(store, setup: _Setup, campaign: Campaign) -> tuple[list, list]
             elif entry == 1:
                 v = float(vals["wmin"][j])
                 if math.isfinite(v) and (best_d is None or v < best_d[0]):
-                    # "wmin_t" is absent from stores written before it was recorded
-                    best_d = (v, fam, rec.x, float(vals.get("wmin_t", [math.nan] * (j + 1))[j]), rec.seed)
+                    best_d = (v, fam, rec.x, float(vals["wmin_t"][j]), rec.seed)
         wf.append(_witness(best_f, campaign))
         wd.append(_witness(best_d, campaign) if best_d else None)
     return wf, wd
@@ -356,6 +380,7 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
         progress(f"{len(setup.families)} families, {len(setup.subs)} subproblems, budget {cfg.budget} x "
                  f"{cfg.restarts}-{cfg.max_restarts} restarts x {len(cfg.seeds)} noise realizations; "
                  f"loading the simulator (compiled once per machine, then cached)")
+        _check_rows(store.evaluations(), setup, store.path)   # a hand-edited store fails here, in one line
         done = store.done()
         pending = [s for s in setup.subs if s.id not in done]
         if finished_only and pending:
