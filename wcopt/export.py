@@ -77,6 +77,9 @@ def read_thresholds(path) -> ThresholdSet:
     from .untrusted import load_yaml
     path = Path(path)
     data, _ = load_yaml(path, "wcopt thresholds file")
+    if isinstance(data, dict) and data.get("kind") == "wcopt-thresholds" and data.get("schema_version") in (1, 2):
+        from .schemas import check_thresholds_doc
+        check_thresholds_doc(data, str(path))     # types, strict booleans, sizes, no unknown key
     try:
         return ThresholdSet.from_dict(data, str(path))
     except SpecError as exc:
