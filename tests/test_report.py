@@ -91,16 +91,23 @@ def test_report(which, nl_out, lin_out):
 
 
 def test_report_skips_what_is_missing(lin_out, tmp_path):
-    """A folder with thresholds.yaml alone: no convergence, store or family table, and it says so."""
+    """A folder with thresholds.yaml alone: no convergence, store or family table, and it says so.
+
+    Without run.json the run's model is not known: witnesses are not replayed (a path that
+    thresholds.yaml names is data, never imported). With it, they are.
+    """
     out = tmp_path / "alone"
     out.mkdir()
     shutil.copy(lin_out / "thresholds.yaml", out / "thresholds.yaml")
     write_report_html(out)
-    html = _check_html(out, ["margins.png", "witness_theta.png"])
-    assert not (out / "convergence.png").exists()
+    html = _check_html(out, ["margins.png"])
+    assert not (out / "convergence.png").exists() and not (out / "witness_theta.png").exists()
     assert "No <code>subproblems.json</code>" in html and "No <code>store.sqlite</code>" in html
-    assert "DIFFERENT" not in html and "identical" in html
+    assert "witness replay skipped" in html and "run.json" in html
     assert "Per-family isolation needs" in html and 'id="family-isolation"' not in html
+    shutil.copy(lin_out / "run.json", out / "run.json")
+    html = write_report_html(out).read_text(encoding="utf-8")
+    assert "DIFFERENT" not in html and "identical" in html and (out / "witness_theta.png").exists()
 
 
 @pytest.mark.parametrize("which", ["nl", "lin"])
@@ -228,6 +235,7 @@ def test_report_shows_wrong_isolation(which, nl_out, lin_out, tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     shutil.copy(src / "subproblems.json", out / "subproblems.json")
+    shutil.copy(src / "run.json", out / "run.json")        # names the campaign, hence the model
     ts = read_thresholds(src / "thresholds.yaml")
     write_thresholds(_with_threshold(ts, "r5", 1e3 * ts.residual("r5").j_detect), out / "thresholds.yaml")
     html = write_report_html(out).read_text(encoding="utf-8")

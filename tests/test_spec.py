@@ -151,7 +151,7 @@ def test_yaml_syntax_error_names_the_line(tmp_path):
     p = write(tmp_path, BASE.replace("- {kind: doublet,", "- {kind: [doublet,"))
     msg = error_of(p)
     assert msg.startswith(f"{p}:7: invalid YAML: ") and len(msg.splitlines()) == 1
-    with pytest.raises(SpecError, match="cannot read campaign"):
+    with pytest.raises(SpecError, match="no such campaign"):
         load_campaign(tmp_path / "nope.yaml")
     with pytest.raises(SpecError, match="must be a YAML mapping"):
         load_campaign(write(tmp_path, "- a list\n"))

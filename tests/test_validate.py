@@ -177,6 +177,7 @@ def test_a_distribution_that_does_not_fit_its_box_is_one_line(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow     # CI runs it in its second, bounded step (.ci/run)
 @pytest.mark.parametrize("backend", ["joblib", "dask"])
 def test_workers_give_the_serial_validation(tmp_path, backend):
     runs = []

@@ -297,6 +297,7 @@ def test_workers_do_not_need_the_drivers_files(uninterrupted, tmp_path):
         assert (a.j_false, a.j_detect, a.threshold) == (b.j_false, b.j_detect, b.threshold)
 
 
+@pytest.mark.slow     # CI runs it in its second, bounded step (.ci/run)
 def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys):
     pytest.importorskip("distributed")
     out = tmp_path / "o"

@@ -33,7 +33,7 @@ __all__ = ["check_backend", "SerialRunner", "JoblibRunner", "DaskRunner", "open_
 def check_backend(workers: int, backend: str | None, scheduler: str | None) -> str:
     """Validate the execution options; returns the backend (default: serial, or joblib if workers > 1)."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise SpecError(f"--workers {workers}: need an integer of at least 1")
+        raise SpecError(f"--workers {workers}: need at least 1 (an integer)")
     from .budget import check_workers
     check_workers(workers, scheduler)
     if backend is None:

@@ -15,6 +15,7 @@ import math
 import subprocess
 import sys
 
+import pytest
 import yaml
 
 from tests.conftest import ROOT
@@ -40,6 +41,7 @@ def _same(a, b):
     return a == b
 
 
+@pytest.mark.slow     # CI runs it in its second, bounded step (.ci/run)
 def test_paper_campaign_equals_golden_to_the_last_bit(tmp_path):
     out = tmp_path / "paper"
     res = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(ROOT / "campaigns" / "paper.yaml"),
