@@ -158,3 +158,21 @@ def test_report_figures_leave_the_backend_alone(svg_backend, tmp_path):
         png = plot(*args, tmp_path / f"{plot.__name__}.png")
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert matplotlib.get_backend() == "svg"
+
+
+def test_a_full_disk_leaves_the_previous_file_whole(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    from wcopt.export import write_text_atomic
+    path = tmp_path / "thresholds.yaml"
+    path.write_text("the previous run's file\n")
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(SpecError, match=r"thresholds.yaml: cannot write: No space left on device \(the previous"):
+        write_text_atomic(path, "a new file that never lands\n" * 1000)
+    assert path.read_text() == "the previous run's file\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["thresholds.yaml"]      # no temporary file left

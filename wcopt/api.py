@@ -35,10 +35,9 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True) -> list[Path]:
     list of Path
         The files written.
     """
-    from .export import format_report, plot_margins, write_thresholds
+    from .export import format_report, plot_margins, write_text_atomic, write_thresholds
     out = Path(out)
-    written = [write_thresholds(ts, out / "thresholds.yaml"), out / "report.md"]
-    written[1].write_text(format_report(ts))
+    written = [write_thresholds(ts, out / "thresholds.yaml"), write_text_atomic(out / "report.md", format_report(ts))]
     written.append(plot_margins(ts, out / "margins.png"))
     if report:
         from .report import write_report_html

@@ -36,7 +36,7 @@ from . import __version__
 from .errors import SpecError
 from .thresholds import SCHEMA_VERSION, ThresholdSet
 
-__all__ = ["SCHEMA_VERSION", "json_number", "strict_json",
+__all__ = ["write_text_atomic", "SCHEMA_VERSION", "json_number", "strict_json",
            "write_thresholds", "read_thresholds", "format_report", "margins_figure", "plot_margins"]
 
 
@@ -60,11 +60,33 @@ def strict_json(tree):
     return tree
 
 
-def write_thresholds(ts: ThresholdSet, path) -> Path:
-    """Write ``thresholds.yaml``; returns its path."""
+def write_text_atomic(path, text: str) -> Path:
+    """Write a whole file or nothing: a temporary file beside it, then a rename.
+
+    A full disk or a read-only folder is one :class:`SpecError` line, and
+    the file that was there before is left as it was (never truncated).
+    """
+    import os
     path = Path(path)
-    path.write_text(yaml.safe_dump(ts.to_dict(), sort_keys=False, default_flow_style=None, width=100))
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise SpecError(f"{path}: cannot write: {exc.strerror or exc} (the previous file, if any, is intact)") from None
     return path
+
+
+def write_thresholds(ts: ThresholdSet, path) -> Path:
+    """Write ``thresholds.yaml`` (atomically: :func:`write_text_atomic`); returns its path."""
+    return write_text_atomic(path, yaml.safe_dump(ts.to_dict(), sort_keys=False, default_flow_style=None, width=100))
 
 
 def read_thresholds(path) -> ThresholdSet:

@@ -286,7 +286,7 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
         epsilon or beta outside (0, 1), a bad seed, or no finished run in
         ``out_dir`` (the store is left as it is).
     """
-    from .export import strict_json
+    from .export import strict_json, write_text_atomic
     from .runner import open_runner, simulate_draws
     n = sample_size(epsilon, beta)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -319,7 +319,7 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
                  + (f" ({crossings} crossings in {n} draws)" if crossings else f" (0 crossings in {n} draws)"))
     v = Validation(float(epsilon), float(beta), n, seed, crossings, p_u, statement,
                    tuple(t.result() for t in tallies), committed)
-    (out_dir / VALIDATION_FILE).write_text(json.dumps(strict_json(v.to_dict()), indent=1, allow_nan=False))
+    write_text_atomic(out_dir / VALIDATION_FILE, json.dumps(strict_json(v.to_dict()), indent=1, allow_nan=False))
     _record_in_thresholds(out_dir / "thresholds.yaml", ts, v)
     return v
 

@@ -50,6 +50,7 @@ from .model import bundle_sha, load_model, model_bundle, parse_model_ref
 from .runner import SerialRunner, open_runner
 from .scenarios import Subproblem, expand
 from .budget import check_run, run_estimate
+from .export import write_text_atomic
 from .confirm import Confirmation, confirm
 from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from .search import SubproblemResult, settings
@@ -262,7 +263,7 @@ def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path:
         earlier = json.loads((out_dir / RUN_FILE).read_text()).get("provenance")
     except (OSError, ValueError, AttributeError):
         earlier = None
-    (out_dir / RUN_FILE).write_text(json.dumps({"campaign_file": str(campaign_path.resolve()), "quick": quick,
+    write_text_atomic(out_dir / RUN_FILE, json.dumps({"campaign_file": str(campaign_path.resolve()), "quick": quick,
                                                 "store_hash": setup.store_hash, "provenance": earlier}, indent=1))
     return store
 
@@ -333,7 +334,7 @@ def _write_subproblems(path: Path, store, setup: _Setup) -> None:
                         "converged": res.converged if res else None, "spread": res.spread if res else None,
                         "runs": [{"seed": r.seed, "method": r.method, "value": abs(r.fun), "nfev": r.nfev,
                                   "history": [list(h) for h in r.history]} for r in res.runs] if res else []})
-    path.write_text(json.dumps(summary, indent=1, allow_nan=True))
+    write_text_atomic(path, json.dumps(summary, indent=1, allow_nan=True))
 
 
 def _final_bounds(store, setup: _Setup, campaign: Campaign) -> tuple[list, list]:
@@ -521,7 +522,7 @@ def _record_provenance(path: Path, provenance: dict) -> None:
         info = {}
     if provenance["search"]["simulated_this_run"] > 0 or not info.get("provenance"):
         info["provenance"] = {k: provenance[k] for k in ("search", "wall_time_s")}
-        path.write_text(json.dumps(info, indent=1))
+        write_text_atomic(path, json.dumps(info, indent=1))
 
 
 def _witness(best, campaign: Campaign) -> Witness:
