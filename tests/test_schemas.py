@@ -21,10 +21,21 @@ def test_shipped_schemas_are_generated_from_the_models():
 
 
 def test_shipped_files_fit_their_schemas():
-    jsonschema = pytest.importorskip("jsonschema")
+    """The JSON Schema accepts the files wcopt writes and refuses what the typed models refuse."""
+    import jsonschema      # a dependency of nbformat, in the test extra
     schemas = json_schemas()
+    validator = jsonschema.Draft202012Validator(schemas["thresholds.schema.json"])
+    campaign = jsonschema.Draft202012Validator(schemas["campaign.schema.json"])
     for path in (GOLDEN, DATA / "thresholds_schema1.yaml"):
-        jsonschema.validate(yaml.safe_load(path.read_text()), schemas["thresholds.schema.json"])
+        doc = yaml.safe_load(path.read_text())
+        assert list(validator.iter_errors(doc)) == [], path
+        doc["residuals"]["r1"]["feasible"] = "false"
+        assert [e.validator for e in validator.iter_errors(doc)] == ["type"]
+    for path in (ROOT / "campaigns" / "paper.yaml", ROOT / "campaigns" / "ema.yaml"):
+        doc = yaml.safe_load(path.read_text())
+        assert list(campaign.iter_errors(doc)) == [], path
+        doc["colour"] = "red"
+        assert [e.validator for e in campaign.iter_errors(doc)] == ["additionalProperties"]
 
 
 @pytest.mark.parametrize("edit,needle", [

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .runner import simulate_draws
-from .search import row_values
+from .search import row_values, worst_of
 
 __all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
 
@@ -60,10 +60,6 @@ def confirmation_seeds(noise) -> tuple[int, ...]:
     return tuple(out)
 
 
-def _entry(setup, fam, j: int) -> int:
-    return 0 if fam.column < 0 else int(setup.S[j, fam.column])
-
-
 def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
     """The points to confirm: per residual and side, the ``coverage.candidates`` best (family index, x).
 
@@ -72,23 +68,21 @@ def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
     """
     fam_of = {f.id: i for i, f in enumerate(setup.families)}
     skip = set(confirmation_seeds(noise))
-    worst: dict = {}
+    rows: dict = {}
     for r in records:
         if r.subproblem_id in fam_of and r.seed not in skip:
-            key = (fam_of[r.subproblem_id], tuple(r.x))
-            sup, wmin = np.asarray(r.values["sup"], float), np.asarray(r.values["wmin"], float)
-            old = worst.get(key)
-            worst[key] = (sup, wmin) if old is None else (np.maximum(old[0], sup), np.minimum(old[1], wmin))
+            rows.setdefault((fam_of[r.subproblem_id], tuple(r.x)), []).append(r.values)
+    worst = {k: worst_of(v) for k, v in rows.items()}
     keys = sorted(worst)                        # canonical order: ties resolve the same way every run
     chosen: list = []
     for j in range(len(setup.model.residuals)):
         for side in (0, 1):
-            pool = [k for k in keys if _entry(setup, setup.families[k[0]], j) == side]
+            pool = [k for k in keys if setup.families[k[0]].entry(setup.S, j) == side]
             if side == 0:
-                pool.sort(key=lambda k: -worst[k][0][j])
+                pool.sort(key=lambda k: -worst[k]["sup"][j])
             else:
-                pool = [k for k in pool if np.isfinite(worst[k][1][j])]
-                pool.sort(key=lambda k: worst[k][1][j])
+                pool = [k for k in pool if np.isfinite(worst[k]["wmin"][j])]
+                pool.sort(key=lambda k: worst[k]["wmin"][j])
             chosen += [k for k in pool[:noise.coverage.candidates] if k not in chosen]
     return chosen
 

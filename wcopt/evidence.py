@@ -23,15 +23,12 @@ import math
 from dataclasses import dataclass, replace
 from typing import Optional
 
-__all__ = ["Convergence", "NoiseCoverage", "BoundEvidence", "convergence", "noise_coverage", "with_validation"]
+__all__ = ["optional_float", "Convergence", "NoiseCoverage", "BoundEvidence", "convergence", "noise_coverage",
+           "with_validation"]
 
 
-def _num(x):
-    return None if x is None or (isinstance(x, float) and math.isnan(x)) else float(x)
-
-
-def _float(x) -> float | None:
-    """A float, or None for "none" (nan or None): None keeps equality after a YAML round trip."""
+def optional_float(x) -> float | None:
+    """A float, or None for "none" (None or nan): YAML-safe, and equal to itself after a round trip."""
     return None if x is None or (isinstance(x, float) and math.isnan(x)) else float(x)
 
 
@@ -71,15 +68,15 @@ class Convergence:
     def to_dict(self) -> dict:
         """YAML-safe form."""
         return {"subproblems": self.subproblems, "evaluations": self.evaluations, "defining": self.defining,
-                "restarts": self.restarts, "spread": _num(self.spread), "tolerance": _num(self.tolerance),
-                "converged": self.converged, "reason": self.reason}
+                "restarts": self.restarts, "spread": optional_float(self.spread),
+                "tolerance": optional_float(self.tolerance), "converged": self.converged, "reason": self.reason}
 
     @classmethod
     def from_dict(cls, d) -> "Convergence":
         """Inverse of :meth:`to_dict`."""
         return cls(int(d["subproblems"]), int(d["evaluations"]), str(d["defining"]), int(d["restarts"]),
-                   _float(d["spread"]), _float(d["tolerance"]), _strict_bool(d["converged"], "converged"),
-                   str(d.get("reason", "")))
+                   optional_float(d["spread"]), optional_float(d["tolerance"]),
+                   _strict_bool(d["converged"], "converged"), str(d.get("reason", "")))
 
 
 def _strict_bool(v, name: str) -> bool:
@@ -120,13 +117,13 @@ class NoiseCoverage:
         """YAML-safe form."""
         return {"realizations": self.realizations, "p": self.p, "beta": self.beta,
                 "confirmations": self.confirmations, "points": self.points,
-                "search_value": _num(self.search_value), "statement": self.statement}
+                "search_value": optional_float(self.search_value), "statement": self.statement}
 
     @classmethod
     def from_dict(cls, d) -> "NoiseCoverage":
         """Inverse of :meth:`to_dict`."""
-        return cls(int(d["realizations"]), _float(d["p"]), _float(d["beta"]), int(d["confirmations"]),
-                   int(d["points"]), _float(d["search_value"]), str(d["statement"]))
+        return cls(int(d["realizations"]), optional_float(d["p"]), optional_float(d["beta"]), int(d["confirmations"]),
+                   int(d["points"]), optional_float(d["search_value"]), str(d["statement"]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,7 +159,7 @@ class BoundEvidence:
     def to_dict(self) -> dict:
         """YAML-safe form."""
         return {"convergence": self.convergence.to_dict(), "noise": self.noise.to_dict(),
-                "proven": _num(self.proven), "proof": self.proof, "validation": self.validation}
+                "proven": optional_float(self.proven), "proof": self.proof, "validation": self.validation}
 
     @classmethod
     def from_dict(cls, d) -> "BoundEvidence":
@@ -198,7 +195,7 @@ def convergence(results: dict, side: str) -> Convergence:
     n_more = max(0, len(reasons) - 3)
     reason = "; ".join(reasons[:3]) + (f"; and {n_more} more" if n_more else "")
     return Convergence(len(results), sum(r.evaluations for r in results.values()), ids[0], len(best.runs),
-                       _float(best.spread), _float(best.tolerance), not reasons, reason)
+                       optional_float(best.spread), optional_float(best.tolerance), not reasons, reason)
 
 
 def _why(sid: str, r) -> str:
@@ -221,7 +218,7 @@ def noise_coverage(noise, points: int, search_value: float, side: str) -> NoiseC
         statement = (f"at each of the {points} confirmed points, with confidence 1 - {cov.beta:g}, a fresh noise "
                      f"realization stays below J^d in the window with probability at most {cov.p:g} "
                      f"({n} fresh realizations, none below)")
-    return NoiseCoverage(noise.realizations, cov.p, cov.beta, n, points, _float(search_value), statement)
+    return NoiseCoverage(noise.realizations, cov.p, cov.beta, n, points, optional_float(search_value), statement)
 
 
 def with_validation(ev: BoundEvidence | None, figures: dict) -> BoundEvidence | None:

@@ -36,7 +36,8 @@ class Family:
     Attributes
     ----------
     id : str
-        Stable id, e.g. ``"approach/m0:doublet/f1:fs2:bias:-"``.
+        Stable id: operating-point cell, manoeuvre, fault and sign, e.g.
+        ``"<cell>/m0:<manoeuvre kind>/f1:<fault>:<fault kind>:-"``.
     column : int
         S-bar column of its fault (-1: fault-free).
     fixed : tuple of (str, float)
@@ -49,8 +50,8 @@ class Family:
     window_offset_s : tuple of float
         Detection window relative to the fault onset (delay, delay + length) [s].
     labels : tuple of (str, str)
-        Each variable as the campaign names it (``ka_scale``,
-        ``doublet.width_s``, ``fa.i_runaway_mA``) and its unit.
+        Each variable as the campaign names it (a parameter ``<name>``, a
+        manoeuvre's ``<kind>.<name>``, a fault's ``<fault>.<name>``) and its unit.
     distributions : tuple
         Each variable's distribution for random draws (``wcopt validate``):
         None (uniform over the box) or the campaign's
@@ -67,7 +68,7 @@ class Family:
     distributions: tuple = ()
 
     def describe(self, x) -> str:
-        """The family and a point of it in words, e.g. ``approach, doublet, fs1 bias (+): ka_scale 0.75, ...``."""
+        """The family and a point of it in words: ``<cell>, <manoeuvre>, <fault> <kind> (+): <name> <value> <unit>, ...``."""
         head = ", ".join(p.split(":", 1)[-1].replace(":", " ").replace(" +", " (+)").replace(" -", " (-)")
                          for p in self.id.split("/"))
         labels = self.labels or tuple((v[0], "") for v in self.variables)
@@ -81,6 +82,13 @@ class Family:
         for (name, _, _, mult), xi in zip(self.variables, x):
             d[name] = mult * float(xi)
         return d
+
+    def entry(self, S, j: int) -> int:
+        """S-bar's entry for residual j and this family's fault: 0 must not fire, 1 must, -1 don't care.
+
+        A fault-free family is 0 for every residual.
+        """
+        return 0 if self.column < 0 else int(S[j, self.column])
 
     def window(self, params: dict) -> tuple[float, float]:
         """Detection window [s] of a scenario (nan when fault-free)."""
@@ -293,7 +301,7 @@ def expand(campaign, model) -> tuple[list[Family], list[Subproblem], np.ndarray]
     subs = []
     for i, fam in enumerate(families):
         for j, res in enumerate(model.residuals):
-            entry = 0 if fam.column < 0 else S[j, fam.column]
+            entry = fam.entry(S, j)
             if entry == 0:
                 subs.append(Subproblem(f"{fam.id}/{res}:false", i, j, "false"))
             elif entry == 1:

@@ -70,8 +70,25 @@ class Distribution(_Strict):
         return float(min(max(truncnorm.ppf(u, a, b, loc=self.mean, scale=self.std), lo), hi))
 
 
+def _value_file_schema(schema: dict) -> None:
+    """JSON Schema of a value as files write it: a number, a list of numbers or ``{min, max, ...}``."""
+    obj = {k: schema.pop(k) for k in list(schema) if k not in ("title", "description")}
+    obj["properties"].pop("values", None)       # a set is written as a list, not {values: ...}
+    schema["anyOf"] = [{"type": "number"}, {"type": "array", "items": {"type": "number"}, "minItems": 1}, obj]
+
+
+def _flat_file_schema(fixed: tuple):
+    """``json_schema_extra`` of a model whose file form is flat: ``fixed`` keys, the rest are its values."""
+    def edit(schema: dict) -> None:
+        schema["additionalProperties"] = schema["properties"].pop("values")["additionalProperties"]
+        schema["required"] = [k for k in schema.get("required", []) if k in fixed]
+    return edit
+
+
 class Value(_Strict):
     """A number (fixed), ``{min, max}`` (a search variable) or a list (a set: one family per value)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, json_schema_extra=_value_file_schema)
 
     min: float = Field(description="Lower bound (unit of the parameter).")
     max: float = Field(description="Upper bound (unit of the parameter).")
@@ -140,6 +157,9 @@ def _gather(data, keep: tuple, into: str = "values"):
 class Maneuver(_Strict):
     """A manoeuvre family: a kind the model declares and values of its parameters."""
 
+    model_config = ConfigDict(extra="forbid", frozen=True,
+                              json_schema_extra=_flat_file_schema(("kind",)))
+
     kind: str = Field(min_length=1, description="Manoeuvre kind, as the model declares it.")
     values: dict[str, Value] = Field(default_factory=dict, description="Its parameters (model units).")
 
@@ -148,6 +168,9 @@ class Maneuver(_Strict):
 
 class FaultFamily(_Strict):
     """A fault family: a fault (S-bar column), a kind it may take, signs and parameter values."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, json_schema_extra=_flat_file_schema(
+        ("fault", "kind")))
 
     fault: str = Field(min_length=1, description="Fault (S-bar column), as the model declares it.")
     kind: str = Field(min_length=1, description="Fault kind, as the model declares it.")
@@ -171,6 +194,8 @@ _Scalar = Annotated[Union[float, str], BeforeValidator(_scalar)]
 
 class OperatingPointCell(_Strict):
     """An operating point: a name and the fields the model trims on."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, json_schema_extra=_flat_file_schema(("name",)))
 
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.+-]+$", description="Cell name.")
     values: dict[str, _Scalar] = Field(default_factory=dict, description="Fields (model units) or named options.")

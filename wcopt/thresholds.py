@@ -24,7 +24,7 @@ from typing import Optional, Sequence
 from . import __version__
 from .errors import SpecError
 from .contract import Scenario
-from .evidence import BoundEvidence
+from .evidence import BoundEvidence, optional_float
 
 __all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "ThresholdSet", "place_threshold",
            "synthesize_thresholds"]
@@ -36,13 +36,6 @@ _READABLE = (1, 2)
 
 _KIND = "wcopt-thresholds"
 _TABLE_COLUMNS = ("unit", "j_false", "j_detect", "threshold", "margin", "feasible", "note")
-
-
-def _num(x: float):
-    """JSON/YAML-safe float: finite floats as is, inf as +-inf, nan as None."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return None
-    return float(x)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,8 +130,9 @@ class ResidualThreshold:
         ev = {k: e.to_dict() for k, e in (("j_false", self.evidence_false), ("j_detect", self.evidence_detect))
               if e is not None}
         return {
-            "unit": self.unit, "j_false": _num(self.j_false), "j_detect": _num(self.j_detect),
-            "threshold": _num(self.threshold), "margin": _num(self.margin), "feasible": self.feasible,
+            "unit": self.unit, "j_false": optional_float(self.j_false), "j_detect": optional_float(self.j_detect),
+            "threshold": optional_float(self.threshold), "margin": optional_float(self.margin),
+            "feasible": self.feasible,
             "note": self.note, "witness_false": self.witness_false.to_dict(),
             "witness_detect": self.witness_detect.to_dict() if self.witness_detect else None,
             "evidence": ev,

@@ -236,7 +236,7 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
             raise SimulationError(f"validation: simulation diverged at {scenario().describe()}")
         fam, crossed, exceeds = fams[f], False, False
         for j, tally in enumerate(tallies):
-            entry = 0 if fam.column < 0 else setup.S[j, fam.column]
+            entry = fam.entry(setup.S, j)
             if entry == 0:
                 v, t = float(res.sup[k, j]), float(res.sup_time_s[k, j])
                 tally.add_false(v, lambda: Witness(fam.id, scenario(), v, t).to_dict())

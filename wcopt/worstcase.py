@@ -337,21 +337,20 @@ def _write_subproblems(path: Path, store, setup: _Setup) -> None:
     write_text_atomic(path, json.dumps(summary, indent=1, allow_nan=True))
 
 
-def _final_bounds(store, setup: _Setup, campaign: Campaign) -> tuple[list, list]:
+def _final_bounds(rows, setup: _Setup, campaign: Campaign) -> tuple[list, list]:
     """J^f and J^d witnesses per residual over every stored evaluation of the eligible families."""
     families, S = setup.families, setup.S
     fam_of = {f.id: i for i, f in enumerate(families)}
     # canonical order (family, point), not commit order: ties between families (a fault that
     # leaves a residual untouched gives the same theta as the fault-free family) then resolve
     # the same way whatever the backend, the number of workers or a resume
-    rows = _check_rows(store.evaluations(), setup, store.path)
     records = sorted((r for r in rows if r.subproblem_id in fam_of), key=lambda r: (fam_of[r.subproblem_id], r.x))
     wf, wd = [], []
     for j in range(len(setup.model.residuals)):
         best_f, best_d = None, None
         for rec in records:
             fam = families[fam_of[rec.subproblem_id]]
-            entry = 0 if fam.column < 0 else S[j, fam.column]
+            entry = fam.entry(S, j)
             vals = rec.values
             if entry == 0:
                 v = float(vals["sup"][j])
@@ -401,8 +400,9 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
         if runner.name == "serial":
             n_sim = store.count() - before
         _write_subproblems(out_dir / "subproblems.json", store, setup)
-        wf, wd = _final_bounds(store, setup, campaign)
-        evidence = _evidence(store, setup, campaign, cfg, conf)
+        rows = store.evaluations()     # read once: the bounds and their evidence come from the same rows
+        wf, wd = _final_bounds(rows, setup, campaign)
+        evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf)
         n_eval = store.count()
     finally:
         store.close()
@@ -419,11 +419,11 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                                  provenance, evidence)
 
 
-def _evidence(store, setup: _Setup, campaign: Campaign, cfg, conf: Confirmation) -> list:
+def _evidence(done: dict, rows, setup: _Setup, campaign: Campaign, cfg, conf: Confirmation) -> list:
     """(J^f evidence, J^d evidence or None) per residual: convergence, noise coverage, proof."""
-    done = {sid: SubproblemResult.from_dict(r) for sid, r in store.done().items()}
+    done = {sid: SubproblemResult.from_dict(r) for sid, r in done.items()}
     seeds = set(cfg.seeds)
-    search_rows = [r for r in store.evaluations() if r.seed in seeds]
+    search_rows = [r for r in rows if r.seed in seeds]
     proofs = _proofs(setup, campaign, cfg)
     out = []
     for j in range(len(setup.model.residuals)):
@@ -449,8 +449,8 @@ def _search_value(rows, setup: _Setup, j: int, side: str) -> float:
     """The bound of residual j over the search's own rows (before confirmation)."""
     fam_of = {f.id: f for f in setup.families}
     want = 0 if side == "false" else 1
-    vals = [float(r.values["sup" if side == "false" else "wmin"][j]) for r in rows if r.subproblem_id in fam_of
-            and (0 if fam_of[r.subproblem_id].column < 0 else setup.S[j, fam_of[r.subproblem_id].column]) == want]
+    vals = [float(r.values["sup" if side == "false" else "wmin"][j]) for r in rows
+            if r.subproblem_id in fam_of and fam_of[r.subproblem_id].entry(setup.S, j) == want]
     vals = [v for v in vals if math.isfinite(v)]
     return (max(vals) if side == "false" else min(vals)) if vals else math.nan
 
