@@ -79,6 +79,7 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     -------
     ThresholdSet
     """
+    from .outdir import writer
     from .runner import check_backend
     from .worstcase import run_worstcase
     if isinstance(campaign, Campaign):
@@ -90,6 +91,7 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     if out is None:
         with tempfile.TemporaryDirectory(prefix="wcopt-") as tmp:
             return run_worstcase(campaign, path, tmp, **options)
-    ts = run_worstcase(campaign, path, out, **options)
-    write_outputs(ts, out, report)
+    with writer(out):    # one writer per output folder
+        ts = run_worstcase(campaign, path, out, **options)
+        write_outputs(ts, out, report)
     return ts

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import math
 import sys
 from pathlib import Path
@@ -42,6 +43,7 @@ def _print_evidence(ts) -> None:
 
 def _cmd_run(args) -> int:
     from .api import write_outputs
+    from .outdir import writer
     from .progress import Progress
     from .spec import load_campaign
     from .runner import check_backend
@@ -50,13 +52,14 @@ def _cmd_run(args) -> int:
     campaign = load_campaign(args.campaign)
     check_backend(args.workers, args.backend, args.scheduler)   # before anything is written
     out = Path(args.out) if args.out else Path("out") / (campaign.name + ("-quick" if args.quick else ""))
-    prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")
-    try:
-        ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=prog, workers=args.workers,
-                           backend=args.backend, scheduler=args.scheduler, max_simulations=args.max_simulations)
-    finally:
-        prog.close()
-    written = write_outputs(ts, out, not args.no_report)
+    with writer(out):    # one writer per output folder
+        prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")
+        try:
+            ts = run_worstcase(campaign, args.campaign, out, quick=args.quick, progress=prog, workers=args.workers,
+                               backend=args.backend, scheduler=args.scheduler, max_simulations=args.max_simulations)
+        finally:
+            prog.close()
+        written = write_outputs(ts, out, not args.no_report)
     yml = out / "thresholds.yaml"
     if args.json:
         from .export import strict_json
@@ -329,19 +332,26 @@ def _cmd_gate(args) -> int:
 
 # ------------------------------------------------------------------ report
 def _cmd_report(args) -> int:
-    from .report import write_report_html
+    from .outdir import writer
 
     out = Path(args.outdir)
-    if args.campaign or not (out / "thresholds.yaml").is_file() or (
+    with writer(out, create=False):    # not while a run or a validation writes there
+        return _rebuild_report(out, args.campaign)
+
+
+def _rebuild_report(out: Path, campaign) -> int:
+    from .report import write_report_html
+
+    if campaign or not (out / "thresholds.yaml").is_file() or (
             (out / "store.sqlite").is_file() and not (out / "subproblems.json").is_file()):
         if not (out / "store.sqlite").is_file():
             raise SpecError(f"{out}: no thresholds.yaml and no store.sqlite here (give the output folder of "
                             f"`wcopt run`)")
-        from .export import format_report, plot_margins, write_thresholds
+        from .export import format_report, plot_margins, write_text_atomic, write_thresholds
         from .worstcase import rebuild_from_store
-        ts = rebuild_from_store(out, args.campaign)
+        ts = rebuild_from_store(out, campaign)
         write_thresholds(ts, out / "thresholds.yaml")
-        (out / "report.md").write_text(format_report(ts))
+        write_text_atomic(out / "report.md", format_report(ts))
         plot_margins(ts, out / "margins.png")
         print(f"rebuilt {out / 'thresholds.yaml'}, {out / 'subproblems.json'} and {out / 'report.md'} "
               f"from {out / 'store.sqlite'}")
@@ -552,6 +562,18 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("wcopt: interrupted", file=sys.stderr)
         return 130
+    except (MemoryError, RecursionError) as exc:
+        print(f"wcopt: error: out of {'memory' if isinstance(exc, MemoryError) else 'stack'} "
+              f"({type(exc).__name__}); nothing more was written", file=sys.stderr)
+        return 2
+    except Exception as exc:    # a case no check foresaw: still one line, and the way to see more
+        if os.environ.get("WCOPT_TRACEBACK"):
+            raise
+        from .untrusted import printable
+        text = printable(" ".join(str(exc).split()))[:300]
+        print(f"wcopt: error: internal error {type(exc).__name__}: {text} (please report it; "
+              f"WCOPT_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # output piped into `head`: not an error of ours
         sys.stderr.close()
         return 0

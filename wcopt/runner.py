@@ -21,13 +21,14 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 
 from .errors import SimulationError, SpecError, WcoptError
 from .model import bundle_sha, load_model
 from .scenarios import expand
 from .search import run_points, solve_family
 
-__all__ = ["check_backend", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner"]
+__all__ = ["check_backend", "probe_scheduler", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner"]
 
 
 def check_backend(workers: int, backend: str | None, scheduler: str | None) -> str:
@@ -184,6 +185,35 @@ def _failures(backend: str, results):
         raise SimulationError(f"{backend}: a family failed in a worker: {type(exc).__name__}: {exc}") from None
 
 
+_WATCHING: list = []
+
+
+def _end_with_parent(poll_s: float = 1.0) -> None:
+    """In a loky worker: exit as soon as the process that started it is gone (once per process).
+
+    A driver killed with SIGKILL cannot stop its workers; loky keeps idle
+    workers alive for minutes, and a busy one would finish its family for
+    nobody. A daemon thread watches the parent pid and ends the worker.
+    """
+    if _WATCHING:
+        return
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(70)
+
+    _WATCHING.append(threading.Thread(target=watch, name="wcopt-parent-watch", daemon=True))
+    _WATCHING[0].start()
+
+
+def _loky_task(fn, spec, item, driver_pid: int):
+    if os.getpid() != driver_pid:     # joblib runs n_jobs=1 in the driver itself
+        _end_with_parent()
+    return fn(spec, item)
+
+
 class JoblibRunner:
     """Families in ``workers`` local loky processes."""
 
@@ -201,7 +231,79 @@ class JoblibRunner:
         import joblib
         run = joblib.Parallel(n_jobs=self.workers, backend="loky",
                               return_as="generator" if ordered else "generator_unordered")
-        yield from _failures(self.name, run(joblib.delayed(fn)(self.spec, it) for it in items))
+        yield from _failures(self.name, run(joblib.delayed(_loky_task)(fn, self.spec, it, os.getpid()) for it in items))
+
+
+#: Seconds a dask scheduler has to send its handshake (WCOPT_DASK_HANDSHAKE_S overrides).
+HANDSHAKE_S = 10.0
+
+
+def _tcp_address(scheduler: str) -> tuple[str, int] | None:
+    """(host, port) of a ``tcp://`` (or bare ``host:port``) address; None for other protocols."""
+    rest = scheduler[len("tcp://"):] if scheduler.startswith("tcp://") else scheduler
+    if "://" in rest:
+        return None
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SpecError(f"--scheduler {scheduler}: expected tcp://HOST:PORT")
+    return host.strip("[]"), int(port)
+
+
+def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> None:
+    """Check that a dask scheduler answers on ``scheduler`` before a client trusts it.
+
+    A dask server sends its handshake as soon as it accepts a connection: an
+    8-byte little-endian length, then a small message. A service that says
+    nothing (a plain TCP listener, an HTTP server) or says something else
+    (an SSH banner) is refused here, in one line; dask's own client would wait
+    without a limit, or read the banner as a length of exabytes.
+
+    Parameters
+    ----------
+    scheduler : str
+        ``tcp://HOST:PORT`` or ``HOST:PORT`` (other protocols are not probed).
+    timeout_s : float, optional
+        Seconds for the connection and the handshake (default
+        :data:`HANDSHAKE_S`, or ``$WCOPT_DASK_HANDSHAKE_S``).
+
+    Raises
+    ------
+    SpecError
+        Nothing listens, nothing is said in time, or what is said is not a
+        dask handshake.
+    """
+    import socket
+    import struct
+    address = _tcp_address(scheduler)
+    if address is None:
+        return
+    if timeout_s is None:
+        timeout_s = float(os.environ.get("WCOPT_DASK_HANDSHAKE_S", HANDSHAKE_S))
+    try:
+        with socket.create_connection(address, timeout=timeout_s) as sock:
+            sock.settimeout(timeout_s)
+            head = _recv_exactly(sock, 8)
+            (size,) = struct.unpack("<Q", head)
+            if not 8 <= size <= 1 << 20:
+                raise SpecError(f"--scheduler {scheduler}: the service there is not a dask scheduler "
+                                f"(it began with {head!r})")
+            _recv_exactly(sock, size)
+    except (socket.timeout, TimeoutError):
+        raise SpecError(f"--scheduler {scheduler}: no dask handshake within {timeout_s:g} s "
+                        "(is it a dask scheduler?)") from None
+    except OSError as exc:
+        raise SpecError(f"--scheduler {scheduler}: cannot connect to a dask scheduler: "
+                        f"{exc.strerror or exc}") from None
+
+
+def _recv_exactly(sock, n: int) -> bytes:
+    data = b""
+    while len(data) < n:
+        chunk = sock.recv(n - len(data))
+        if not chunk:
+            raise ConnectionError(0, "the connection closed during the handshake")
+        data += chunk
+    return data
 
 
 class DaskRunner:
@@ -217,6 +319,7 @@ class DaskRunner:
                             "(or pip install 'dask[distributed]')") from None
         self.spec, self.cluster, self.workers = None, None, workers
         if scheduler:
+            probe_scheduler(scheduler)
             try:
                 self.client = Client(scheduler, timeout="20s")
             except (OSError, ValueError, TypeError) as exc:   # TimeoutError is an OSError

@@ -32,8 +32,6 @@ memory between processes, which network file systems do not provide).
 from __future__ import annotations
 
 import datetime
-import errno
-import fcntl
 import json
 import math
 import numbers
@@ -49,6 +47,7 @@ from urllib.parse import quote
 from . import __version__
 from .codec import _decode_point, _decode_tree, _dumps, _encode_point, _encode_tree, decode_float, encode_float, point_key
 from .errors import SpecError
+from .outdir import acquire_lock
 
 __all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
            "encode_float", "decode_float", "point_key"]   # the codec, re-exported
@@ -289,35 +288,6 @@ def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
         raise _invalid(path, f"sqlite: {exc}") from None
 
 
-def _writer_pid(lock_path: Path) -> str:
-    try:
-        text = lock_path.read_text(encoding="ascii", errors="replace").strip()
-    except OSError:
-        return "unknown"
-    return text if text.isdigit() else "unknown"
-
-
-def _acquire_lock(lock_path: Path, path: Path) -> int:
-    try:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-    except OSError as exc:
-        raise SpecError(f"cannot create the lock file {lock_path} of store {path}: {exc.strerror}") from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as exc:
-        os.close(fd)
-        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-            raise SpecError(f"store {path} is in use by another wcopt process (pid {_writer_pid(lock_path)}); "
-                            "wait for it to finish or stop it, or use another output folder") from None
-        raise SpecError(f"cannot lock store {path} ({lock_path}): {exc.strerror}") from None
-    try:
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
-    except OSError:  # the pid is informational only
-        pass
-    return fd
-
-
 def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
     """Build a complete store under a temporary name, then link it into place."""
     for stale in path.parent.glob(f"{path.name}.creating-*"):  # left by a killed creator (we hold the lock)
@@ -535,7 +505,7 @@ class EvaluationStore:
             _check_magic(path)  # before creating a lock file next to a foreign file
         elif not create:
             raise SpecError(f"no evaluation store at {path}")
-        lock_fd = _acquire_lock(path.with_name(path.name + ".lock"), path)
+        lock_fd = acquire_lock(path.with_name(path.name + ".lock"), f"store {path}")
         conn = None
         try:
             if not path.exists():

@@ -286,13 +286,19 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
         epsilon or beta outside (0, 1), a bad seed, or no finished run in
         ``out_dir`` (the store is left as it is).
     """
-    from .export import strict_json, write_text_atomic
-    from .runner import open_runner, simulate_draws
+    from .outdir import writer
     n = sample_size(epsilon, beta)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"--seed {seed!r}: must be an integer >= 0")
+    with writer(out_dir, create=False):     # not while a run or another validation writes there
+        return _validate(Path(out_dir), n, epsilon, beta, seed, progress, workers, backend, scheduler)
+
+
+def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, progress,
+              workers: int, backend, scheduler) -> Validation:
+    from .export import strict_json, write_text_atomic
+    from .runner import open_runner, simulate_draws
     runner = open_runner(workers, backend, scheduler)
-    out_dir = Path(out_dir)
     try:
         campaign, setup, ts, store = _open_run(out_dir)
     except Exception:

@@ -55,6 +55,7 @@ from .confirm import Confirmation, confirm
 from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from .search import SubproblemResult, settings
 from .spec import Campaign, campaign_hash, locate_error
+from .outdir import prepare
 from .store import EvaluationStore
 from .thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
@@ -230,19 +231,6 @@ def kernel_identity(model) -> str:
     return nonlinear_identity(model)
 
 
-def _make_out_dir(out_dir: Path) -> None:
-    """Create the output folder, or one SpecError line (a file of that name, no permission, a full disk)."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise SpecError(f"--out {out_dir}: exists and is not a folder")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / f".wcopt-write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise SpecError(f"--out {out_dir}: cannot write there: {exc.strerror or exc}") from None
-
-
 def _check_rows(records, setup: _Setup, path: Path) -> list:
     """Store rows as the engine wrote them (per residual: sup, sup_t, wmin, wmin_t), or one SpecError line."""
     n = len(setup.model.residuals)
@@ -256,7 +244,7 @@ def _check_rows(records, setup: _Setup, path: Path) -> list:
 
 
 def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path: Path, quick: bool):
-    _make_out_dir(out_dir)
+    prepare(out_dir)
     store = EvaluationStore.open(out_dir / "store.sqlite", setup.store_hash, campaign.name)
     # what `wcopt report OUT` needs to rebuild everything from the store alone
     try:
