@@ -52,3 +52,27 @@ def test_too_many_local_workers_are_refused(tmp_path):
         res = _cli("run", DATA / "tiny.yaml", "--out", tmp_path / backend, "--workers", n, "--backend", backend)
         assert res.returncode == 2 and f"--workers {n}: more local processes" in res.stderr
         assert not (tmp_path / backend).exists()
+
+
+def test_a_run_whose_rows_do_not_fit_in_memory_is_refused(tmp_path):
+    out = tmp_path / "o"
+    res = _cli("run", DATA / "tiny.yaml", "--out", out, WCOPT_MAX_MEMORY_GIB="0.0001")
+    assert res.returncode == 2 and "GiB of memory when its bounds are computed" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_the_row_estimate_bounds_the_rows_a_run_reads_back(tmp_path):
+    import tracemalloc
+    from wcopt.budget import row_bytes
+    from wcopt.store import EvaluationStore
+    out = tmp_path / "o"
+    assert _cli("run", DATA / "tiny.yaml", "--out", out, "--quick", "--no-report").returncode == 0
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        n = st.count()
+        tracemalloc.start()
+        rows = st.evaluations()
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    n_residuals = len(rows[0].values["sup"]) if isinstance(rows[0].values, dict) else None
+    assert n > 20 and n_residuals
+    assert peak / n <= row_bytes(n_residuals) <= 2 * peak / n     # an upper bound, not a wild one

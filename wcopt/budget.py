@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 from .errors import SpecError
 
-__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "RunEstimate", "run_estimate", "check_run", "check_trace_memory",
+__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
            "check_workers", "max_local_workers"]
 
 #: Simulations one `wcopt run` may commit without being told more.
 MAX_SIMULATIONS = 20_000_000
-#: Memory [GiB] one batch of traces may take without being told more.
+#: Memory [GiB] one batch of traces, or one run's rows, may take without being told more.
 MAX_MEMORY_GIB = 4.0
 
 
@@ -45,10 +45,19 @@ class RunEstimate:
         under every search seed, and the confirmation.
     subproblems : int
         Subproblems of the campaign.
+    memory_bytes : int
+        Memory the run's rows take when its bounds are computed from them
+        (all rows are read at once), :func:`row_bytes` each.
     """
 
     simulations: int
     subproblems: int
+    memory_bytes: int
+
+
+def row_bytes(n_residuals: int) -> int:
+    """Peak memory [bytes] of one store row read back: measured ~3.0 kB with 7 residuals (paper.yaml)."""
+    return 1000 + 300 * n_residuals
 
 
 def run_estimate(n_subproblems: int, n_residuals: int, cfg, coverage) -> RunEstimate:
@@ -56,7 +65,8 @@ def run_estimate(n_subproblems: int, n_residuals: int, cfg, coverage) -> RunEsti
     per_point = len(cfg.seeds)
     restarts = sum(cfg.budget * 2 ** max(0, k - 1) for k in range(cfg.max_restarts))
     confirm = 2 * n_residuals * coverage.candidates * coverage.realizations if cfg.confirm else 0
-    return RunEstimate(int(n_subproblems * restarts * per_point + confirm), int(n_subproblems))
+    simulations = int(n_subproblems * restarts * per_point + confirm)
+    return RunEstimate(simulations, int(n_subproblems), simulations * row_bytes(n_residuals))
 
 
 def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> None:
@@ -67,6 +77,12 @@ def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> No
                         f"({estimate.subproblems} subproblems), more than the limit of {int(limit):,}; "
                         "lower optimizer.budget, max_restarts or noise.realizations, or raise the limit "
                         "(--max-simulations N or WCOPT_MAX_SIMULATIONS)")
+    memory = _limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
+    if estimate.memory_bytes > memory * 2**30:
+        raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations, whose rows would "
+                        f"need about {estimate.memory_bytes / 2**30:,.1f} GiB of memory when its bounds are "
+                        f"computed, more than the limit of {memory:g} GiB; lower optimizer.budget, max_restarts "
+                        "or noise.realizations, or raise the limit (WCOPT_MAX_MEMORY_GIB)")
 
 
 def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scenarios: int = 1) -> int:
