@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from .errors import SpecError
 
-__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
+__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
            "check_workers", "max_local_workers"]
 
 #: Simulations one `wcopt run` may commit without being told more.
@@ -24,13 +24,14 @@ MAX_SIMULATIONS = 20_000_000
 MAX_MEMORY_GIB = 4.0
 
 
-def _limit(name: str, default: float) -> float:
+def env_limit(name: str, default: float) -> float:
+    """A positive limit from the environment variable ``name`` (default ``default``), or one SpecError line."""
     try:
         v = float(os.environ.get(name, default))
     except ValueError:
         raise SpecError(f"{name}={os.environ[name]!r}: expected a number") from None
-    if not v > 0:
-        raise SpecError(f"{name}={v:g}: must be > 0")
+    if not (v > 0 and math.isfinite(v)):
+        raise SpecError(f"{name}={v:g}: must be a finite number > 0")
     return v
 
 
@@ -71,13 +72,13 @@ def run_estimate(n_subproblems: int, n_residuals: int, cfg, coverage) -> RunEsti
 
 def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> None:
     """Refuse a run that may exceed the simulation budget, with the figure and the limit."""
-    limit = max_simulations if max_simulations is not None else _limit("WCOPT_MAX_SIMULATIONS", MAX_SIMULATIONS)
+    limit = max_simulations if max_simulations is not None else env_limit("WCOPT_MAX_SIMULATIONS", MAX_SIMULATIONS)
     if estimate.simulations > limit:
         raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations "
                         f"({estimate.subproblems} subproblems), more than the limit of {int(limit):,}; "
                         "lower optimizer.budget, max_restarts or noise.realizations, or raise the limit "
                         "(--max-simulations N or WCOPT_MAX_SIMULATIONS)")
-    memory = _limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
+    memory = env_limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
     if estimate.memory_bytes > memory * 2**30:
         raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations, whose rows would "
                         f"need about {estimate.memory_bytes / 2**30:,.1f} GiB of memory when its bounds are "
@@ -101,7 +102,7 @@ def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scena
         raise SpecError(f"--duration {duration_s!r}: must be a finite number > 0 [s]")
     frames = math.floor(duration_s / frame_s) + 1
     need = frames * n_series * n_scenarios * 8 * 2
-    limit = _limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
+    limit = env_limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
     if need > limit * 2**30:
         raise SpecError(f"--duration {duration_s:g} s: {frames:,} frames of {frame_s:g} s would need about "
                         f"{need / 2**30:,.1f} GiB of traces, more than the limit of {limit:g} GiB "

@@ -11,10 +11,13 @@ scheduler, never a traceback); 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
-import os
 import math
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +29,17 @@ __all__ = ["main", "build_parser"]
 
 
 # ------------------------------------------------------------------ run
+#: Where ``--json`` output goes: the standard output main() was called with (everything else that
+#: prints meanwhile, a model's own text included, goes to stderr).
+_JSON_OUT: list = []
+
+
+def _emit_json(data) -> None:
+    """Print ``data`` as strict JSON on the command's standard output."""
+    from .export import strict_json
+    print(json.dumps(strict_json(data), indent=1, allow_nan=False), file=_JSON_OUT[-1] if _JSON_OUT else sys.stdout)
+
+
 def _print_evidence(ts) -> None:
     """Unconverged bounds, and the proven brackets [found, proven] with their widths, under the table."""
     for r in ts.residuals:
@@ -63,12 +77,12 @@ def _cmd_run(args) -> int:
     yml = out / "thresholds.yaml"
     if args.json:
         from .export import strict_json
-        print(json.dumps(strict_json({
+        _emit_json(strict_json({
             "out": str(out), "thresholds_file": str(yml), "files": [str(p) for p in written],
             "all_feasible": ts.all_feasible,
             "residuals": {r.residual: {k: v for k, v in r.to_dict().items() if not k.startswith("witness")}
                           for r in ts.residuals},
-        }), indent=1, allow_nan=False))
+        }))
     else:
         print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")
         for r in ts.residuals:
@@ -86,7 +100,7 @@ def _cmd_signatures(args) -> int:
 
     report = analyze(load_linear_model(args.model, command="wcopt signatures"))
     if args.json:
-        print(json.dumps(report.to_dict(), indent=1))
+        _emit_json(report.to_dict())
     else:
         print(report.format_text())
     return 0
@@ -268,7 +282,7 @@ def _cmd_simulate(args) -> int:
                           "replayed": got, "identical": same}
     if args.json:
         from .export import strict_json
-        print(json.dumps(strict_json(res), indent=1, allow_nan=False))
+        _emit_json(strict_json(res))
         return 0 if same else 1
     print(f"scenario: {scenario.describe()}")
     print(f"fired: {', '.join(res['fired']) or '(none)'}; isolated: {res['isolated']}; "
@@ -324,7 +338,7 @@ def _cmd_gate(args) -> int:
             raise SpecError(f"--junit {path}: cannot write: {exc.strerror or exc}") from None
     if args.json:
         d = {"new_file": str(args.new), "baseline_file": str(args.baseline), **report.to_dict()}
-        print(json.dumps(d, indent=1, allow_nan=False))
+        _emit_json(d)
     else:
         print(format_gate(report), end="")
     return 0 if report.passed else 1
@@ -376,7 +390,7 @@ def _cmd_detectability(args) -> int:
     d = detectability(model, thresholds, variants=variants, duration_s=args.duration)
     if args.json:
         from .export import strict_json
-        print(json.dumps(strict_json(d.to_dict()), indent=1, allow_nan=False))
+        _emit_json(strict_json(d.to_dict()))
     else:
         print(d.format(), end="")
     return 0
@@ -391,7 +405,7 @@ def _cmd_validate(args) -> int:
                  progress=lambda m: None if (args.quiet or args.json) else print(f"wcopt: {m}", file=sys.stderr),
                  workers=args.workers, backend=args.backend, scheduler=args.scheduler)
     if args.json:
-        print(json.dumps(strict_json(v.to_dict()), indent=1, allow_nan=False))
+        _emit_json(strict_json(v.to_dict()))
         return 1 if v.crossings else 0
     print(f"{'residual':8} {'unit':6} {'J^f':>10} {'max θ':>10} {'>J^f':>5} {'≥J_th':>5}   "
           f"{'J^d':>10} {'min θ':>10} {'<J^d':>5} {'<J_th':>5}")
@@ -427,11 +441,20 @@ def _cmd_migrate(args) -> int:
 
 
 # ------------------------------------------------------------------ parser
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one ``wcopt: error:`` line (exit 2) like every other error."""
+
+    def error(self, message: str):
+        from .untrusted import printable
+        print(f"wcopt: error: {self.prog}: {printable(message)} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``wcopt`` command."""
-    p = argparse.ArgumentParser(prog="wcopt", description="Certified worst-case alarm thresholds for residual filters.")
+    p = _Parser(prog="wcopt", description="Certified worst-case alarm thresholds for residual filters.")
     p.add_argument("--version", action="version", version=f"wcopt {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     r = sub.add_parser("run", help="run a threshold campaign", description="Compute J^f, J^d, thresholds and margins.")
@@ -552,31 +575,86 @@ def main(argv=None) -> int:
     """Entry point; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
+    previous = _watch_sigint(interrupted)
     try:
+        if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
+            _JSON_OUT.append(stdout)
+            with contextlib.redirect_stdout(sys.stderr):
+                return int(args.func(args) or 0)
         return int(args.func(args) or 0)
     except WcoptError as exc:
-        from .untrusted import printable     # names and units from files never reach the terminal raw
-        for line in str(exc).splitlines() or ["error"]:
-            print(f"wcopt: error: {printable(line)}", file=sys.stderr)
+        _error(str(exc))
         return 2
-    except KeyboardInterrupt:
-        print("wcopt: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        if interrupted:
+            print("wcopt: interrupted", file=sys.stderr)
+            return 130
+        _error(_unforeseen(exc))       # raised by code, not by Ctrl-C
+        return 2
     except (MemoryError, RecursionError) as exc:
-        print(f"wcopt: error: out of {'memory' if isinstance(exc, MemoryError) else 'stack'} "
-              f"({type(exc).__name__}); nothing more was written", file=sys.stderr)
-        return 2
-    except Exception as exc:    # a case no check foresaw: still one line, and the way to see more
-        if os.environ.get("WCOPT_TRACEBACK"):
-            raise
-        from .untrusted import printable
-        text = printable(" ".join(str(exc).split()))[:300]
-        print(f"wcopt: error: internal error {type(exc).__name__}: {text} (please report it; "
-              f"WCOPT_TRACEBACK=1 shows where)", file=sys.stderr)
+        _error(f"out of {'memory' if isinstance(exc, MemoryError) else 'stack'} ({type(exc).__name__}); "
+               "nothing more was written")
         return 2
     except BrokenPipeError:  # output piped into `head`: not an error of ours
         sys.stderr.close()
         return 0
+    except BaseException as exc:    # SystemExit from a model, or a case no check foresaw: still one line
+        if os.environ.get("WCOPT_TRACEBACK"):
+            raise
+        _error(_unforeseen(exc))
+        return 2
+    finally:
+        sys.stdout = stdout
+        del _JSON_OUT[depth:]
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _error(text: str) -> None:
+    """Print ``text`` as one ``wcopt: error:`` line, control characters made visible."""
+    from .untrusted import printable     # names and units from files never reach the terminal raw
+    lines = [" ".join(x.split()) for x in text.splitlines() if x.strip()] or ["error"]
+    line = lines[0] + (f" (and: {'; '.join(lines[1:])})" if len(lines) > 1 else "")
+    print(f"wcopt: error: {printable(line)[:2000]}", file=sys.stderr)
+
+
+def _unforeseen(exc: BaseException) -> str:
+    """One line for an exception no check caught: the model's code that raised it, or an internal error."""
+    text = " ".join(str(exc).split())[:300]
+    kind = type(exc).__name__ if not isinstance(exc, SystemExit) else f"exit({exc.code!r})"
+    frame = _model_frame(exc)
+    if frame is not None:
+        return (f"{frame.filename}:{frame.lineno}: the model's code (in {frame.name}) raised {kind}"
+                + (f": {text}" if text and not isinstance(exc, SystemExit) else ""))
+    return f"internal error {kind}: {text} (please report it; WCOPT_TRACEBACK=1 shows where)"
+
+
+def _model_frame(exc: BaseException):
+    """The innermost traceback frame in a file that is neither wcopt's nor Python's nor an installed package's."""
+    import sysconfig
+    import traceback
+    own = Path(__file__).resolve().parent
+    libs = {Path(sysconfig.get_paths()[k]).resolve() for k in ("stdlib", "platstdlib", "purelib", "platlib")}
+    for frame in reversed(traceback.extract_tb(exc.__traceback__)):
+        if frame.filename.startswith("<"):
+            continue
+        path = Path(frame.filename).resolve()
+        if own not in path.parents and not any(lib in path.parents for lib in libs):
+            return frame
+    return None
+
+
+def _watch_sigint(seen: list):
+    """Note a real SIGINT (Ctrl-C) before raising KeyboardInterrupt; returns the previous handler, or None."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return None
+
+    def on_sigint(signum, frame):
+        seen.append(signum)
+        raise KeyboardInterrupt
+    return signal.signal(signal.SIGINT, on_sigint)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -36,7 +36,7 @@ import numpy as np
 
 from .errors import SpecError
 
-__all__ = ["Parameter", "Kind", "FaultInput", "OperatingPoint", "Declaration", "Scenario", "BatchOutput",
+__all__ = ["text_problems", "Parameter", "Kind", "FaultInput", "OperatingPoint", "Declaration", "Scenario", "BatchOutput",
            "CONTRACT_PARAMETERS", "Batch", "check_batch", "check_diverged", "window_frames", "parameter_matrix",
            "check_model"]
 
@@ -453,5 +453,35 @@ def check_model(model, where: str) -> None:
             problems.append(f"parameter {p.name!r}: nominal {p.nominal} outside [{p.lower}, {p.upper}]")
     problems += [f"fault kind {k.name!r} has no parameter 'onset_s'" for k in decl.fault_kinds
                  if "onset_s" not in [p.name for p in k.parameters]]
+    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v in (-1, 0, 1)
+               for v in np.asarray(model.designed, dtype=object).ravel()):
+        problems.append("designed matrix entries must be the integers -1, 0 or 1")
+    problems += _name_problems(model)
     if problems:
         raise ModelError(f"{where}: " + "; ".join(problems))
+
+
+def _name_problems(model) -> list:
+    """Names and units of a contract model that would not print as themselves."""
+    decl = model.declaration
+    kinds = list(decl.maneuvers) + list(decl.fault_kinds)
+    texts = [("residual", n) for n in model.residuals] + [("unit", u) for u in model.residual_units]
+    texts += [("fault", n) for n in model.faults] + [("kind", k.name) for k in kinds]
+    for p in list(decl.parameters) + [p for k in kinds for p in k.parameters]:
+        texts += [("parameter", p.name), ("unit", p.unit)]
+    return text_problems(texts)
+
+
+def text_problems(texts) -> list:
+    """Problems of ``(what, text)`` pairs: not text, empty (a unit may be), over 64 characters, control characters.
+
+    A model's names and units reach the terminal, the report and the
+    thresholds file as they are, so they are refused when they would not
+    print as themselves.
+    """
+    bad = []
+    for what, text in texts:
+        if not isinstance(text, str) or len(text) > 64 or (what != "unit" and not text) or \
+                any(not ch.isprintable() for ch in text):
+            bad.append(f"{what} name {text!r} must be printable text of at most 64 characters")
+    return bad[:3] + ([f"... and {len(bad) - 3} more"] if len(bad) > 3 else [])

@@ -13,7 +13,6 @@ import hashlib
 import importlib.util
 import io
 import math
-import os
 import re
 import signal
 import sys
@@ -181,7 +180,8 @@ def _guarded(where: str):
     ``exit(0)`` would end wcopt with success and nothing written.
     """
     out = io.StringIO()
-    limit = float(os.environ.get("WCOPT_MODEL_TIMEOUT", MODEL_TIMEOUT_S))
+    from .budget import env_limit
+    limit = env_limit("WCOPT_MODEL_TIMEOUT", MODEL_TIMEOUT_S)
     alarm = hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
 
     def expire(signum, frame):
@@ -189,7 +189,7 @@ def _guarded(where: str):
 
     old = signal.signal(signal.SIGALRM, expire) if alarm else None
     if alarm:
-        signal.setitimer(signal.ITIMER_REAL, limit)
+        signal.setitimer(signal.ITIMER_REAL, min(limit, 1e8))   # setitimer refuses larger
     try:
         with contextlib.redirect_stdout(out):
             yield
@@ -197,7 +197,9 @@ def _guarded(where: str):
         raise
     except SystemExit as exc:
         raise ModelError(f"{where}: called exit({exc.code!r}); a model must return, not exit") from None
-    except Exception as exc:  # a model file's own bug: report, don't trace
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # a model file's own bug (GeneratorExit, its own BaseException too): report
         raise ModelError(f"{where}: failed: {type(exc).__name__}: {' '.join(str(exc).split())}") from None
     finally:
         if alarm:
@@ -257,18 +259,32 @@ def load_linear_model(ref: str, base: Path | None = None, command: str = "this c
     if not isinstance(model, LinearModel):
         raise ModelError(f"{where} returned {type(model).__name__}: {command} needs a linear model "
                          f"(a function returning wcopt.model.LinearModel; name it as FILE.py:function)")
-    try:  # build once at nominal so that a broken model fails here, by name
+    return _checked_linear(model, where)
+
+
+def _checked_linear(model: LinearModel, where: str) -> LinearModel:
+    """``model`` built once at nominal, so that a broken one fails here, by name."""
+    from .contract import text_problems
+    with _guarded(where):      # the model's own code: its plant and its filters
         plant = model.plant()
         bank = model.filter_bank()
+    try:
         bank.check_against(plant)
     except ModelError as exc:
         raise ModelError(f"{where}: {exc}") from None
-    designed = np.asarray(model.designed)
+    designed = np.asarray(model.designed, dtype=object)
+    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v in (-1, 0, 1)
+               for v in designed.ravel()):
+        raise ModelError(f"{where}: designed matrix entries must be the integers -1, 0 or 1")
     if designed.shape != (bank.n_residuals, len(plant.inputs["f"])):
         raise ModelError(f"{where}: designed matrix has shape {designed.shape}, expected "
                          f"({bank.n_residuals}, {len(plant.inputs['f'])})")
     if len(model.thresholds) != bank.n_residuals:
         raise ModelError(f"{where}: {len(model.thresholds)} thresholds for {bank.n_residuals} residuals")
+    problems = text_problems([("residual", n) for n in bank.residuals] + [("fault", n) for n in plant.inputs["f"]]
+                             + [("unit", u) for u in model.residual_units])
+    if problems:
+        raise ModelError(f"{where}: " + "; ".join(problems))
     return model
 
 
@@ -299,7 +315,7 @@ def load_model(ref: str, base: Path | None = None):
     model, where = _build(ref, base)
     if isinstance(model, LinearModel):
         from .adapter import LinearAdapter
-        model = LinearAdapter(load_linear_model(ref, base))
+        model = LinearAdapter(_checked_linear(model, where))
     elif not isinstance(model, NonlinearModel):
         raise ModelError(f"{where} returned {type(model).__name__}, expected a wcopt.model.LinearModel or "
                          f"wcopt.nonlinear.NonlinearModel")

@@ -278,7 +278,8 @@ def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> None:
     if address is None:
         return
     if timeout_s is None:
-        timeout_s = float(os.environ.get("WCOPT_DASK_HANDSHAKE_S", HANDSHAKE_S))
+        from .budget import env_limit
+        timeout_s = env_limit("WCOPT_DASK_HANDSHAKE_S", HANDSHAKE_S)
     try:
         with socket.create_connection(address, timeout=timeout_s) as sock:
             sock.settimeout(timeout_s)
