@@ -15,11 +15,13 @@ from dataclasses import dataclass
 
 from .errors import SpecError
 
-__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
+__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "MAX_FAMILIES", "check_families", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
            "check_workers", "max_local_workers"]
 
 #: Simulations one `wcopt run` may commit without being told more.
 MAX_SIMULATIONS = 20_000_000
+#: Families (scenario classes) one campaign may expand into without being told more.
+MAX_FAMILIES = 100_000
 #: Memory [GiB] one batch of traces, or one run's rows, may take without being told more.
 MAX_MEMORY_GIB = 4.0
 
@@ -108,6 +110,15 @@ def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scena
                         f"{need / 2**30:,.1f} GiB of traces, more than the limit of {limit:g} GiB "
                         "(WCOPT_MAX_MEMORY_GIB)")
     return frames
+
+
+def check_families(n: int) -> None:
+    """Refuse a campaign whose discrete choices multiply into more than the family limit, before listing them."""
+    limit = env_limit("WCOPT_MAX_FAMILIES", MAX_FAMILIES)
+    if n > limit:
+        raise SpecError(f"this campaign expands into {n:,} families (its operating points, parameter sets, "
+                        f"manoeuvre and fault choices multiplied), more than the limit of {int(limit):,}; give "
+                        "ranges ({min, max}) instead of long lists of values, or raise the limit (WCOPT_MAX_FAMILIES)")
 
 
 def max_local_workers() -> int:

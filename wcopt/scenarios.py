@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ModelError, SpecError
+from .budget import check_families
 
 __all__ = ["Family", "Subproblem", "expand", "designed_matrix", "point_parameters", "onset_parameter"]
 
@@ -251,12 +252,15 @@ def _families(campaign, model) -> list[Family]:
     params = _assign(campaign.parameters, decl.parameters, "parameters")
     maneuvers = _maneuver_options(campaign, decl)
     faults = [fo for jf, flt in enumerate(campaign.faults) for fo in _fault_options(campaign, decl, jf, flt)]
+    cells = _cells(campaign.operating_points, decl)
+    check_families(len(cells) * len(params) * sum(len(mopts) for _, mopts in maneuvers)
+                   * (1 + sum(len(fo[4]) for fo in faults)))      # before enumerating them
     families = []
 
     def name(*parts):
         return "/".join(p.lstrip(",") for p in parts if p)
 
-    for (cell, cfix, _), (plab, pfix, pvars) in itertools.product(_cells(campaign.operating_points, decl), params):
+    for (cell, cfix, _), (plab, pfix, pvars) in itertools.product(cells, params):
         for mlab, mopts in maneuvers:
             for mset, mfix, mvars in mopts:
                 fixed = {**cfix, **base, **pfix, **mfix}

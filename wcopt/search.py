@@ -162,6 +162,8 @@ class Settings:
         Noise seeds of every searched point.
     confirm : bool
         Whether the bounds are confirmed with fresh noise (:mod:`wcopt.confirm`).
+    quick : bool
+        A quick run (``--quick``): no proof either.
     """
 
     budget: int
@@ -171,6 +173,7 @@ class Settings:
     polish: bool
     seeds: tuple
     confirm: bool
+    quick: bool = False
 
 
 def settings(campaign: Campaign, quick: bool) -> Settings:
@@ -181,7 +184,7 @@ def settings(campaign: Campaign, quick: bool) -> Settings:
     """
     opt, seeds = campaign.optimizer, campaign.noise.search_seeds
     if quick:
-        return Settings(min(opt.budget, 12), 1, 1, opt.tolerance, False, seeds[:1], False)
+        return Settings(min(opt.budget, 12), 1, 1, opt.tolerance, False, seeds[:1], False, True)
     random = campaign.noise.scale > 0      # without noise one realization is all there is
     return Settings(opt.budget, opt.restarts, opt.max_restarts, opt.tolerance, opt.polish,
                     seeds if random else seeds[:1], random)

@@ -19,10 +19,10 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Literal, Optional, Union, get_args
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import SpecError
 
@@ -32,6 +32,18 @@ __all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_coercion(cls, v, info):
+        """A number is a number and a boolean a boolean: no ``true`` for 1.0, no ``'60'`` for 60."""
+        field = cls.model_fields.get(info.field_name)
+        kinds = set(get_args(field.annotation)) | {field.annotation} if field is not None else set()
+        if kinds & {float, int} and bool not in kinds and isinstance(v, (bool, str)):
+            raise ValueError(f"expected a number, got {v!r}")
+        if kinds & {bool} and not kinds & {float, int, str} and not isinstance(v, bool):
+            raise ValueError(f"expected true or false, got {v!r}")
+        return v
 
 
 class Distribution(_Strict):

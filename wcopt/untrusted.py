@@ -27,11 +27,13 @@ import yaml
 
 from .errors import SpecError
 
-__all__ = ["MAX_BYTES", "MAX_DEPTH", "read_text", "load_yaml", "load_json", "printable"]
+__all__ = ["MAX_BYTES", "MAX_DEPTH", "MAX_NODES", "read_text", "load_yaml", "load_json", "printable"]
 
 #: Largest file read [bytes] (a campaign is a few kB, a thresholds file some 100 kB).
 MAX_BYTES = 16 * 2**20
 #: Deepest nesting accepted (a campaign or thresholds file needs fewer than 10 levels).
+#: Most values a file may hold, its YAML aliases expanded.
+MAX_NODES = 1_000_000
 MAX_DEPTH = 64
 
 _CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
@@ -85,16 +87,24 @@ def _nesting(text: str) -> int:
     return deepest
 
 
-def _tree_depth(tree) -> int:
-    deepest, todo = 0, [(tree, 1)]
-    while todo:
+def _tree_shape(tree, max_nodes: int) -> tuple[int, int]:
+    """(nodes, depth) of a parsed tree, counting a shared (aliased) node each time it is reached.
+
+    Stops counting past ``max_nodes``: a YAML alias bomb ("billion laughs")
+    is small as text and as objects, but expands exponentially for anything
+    that walks it (validation, hashing, JSON).
+    """
+    nodes, deepest, todo = 0, 0, [(tree, 1)]
+    while todo and nodes <= max_nodes:
         node, d = todo.pop()
+        nodes += 1
         deepest = max(deepest, d)
         if isinstance(node, dict):
             todo += [(v, d + 1) for v in node.values()]
+            nodes += len(node)      # the keys
         elif isinstance(node, (list, tuple)):
             todo += [(v, d + 1) for v in node]
-    return deepest
+    return nodes, deepest
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -136,8 +146,11 @@ def load_yaml(path, what: str = "YAML file", max_bytes: int = MAX_BYTES):
         raise SpecError(f"{path}: invalid YAML: {printable(' '.join(str(exc).split()))}") from None
     except RecursionError:
         raise SpecError(f"{path}: not a {what}: nested too deeply") from None
-    if _tree_depth(data) > MAX_DEPTH:
+    nodes, depth = _tree_shape(data, MAX_NODES)
+    if depth > MAX_DEPTH:
         raise SpecError(f"{path}: not a {what}: nested more than {MAX_DEPTH} levels deep")
+    if nodes > MAX_NODES:
+        raise SpecError(f"{path}: not a {what}: more than {MAX_NODES:,} values once its aliases are expanded")
     return data, text
 
 

@@ -451,7 +451,7 @@ def _proofs(setup: _Setup, campaign: Campaign, cfg) -> dict:
     """
     if getattr(setup.model, "linear", None) is None:
         return {}
-    if not cfg.confirm and campaign.noise.scale > 0:
+    if cfg.quick:
         return {(j, side): (None, "not proven: quick run") for j in range(len(setup.model.residuals))
                 for side in ("false", "detect")}
     out = {}
