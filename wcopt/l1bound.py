@@ -747,6 +747,11 @@ def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1
     """
     if getattr(model, "linear", None) is None:
         raise TypeError("prove_bracket needs a wcopt.adapter.LinearAdapter (a linear model)")
+    with np.errstate(all="ignore"):     # inf * 0 from a huge box gives nan: a bound "not proven", not a warning
+        return _prove_bracket(model, campaign, families, S, p, rtol, max_boxes)
+
+
+def _prove_bracket(model, campaign, families, S, p, rtol, max_boxes) -> tuple:
     duration_s = float(campaign.duration_s)
     t = time_grid(duration_s, float(model.frame_s))
     plant = model.linear.plant()
@@ -791,6 +796,8 @@ def _side(prover, fams, j, cols, z, side, affine, rtol, max_boxes):
         results.append((value, fid, parts, ok))
     pick = max(results, key=lambda r: r[0]) if side == "false" else min(results, key=lambda r: r[0])
     value, fid, parts, _ = pick
+    if not math.isfinite(value) or any(not math.isfinite(r[0]) for r in results):
+        return None, "not proven: the bound is not finite (a box or amplitude too large)", fid, (), n_total
     loose = [r for r in results if not r[3]]
     why = f"not converged within {max_boxes} sub-boxes: a looser, still sound, bound" if loose else ""
     if side == "false":

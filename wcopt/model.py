@@ -281,6 +281,10 @@ def _checked_linear(model: LinearModel, where: str) -> LinearModel:
                          f"({bank.n_residuals}, {len(plant.inputs['f'])})")
     if len(model.thresholds) != bank.n_residuals:
         raise ModelError(f"{where}: {len(model.thresholds)} thresholds for {bank.n_residuals} residuals")
+    bad_std = {k: v for k, v in dict(model.noise_std).items()
+               if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not 0 <= v < math.inf}
+    if bad_std:
+        raise ModelError(f"{where}: noise_std must be finite numbers >= 0, got {bad_std}")
     problems = text_problems([("residual", n) for n in bank.residuals] + [("fault", n) for n in plant.inputs["f"]]
                              + [("unit", u) for u in model.residual_units])
     if problems:
