@@ -52,12 +52,26 @@ margin     j_detect - j_false; a threshold exists iff margin > 0.
 
 __version__ = "0.1.0"
 
-from .api import run, write_outputs  # noqa: E402
-from .contract import Declaration, FaultInput, Kind, OperatingPoint, Parameter, Scenario  # noqa: E402
-from .export import read_thresholds  # noqa: E402
-from .model import LinearModel, load_model  # noqa: E402
-from .spec import Campaign, load_campaign  # noqa: E402
-from .thresholds import ThresholdSet  # noqa: E402
+#: Where each public name lives: imported on first use (PEP 562), so that ``wcopt --help`` and a
+#: Ctrl-C at start-up do not wait for numpy, casadi and sympy.
+_EXPORTS = {"run": "api", "write_outputs": "api", "Declaration": "contract", "FaultInput": "contract",
+            "Kind": "contract", "OperatingPoint": "contract", "Parameter": "contract", "Scenario": "contract",
+            "read_thresholds": "export", "LinearModel": "model", "load_model": "model", "Campaign": "spec",
+            "load_campaign": "spec", "ThresholdSet": "thresholds"}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        import importlib
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'wcopt' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_EXPORTS))
+
 
 __all__ = ["__version__", "run", "write_outputs", "load_campaign", "load_model", "read_thresholds",
            "ThresholdSet", "Campaign", "LinearModel", "Declaration", "Parameter", "Kind", "FaultInput",

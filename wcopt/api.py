@@ -35,13 +35,20 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True) -> list[Path]:
     list of Path
         The files written.
     """
+    from .errors import SpecError
     from .export import format_report, plot_margins, write_text_atomic, write_thresholds
     out = Path(out)
-    written = [write_thresholds(ts, out / "thresholds.yaml"), write_text_atomic(out / "report.md", format_report(ts))]
-    written.append(plot_margins(ts, out / "margins.png"))
-    if report:
-        from .report import write_report_html
-        written.insert(0, write_report_html(out))
+    try:
+        written = [write_thresholds(ts, out / "thresholds.yaml"),
+                   write_text_atomic(out / "report.md", format_report(ts)), plot_margins(ts, out / "margins.png")]
+        if report:
+            from .report import write_report_html
+            written.insert(0, write_report_html(out))
+    except SpecError as exc:
+        if not (out / "store.sqlite").is_file():
+            raise
+        raise SpecError(f"{exc}; the store holds the finished run: once there is room, `wcopt report {out}` "
+                        "or the same `wcopt run` writes the outputs again, without simulating") from None
     return written
 
 

@@ -299,6 +299,7 @@ def _cmd_simulate(args) -> int:
 
 def _plot_simulation(out, thresholds, residuals, units, path) -> None:
     from matplotlib.figure import Figure
+    from .export import save_figure
 
     n = len(residuals)
     fig = Figure(figsize=(9, 1.5 * n + 0.8))
@@ -315,7 +316,7 @@ def _plot_simulation(out, thresholds, residuals, units, path) -> None:
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path)
 
 
 # ------------------------------------------------------------------ gate
@@ -331,11 +332,8 @@ def _cmd_gate(args) -> int:
     new = load_thresholds(args.new)
     report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged, args.allow)
     if args.junit:
-        path = Path(args.junit)
-        try:
-            path.write_text(junit_xml(report, time.perf_counter() - t0), encoding="utf-8")
-        except OSError as exc:
-            raise SpecError(f"--junit {path}: cannot write: {exc.strerror or exc}") from None
+        from .export import write_text_atomic
+        write_text_atomic(Path(args.junit), junit_xml(report, time.perf_counter() - t0))
     if args.json:
         d = {"new_file": str(args.new), "baseline_file": str(args.baseline), **report.to_dict()}
         _emit_json(d)
@@ -447,7 +445,16 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         from .untrusted import printable
         print(f"wcopt: error: {self.prog}: {printable(message)} (see {self.prog} --help)", file=sys.stderr)
-        raise SystemExit(2)
+        raise _UsageExit(2)
+
+    def exit(self, status=0, message=None):
+        if message:
+            print(message, end="", file=sys.stderr)
+        raise _UsageExit(status)
+
+
+class _UsageExit(SystemExit):
+    """argparse's own exit (``--help``, ``--version``, a usage error): passed through main()."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -573,42 +580,46 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
     previous = _watch_sigint(interrupted)
     try:
+        args = build_parser().parse_args(argv)
         if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
             _JSON_OUT.append(stdout)
             with contextlib.redirect_stdout(sys.stderr):
                 return int(args.func(args) or 0)
         return int(args.func(args) or 0)
-    except WcoptError as exc:
-        _error(str(exc))
-        return 2
-    except KeyboardInterrupt as exc:
-        if interrupted:
-            print("wcopt: interrupted", file=sys.stderr)
-            return 130
-        _error(_unforeseen(exc))       # raised by code, not by Ctrl-C
-        return 2
-    except (MemoryError, RecursionError) as exc:
-        _error(f"out of {'memory' if isinstance(exc, MemoryError) else 'stack'} ({type(exc).__name__}); "
-               "nothing more was written")
-        return 2
     except BrokenPipeError:  # output piped into `head`: not an error of ours
         sys.stderr.close()
         return 0
-    except BaseException as exc:    # SystemExit from a model, or a case no check foresaw: still one line
-        if os.environ.get("WCOPT_TRACEBACK"):
+    except _UsageExit:
+        raise
+    except BaseException as exc:
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)) and os.environ.get("WCOPT_TRACEBACK"):
             raise
-        _error(_unforeseen(exc))
-        return 2
+        return _failed(exc, interrupted)
     finally:
         sys.stdout = stdout
         del _JSON_OUT[depth:]
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+
+
+def _failed(exc: BaseException, interrupted: list) -> int:
+    """The exit code of a command that raised ``exc``, with its one line on stderr."""
+    if interrupted:      # a Ctrl-C, whatever it broke on its way (numba's loader, nlopt's callback...)
+        print("wcopt: interrupted", file=sys.stderr)
+        return 130
+    if isinstance(exc, WcoptError):
+        _error(str(exc))
+    elif isinstance(exc, (MemoryError, RecursionError)):
+        _error(f"out of {'memory' if isinstance(exc, MemoryError) else 'stack'} ({type(exc).__name__}); "
+               "nothing more was written")
+    elif os.environ.get("WCOPT_TRACEBACK"):
+        raise exc
+    else:     # a model's exit() or KeyboardInterrupt, or a case no check foresaw: still one line
+        _error(_unforeseen(exc))
+    return 2
 
 
 def _error(text: str) -> None:

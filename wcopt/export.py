@@ -36,7 +36,7 @@ from . import __version__
 from .errors import SpecError
 from .thresholds import SCHEMA_VERSION, ThresholdSet
 
-__all__ = ["write_text_atomic", "SCHEMA_VERSION", "json_number", "strict_json",
+__all__ = ["write_text_atomic", "write_bytes_atomic", "save_figure", "SCHEMA_VERSION", "json_number", "strict_json",
            "write_thresholds", "read_thresholds", "format_report", "margins_figure", "plot_margins"]
 
 
@@ -61,7 +61,12 @@ def strict_json(tree):
 
 
 def write_text_atomic(path, text: str) -> Path:
-    """Write a whole file or nothing: a temporary file beside it, then a rename.
+    """Write a whole UTF-8 text file or nothing (:func:`write_bytes_atomic`); returns its path."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path, data: bytes) -> Path:
+    """Write a whole file or nothing: a temporary file beside it, fsync, then a rename.
 
     A full disk or a read-only folder is one :class:`SpecError` line, and
     the file that was there before is left as it was (never truncated).
@@ -70,8 +75,8 @@ def write_text_atomic(path, text: str) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
+        with open(tmp, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -82,6 +87,18 @@ def write_text_atomic(path, text: str) -> Path:
             pass
         raise SpecError(f"{path}: cannot write: {exc.strerror or exc} (the previous file, if any, is intact)") from None
     return path
+
+
+def save_figure(fig, path, dpi: int = 100) -> Path:
+    """Save a matplotlib figure as PNG, whole or not at all (:func:`write_bytes_atomic`), and close it."""
+    import io
+    import matplotlib.pyplot as plt
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def write_thresholds(ts: ThresholdSet, path) -> Path:
@@ -228,5 +245,4 @@ def plot_margins(ts: ThresholdSet, path) -> Path:
     pathlib.Path
         ``path``.
     """
-    margins_figure(ts).savefig(path, dpi=110)
-    return Path(path)
+    return save_figure(margins_figure(ts), path, dpi=110)

@@ -231,6 +231,8 @@ class _Objective:
         self.best_x = None
         self.first_x = None
         self.history: list = []
+        self.failure: BaseException | None = None    # raised inside nlopt's callback, re-raised after it
+        self.stop = None                               # the running nlopt optimizer's force_stop
 
     @property
     def remaining(self) -> int:
@@ -293,7 +295,17 @@ class _Objective:
         return out
 
     def nlopt_fun(self, u, grad) -> float:
-        f = self.scalar(u)
+        if self.failure is not None:      # some nlopt methods call again before they see the stop
+            return _NLOPT_BIG
+        try:
+            f = self.scalar(u)
+        except _BudgetExhausted:
+            raise
+        except BaseException as exc:     # nlopt mangles exceptions (ForcedStop, SystemError): stop, carry it out
+            self.failure = exc
+            if self.stop is not None:
+                self.stop()
+            return _NLOPT_BIG
         return min(max(f, -_NLOPT_BIG), _NLOPT_BIG)
 
 
@@ -363,6 +375,7 @@ def _run_nlopt(obj: _Objective, method: str, dim: int, n_global: int, seed: int,
         opt.set_local_optimizer(local)
     start = obj.nfev
     nlopt.srand(int(seed))
+    obj.stop = opt.force_stop
     try:
         opt.optimize(np.asarray(u0, dtype=float))
         code = opt.last_optimize_result()
@@ -373,6 +386,9 @@ def _run_nlopt(obj: _Objective, method: str, dim: int, n_global: int, seed: int,
         message = f"nlopt {method}: stopped ({type(exc).__name__})"
     except RuntimeError as exc:  # nlopt failure codes; the best point so far stands
         message = f"nlopt {method}: failed ({exc or 'runtime error'})"
+    if obj.failure is not None:   # a diverged simulation, a Ctrl-C: not the end of a search
+        failure, obj.failure = obj.failure, None
+        raise failure
     return obj.nfev - start, message
 
 
@@ -451,6 +467,7 @@ def _polish(obj: _Objective, dim: int, seed: int, n_global: int) -> str:
     opt.set_initial_step(float(np.clip(0.5 * max(n_global, 1) ** (-1.0 / dim), 1e-3, 0.25)))
     nlopt.srand(int(seed))
     before = obj.best_f
+    obj.stop = opt.force_stop
     try:
         opt.optimize(obj.to_u(obj.best_x))
         why = f"code {opt.last_optimize_result()}"
@@ -458,6 +475,9 @@ def _polish(obj: _Objective, dim: int, seed: int, n_global: int) -> str:
         why = "budget used"
     except (nlopt.RoundoffLimited, nlopt.ForcedStop, RuntimeError) as exc:
         why = type(exc).__name__
+    if obj.failure is not None:
+        failure, obj.failure = obj.failure, None
+        raise failure
     gain = before - obj.best_f
     return f"; polish ({'BOBYQA' if dim >= 2 else 'SBPLX'}, {why}) improved by {gain:.3g}"
 

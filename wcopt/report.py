@@ -584,8 +584,8 @@ def plot_witness_theta(ts: ThresholdSet, traces: list[WitnessTrace], path) -> Pa
     pathlib.Path
         ``path``.
     """
-    witness_theta_figure(ts, traces).savefig(path, dpi=100)
-    return Path(path)
+    from .export import save_figure
+    return save_figure(witness_theta_figure(ts, traces), path)
 
 
 #: Subproblems drawn per residual and bound in the convergence panels: the one that defines it, then the next.
@@ -680,8 +680,8 @@ def plot_convergence(subproblems: list, residuals, path) -> Path:
     pathlib.Path
         ``path``.
     """
-    convergence_figure(subproblems, residuals).savefig(path, dpi=100)
-    return Path(path)
+    from .export import save_figure
+    return save_figure(convergence_figure(subproblems, residuals), path)
 
 
 # ------------------------------------------------------------------ HTML

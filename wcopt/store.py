@@ -253,6 +253,27 @@ def _check_magic(path: Path) -> None:
                         "point the campaign at another output folder or move the file away")
 
 
+#: SQLite messages that say the environment failed (space, permissions, I/O), not the store.
+_ENVIRONMENT = ("disk is full", "disk i/o error", "unable to open database file", "readonly database",
+                "out of memory")
+
+#: What to tell the user when the environment failed but the committed rows are safe.
+RESUMABLE = ("the rows committed before it are intact: free space (or fix the folder's permissions) and run "
+             "the same command again to resume")
+
+
+def _environment_failure(exc: BaseException) -> bool:
+    return isinstance(exc, sqlite3.OperationalError) and any(m in str(exc).lower() for m in _ENVIRONMENT)
+
+
+def _unusable(path: Path, exc: sqlite3.Error) -> SpecError:
+    """The error for an SQLite failure while opening: the environment's, or a store that is not valid."""
+    if _environment_failure(exc):
+        return SpecError(f"cannot open evaluation store {path} (sqlite: {exc}); the store was left unchanged "
+                         f"and is not known to be damaged: {RESUMABLE}")
+    return _invalid(path, f"sqlite: {exc}")
+
+
 def _invalid(path: Path, why: str) -> SpecError:
     return SpecError(f"{path} is not a valid wcopt evaluation store ({why}); it was left unchanged: "
                      "use another output folder, or delete the store to start the campaign over")
@@ -285,7 +306,7 @@ def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
             raise _invalid(path, "corrupt: " + "; ".join(problems))
         return StoreHeader.from_dict(raw)
     except sqlite3.DatabaseError as exc:
-        raise _invalid(path, f"sqlite: {exc}") from None
+        raise _unusable(path, exc) from None
 
 
 def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
@@ -310,8 +331,12 @@ def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
                 conn.execute(stmt)
             conn.executemany("INSERT INTO header (key, value) VALUES (?, ?)", header.items())
             conn.execute("COMMIT")
+            busy, log, done = conn.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+            if busy or log != done:      # a full disk: the pages did not reach the file
+                raise sqlite3.OperationalError(f"the new store could not be written whole ({done} of {log} pages)")
         finally:
             conn.close()  # checkpoints the WAL into the file and removes it
+        _check_complete(tmp)
         fd = os.open(tmp, os.O_RDONLY)
         try:
             os.fsync(fd)
@@ -333,6 +358,21 @@ def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
                 leftover.unlink()
             except FileNotFoundError:
                 pass
+
+
+def _check_complete(tmp: Path) -> None:
+    """Raise if a newly built store is not whole (its WAL left behind, or a file that fails its check)."""
+    wal = tmp.with_name(tmp.name + "-wal")
+    if wal.exists() and wal.stat().st_size > 0:
+        raise sqlite3.OperationalError("its write-ahead log could not be merged into it (is the disk full?)")
+    conn = sqlite3.connect(f"file:{quote(str(tmp))}?mode=ro", uri=True)
+    try:
+        ok = conn.execute("PRAGMA quick_check").fetchone()[0] == "ok"
+        rows = conn.execute("SELECT COUNT(*) FROM header").fetchone()[0]
+    finally:
+        conn.close()
+    if not ok or rows == 0:
+        raise sqlite3.OperationalError("it failed its integrity check once written (is the disk full?)")
 
 
 _OPEN_STORES: "weakref.WeakSet[EvaluationStore]" = weakref.WeakSet()
@@ -533,7 +573,7 @@ class EvaluationStore:
             conn.execute("PRAGMA synchronous=FULL")  # per connection: fsync the WAL at every commit
             return conn
         except sqlite3.DatabaseError as exc:
-            raise _invalid(path, f"sqlite: {exc}") from None
+            raise _unusable(path, exc) from None
 
     @staticmethod
     def _check(conn: sqlite3.Connection, path: Path, campaign_hash: str | None) -> StoreHeader:
@@ -707,8 +747,9 @@ class EvaluationStore:
                     conn.execute("ROLLBACK")
                 except sqlite3.Error:  # pragma: no cover
                     pass
+            tail = f"; {RESUMABLE}" if _environment_failure(exc) else ""
             raise SpecError(f"evaluation store {self._path}: write failed, nothing committed "
-                            f"({exc})") from None
+                            f"({exc}){tail}") from None
 
     # ---------------------------------------------------------------- reading
 
