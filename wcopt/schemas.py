@@ -104,13 +104,28 @@ class ResidualDoc(_Doc):
     evidence: dict[Literal["j_false", "j_detect"], EvidenceDoc] = Field(default_factory=dict)
 
 
+class IdentityDoc(BaseModel):
+    """What a run was made from (its campaign or its model): a digest, among other entries."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+    sha256: Optional[Annotated[str, Field(max_length=200)]] = None
+
+
+class ProvenanceDoc(BaseModel):
+    """Where a thresholds file came from; ``campaign`` and ``model`` are what the gate compares."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+    campaign: Optional[IdentityDoc] = None
+    model: Optional[IdentityDoc] = None
+
+
 class ThresholdsDoc(_Doc):
     """A ``thresholds.yaml`` (schema 1 or 2)."""
 
     schema_version: Literal[1, 2]
     kind: Literal["wcopt-thresholds"]
     wcopt_version: Annotated[str, Field(max_length=100)]
-    provenance: dict = Field(default_factory=dict)
+    provenance: ProvenanceDoc = Field(default_factory=ProvenanceDoc)
     faults: list[Name] = Field(max_length=1000)
     designed_matrix: list[list[Literal[-1, 0, 1]]] = Field(max_length=10000)
     residuals: dict[Name, ResidualDoc] = Field(max_length=10000)

@@ -130,6 +130,8 @@ class Value(_Strict):
             raise ValueError("values must be finite")
         if self.min > self.max:
             raise ValueError(f"empty range: min {self.min} > max {self.max}")
+        if not math.isfinite(self.max - self.min):
+            raise ValueError(f"range [{self.min:g}, {self.max:g}] is wider than a float can hold")
         d = self.distribution
         if d is not None:
             if self.min == self.max or self.values:

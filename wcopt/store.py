@@ -845,7 +845,7 @@ class EvaluationStore:
         try:
             return EvaluationRecord(sid, _decode_point(x_key), _decode_tree(json.loads(values_json)),
                                     int(seed), float(wall), json.loads(extra_json), int(row_id))
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, OverflowError) as exc:
             raise SpecError(f"evaluation store {self._path} is corrupt (row {row_id}: {exc})") from None
 
     def _query(self, sql: str, args: tuple) -> list[tuple]:

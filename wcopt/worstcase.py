@@ -235,12 +235,47 @@ def _check_rows(records, setup: _Setup, path: Path) -> list:
     """Store rows as the engine wrote them (per residual: sup, sup_t, wmin, wmin_t), or one SpecError line."""
     n = len(setup.model.residuals)
     for r in records:
-        v = r.values
-        if not (isinstance(v, dict) and all(isinstance(v.get(k), list) and len(v[k]) == n
-                                            for k in ("sup", "sup_t", "wmin", "wmin_t"))):
-            raise SpecError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) does not hold {n} residuals' "
-                            "sup, sup_t, wmin and wmin_t: the store was not written by this campaign's run")
+        problem = _row_problem(r, n)
+        if problem:
+            raise SpecError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) {problem}: the store was not "
+                            "written by this campaign's run")
     return records
+
+
+def _row_problem(r, n: int) -> str:
+    """What is wrong with one store row (empty if nothing): shapes, types, finiteness, seed."""
+    v = r.values
+    keys = ("sup", "sup_t", "wmin", "wmin_t")
+    if not (isinstance(v, dict) and all(isinstance(v.get(k), list) and len(v[k]) == n for k in keys)):
+        return f"does not hold {n} residuals' sup, sup_t, wmin and wmin_t"
+    if not all(isinstance(a, (int, float)) and not isinstance(a, bool) for k in keys for a in v[k]):
+        return "holds a value that is not a number"
+    if not all(math.isfinite(a) and a >= 0 for a in v["sup"]) or not all(math.isfinite(a) for a in v["sup_t"]):
+        return "holds a sup of theta that is not a finite number >= 0"
+    if any(math.isinf(a) for a in v["wmin"] + v["wmin_t"]):
+        return "holds an infinite window minimum"
+    if isinstance(r.seed, bool) or r.seed < 0:
+        return f"has a negative noise seed ({r.seed})"
+    if not all(math.isfinite(a) for a in r.x):
+        return "has a point that is not finite"
+    return ""
+
+
+def _check_done(done: dict, setup: _Setup, path: Path) -> dict:
+    """The store's finished subproblems as :class:`SubproblemResult`, or one SpecError line."""
+    dims = {s.id: len(setup.families[s.family].variables) for s in setup.subs}
+    out = {}
+    for sid, res in done.items():
+        try:
+            r = SubproblemResult.from_dict(res)
+            ok = math.isfinite(r.fun) and all(math.isfinite(a) for a in r.x) and len(r.x) == dims.get(sid, len(r.x))
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError):
+            ok = False
+        if not ok:
+            raise SpecError(f"{path}: the result of finished subproblem {sid!r} is malformed: the store was not "
+                            "written by this campaign's run")
+        out[sid] = r
+    return out
 
 
 def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path: Path, quick: bool):
@@ -370,6 +405,7 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                  f"loading the simulator (compiled once per machine, then cached)")
         _check_rows(store.evaluations(), setup, store.path)   # a hand-edited store fails here, in one line
         done = store.done()
+        _check_done(done, setup, store.path)
         pending = [s for s in setup.subs if s.id not in done]
         if finished_only and pending:
             raise SpecError(f"{out_dir / 'store.sqlite'}: the run has not finished "
