@@ -76,3 +76,19 @@ def test_the_row_estimate_bounds_the_rows_a_run_reads_back(tmp_path):
     n_residuals = len(rows[0].values["sup"]) if isinstance(rows[0].values, dict) else None
     assert n > 20 and n_residuals
     assert peak / n <= row_bytes(n_residuals) <= 2 * peak / n     # an upper bound, not a wild one
+
+
+def test_a_campaign_that_multiplies_into_too_many_families_is_refused_before_listing_them(tmp_path):
+    import time
+    import yaml
+    c = yaml.safe_load((DATA / "tiny.yaml").read_text())
+    c["model"] = str(ROOT / "models" / "paper_linear.py")
+    c["parameters"] = {"ka": [5.625 + 0.001 * i for i in range(3000)]}
+    c["maneuvers"][0]["amplitude"] = [0.001 * i for i in range(1, 3001)]
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(c))
+    t0 = time.monotonic()
+    res = _cli("run", tmp_path / "c.yaml", "--out", tmp_path / "o")
+    assert res.returncode == 2 and "expands into 36,000,000 families" in res.stderr, res.stderr
+    assert time.monotonic() - t0 < 60 and not (tmp_path / "o").exists()
+    res = _cli("run", tmp_path / "c.yaml", "--out", tmp_path / "o", WCOPT_MAX_FAMILIES="abc")
+    assert res.returncode == 2 and "WCOPT_MAX_FAMILIES='abc': expected a number" in res.stderr

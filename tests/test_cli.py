@@ -299,3 +299,74 @@ def test_help_and_usage_errors(capsys):
     with pytest.raises(SystemExit) as e:
         main(["frobnicate"])
     assert e.value.code == 2
+
+
+def test_a_usage_error_is_one_wcopt_error_line(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", "x.yaml", "--workers", "two"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1
+    assert err[0].startswith("wcopt: error: wcopt run: argument --workers: invalid int value: 'two'")
+
+
+VALVE = DATA / "own_model" / "valve.py"
+
+
+def _wrapped_valve(tmp_path, body: str):
+    """A model file that builds the valve model and then misbehaves as ``body`` says."""
+    p = tmp_path / "bad_valve.py"
+    p.write_text(f"import importlib.util\n"
+                 f"spec = importlib.util.spec_from_file_location('valve_base', {str(VALVE)!r})\n"
+                 f"base = importlib.util.module_from_spec(spec)\nspec.loader.exec_module(base)\n\n"
+                 f"def build():\n{body}\n")
+    return p
+
+
+@pytest.mark.parametrize("body,needle", [
+    ("    class Boom(BaseException):\n        pass\n    raise Boom('own base exception')", "Boom: own base exception"),
+    ("    raise GeneratorExit('x')", "GeneratorExit: x"),
+    ("    raise KeyboardInterrupt", "KeyboardInterrupt"),
+])
+def test_whatever_a_model_raises_is_one_line(capsys, tmp_path, body, needle):
+    code = main(["signatures", str(_wrapped_valve(tmp_path, body)), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("wcopt: error:") and needle in err and "bad_valve.py" in err
+
+
+def test_a_model_that_prints_later_cannot_break_json(capsys, tmp_path):
+    """Its plant prints on every call: the JSON on stdout still parses, the text goes to stderr."""
+    body = ("    m = base.build()\n    plant = m.make_plant\n"
+            "    def noisy(*a, **k):\n        print('plant says hi')\n        return plant(*a, **k)\n"
+            "    import dataclasses\n    return dataclasses.replace(m, make_plant=noisy)")
+    p = _wrapped_valve(tmp_path, body)
+    code = main(["signatures", str(p), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and "must not print" in err      # at load, printing is refused outright
+    assert out == ""
+
+
+def test_an_exception_no_check_foresaw_is_one_line(capsys, monkeypatch):
+    import wcopt.cli as cli
+
+    def broken(args):            # wcopt's own code raises: an internal error, not the model's
+        from wcopt.codec import decode_float
+        return decode_float("not hex")
+    monkeypatch.setattr(cli, "_cmd_signatures", broken)
+    code = cli.main(["signatures", str(VALVE)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("wcopt: error: internal error ValueError: invalid hexadecimal floating-point string")
+    monkeypatch.setenv("WCOPT_TRACEBACK", "1")
+    with pytest.raises(ValueError):
+        cli.main(["signatures", str(VALVE)])
+
+
+def test_several_problems_still_make_one_line(capsys, tmp_path):
+    import yaml
+    c = yaml.safe_load((DATA / "tiny.yaml").read_text())
+    c["evaluation"] = {"alpha": "a", "beta": "b", "gamma": "c"}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(c))
+    code = main(["run", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "evaluation.alpha" in err[0] and "evaluation.gamma" in err[0]

@@ -401,3 +401,24 @@ def test_grid_ignores_the_seed_and_takes_x0_first():
              vectorized_fun=lambda X: seen.append(X.copy()) or rastrigin2_v(X))
     assert seen[0][0].tolist() == [0.5, 0.25] and len(seen[0]) == 10      # x0, then the 3 x 3 grid
     assert {tuple(x) for x in seen[0][1:]} == grid_nodes((-3.0, -3.0), (3.0, 3.0), 3)
+
+
+@pytest.mark.parametrize("method", ["direct-l", "crs2", "mlsl", "isres"])
+def test_an_error_inside_an_nlopt_search_is_raised_as_itself(method):
+    """nlopt mangles a callback's exception (SystemError, or a ForcedStop taken as the end of the search)."""
+    from wcopt.errors import SimulationError
+    calls = [0]
+
+    def f(x):
+        calls[0] += 1
+        if calls[0] == 5:
+            raise SimulationError("scenario 5 diverged")
+        return float(np.sum(x ** 2))
+    with pytest.raises(SimulationError, match="scenario 5 diverged"):
+        minimize(f, [(-1, 1), (-1, 1)], method=method, budget=40, seed=1)
+    assert calls[0] == 5       # stopped there, not called again with the exception pending
+
+    def g(x):
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        minimize(g, [(-1, 1), (-1, 1)], method=method, budget=40, seed=1)

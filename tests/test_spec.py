@@ -118,6 +118,12 @@ def test_values_in_a_campaign(tmp_path):
     ("signs: [1, -1]", "signs: [1, -1]\nnoise: {realizations: 0}", 13, "noise.realizations", "greater than"),
     ("signs: [1, -1]", "signs: [1, -1]\noptimizer: {restarts: 3, max_restarts: 2}", 13, "optimizer",
      "max_restarts (2) must be >= restarts (3)"),
+    # a number is a number and a boolean a boolean: no coercion
+    ("signs: [1, -1]", "signs: [1, -1]\nevaluation: {alpha: true}", 13, "evaluation.alpha", "expected a number"),
+    ("signs: [1, -1]", "signs: [1, -1]\noptimizer: {budget: '60'}", 13, "optimizer.budget", "expected a number"),
+    ("signs: [1, -1]", "signs: [1, -1]\noptimizer: {polish: 'yes'}", 13, "optimizer.polish", "true or false"),
+    ("signs: [1, -1]", "signs: [1, -1]\noptimizer: {polish: 1}", 13, "optimizer.polish", "true or false"),
+    ("{min: 0.8, max: 1.2}", "{min: -1.0e308, max: 1.0e308}", 5, "parameters.ka_scale", "wider than a float"),
 ])
 def test_bad_values_name_file_line_and_field(tmp_path, old, new, line, field, message):
     assert old in BASE
@@ -289,3 +295,14 @@ def test_distributions_draw_inside_their_boxes_by_their_laws():
     tri = Value.model_validate({"min": 0.0, "max": 2.0, "distribution": {"kind": "triangular", "mode": 0.5}})
     x = np.array([tri.distribution.ppf(v, 0.0, 2.0) for v in u])
     assert kstest(x, triang(0.25, loc=0.0, scale=2.0).cdf).statistic < 0.01
+
+
+def test_yaml_1_2_exponents_are_numbers_and_quoted_numbers_are_not(tmp_path):
+    """PyYAML reads 1e3 and 5.0e2 as strings (YAML 1.1); wcopt reads them as the numbers they mean."""
+    p = write(tmp_path, BASE.replace("amplitude: 5.0", "amplitude: 5.0e0").replace(
+        "{min: 0.8, max: 1.2}", "{min: 8e-1, max: 12e-1}"))
+    c = load_campaign(p)
+    assert c.parameters["ka_scale"].min == 0.8 and c.parameters["ka_scale"].max == 1.2
+    assert c.faults[0].values["amplitude"].min == 5.0
+    p = write(tmp_path, BASE.replace("amplitude: 5.0", "amplitude: '5.0'"))
+    assert "expected a number" in error_of(p) or "number" in error_of(p)

@@ -149,3 +149,19 @@ def test_out_that_is_a_file_and_a_store_row_of_the_wrong_shape(tmp_path):
                           str(out)], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2 and "does not hold 7 residuals' sup, sup_t, wmin and wmin_t" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_a_yaml_alias_bomb_is_refused_without_expanding_it(tmp_path):
+    import time
+    from wcopt.untrusted import load_yaml
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [*a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}, *a{i-1}]"
+              for i in range(1, 9)]     # 10^9 values once expanded, 1 kB of text
+    (tmp_path / "bomb.yaml").write_text("\n".join(lines) + "\n")
+    t0 = time.monotonic()
+    with pytest.raises(SpecError, match="more than 1,000,000 values once its aliases are expanded"):
+        load_yaml(tmp_path / "bomb.yaml", "campaign")
+    assert time.monotonic() - t0 < 10
+    (tmp_path / "ok.yaml").write_text("base: &b {min: 1, max: 2}\nka: *b\nkb: *b\n")   # anchors are fine
+    data, _ = load_yaml(tmp_path / "ok.yaml", "campaign")
+    assert data["ka"] == data["kb"] == {"min": 1, "max": 2}

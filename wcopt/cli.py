@@ -642,7 +642,12 @@ def _unforeseen(exc: BaseException) -> str:
 
 
 def _model_frame(exc: BaseException):
-    """The innermost traceback frame in a file that is neither wcopt's nor Python's nor an installed package's."""
+    """The frame of the model's code that raised ``exc``, or None when wcopt's own code raised it.
+
+    The innermost frame that is neither Python's nor an installed package's
+    decides: in a file of wcopt, the error is wcopt's; anywhere else (the
+    model file, a module it imports), the model's.
+    """
     import sysconfig
     import traceback
     own = Path(__file__).resolve().parent
@@ -651,8 +656,9 @@ def _model_frame(exc: BaseException):
         if frame.filename.startswith("<"):
             continue
         path = Path(frame.filename).resolve()
-        if own not in path.parents and not any(lib in path.parents for lib in libs):
-            return frame
+        if any(lib in path.parents for lib in libs) and own not in path.parents:
+            continue
+        return None if own in path.parents else frame
     return None
 
 

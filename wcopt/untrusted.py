@@ -126,6 +126,14 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
+# YAML 1.2 floats: PyYAML follows YAML 1.1, where 1e3 and 1.0e308 (no sign, or no dot, in the
+# exponent) are strings; a campaign means them as numbers
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
 def _check_depth(path: Path, text: str, what: str) -> None:
     if _nesting(text) > MAX_DEPTH:
         raise SpecError(f"{path}: not a {what}: nested more than {MAX_DEPTH} levels deep")
