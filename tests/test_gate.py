@@ -45,7 +45,10 @@ def variant(base, tmp_path, name, **margins):
             continue
         r = doc["residuals"][res]
         r["margin"] = m
-        r["j_detect"] = r["j_false"] + m
+        if m >= 0 or not math.isfinite(r["j_detect"]):
+            r["j_detect"] = r["j_false"] + m
+        else:                      # infeasible: J^f rises above J^d (theta, and so J^d, is never negative)
+            r["j_false"] = r["j_detect"] - m
         r["feasible"] = r["j_false"] < r["j_detect"]
     p = tmp_path / f"{name}.yaml"
     p.write_text(yaml.safe_dump(doc, sort_keys=False))
@@ -164,7 +167,7 @@ def test_infinite_margins(capsys, base, tmp_path):
     assert e.status == "ok" and e.change == 0.0 and math.isinf(e.old_margin)
     # infinite -> finite: a regression that no tolerance covers
     finite = variant(base, tmp_path, "finite", r4=5.0)
-    for extra in (["--tolerance", 1e9], ["--tolerance", 10, "--relative"]):
+    for extra in (["--tolerance", 1e9], ["--tolerance", 0.99, "--relative"]):
         code, out, _ = gate(capsys, finite, "--baseline", path, *extra)
         assert code == 1 and status_of(out)["r4"] == "REGRESSED"
     # finite -> infinite: improved, passes
@@ -372,3 +375,31 @@ def test_require_converged_fails_a_file_without_a_convergence_record(capsys, tmp
     assert gate(capsys, old, "--baseline", old)[0] == 0
     code, out, _ = gate(capsys, old, "--baseline", old, "--require-converged")
     assert code == 1 and set(status_of(out).values()) == {"UNCONVERGED"} and "no convergence record" in out
+
+
+def test_what_the_hunt_found_the_gate_passing(capsys, base, tmp_path):
+    """An infinite J^d where a fault was detected, a negative J^f, no hashes at all: each fails."""
+    path, doc = base
+    cases = {}
+    d = copy.deepcopy(doc)
+    d["residuals"]["r1"]["j_detect"] = d["residuals"]["r1"]["margin"] = math.inf
+    cases["inf-detect"] = (d, "margin inf is infinite although a fault is to be detected")
+    d = copy.deepcopy(doc)
+    r1 = d["residuals"]["r1"]
+    r1["j_false"], r1["margin"] = -5.0, r1["j_detect"] + 5.0
+    cases["negative"] = (d, "negative J^f or J^d")
+    for name, (d, needle) in cases.items():
+        p = tmp_path / f"{name}.yaml"
+        p.write_text(yaml.safe_dump(d))
+        code, out, _ = gate(capsys, p, "--baseline", path)
+        assert code == 1 and status_of(out)["r1"] == "REGRESSED" and needle in out, (name, out)
+    d = copy.deepcopy(doc)
+    d["provenance"] = {}
+    (tmp_path / "bare.yaml").write_text(yaml.safe_dump(d))
+    code, out, _ = gate(capsys, tmp_path / "bare.yaml", "--baseline", tmp_path / "bare.yaml")
+    assert code == 1 and "no campaign hash in the new file" in out and "no model hash" in out
+    code, out, _ = gate(capsys, tmp_path / "bare.yaml", "--baseline", tmp_path / "bare.yaml",
+                        "--allow", "campaign", "--allow", "model")
+    assert code == 0, out
+    code, _, err = gate(capsys, path, "--baseline", path, "--tolerance", 1, "--relative")
+    assert code == 2 and "must be < 1" in err

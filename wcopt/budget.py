@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from .errors import SpecError
 
-__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "MAX_FAMILIES", "check_families", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
+__all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "MAX_FAMILIES", "check_families", "check_validation", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
            "check_workers", "max_local_workers"]
 
 #: Simulations one `wcopt run` may commit without being told more.
@@ -110,6 +110,16 @@ def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scena
                         f"{need / 2**30:,.1f} GiB of traces, more than the limit of {limit:g} GiB "
                         "(WCOPT_MAX_MEMORY_GIB)")
     return frames
+
+
+def check_validation(n: int, epsilon: float, beta: float) -> None:
+    """Refuse a validation of more scenarios than the simulation limit, before drawing them."""
+    limit = env_limit("WCOPT_MAX_SIMULATIONS", MAX_SIMULATIONS)
+    if n > limit:
+        count = f"{n:,}" if n < 10**15 else f"{float(n):.3g}"
+        raise SpecError(f"--epsilon {epsilon:g} --beta {beta:g}: {count} scenarios to simulate, more than the limit "
+                        f"of {int(limit):,}; give a larger epsilon or beta, or raise the limit "
+                        "(WCOPT_MAX_SIMULATIONS)")
 
 
 def check_families(n: int) -> None:

@@ -189,7 +189,10 @@ def _margin_problem(r) -> str:
     m, jf, jd = r.margin, r.j_false, r.j_detect
     if math.isnan(m) or math.isnan(jf) or math.isnan(jd):
         return "is not a number"
-    if math.isinf(m) and not (m > 0 and math.isinf(jd) and jd > 0 and math.isfinite(jf)):
+    if jf < 0 or jd < 0:
+        return "comes from a negative J^f or J^d (theta is never negative)"
+    no_fault = r.witness_detect is None      # J^d = inf only when no scenario had a fault to detect
+    if math.isinf(m) and not (m > 0 and math.isinf(jd) and jd > 0 and math.isfinite(jf) and no_fault):
         return "is infinite although a fault is to be detected (or J^f is not finite)"
     if not math.isclose(m, jd - jf, rel_tol=1e-9, abs_tol=1e-12) and math.isfinite(m):
         return f"does not equal J^d - J^f = {_g(jd - jf)}"
@@ -245,7 +248,10 @@ def _differences(new: ThresholdSet, old: ThresholdSet) -> list:
     out = []
     for what in ("campaign", "model"):
         hn, ho = _hash(new, what), _hash(old, what)
-        if hn != ho:
+        if hn is None or ho is None:       # nothing to compare is not a match: fail closed
+            out.append((what, f"no {what} hash in {'the new file' if hn is None else 'the baseline'}: "
+                              f"cannot tell whether the margins come from the same {what}"))
+        elif hn != ho:
             out.append((what, f"{what} hashes differ (baseline {str(ho)[:12] if ho else 'none'}, "
                               f"new {str(hn)[:12] if hn else 'none'}): margins come from different {what}s"))
     if tuple(new.faults) != tuple(old.faults):
@@ -320,6 +326,8 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
         On a negative or non-finite tolerance.
     """
     tol = check_tolerance(tolerance)
+    if relative and tol >= 1:
+        raise SpecError(f"--tolerance {tolerance!r} --relative: must be < 1 (a margin may not shrink to nothing)")
     by_new = {r.residual: r for r in new.residuals}
     by_old = {r.residual: r for r in old.residuals}
     entries = [_compare_one(name, r, by_new.get(name), tol, bool(relative)) for name, r in by_old.items()]

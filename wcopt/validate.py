@@ -286,8 +286,10 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
         epsilon or beta outside (0, 1), a bad seed, or no finished run in
         ``out_dir`` (the store is left as it is).
     """
+    from .budget import check_validation
     from .outdir import writer
     n = sample_size(epsilon, beta)
+    check_validation(n, epsilon, beta)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"--seed {seed!r}: must be an integer >= 0")
     with writer(out_dir, create=False):     # not while a run or another validation writes there
