@@ -280,9 +280,12 @@ def _cmd_simulate(args) -> int:
         same = got == witness.value
         res["witness"] = {"family": witness.family, "value": witness.value, "time_s": witness.time_s,
                           "replayed": got, "identical": same}
+    if res["diverged"]:
+        from .errors import SimulationError
+        raise SimulationError(f"the simulation diverged (a state left the model's envelope): scenario "
+                              f"{scenario.describe()}")
     if args.json:
-        from .export import strict_json
-        _emit_json(strict_json(res))
+        _emit_json(res)
         return 0 if same else 1
     print(f"scenario: {scenario.describe()}")
     print(f"fired: {', '.join(res['fired']) or '(none)'}; isolated: {res['isolated']}; "
@@ -381,6 +384,8 @@ def _cmd_detectability(args) -> int:
     thresholds = _thresholds_arg(args.thresholds, len(model.thresholds), model.thresholds,
                                  model.filter_bank().residuals, model.residual_units,
                                  (model.alpha, model.beta, model.gamma))
+    from .budget import check_trace_memory
+    check_trace_memory(args.duration, model.sample_time_s, 4 * len(model.thresholds) + 8)
     variants = [_pairs(v, "--scale") for v in args.scale or ()] or [{}]
     for var in variants:
         if any(isinstance(x, str) for x in var.values()):
@@ -422,8 +427,9 @@ def _cmd_migrate(args) -> int:
     from .migrate import migrate_campaign
 
     text, notes = migrate_campaign(args.campaign, Path(args.out).parent if args.out else None)
+    from .untrusted import printable
     for note in notes:
-        print(f"wcopt: note: {note}", file=sys.stderr)
+        print(f"wcopt: note: {printable(note)}", file=sys.stderr)
     if not args.out:
         print(text, end="")
         return 0
@@ -586,9 +592,10 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
             _JSON_OUT.append(stdout)
-            with contextlib.redirect_stdout(sys.stderr):
+            with contextlib.redirect_stdout(_Printable(sys.stderr)):
                 return int(args.func(args) or 0)
-        return int(args.func(args) or 0)
+        with contextlib.redirect_stdout(_Printable(stdout)):   # names and units from files, never raw
+            return int(args.func(args) or 0)
     except BrokenPipeError:  # output piped into `head`: not an error of ours
         sys.stderr.close()
         return 0
@@ -603,6 +610,21 @@ def main(argv=None) -> int:
         del _JSON_OUT[depth:]
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+
+
+class _Printable:
+    """A text stream that shows control characters (escape, bell...) as ``?``: text from files never
+    reaches the terminal raw."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        from .untrusted import printable
+        return self._stream.write(printable(text))
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def _failed(exc: BaseException, interrupted: list) -> int:

@@ -457,6 +457,9 @@ def check_model(model, where: str) -> None:
                for v in np.asarray(model.designed, dtype=object).ravel()):
         problems.append("designed matrix entries must be the integers -1, 0 or 1")
     problems += _name_problems(model)
+    dt = getattr(model, "frame_s", None)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
+        problems.append(f"frame_s must be a finite number > 0 [s], got {dt!r}")
     if problems:
         raise ModelError(f"{where}: " + "; ".join(problems))
 

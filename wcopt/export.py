@@ -27,6 +27,8 @@ Floats are written with ``repr`` precision, so witnesses replay exactly.
 
 from __future__ import annotations
 
+import warnings
+
 import math
 from pathlib import Path
 
@@ -35,6 +37,9 @@ import yaml
 from . import __version__
 from .errors import SpecError
 from .thresholds import SCHEMA_VERSION, ThresholdSet
+
+# a glyph the font lacks (a name from a file) is drawn as a box, not warned about on stderr
+warnings.filterwarnings("ignore", message="Glyph .* missing from font")
 
 __all__ = ["write_text_atomic", "write_bytes_atomic", "save_figure", "SCHEMA_VERSION", "json_number", "strict_json",
            "write_thresholds", "read_thresholds", "format_report", "margins_figure", "plot_margins"]

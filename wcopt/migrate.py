@@ -14,6 +14,8 @@ optimizer.
 
 from __future__ import annotations
 
+import math
+
 import os
 from pathlib import Path
 
@@ -28,7 +30,15 @@ _COMMON = ("name", "description", "model", "evaluation", "designed_matrix", "noi
 
 
 def _value(r, factor: float = 1.0):
-    """A v1 range (number, list, {min, max, points}) as a v2 value, times ``factor``."""
+    """A v1 range (number, list, {min, max, points}) as a v2 value, times ``factor`` (finite numbers only)."""
+    out = _scaled(r, factor)
+    if not all(math.isfinite(v) for v in (out.values() if isinstance(out, dict) else
+                                         out if isinstance(out, list) else [out])):
+        raise ValueError(f"{r!r} is not a finite number or range")
+    return out
+
+
+def _scaled(r, factor: float):
     if isinstance(r, dict):
         lo, hi = float(r["min"]) * factor, float(r["max"]) * factor
         return lo if lo == hi else {"min": lo, "max": hi}
@@ -156,7 +166,7 @@ def migrate_campaign(path, out_dir=None) -> tuple[str, list[str]]:
     notes: list[str] = []
     try:
         body = _nonlinear(data, path, notes) if data.get("kind") == "nonlinear" else _linear(data, path, notes)
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise SpecError(f"{path}: malformed version-1 campaign: {type(exc).__name__}: {exc}") from None
     if out_dir is not None and "model" in body:
         ref, sep, func = str(body["model"]).partition(":")

@@ -281,6 +281,9 @@ def _checked_linear(model: LinearModel, where: str) -> LinearModel:
                          f"({bank.n_residuals}, {len(plant.inputs['f'])})")
     if len(model.thresholds) != bank.n_residuals:
         raise ModelError(f"{where}: {len(model.thresholds)} thresholds for {bank.n_residuals} residuals")
+    ts = model.sample_time_s
+    if isinstance(ts, bool) or not isinstance(ts, (int, float)) or not 0 < ts < math.inf:
+        raise ModelError(f"{where}: sample_time_s must be a finite number > 0 [s], got {ts!r}")
     bad_std = {k: v for k, v in dict(model.noise_std).items()
                if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not 0 <= v < math.inf}
     if bad_std:

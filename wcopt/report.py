@@ -23,6 +23,8 @@ lacks (no ``subproblems.json``, no store) is skipped and the report says so.
 
 from __future__ import annotations
 
+import warnings
+
 import base64
 import datetime
 import html
@@ -35,6 +37,9 @@ import numpy as np
 
 from .errors import SpecError
 from .thresholds import ThresholdSet
+
+# a glyph the font lacks (a name from a file) is drawn as a box, not warned about on stderr
+warnings.filterwarnings("ignore", message="Glyph .* missing from font")
 
 __all__ = ["WitnessTrace", "witness_traces", "FamilyIsolation", "family_isolation", "witness_theta_figure",
            "plot_witness_theta", "convergence_figure", "plot_convergence", "write_report_html", "run_model"]
@@ -1026,8 +1031,5 @@ def write_report_html(out_dir) -> Path:
     doc = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
            f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>\n"
            + "\n".join(parts) + "\n</body></html>\n")
-    path = out / "report.html"
-    tmp = out / "report.html.tmp"
-    tmp.write_text(doc, encoding="utf-8")
-    tmp.replace(path)
-    return path
+    from .export import write_text_atomic
+    return write_text_atomic(out / "report.html", doc)
