@@ -15,8 +15,8 @@ uninterrupted reference run of the same campaign (a module-scoped fixture, run o
    filled by a helper process at a random point of the search or of the output phase. The
    victim must exit 2 with exactly one `wcopt: error:` line; the folder is copied out of the
    namespace (`cp -a`), must hold no truncated output and must resume on the real disk. What each
-   message says about the store is recorded (``-rA`` shows it), and a message must not tell the
-   user to delete a store that is intact.
+   message says about the store is recorded (``-rA`` shows it): when the store is intact, the
+   message must say so, and must never tell the user to delete it.
 4. **Two concurrent runs** on one folder (fresh, or left by a kill): exactly one proceeds, the
    other exits 2 with one line saying the folder is "in use".
 
@@ -38,11 +38,12 @@ confirmation, fresh-process resumes, and the report phase), is
 
     WCOPT_FUZZ_EXAMPLES=200 python -m pytest -p no:cacheprovider tests/test_survival.py -m "slow or not slow"
 
-Known wcopt bugs that this tier found have one deterministic ``xfail(strict=True)`` test each
-(``KNOWN_BUGS`` says what each is). The random tests recognise exactly those failure
+Each open wcopt bug that this tier found (``KNOWN_BUGS`` says what each is) is shown by a
+deterministic ``xfail(strict=True)`` test. The random tests recognise exactly those failure
 signatures and report them as a ``KnownBugWarning`` instead of failing, so that they keep
 looking for new ones; once a bug is fixed, its xfail test passes (and fails the suite as an
-XPASS until its mark is removed) and the matching tolerance below should go.
+XPASS until its mark is removed) and the matching tolerance should go, as it went for the
+bugs listed as fixed under ``KNOWN_BUGS``.
 """
 
 from __future__ import annotations
@@ -97,19 +98,24 @@ def _examples() -> list:
 
 EXAMPLES = _examples()
 
-KNOWN_BUGS = {
-    "KB1": "SIGINT while the CLI is still importing (wcopt/__init__.py imports the whole package before "
-           "main()'s try) prints a Python traceback instead of one line",
-    "KB2": "a full disk while the store is created links a truncated store.sqlite into place (the close "
-           "checkpoint fails silently); every later run refuses it and says to delete it",
-    "KB3": "margins.png is written in place by matplotlib's savefig, not atomically: a kill or a full disk "
-           "leaves a truncated PNG",
-    "KB4": "a full disk while margins.png is written is reported as 'internal error OSError ... please "
-           "report it' instead of a disk-full line",
-    "KB5": "a full disk when an intact store is opened is reported as 'not a valid wcopt evaluation store "
-           "... delete the store to start the campaign over'",
-    "KB6": "no disk-full message says that the store is intact and that running the command again resumes",
-}
+#: Open wcopt bugs that this tier found, each shown by an ``xfail(strict=True)`` test below.
+KNOWN_BUGS: dict = {}      # none open
+# Found by this tier and fixed in wcopt while it was written (their tests below are now plain regression
+# tests, and the random tests no longer tolerate them):
+#   KB1  SIGINT while the CLI still imported (before main()'s try) printed a Python traceback;
+#   KB6  a full disk as the search ended (subproblems.json, run.json) said nothing of the store;
+#   KB2  a full disk while the store is created linked a truncated store.sqlite into place, and every later
+#        run refused it and said to delete it;
+#   KB3  margins.png (and the report's PNGs) were written in place by savefig: a kill or a full disk left a
+#        truncated PNG;
+#   KB4  a full disk while margins.png was written was an "internal error OSError ... please report it";
+#   KB5  a full disk when an intact store was opened said "not a valid wcopt evaluation store ... delete the
+#        store to start the campaign over";
+#   KB6  (partly) a full disk while thresholds.yaml, report.md or a PNG was written said nothing of the store;
+#   KB7  SIGINT while the kernel loads (the first evaluation, inside nlopt's objective) became nlopt.ForcedStop,
+#        which wcopt.optimize accepted as the end of the search: the subproblem was stored as done after one
+#        evaluation and the run went on and exited 0 with another result (or ended as "internal error
+#        SystemError/KeyError", exit 2).
 
 
 class KnownBugWarning(UserWarning):
@@ -117,6 +123,8 @@ class KnownBugWarning(UserWarning):
 
 
 def _known(bug: str, detail: str) -> None:
+    if bug not in KNOWN_BUGS:       # fixed: its signature is a failure again
+        pytest.fail(f"{bug} (fixed) is back: {detail}")
     warnings.warn(f"{bug}: {KNOWN_BUGS[bug]} [{detail}]", KnownBugWarning, stacklevel=2)
 
 
@@ -348,7 +356,8 @@ def _assert_matches_reference(out: Path, ref: Reference, committed: dict | None 
     assert _text_problems(out) == []
     assert _png_problems(out) == [], "a finished resume must leave whole PNGs"
     st = _store_state(out)
-    assert st.duplicates == [], f"{len(st.duplicates)} (subproblem, point, seed) rows are duplicated, e.g. {st.duplicates[:2]}"
+    assert st.duplicates == [], \
+        f"{len(st.duplicates)} (subproblem, point, seed) rows are duplicated, e.g. {st.duplicates[:2]}"
     lost = set(ref.store.rows) - set(st.rows)
     extra = set(st.rows) - set(ref.store.rows)
     assert not lost and not extra, (f"store rows differ from the reference: {len(lost)} missing "
@@ -474,6 +483,13 @@ class Victim:
                 counter.close()
         if kind == "progress":
             return self.wait_until(lambda: _progress(self.out) >= arg)
+        if kind == "log":       # a line of run.log
+            def logged():
+                try:
+                    return arg in (self.out / "run.log").read_text(encoding="utf-8", errors="replace")
+                except OSError:
+                    return False
+            return self.wait_until(logged)
         if kind == "imports":   # the interpreter has loaded numpy's extension: the package is importing
             def numpy_mapped():
                 try:
@@ -545,9 +561,15 @@ def _startup_traceback(out: Path, err: str) -> bool:
             and not (out / ".wcopt.lock").exists())
 
 
-def _note_png(folder: Path) -> None:
-    for p in _png_problems(folder):
-        _known("KB3", p)
+#: KB6's signature: export.write_text_atomic's message, alone, for a file written inside run_worstcase.
+_OUTPUT_FILE_FULL = re.compile(r"^wcopt: error: \S*(run\.json|subproblems\.json): cannot write: No space left on "
+                               r"device \(the previous file, if any, is intact\)$")
+
+
+def _says_store_is_safe(line: str) -> bool:
+    """The message tells that the store is intact and that running again resumes (any wording)."""
+    return (re.search(r"\bstore\b", line) is not None
+            and re.search(r"intact|holds|is safe|kept|keeps|resum|again", line) is not None)
 
 
 # ============================================================================ fixtures
@@ -604,7 +626,7 @@ def test_sigkill_after_random_rows_then_resume(reference, tmp_path, example):
         assert o.alive, f"kill {n}: the run ended before its store held {k} rows"
         assert o.rc == -signal.SIGKILL, o
         assert o.watch_problems == [] and _text_problems(out) == []
-        _note_png(out)
+        assert _png_problems(out) == []
         st = _store_state(out)
         assert st.duplicates == [], f"kill {n}: duplicated rows {st.duplicates[:2]}"
         assert k <= len(st.rows) <= reference.n_rows, f"kill {n} at >= {k} rows: the store holds {len(st.rows)}"
@@ -631,7 +653,7 @@ def test_sigkill_at_a_random_moment_then_resume(reference, tmp_path, example):
     assert o.rc == (-signal.SIGKILL if o.alive else 0), o
     assert o.watch_problems == [], o.watch_problems
     assert _text_problems(out) == []
-    _note_png(out)
+    assert _png_problems(out) == []
     committed = None
     if (out / "store.sqlite").exists():
         st = _store_state(out)
@@ -657,15 +679,16 @@ def test_signal_at_a_random_moment_then_resume(reference, tmp_path, sig, example
     print(o)
     assert o.rc is not None, f"{sig.name} at {o.anchor}: still running {EXIT_WITHIN_S} s after the signal"
     assert o.watch_problems == [] and _text_problems(out) == []
-    _note_png(out)
+    assert _png_problems(out) == []
     lines = _stderr_lines(o.stderr)
     if sig == signal.SIGINT and _startup_traceback(out, o.stderr):
         _known("KB1", f"SIGINT at {o.anchor}, exit {o.rc}, {len(lines)} stderr lines")
     else:
         assert "Traceback" not in o.stderr, f"{sig.name} at {o.anchor}:\n{o.stderr}"
         assert len(lines) <= 2, f"{sig.name} at {o.anchor}: {len(lines)} stderr lines:\n{o.stderr}"
+    assert "internal error" not in o.stderr, f"{sig.name} at {o.anchor}: {o.stderr.strip()}"
     if o.rc == 0:   # the run ended just as the signal came: then it must have finished everything
-        assert o.exit_after_s < 1.0 and lines == [], o
+        assert o.exit_after_s < 1.0 and lines == [], f"{sig.name} at {o.anchor} was ignored: {o}"
         _assert_matches_reference(out, reference)
     else:
         assert o.alive, f"{sig.name} at {o.anchor}: exit {o.rc} although no signal was delivered"
@@ -749,9 +772,10 @@ class DiskRun:
 def _run_on_small_disk(tmp_path: Path, *, size: str, mode: str = "", arg: int = 0, delay: float = 0.0,
                        preload: Path | None = None, campaign: Path = TINY, args=QUICK) -> DiskRun:
     """`wcopt run` on a tmpfs of ``size`` in a private mount namespace; the helper fills it when
-    ``mode`` says ("now", "progress" with ``arg`` subproblems done, or a file name appearing)."""
+    ``mode`` says ("now"; "rows" once the store holds ``arg`` rows; "progress" once ``arg``
+    subproblems are done; or a file name, once it appears in the folder), ``delay`` s later."""
     mnt, real = tmp_path / "mnt", tmp_path / "real"
-    mnt.mkdir()
+    mnt.mkdir(parents=True)
     real.mkdir()
     filler = tmp_path / "filler.py"
     filler.write_text(FILLER)
@@ -775,7 +799,8 @@ def _run_on_small_disk(tmp_path: Path, *, size: str, mode: str = "", arg: int = 
         pytest.skip(f"cannot mount a tmpfs of {size}: {se.strip()[:200]}")
     assert proc.returncode == 0, f"the namespace script failed ({proc.returncode}): {se.strip()}"
     assert not any(mnt.iterdir()), "the tmpfs was visible outside its namespace"
-    return DiskRun(int((real / "rc").read_text()), (real / "stderr").read_text(errors="replace"),
+    stderr = (real / "stderr").read_text(errors="replace").replace(str(mnt), "<tmpfs>")   # no words from paths
+    return DiskRun(int((real / "rc").read_text()), stderr,
                    (real / "filled").exists(), real / "out", list(watcher.problems))
 
 
@@ -824,8 +849,8 @@ def test_full_disk_at_a_random_point_then_resume(reference, small_disk, tmp_path
     d = _run_on_small_disk(tmp_path, **fault)
     lines = _stderr_lines(d.stderr)
     rows = _intact_store(d.out)
-    note = f"{phase} {fault}: exit {d.rc}; store {'intact, %d rows' % rows if rows is not None else 'absent or unreadable'}; " \
-           f"message: {lines[0] if lines else '(none)'}"
+    store = f"intact, {rows} rows" if rows is not None else "absent or unreadable"
+    note = f"{phase} {fault}: exit {d.rc}; store {store}; message: {lines[0] if lines else '(none)'}"
     record_property("disk_full", note)
     print(note)
     assert d.watch_problems == [], d.watch_problems
@@ -836,28 +861,23 @@ def test_full_disk_at_a_random_point_then_resume(reference, small_disk, tmp_path
     else:
         assert d.filled or phase == "create", "the run failed before the disk was filled"
         assert d.rc == 2 and len(lines) == 1 and lines[0].startswith("wcopt: error: "), note
-        if re.search(r"internal error OSError: \[Errno 28\]", lines[0]):
-            _known("KB4", lines[0])
-        else:
-            assert "internal error" not in lines[0], note
-            assert re.search(r"disk is full|No space left|disk I/O error", lines[0]), f"does not say the disk is full: {note}"
+        assert "internal error" not in lines[0], note
+        assert re.search(r"disk is full|No space left|disk I/O error", lines[0]), \
+            f"does not say the disk is full: {note}"
         if rows is not None:
-            if "delete the store" in lines[0] and re.search(r"not a valid wcopt evaluation store \(sqlite: "
-                                                         r"(disk I/O error|database or disk is full)", lines[0]):
-                _known("KB5", lines[0])
-            else:
-                assert "delete" not in lines[0], f"the message condemns an intact store ({rows} rows): {note}"
-            if not re.search(r"store.*(intact|resum)", lines[0]):
+            assert "delete" not in lines[0], f"the message condemns an intact store ({rows} rows): {note}"
+            if _OUTPUT_FILE_FULL.match(lines[0]) and not _says_store_is_safe(lines[0]):
                 _known("KB6", lines[0])
+            else:
+                assert _says_store_is_safe(lines[0]), f"the store is intact, the message does not say so: {note}"
     if not d.out.exists():
         assert phase == "create", "the output folder vanished"
         return
     assert _text_problems(d.out) == []
-    _note_png(d.out)
-    if (d.out / "store.sqlite").exists() and rows is None:
-        assert phase == "create" and _truncated_store(d.out), f"the store is unreadable after: {note}"
-        _known("KB2", note)
-        return
+    assert _png_problems(d.out) == []
+    if (d.out / "store.sqlite").exists():
+        assert rows is not None, (f"the store is unreadable after: {note}"
+                                  f"{' (truncated: fewer bytes than its pages)' if _truncated_store(d.out) else ''}")
     committed = _store_state(d.out).rows if rows is not None else None
     _resume(TINY, d.out, QUICK)
     _assert_matches_reference(d.out, reference, committed)
@@ -906,10 +926,10 @@ def test_two_concurrent_runs_on_one_folder(reference, tmp_path, example):
     _assert_matches_reference(out, reference, committed)
 
 
-# ============================================================================ known bugs, one deterministic test each
+# ============================================================================ deterministic: open bugs, regressions
 
-@pytest.mark.xfail(strict=True, reason="KB1: " + KNOWN_BUGS["KB1"])
 def test_sigint_while_the_cli_imports_is_one_line(tmp_path):
+    """Regression (KB1)."""
     out = tmp_path / "out"
     with Victim(_argv(TINY, out, QUICK), out, tmp_path) as v:
         o = v.inject(("imports", None), 0.0, signal.SIGINT, exit_within=EXIT_WITHIN_S)
@@ -919,39 +939,68 @@ def test_sigint_while_the_cli_imports_is_one_line(tmp_path):
     assert "Traceback" not in o.stderr and len(_stderr_lines(o.stderr)) <= 2, o.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="KB2: " + KNOWN_BUGS["KB2"])
-def test_full_disk_while_the_store_is_created_leaves_no_corrupt_store(reference, small_disk, tmp_path):
-    d = _run_on_small_disk(tmp_path, size="84k")   # the new 24 KiB store fits, not its checkpoint with -wal/-shm
+def test_full_disk_as_the_search_ends_says_the_store_is_intact(reference, small_disk, tmp_path):
+    """Regression (KB6). A tmpfs where the whole search fits but not subproblems.json or run.json (1200-1300 KiB for
+    tiny --quick with the store of this writing); skipped if no size gives that failure any more."""
+    for size in (1250, 1200, 1300, 1225, 1275):
+        d = _run_on_small_disk(tmp_path / f"{size}k", size=f"{size}k")
+        lines = _stderr_lines(d.stderr)
+        print(f"{size}k: exit {d.rc}: {lines}")
+        if d.rc == 2 and len(lines) == 1 and re.search(r"(run|subproblems)\.json: cannot write", lines[0]):
+            assert _intact_store(d.out) == reference.n_rows, "the store should hold the whole search"
+            assert _says_store_is_safe(lines[0]), lines[0]
+            return
+    pytest.skip("no tmpfs size made subproblems.json or run.json the write that fails")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("size", [76, 80, 84, 88, 92])
+def test_full_disk_while_the_store_is_created_leaves_no_corrupt_store(reference, small_disk, tmp_path, size):
+    """Regression (KB2): a tmpfs where the new store's WAL fits but not its checkpoint into the file
+    (76-92 KiB with the schema of this writing) once left a truncated store.sqlite in place."""
+    d = _run_on_small_disk(tmp_path, size=f"{size}k")
     lines = _stderr_lines(d.stderr)
-    assert d.rc == 2 and len(lines) == 1, d.stderr
-    assert not (d.out / "store.sqlite").exists() or _intact_store(d.out) is not None, \
-        f"a corrupt store was left in place: {lines[0]}"
+    print(f"{size}k: exit {d.rc}: {lines}")
+    assert d.rc == 2 and len(lines) == 1 and lines[0].startswith("wcopt: error: "), d.stderr
+    if (d.out / "store.sqlite").exists():
+        assert _intact_store(d.out) is not None, \
+            f"a corrupt store was left in place ({(d.out / 'store.sqlite').stat().st_size} bytes): {lines[0]}"
+        assert "delete" not in lines[0], lines[0]
     _resume(TINY, d.out, QUICK)
     _assert_matches_reference(d.out, reference)
 
 
-@pytest.mark.xfail(strict=True, reason="KB3: " + KNOWN_BUGS["KB3"])
-def test_sigkill_while_margins_png_is_written_leaves_no_truncated_png(tmp_path):
+@pytest.mark.slow
+def test_full_disk_while_margins_png_is_written(reference, small_disk, tmp_path):
+    """Regression (KB3, KB4, KB6 in part): the disk fills just before margins.png is written: one
+    disk-full line that names it and says the store is intact, no truncated PNG; the resume on the
+    real disk is the reference."""
+    d = _run_on_small_disk(tmp_path, size="32m", mode="report.md")   # margins.png comes right after report.md
+    lines = _stderr_lines(d.stderr)
+    assert d.filled and d.rc == 2 and len(lines) == 1 and "Traceback" not in d.stderr, d.stderr
+    assert "internal error" not in lines[0] and re.search(r"margins\.png.*(No space|disk is full)", lines[0]), lines[0]
+    assert _intact_store(d.out) == reference.n_rows and _says_store_is_safe(lines[0]), lines[0]
+    assert _text_problems(d.out) == [] and _png_problems(d.out) == []
+    _resume(TINY, d.out, QUICK)
+    _assert_matches_reference(d.out, reference)
+
+
+@pytest.mark.slow
+def test_sigkill_while_margins_png_is_written_leaves_no_truncated_png(reference, tmp_path):
+    """Regression (KB3): SIGKILL the moment margins.png appears (it used to be 0 bytes then)."""
     out = tmp_path / "out"
     with Victim(_argv(TINY, out, QUICK), out, tmp_path) as v:
         o = v.inject(("file", "margins.png"), 0.0, signal.SIGKILL)
     print(o)
     assert o.alive and o.rc == -signal.SIGKILL
-    assert _png_problems(out) == []
+    assert _png_problems(out) == [] and _text_problems(out) == []
+    _resume(TINY, out, QUICK)
+    _assert_matches_reference(out, reference)
 
 
-@pytest.mark.xfail(strict=True, reason="KB4: " + KNOWN_BUGS["KB4"])
-def test_full_disk_while_margins_png_is_written_is_a_disk_full_line(small_disk, tmp_path):
-    d = _run_on_small_disk(tmp_path, size="32m", mode="report.md")   # margins.png comes right after report.md
-    lines = _stderr_lines(d.stderr)
-    assert d.filled and d.rc == 2 and len(lines) == 1, d.stderr
-    assert "internal error" not in lines[0] and re.search(r"margins.png.*(No space|disk is full)", lines[0]), lines[0]
-    assert _png_problems(d.out) == []
-
-
-@pytest.mark.xfail(strict=True, reason="KB5: " + KNOWN_BUGS["KB5"])
-def test_full_disk_when_resuming_does_not_say_to_delete_the_store(reference, small_disk, tmp_path):
-    """`wcopt run` again on a finished folder (its store closed cleanly) when the disk is full."""
+def test_full_disk_when_an_intact_store_is_opened(reference, small_disk, tmp_path):
+    """Regression (KB5): `wcopt run` again on a finished folder (its store closed cleanly, so SQLite
+    must create -shm) on a full disk: the message says the store is intact, never to delete it."""
     folder = tmp_path / "finished"
     shutil.copytree(reference.out, folder)
     store_hash = json.loads((folder / "run.json").read_text())["store_hash"]
@@ -959,18 +1008,32 @@ def test_full_disk_when_resuming_does_not_say_to_delete_the_store(reference, sma
     assert not (folder / "store.sqlite-shm").exists()
     d = _run_on_small_disk(tmp_path, size="4m", mode="now", preload=folder)
     lines = _stderr_lines(d.stderr)
+    print(lines)
     assert d.rc == 2 and len(lines) == 1, d.stderr
     assert _intact_store(d.out) == reference.n_rows, "the store was damaged"
-    assert "delete" not in lines[0], lines[0]
+    assert "delete" not in lines[0] and _says_store_is_safe(lines[0]), lines[0]
 
 
-@pytest.mark.xfail(strict=True, reason="KB6: " + KNOWN_BUGS["KB6"])
-def test_full_disk_mid_search_says_the_store_is_intact(reference, small_disk, tmp_path):
-    d = _run_on_small_disk(tmp_path, size="32m", mode="rows", arg=reference.n_rows // 2)
-    lines = _stderr_lines(d.stderr)
-    assert d.filled and d.rc == 2 and len(lines) == 1, d.stderr
-    assert _intact_store(d.out), "the store is not intact: see the random tests"
-    assert re.search(r"store.*(intact|resum)", lines[0]), lines[0]
+@pytest.mark.parametrize("delay", [0.2] + [pytest.param(t, marks=pytest.mark.slow) for t in (0.05, 0.12, 0.3, 0.45)])
+def test_sigint_while_the_kernel_loads_interrupts_the_run(reference, tmp_path, delay):
+    """Regression (KB7): Ctrl-C a little after "loading the simulator" is logged, while the first
+    evaluation loads the kernel inside nlopt's objective: the run stops as interrupted, never goes on,
+    and the resume is the reference."""
+    out = tmp_path / "out"
+    with Victim(_argv(TINY, out, QUICK), out, tmp_path) as v:
+        o = v.inject(("log", "loading the simulator"), delay, signal.SIGINT, exit_within=EXIT_WITHIN_S)
+    print(o)
+    assert o.alive and o.rc is not None, o
+    if o.rc == 0:
+        st = _store_state(out)
+        short = [sid for sid, res in st.done.items() if res != reference.store.done.get(sid)]
+        pytest.fail(f"SIGINT at {o.anchor} was lost: the run went on for {o.exit_after_s:.1f} s and exited 0; "
+                    f"subproblems stored as done with another result than the reference's: {short}")
+    assert "internal error" not in o.stderr and "Traceback" not in o.stderr, f"SIGINT at {o.anchor}: {o.stderr}"
+    assert o.rc in (130, -signal.SIGINT), o
+    committed = _store_state(out).rows if (out / "store.sqlite").exists() else None
+    _resume(TINY, out, QUICK)
+    _assert_matches_reference(out, reference, committed)
 
 
 # ============================================================================ slow: the long variants
@@ -997,9 +1060,12 @@ def test_nonlinear_faults_in_a_row_then_fresh_process_resume(nl_reference, tmp_p
         print(o)
         assert o.rc is not None, f"fault {n}: {sig.name} at {o.anchor}: no exit within {EXIT_WITHIN_S} s"
         assert o.watch_problems == [] and _text_problems(out) == []
-        _note_png(out)
+        assert _png_problems(out) == []
+        if o.rc == 0:
+            assert o.exit_after_s < 1.0, f"{sig.name} at {o.anchor} was ignored: {o}"
         if not (sig == signal.SIGINT and _startup_traceback(out, o.stderr)):
             assert "Traceback" not in o.stderr and len(_stderr_lines(o.stderr)) <= 2, o.stderr
+            assert "internal error" not in o.stderr, o.stderr
         if o.rc != 0:
             assert o.alive, o
         if (out / "store.sqlite").exists():
@@ -1024,7 +1090,7 @@ def test_sigkill_while_the_report_is_written_then_resume(reference, tmp_path, ex
         o = v.inject(anchor, rng.uniform(0.0, 0.3), signal.SIGKILL)
     print(o)
     assert o.watch_problems == [] and _text_problems(out) == [] and _check_html(out) == []
-    _note_png(out)
+    assert _png_problems(out) == []
     committed = _store_state(out).rows if (out / "store.sqlite").exists() else None
     _resume(TINY, out, WITH_REPORT)
     assert _check_html(out) == [] and (out / "report.html").exists()
@@ -1047,12 +1113,10 @@ def test_nonlinear_full_disk_then_resume(nl_reference, small_disk, tmp_path, pha
     if not d.out.exists():
         return
     assert _text_problems(d.out) == []
-    _note_png(d.out)
+    assert _png_problems(d.out) == []
     rows = _intact_store(d.out)
-    if (d.out / "store.sqlite").exists() and rows is None:
-        assert phase == "create" and _truncated_store(d.out), d.stderr
-        _known("KB2", d.stderr.strip())
-        return
+    if (d.out / "store.sqlite").exists():
+        assert rows is not None, f"the store is unreadable after: {d.stderr.strip()}"
     committed = _store_state(d.out).rows if rows is not None else None
     _resume(NL_TINY, d.out, FULL)
     _assert_matches_reference(d.out, nl_reference, committed)

@@ -20,8 +20,6 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
-
 from . import __version__
 from .errors import WcoptError, SpecError
 
@@ -234,6 +232,7 @@ def _check_witness_model(ref: str, ts) -> None:
 
 
 def _cmd_simulate(args) -> int:
+    import numpy as np
     from .evaluate import isolate
     from .model import load_model
 

@@ -31,6 +31,7 @@ families, not only those of the residual's own subproblems.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -423,7 +424,8 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
             n_sim += conf.simulated
         if runner.name == "serial":
             n_sim = store.count() - before
-        _write_subproblems(out_dir / "subproblems.json", store, setup)
+        with _store_kept(out_dir):
+            _write_subproblems(out_dir / "subproblems.json", store, setup)
         rows = store.evaluations()     # read once: the bounds and their evidence come from the same rows
         wf, wd = _final_bounds(rows, setup, campaign)
         evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf)
@@ -437,10 +439,21 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
               "reused_from_store": n_reused, "confirmed_points": conf.points,
               "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name}
     provenance = _provenance(campaign, campaign_path, setup, quick, search, time.perf_counter() - t_start)
-    _record_provenance(out_dir / RUN_FILE, provenance)
+    with _store_kept(out_dir):
+        _record_provenance(out_dir / RUN_FILE, provenance)
     return synthesize_thresholds(setup.model.residuals, setup.model.residual_units, wf, wd, setup.model.faults,
                                  setup.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor,
                                  provenance, evidence)
+
+
+@contextlib.contextmanager
+def _store_kept(out_dir: Path):
+    """A failed write after the search says that the store holds the finished search (a rerun resumes it)."""
+    try:
+        yield
+    except SpecError as exc:
+        raise SpecError(f"{exc}; {out_dir / 'store.sqlite'} holds every simulation of the run: once there is room, "
+                        "the same `wcopt run` finishes it without simulating again") from None
 
 
 def _evidence(done: dict, rows, setup: _Setup, campaign: Campaign, cfg, conf: Confirmation) -> list:
