@@ -425,20 +425,21 @@ def _cmd_validate(args) -> int:
 def _cmd_migrate(args) -> int:
     from .migrate import migrate_campaign
 
-    text, notes = migrate_campaign(args.campaign, Path(args.out).parent if args.out else None)
+    from .export import write_text_atomic
     from .untrusted import printable
+    out = Path(args.out) if args.out else None
+    if out is not None and (out.resolve() == Path(args.campaign).resolve() or (out.exists() and not args.force)):
+        raise SpecError(f"--out {out}: exists (or is the input); give another file or --force")
+    if out is not None and not out.parent.is_dir():
+        raise SpecError(f"--out {out}: folder {out.parent} does not exist")
+    text, notes = migrate_campaign(args.campaign, out.parent if out else None)
+    if out is not None:
+        write_text_atomic(out, text)      # before the notes: an error stays one line
     for note in notes:
         print(f"wcopt: note: {printable(note)}", file=sys.stderr)
-    if not args.out:
+    if out is None:
         print(text, end="")
         return 0
-    out = Path(args.out)
-    if out.resolve() == Path(args.campaign).resolve() or (out.exists() and not args.force):
-        raise SpecError(f"--out {out}: exists (or is the input); give another file or --force")
-    try:
-        out.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
     print(f"wrote {out}")
     return 0
 

@@ -70,11 +70,14 @@ def decode_float(text: str) -> float:
     >>> decode_float("0x1.8p+1")
     3.0
     """
-    if text.startswith("nan:"):
-        return struct.unpack("<d", struct.pack("<Q", int(text[4:], 16)))[0]
-    if text == "nan":
-        return _NAN
-    return float.fromhex(text)
+    try:
+        if text.startswith("nan:"):
+            return struct.unpack("<d", struct.pack("<Q", int(text[4:], 16)))[0]
+        if text == "nan":
+            return _NAN
+        return float.fromhex(text)
+    except (OverflowError, struct.error) as exc:    # an exponent or a NaN payload beyond 64 bits
+        raise ValueError(f"{text[:40]!r} is not a stored float ({exc})") from None
 
 
 def _encode_point(x: Sequence[float]) -> list[str]:

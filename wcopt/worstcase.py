@@ -251,10 +251,13 @@ def _row_problem(r, n: int) -> str:
         return f"does not hold {n} residuals' sup, sup_t, wmin and wmin_t"
     if not all(isinstance(a, (int, float)) and not isinstance(a, bool) for k in keys for a in v[k]):
         return "holds a value that is not a number"
-    if not all(math.isfinite(a) and a >= 0 for a in v["sup"]) or not all(math.isfinite(a) for a in v["sup_t"]):
-        return "holds a sup of theta that is not a finite number >= 0"
-    if any(math.isinf(a) for a in v["wmin"] + v["wmin_t"]):
-        return "holds an infinite window minimum"
+    try:
+        if not all(math.isfinite(a) and a >= 0 for a in v["sup"]) or not all(math.isfinite(a) for a in v["sup_t"]):
+            return "holds a sup of theta that is not a finite number >= 0"
+        if any(math.isinf(a) for a in v["wmin"] + v["wmin_t"]):
+            return "holds an infinite window minimum"
+    except OverflowError:
+        return "holds an integer too large for a float"
     if isinstance(r.seed, bool) or r.seed < 0:
         return f"has a negative noise seed ({r.seed})"
     if not all(math.isfinite(a) for a in r.x):
