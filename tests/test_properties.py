@@ -978,7 +978,8 @@ def check_gate(data, focus: str, golden: Path, scratch: Path) -> None:
         assert_only_out_changed(before, tmp)
         _seen("gate", res.rc)
         allowed = {a.strip() for x in allow for a in x.split(",") if a.strip()}
-        flags_ok = _tolerance_ok(tolerance) and allowed <= set(CHANGES)
+        flags_ok = (_tolerance_ok(tolerance) and allowed <= set(CHANGES)
+                    and not (relative and float(tolerance) >= 1))     # a relative tolerance must be < 1
         if not flags_ok:
             assert res.rc == 2, f"bad flags {allow} / {tolerance!r}, yet exit {res.rc}"
             event("gate: bad flags")

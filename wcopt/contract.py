@@ -315,9 +315,11 @@ def window_frames(window_s, dt: float, n_frames: int, duration_s: float) -> tupl
     k0, k1 : ndarray of int64, shape (n_scenarios,)
     """
     window_s = np.asarray(window_s, dtype=float)
-    k0 = np.where(np.isfinite(window_s[:, 0]), np.ceil(window_s[:, 0] / dt - 1e-9), n_frames + 1).astype(np.int64)
-    k1 = np.where(np.isfinite(window_s[:, 1]), np.floor(window_s[:, 1] / dt + 1e-9), -1).astype(np.int64)
-    k1 = np.minimum(k1, n_frames - 1)
+    with np.errstate(over="ignore", invalid="ignore"):     # a window of 1e308 s: clipped, not cast from inf
+        k0 = np.where(np.isfinite(window_s[:, 0]), np.ceil(window_s[:, 0] / dt - 1e-9), n_frames + 1)
+        k1 = np.where(np.isfinite(window_s[:, 1]), np.floor(window_s[:, 1] / dt + 1e-9), -1)
+        k0 = np.clip(np.nan_to_num(k0, posinf=n_frames + 1), -1, n_frames + 1).astype(np.int64)
+        k1 = np.clip(np.nan_to_num(k1, posinf=n_frames - 1), -1, n_frames - 1).astype(np.int64)
     late = np.isfinite(window_s[:, 0]) & (k0 > n_frames - 1)
     if late.any():
         raise SpecError(f"scenario {int(np.flatnonzero(late)[0])}: detection window starts after the horizon "

@@ -223,12 +223,15 @@ def import_model_file(path: Path):
             raise ModelError(f"{path}: not a Python file")
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module   # before it runs: dataclasses look their module up
+        keep, sys.dont_write_bytecode = sys.dont_write_bytecode, True    # no __pycache__ beside a model file
         try:
             with _guarded(f"{path}: import"):
                 spec.loader.exec_module(module)
         except ModelError:
             del sys.modules[name]
             raise
+        finally:
+            sys.dont_write_bytecode = keep
     return sys.modules[name]
 
 
