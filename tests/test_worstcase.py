@@ -306,7 +306,9 @@ def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys):
         code = main(["run", str(CAMPAIGN), "--out", str(out), "--quiet", "--backend", "dask",
                      "--scheduler", address])
         err = capsys.readouterr().err.strip().splitlines()
-        assert code == 2 and len(err) == 1 and address in err[0] and "cannot connect" in err[0], err
+        assert code == 2 and len(err) == 1 and address in err[0], err
+        assert ("cannot connect" in err[0]) if address.startswith("tcp://") else \
+            ("expected tcp://HOST:PORT" in err[0]), err
         assert time.time() - t0 < 60
         assert not out.exists()
 
