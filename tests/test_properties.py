@@ -1281,8 +1281,9 @@ def test_forged_store_rows_give_finite_results_or_one_line(data, golden, scratch
     check_store(data, STORE_FOCI["forged rows"], golden, scratch)
 
 
-def _pinned_store(golden: Path, scratch: Path, sql: str, args: tuple, commands=("run", "report")) -> None:
-    """A store with one hostile write; each command must keep the contract."""
+def _pinned_store(golden: Path, scratch: Path, sql: str, args: tuple, commands=("run", "report")) -> list:
+    """A store with one hostile write; each command must keep the contract. Returns the results."""
+    results = []
     with workdir(scratch) as tmp:
         out = tmp / "out"
         shutil.copytree(golden, out)
@@ -1298,6 +1299,15 @@ def _pinned_store(golden: Path, scratch: Path, sql: str, args: tuple, commands=(
             assert_contract(res, codes=(0, 2))
             if res.rc == 0:
                 assert_finite_thresholds(out / "thresholds.yaml")
+            results.append(res)
+    return results
+
+
+def _refused_as_malformed(results, needle: str) -> None:
+    """Every command refused the store in one line that names it and says why."""
+    for res in results:
+        assert res.rc == 2, f"a malformed store row was taken as a result: exit {res.rc}"
+        assert "store.sqlite" in res.stderr_lines[0] and needle in res.stderr_lines[0], res.stderr_lines
 
 
 _ROW = ("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
@@ -1314,8 +1324,8 @@ def _values(sup) -> str:
 @given(result=st.sampled_from(["{}", "[1, 2]", '{"fun": null}']))
 @example(result="{}")
 def test_pinned_a_done_row_of_the_wrong_shape(result, golden, scratch):
-    _pinned_store(golden, scratch, "UPDATE done SET result_json = ? WHERE subproblem_id = ?",
-                  (result, "m0:step/fault-free/r1:false"))
+    _refused_as_malformed(_pinned_store(golden, scratch, "UPDATE done SET result_json = ? WHERE subproblem_id = ?",
+                                        (result, "m0:step/fault-free/r1:false")), "is malformed")
 
 
 @known("store-nonfinite")
@@ -1323,8 +1333,8 @@ def test_pinned_a_done_row_of_the_wrong_shape(result, golden, scratch):
 @given(sup=st.sampled_from(["inf", "nan"]))
 @example(sup="inf")
 def test_pinned_an_infinite_sup_in_a_store_row(sup, golden, scratch):
-    _pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(["0x1.0p+2", "0x0.0p+0"]),
-                                          _values([sup] * 7), "1"), commands=("run",))
+    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
+        ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)), "not a finite number")
 
 
 @known("store-nonfinite")
@@ -1332,8 +1342,8 @@ def test_pinned_an_infinite_sup_in_a_store_row(sup, golden, scratch):
 @given(seed=st.integers(-10, -1))
 @example(seed=-7)
 def test_pinned_a_negative_seed_in_the_row_that_defines_a_bound(seed, golden, scratch):
-    _pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(["0x1.0p+2", "0x0.0p+0"]),
-                                          _values(["0x1.0p+100"] * 7), str(seed)), commands=("run",))
+    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
+        ["0x1.0p+2", "0x0.0p+0"]), _values(["0x1.0p+100"] * 7), str(seed)), commands=("run",)), "negative noise seed")
 
 
 @known("store-overflow")
@@ -1342,8 +1352,8 @@ def test_pinned_a_negative_seed_in_the_row_that_defines_a_bound(seed, golden, sc
 @example(sup=10 ** 400)
 @example(sup="nan:1ffffffffffffffff")
 def test_pinned_an_overflowing_number_in_a_store_row(sup, golden, scratch):
-    _pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(["0x1.0p+2", "0x0.0p+0"]),
-                                          _values([sup] * 7), "1"), commands=("run",))
+    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
+        ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)), "store")
 
 
 @known("report-imports-recorded-model")

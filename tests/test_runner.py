@@ -62,7 +62,7 @@ def test_a_closed_port_and_a_malformed_address(listener):
     for bad in ("tcp://host", "tcp://host:99999", "tcp://:80"):
         with pytest.raises(SpecError, match="expected tcp://HOST:PORT"):
             probe_scheduler(bad, 1)
-    probe_scheduler("inproc://whatever", 1)      # other protocols are left to dask
+    assert probe_scheduler("inproc://whatever", 1) is None      # other protocols are left to dask
 
 
 def test_a_real_scheduler_passes_the_probe():
@@ -72,8 +72,9 @@ def test_a_real_scheduler_passes_the_probe():
 
     async def main():
         async with Scheduler(port=0, dashboard_address=":0") as s:
-            await asyncio.get_running_loop().run_in_executor(None, probe_scheduler, s.address, 5)
-    asyncio.run(main())
+            return await asyncio.get_running_loop().run_in_executor(None, probe_scheduler, s.address, 5)
+    size = asyncio.run(main())
+    assert isinstance(size, int) and 8 <= size <= 1 << 20       # a whole handshake message was read
 
 
 def test_cli_with_a_silent_scheduler_is_one_line(listener, tmp_path):

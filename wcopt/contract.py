@@ -36,7 +36,7 @@ import numpy as np
 
 from .errors import SpecError
 
-__all__ = ["text_problems", "Parameter", "Kind", "FaultInput", "OperatingPoint", "Declaration", "Scenario", "BatchOutput",
+__all__ = ["designed_problems", "text_problems", "Parameter", "Kind", "FaultInput", "OperatingPoint", "Declaration", "Scenario", "BatchOutput",
            "CONTRACT_PARAMETERS", "Batch", "check_batch", "check_diverged", "window_frames", "parameter_matrix",
            "check_model"]
 
@@ -455,9 +455,7 @@ def check_model(model, where: str) -> None:
             problems.append(f"parameter {p.name!r}: nominal {p.nominal} outside [{p.lower}, {p.upper}]")
     problems += [f"fault kind {k.name!r} has no parameter 'onset_s'" for k in decl.fault_kinds
                  if "onset_s" not in [p.name for p in k.parameters]]
-    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v in (-1, 0, 1)
-               for v in np.asarray(model.designed, dtype=object).ravel()):
-        problems.append("designed matrix entries must be the integers -1, 0 or 1")
+    problems += designed_problems(model.designed)
     problems += _name_problems(model)
     dt = getattr(model, "frame_s", None)
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
@@ -475,6 +473,13 @@ def _name_problems(model) -> list:
     for p in list(decl.parameters) + [p for k in kinds for p in k.parameters]:
         texts += [("parameter", p.name), ("unit", p.unit)]
     return text_problems(texts)
+
+
+def designed_problems(designed) -> list:
+    """The problem of an S-bar whose entries are not all the integers -1, 0 or 1 (empty list if none)."""
+    ok = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v in (-1, 0, 1)
+             for v in np.asarray(designed, dtype=object).ravel())
+    return [] if ok else ["designed matrix entries must be the integers -1, 0 or 1"]
 
 
 def text_problems(texts) -> list:

@@ -267,7 +267,7 @@ def load_linear_model(ref: str, base: Path | None = None, command: str = "this c
 
 def _checked_linear(model: LinearModel, where: str) -> LinearModel:
     """``model`` built once at nominal, so that a broken one fails here, by name."""
-    from .contract import text_problems
+    from .contract import designed_problems, text_problems
     with _guarded(where):      # the model's own code: its plant and its filters
         plant = model.plant()
         bank = model.filter_bank()
@@ -276,9 +276,8 @@ def _checked_linear(model: LinearModel, where: str) -> LinearModel:
     except ModelError as exc:
         raise ModelError(f"{where}: {exc}") from None
     designed = np.asarray(model.designed, dtype=object)
-    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v in (-1, 0, 1)
-               for v in designed.ravel()):
-        raise ModelError(f"{where}: designed matrix entries must be the integers -1, 0 or 1")
+    if designed_problems(designed):
+        raise ModelError(f"{where}: {designed_problems(designed)[0]}")
     if designed.shape != (bank.n_residuals, len(plant.inputs["f"])):
         raise ModelError(f"{where}: designed matrix has shape {designed.shape}, expected "
                          f"({bank.n_residuals}, {len(plant.inputs['f'])})")

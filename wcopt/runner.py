@@ -249,7 +249,7 @@ def _tcp_address(scheduler: str) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
-def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> None:
+def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> int | None:
     """Check that a dask scheduler answers on ``scheduler`` before a client trusts it.
 
     A dask server sends its handshake as soon as it accepts a connection: an
@@ -266,6 +266,12 @@ def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> None:
         Seconds for the connection and the handshake (default
         :data:`HANDSHAKE_S`, or ``$WCOPT_DASK_HANDSHAKE_S``).
 
+    Returns
+    -------
+    int or None
+        Bytes of the handshake message received; None for a protocol that
+        is not probed.
+
     Raises
     ------
     SpecError
@@ -276,7 +282,7 @@ def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> None:
     import struct
     address = _tcp_address(scheduler)
     if address is None:
-        return
+        return None
     if timeout_s is None:
         from .budget import env_limit
         timeout_s = env_limit("WCOPT_DASK_HANDSHAKE_S", HANDSHAKE_S)
@@ -289,6 +295,7 @@ def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> None:
                 raise SpecError(f"--scheduler {scheduler}: the service there is not a dask scheduler "
                                 f"(it began with {head!r})")
             _recv_exactly(sock, size)
+            return size
     except (socket.timeout, TimeoutError):
         raise SpecError(f"--scheduler {scheduler}: no dask handshake within {timeout_s:g} s "
                         "(is it a dask scheduler?)") from None
