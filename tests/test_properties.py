@@ -102,14 +102,14 @@ def pinned() -> settings:
 #: wcopt bugs these properties found: id -> what goes wrong. Inputs that trigger one are left out of
 #: the generators while it is listed; its strict-xfail test below pins the failing example.
 KNOWN_BUGS = {
-    "report-imports-recorded-model": "`wcopt report OUT` imports, so runs, the model of whatever campaign OUT/run.json "
-                                     "names, before any check (the store's hash refuses it only afterwards): "
-                                     "anyone who can edit an output folder runs code, and writes files, as the "
-                                     "user who rebuilds its report",
 }
 
 #: Bugs this tier found that have been fixed since: their pinned tests below now guard against a return.
 FIXED_BUGS = {
+    "report-imports-recorded-model": "`wcopt report OUT` imports, so runs, the model of whatever campaign OUT/run.json "
+                                     "names, before any check (the store's hash refuses it only afterwards): "
+                                     "anyone who can edit an output folder runs code, and writes files, as the "
+                                     "user who rebuilds its report",
     "store-overflow": "a store row with an int beyond float range (10**400), a hex float whose exponent overflows "
                       "(0x1p+99999) or a NaN payload that is not 64 bits (nan:1ffffffffffffffff, nan:-1) ends in an "
                       "internal OverflowError or struct.error, not one line",
@@ -1358,10 +1358,12 @@ def test_pinned_an_overflowing_number_in_a_store_row(sup, golden, scratch):
 
 @known("report-imports-recorded-model")
 @pinned()
-@given(rebuild=st.booleans())
-@example(rebuild=True)
-def test_pinned_report_runs_no_model_that_only_the_folder_names(rebuild, golden, scratch):
-    """An edited run.json names another campaign, whose model writes a file: report must not run it."""
+@given(rebuild=st.booleans(), command=st.sampled_from(["report", "validate"]))
+@example(rebuild=True, command="report")
+@example(rebuild=False, command="validate")
+def test_pinned_report_runs_no_model_that_only_the_folder_names(rebuild, command, golden, scratch):
+    """An edited run.json names another campaign, whose model writes a file: report and validate must not
+    run it (only a campaign the user names, or one they ran here, is imported: wcopt.runrecord)."""
     with workdir(scratch) as tmp:
         out = tmp / "out"
         shutil.copytree(golden, out)
@@ -1376,9 +1378,12 @@ def test_pinned_report_runs_no_model_that_only_the_folder_names(rebuild, golden,
         if rebuild:
             (out / "thresholds.yaml").unlink()
         before = _entries(tmp)
-        res = cli("report", out)
+        res = cli("report", out) if command == "report" else cli("validate", out, "--epsilon", "0.5", "--beta", "0.5")
         assert_contract(res, codes=(0, 2))
         assert_only_out_changed(before, tmp)
+        assert not (tmp / "ran").exists(), "the model that only run.json names was imported"
+        if res.rc == 2:      # refused: the line says how to trust a campaign
+            assert "--campaign FILE" in res.err
 
 
 # ================================================================== the properties are not vacuous

@@ -188,3 +188,22 @@ def test_workers_give_the_serial_validation(tmp_path, backend):
         assert res.returncode in (0, 1), res.stderr
         runs.append(json.loads(res.stdout))
     assert runs[0] == runs[1]
+
+
+def test_only_a_campaign_the_user_ran_or_names_is_imported(validated, tmp_path):
+    """run.json is data: a campaign it names that this user never ran is refused, --campaign trusts one."""
+    import shutil
+    import yaml
+    out = tmp_path / "copy"
+    shutil.copytree(validated[0], out)
+    marker = tmp_path / "imported"
+    (tmp_path / "evil.py").write_text(f"from pathlib import Path\nPath({str(marker)!r}).write_text('x')\n")
+    evil = tmp_path / "evil.yaml"
+    evil.write_text(yaml.safe_dump({**yaml.safe_load(CAMPAIGN.read_text()), "model": "evil.py"}))
+    info = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**info, "campaign_file": str(evil)}))
+    res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5")
+    assert res.returncode == 2 and not marker.exists()
+    assert len(res.stderr.strip().splitlines()) == 1 and "--campaign FILE" in res.stderr and str(evil) in res.stderr
+    res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5", "--campaign", str(CAMPAIGN), "--json")
+    assert res.returncode in (0, 1) and json.loads(res.stdout)["n_scenarios"] == 1, res.stderr

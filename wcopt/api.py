@@ -18,7 +18,7 @@ from .thresholds import ThresholdSet
 __all__ = ["run", "write_outputs"]
 
 
-def write_outputs(ts: ThresholdSet, out, report: bool = True) -> list[Path]:
+def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> list[Path]:
     """Write thresholds.yaml, report.md, margins.png and (optionally) report.html.
 
     Parameters
@@ -29,6 +29,9 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True) -> list[Path]:
         The run's output folder.
     report : bool
         Also write ``report.html`` (it replays every witness).
+    campaign : path, optional
+        The campaign file of the run, whose model replays the witnesses
+        (default: see :func:`wcopt.report.write_report_html`).
 
     Returns
     -------
@@ -43,7 +46,7 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True) -> list[Path]:
                    write_text_atomic(out / "report.md", format_report(ts)), plot_margins(ts, out / "margins.png")]
         if report:
             from .report import write_report_html
-            written.insert(0, write_report_html(out))
+            written.insert(0, write_report_html(out, campaign))
     except SpecError as exc:
         if not (out / "store.sqlite").is_file():
             raise
@@ -100,5 +103,5 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
             return run_worstcase(campaign, path, tmp, **options)
     with writer(out):    # one writer per output folder
         ts = run_worstcase(campaign, path, out, **options)
-        write_outputs(ts, out, report)
+        write_outputs(ts, out, report, path if path.is_file() else None)
     return ts

@@ -71,7 +71,7 @@ def _cmd_run(args) -> int:
                                backend=args.backend, scheduler=args.scheduler, max_simulations=args.max_simulations)
         finally:
             prog.close()
-        written = write_outputs(ts, out, not args.no_report)
+        written = write_outputs(ts, out, not args.no_report, args.campaign)
     yml = out / "thresholds.yaml"
     if args.json:
         from .export import strict_json
@@ -356,7 +356,7 @@ def _cmd_report(args) -> int:
 def _rebuild_report(out: Path, campaign) -> int:
     from .report import write_report_html
 
-    if campaign or not (out / "thresholds.yaml").is_file() or (
+    if not (out / "thresholds.yaml").is_file() or (
             (out / "store.sqlite").is_file() and not (out / "subproblems.json").is_file()):
         if not (out / "store.sqlite").is_file():
             raise SpecError(f"{out}: no thresholds.yaml and no store.sqlite here (give the output folder of "
@@ -369,7 +369,7 @@ def _rebuild_report(out: Path, campaign) -> int:
         plot_margins(ts, out / "margins.png")
         print(f"rebuilt {out / 'thresholds.yaml'}, {out / 'subproblems.json'} and {out / 'report.md'} "
               f"from {out / 'store.sqlite'}")
-    path = write_report_html(out)
+    path = write_report_html(out, campaign)
     print(f"wrote {path}")
     return 0
 
@@ -405,7 +405,7 @@ def _cmd_validate(args) -> int:
 
     v = validate(args.outdir, args.epsilon, args.beta, args.seed,
                  progress=lambda m: None if (args.quiet or args.json) else print(f"wcopt: {m}", file=sys.stderr),
-                 workers=args.workers, backend=args.backend, scheduler=args.scheduler)
+                 workers=args.workers, backend=args.backend, scheduler=args.scheduler, campaign=args.campaign)
     if args.json:
         _emit_json(strict_json(v.to_dict()))
         return 1 if v.crossings else 0
@@ -553,6 +553,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "per residual, and state what holds with confidence 1 - beta. Exit 1 when a "
                                    "scenario crosses J_th.")
     v.add_argument("outdir", metavar="OUTDIR", help="output folder of a finished `wcopt run`")
+    v.add_argument("--campaign", help="the run's campaign file (default: the one OUTDIR/run.json records, if "
+                                      "you ran it on this machine; wcopt imports no model that only a folder "
+                                      "names)")
     v.add_argument("--epsilon", type=float, default=1e-3, help="target crossing probability (default 1e-3)")
     v.add_argument("--beta", type=float, default=1e-6, help="risk of the statement (default 1e-6)")
     v.add_argument("--seed", type=int, default=1, help="seed of the draws (default 1)")
@@ -577,9 +580,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "subproblems.json is missing, first rebuild them from store.sqlite "
                                    "(no simulation; a run that has not finished is refused).")
     h.add_argument("outdir", metavar="OUTDIR", help="output folder of `wcopt run`")
-    h.add_argument("--campaign", help="rebuild thresholds.yaml and subproblems.json from the "
-                                      "store with this campaign file (default: when they are missing, the "
-                                      "campaign recorded in OUTDIR/run.json)")
+    h.add_argument("--campaign", help="the run's campaign file: its model replays the witnesses and, when "
+                                      "thresholds.yaml or subproblems.json is missing, it rebuilds them from "
+                                      "the store (default: the campaign OUTDIR/run.json records, if you ran it "
+                                      "on this machine; wcopt imports no model that only a folder names)")
     h.set_defaults(func=_cmd_report)
     return p
 

@@ -132,15 +132,19 @@ def _simulator(ts: ThresholdSet, model: str | None = None):
     return _SIMULATORS[key]
 
 
-def run_model(out_dir, ts: ThresholdSet) -> str:
-    """The model of a run folder: the one its campaign names, checked against the recorded hash.
+def run_model(out_dir, ts: ThresholdSet, campaign=None) -> str:
+    """The model of a run folder: its campaign's, checked against the recorded hash.
 
     Parameters
     ----------
     out_dir : path
-        A ``wcopt run`` folder (its ``run.json`` names the campaign file).
+        A ``wcopt run`` folder.
     ts : ThresholdSet
         Its thresholds (``provenance.model.sha256``: the hash of the model's files at run time).
+    campaign : path, optional
+        The run's campaign file, named by the user. Without it, the one that
+        ``run.json`` records, if this user ran it here
+        (:func:`wcopt.runrecord.campaign_of`): a folder never chooses the code.
 
     Returns
     -------
@@ -150,16 +154,12 @@ def run_model(out_dir, ts: ThresholdSet) -> str:
     Raises
     ------
     SpecError
-        No readable ``run.json`` or campaign, or model files that changed since the run.
+        No campaign that may be trusted, or model files that changed since the run.
     """
     from .model import bundle_sha, model_bundle, parse_model_ref
+    from .runrecord import campaign_of
     from .spec import load_campaign
-    from .untrusted import load_json
-    from .worstcase import RUN_FILE
-    info = load_json(Path(out_dir) / RUN_FILE, "run.json")
-    if not isinstance(info, dict) or not isinstance(info.get("campaign_file"), str):
-        raise SpecError(f"{Path(out_dir) / RUN_FILE}: no campaign_file: the run's model is not known")
-    campaign_path = Path(info["campaign_file"])
+    campaign_path, _ = campaign_of(out_dir, campaign)
     path, func = parse_model_ref(load_campaign(campaign_path).model, campaign_path.parent)
     if not path.is_file():
         raise SpecError(f"{path}: model file not found (named by {campaign_path})")
@@ -982,7 +982,7 @@ def _validation_html(out: Path, notes: list) -> list[str]:
         return [f'<p class="bad">validation.json unreadable: {_e(exc)}</p>']
 
 
-def write_report_html(out_dir) -> Path:
+def write_report_html(out_dir, campaign=None) -> Path:
     """Write ``out_dir/report.html`` and its PNGs from a ``wcopt run`` folder.
 
     Parameters
@@ -990,6 +990,10 @@ def write_report_html(out_dir) -> Path:
     out_dir : path
         Folder holding ``thresholds.yaml`` (required), and optionally
         ``subproblems.json`` and ``store.sqlite``.
+    campaign : path, optional
+        The run's campaign file, whose model replays the witnesses (default:
+        the one ``run.json`` records, if this user ran it on this machine;
+        otherwise the report says why the replays were skipped).
 
     Returns
     -------
@@ -1015,8 +1019,8 @@ def write_report_html(out_dir) -> Path:
     parts = [f"<h1>{_e(title)}</h1>",
              f'<p class="note">Built {datetime.datetime.now().isoformat(timespec="seconds")} from '
              f"<code>{_e(out)}</code>. Model kind: {_e(prov.get('model_kind', 'unknown'))}.</p>"]
-    try:       # replays use the model the run's campaign names, never a path from thresholds.yaml
-        model = run_model(out, ts)
+    try:       # replays use the model of a trusted campaign, never a path from thresholds.yaml or run.json
+        model = run_model(out, ts, campaign)
     except SpecError as exc:
         model = exc
     parts += _summary_html(ts, out) + _evidence_html(ts) + _witness_html(ts, out, notes, model)

@@ -184,20 +184,16 @@ def _laws(families) -> str:
     return "uniform in their boxes" if not named else f"uniform in their boxes except {', '.join(named)}"
 
 
-def _open_run(out_dir: Path):
+def _open_run(out_dir: Path, named=None):
     """(campaign, setup, thresholds, store) of a finished run in ``out_dir``, or one SpecError line."""
     from .export import read_thresholds
+    from .runrecord import campaign_of
     from .spec import load_campaign
     from .store import EvaluationStore
-    from .worstcase import RUN_FILE, _prepare
-    from .untrusted import load_json
-    try:
-        info = load_json(out_dir / RUN_FILE, "run.json")
-        campaign_path, quick = Path(info["campaign_file"]), info["quick"]
-        if not isinstance(quick, bool):
-            raise TypeError("quick")
-    except (SpecError, ValueError, KeyError, TypeError):
-        raise SpecError(f"{out_dir}: no finished `wcopt run` here ({RUN_FILE} missing or unreadable)") from None
+    from .worstcase import _prepare
+    if not (out_dir / "store.sqlite").is_file():
+        raise SpecError(f"{out_dir}: no finished `wcopt run` here (no store.sqlite)")
+    campaign_path, quick = campaign_of(out_dir, named)
     campaign = load_campaign(campaign_path)
     setup = _prepare(campaign, campaign_path, quick)
     ts = read_thresholds(out_dir / "thresholds.yaml")
@@ -256,7 +252,7 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
 
 def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
              progress=lambda message: None, workers: int = 1, backend: str | None = None,
-             scheduler: str | None = None) -> Validation:
+             scheduler: str | None = None, campaign=None) -> Validation:
     """Validate a finished run with i.i.d. draws from its campaign (module docstring).
 
     Parameters
@@ -274,6 +270,9 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
     workers, backend, scheduler
         Where batches run, as for ``wcopt run`` (:func:`wcopt.runner.open_runner`);
         the result does not depend on them.
+    campaign : path, optional
+        The run's campaign file (default: the one ``run.json`` records, if
+        this user ran it on this machine: :func:`wcopt.runrecord.campaign_of`).
 
     Returns
     -------
@@ -293,16 +292,16 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"--seed {seed!r}: must be an integer >= 0")
     with writer(out_dir, create=False):     # not while a run or another validation writes there
-        return _validate(Path(out_dir), n, epsilon, beta, seed, progress, workers, backend, scheduler)
+        return _validate(Path(out_dir), n, epsilon, beta, seed, progress, workers, backend, scheduler, campaign)
 
 
 def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, progress,
-              workers: int, backend, scheduler) -> Validation:
+              workers: int, backend, scheduler, named) -> Validation:
     from .export import strict_json, write_text_atomic
     from .runner import open_runner, simulate_draws
     runner = open_runner(workers, backend, scheduler)
     try:
-        campaign, setup, ts, store = _open_run(out_dir)
+        campaign, setup, ts, store = _open_run(out_dir, named)
     except Exception:
         if hasattr(runner, "close"):
             runner.close()

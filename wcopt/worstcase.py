@@ -57,6 +57,7 @@ from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from .search import SubproblemResult, settings
 from .spec import Campaign, campaign_hash, locate_error
 from .outdir import prepare
+from .runrecord import RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign, write_record
 from .store import EvaluationStore
 from .thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
@@ -86,8 +87,6 @@ def _note_bound(running: dict, residual: str, side: str, value: float) -> None:
         running[key] = min(running.get(key, math.inf), value)
 
 
-#: In a run's output folder: the campaign file and the quick flag of the run (JSON).
-RUN_FILE = "run.json"
 
 
 def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
@@ -115,25 +114,13 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
     store_path = out_dir / "store.sqlite"
     if not store_path.is_file():
         raise SpecError(f"{out_dir}: no store.sqlite here (give the output folder of `wcopt run`)")
-    from .untrusted import load_json
-    try:
-        info = load_json(out_dir / RUN_FILE, "run.json")
-        recorded, quick = Path(info["campaign_file"]), info["quick"]
-        if not isinstance(quick, bool):
-            raise TypeError("quick")
-    except (SpecError, ValueError, KeyError, TypeError):
-        if campaign_path is None:
-            raise SpecError(f"{out_dir / RUN_FILE}: missing or unreadable; give the campaign file "
-                            f"(wcopt report {out_dir} --campaign FILE)") from None
-        info, recorded, quick = {}, None, False
-    campaign_path = recorded if campaign_path is None else campaign_path
-    campaign_path = Path(campaign_path)
+    campaign_path, quick = campaign_of(out_dir, campaign_path)
     campaign = load_campaign(campaign_path)
     ts = _run_worstcase(campaign, campaign_path, out_dir, quick, lambda m: None, SerialRunner(),
                         finished_only=True)
     # the search's own figures are those of the run that made the store, not of this rebuild
     prov = dict(ts.provenance)
-    original = info.get("provenance") or {}
+    original = recorded_search(out_dir)
     for key in ("search", "wall_time_s"):
         if key in original:
             prov[key] = original[key]
@@ -286,12 +273,8 @@ def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path:
     prepare(out_dir)
     store = EvaluationStore.open(out_dir / "store.sqlite", setup.store_hash, campaign.name)
     # what `wcopt report OUT` needs to rebuild everything from the store alone
-    try:
-        earlier = json.loads((out_dir / RUN_FILE).read_text()).get("provenance")
-    except (OSError, ValueError, AttributeError):
-        earlier = None
-    write_text_atomic(out_dir / RUN_FILE, json.dumps({"campaign_file": str(campaign_path.resolve()), "quick": quick,
-                                                "store_hash": setup.store_hash, "provenance": earlier}, indent=1))
+    write_record(out_dir, campaign_path, quick, setup.store_hash)
+    remember_campaign(campaign_path, setup.model_sha)     # this user ran it: its model may be replayed
     return store
 
 
@@ -443,7 +426,7 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
               "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name}
     provenance = _provenance(campaign, campaign_path, setup, quick, search, time.perf_counter() - t_start)
     with _store_kept(out_dir):
-        _record_provenance(out_dir / RUN_FILE, provenance)
+        record_provenance(out_dir, provenance)
     return synthesize_thresholds(setup.model.residuals, setup.model.residual_units, wf, wd, setup.model.faults,
                                  setup.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor,
                                  provenance, evidence)
@@ -551,18 +534,6 @@ def _provenance(campaign, campaign_path, setup: _Setup, quick: bool, search: dic
         horizon={"duration_s": campaign.duration_s, "sample_time_s": model.frame_s},
         detection_window=campaign.detection_window.model_dump(), search=search, wall_time_s=round(wall_s, 3),
         model_kind=type(model).__name__)
-
-
-def _record_provenance(path: Path, provenance: dict) -> None:
-    """Keep the provenance of the run that did the search in ``run.json`` (a rebuild or a finished
-    resume, which simulate nothing, leave it as it is)."""
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, ValueError):
-        info = {}
-    if provenance["search"]["simulated_this_run"] > 0 or not info.get("provenance"):
-        info["provenance"] = {k: provenance[k] for k in ("search", "wall_time_s")}
-        write_text_atomic(path, json.dumps(info, indent=1))
 
 
 def _witness(best, campaign: Campaign) -> Witness:

@@ -1,0 +1,144 @@
+"""wcopt.runrecord: a run folder's record, and which recorded campaign may be imported.
+
+No simulation here: campaigns are noted as run with :func:`remember_campaign`, as
+``wcopt run`` does, and the model files are never imported (a model that would write a
+marker file when imported shows it).
+"""
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from wcopt.errors import SpecError
+from wcopt.model import bundle_sha, model_bundle
+from wcopt.runrecord import (RUN_FILE, campaign_of, ran_here, read_record, recorded_search, remember_campaign,
+                             write_record)
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A private wcopt cache: what is noted as run lives here only."""
+    monkeypatch.setenv("WCOPT_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+@pytest.fixture
+def run_folder(tmp_path, cache):
+    """A campaign whose model writes ``imported`` when imported, noted as run, and a folder recording it."""
+    src = tmp_path / "src"
+    src.mkdir()
+    model = src / "model.py"
+    model.write_text(f"from pathlib import Path\nPath({str(tmp_path / 'imported')!r}).write_text('x')\n"
+                     "def build():\n    raise RuntimeError('never built here')\n")
+    campaign = src / "campaign.yaml"
+    doc = yaml.safe_load((DATA / "tiny.yaml").read_text())
+    campaign.write_text(yaml.safe_dump({**doc, "model": "model.py"}, sort_keys=False))
+    out = tmp_path / "out"
+    out.mkdir()
+    write_record(out, campaign, True, "abc")
+    remember_campaign(campaign, bundle_sha(model_bundle(model)))
+    return out, campaign, model
+
+
+def _not_imported(tmp_path):
+    assert not (tmp_path / "imported").exists(), "a model was imported"
+
+
+def test_a_campaign_run_here_is_trusted_from_the_record(run_folder, tmp_path):
+    out, campaign, _ = run_folder
+    assert read_record(out).campaign_file == campaign.resolve() and read_record(out).quick is True
+    assert campaign_of(out) == (campaign.resolve(), True)
+    moved = tmp_path / "elsewhere"                 # the trust is the campaign's, not the folder's
+    shutil.copytree(out, moved)
+    assert campaign_of(moved) == (campaign.resolve(), True)
+    _not_imported(tmp_path)
+
+
+def _point_record_at(out: Path, campaign: Path) -> None:
+    info = json.loads((out / RUN_FILE).read_text())
+    (out / RUN_FILE).write_text(json.dumps({**info, "campaign_file": str(campaign)}))
+
+
+def test_a_campaign_only_the_folder_names_is_refused_in_one_line(run_folder, tmp_path):
+    out, campaign, _ = run_folder
+    evil = tmp_path / "evil.yaml"
+    shutil.copy(campaign, evil)          # same bytes, same model: but another file, never run
+    shutil.copy(campaign.parent / "model.py", tmp_path / "model.py")
+    _point_record_at(out, evil)
+    with pytest.raises(SpecError) as exc:
+        campaign_of(out)
+    msg = str(exc.value)
+    assert len(msg.splitlines()) == 1 and str(out / RUN_FILE) in msg and str(evil) in msg
+    assert "--campaign FILE" in msg
+    assert not ran_here(evil)
+    _not_imported(tmp_path)
+
+
+@pytest.mark.parametrize("edit", ["campaign", "model", "sibling"])
+def test_an_edit_after_the_run_ends_the_trust(run_folder, tmp_path, edit):
+    out, campaign, model = run_folder
+    if edit == "campaign":
+        campaign.write_text(campaign.read_text() + "\n# edited\n")
+    elif edit == "model":
+        model.write_text(model.read_text() + "\n# edited\n")
+    else:                                   # a sibling file the model uses belongs to its bundle
+        (model.parent / "helper.py").write_text("X = 1\n")
+        model.write_text(model.read_text() + "\n# uses helper\n")
+        remember_campaign(campaign, bundle_sha(model_bundle(model)))
+        assert ran_here(campaign)
+        (model.parent / "helper.py").write_text("X = 2\n")
+    assert not ran_here(campaign)
+    with pytest.raises(SpecError, match="--campaign FILE"):
+        campaign_of(out)
+    _not_imported(tmp_path)
+
+
+def test_a_named_campaign_is_taken_as_named(run_folder, tmp_path):
+    out, _, _ = run_folder
+    other = tmp_path / "other.yaml"
+    other.write_text("never read here")
+    assert campaign_of(out, other) == (other, True)
+    (out / RUN_FILE).unlink()
+    assert campaign_of(out, other) == (other, False)        # no record: not quick
+    with pytest.raises(SpecError, match=r"run\.json.*--campaign FILE"):
+        campaign_of(out)
+
+
+def test_a_cache_that_others_can_write_is_not_trusted(run_folder, cache):
+    out, campaign, _ = run_folder
+    assert ran_here(campaign)
+    os.chmod(cache / "trusted", 0o777)
+    assert not ran_here(campaign)
+    os.chmod(cache / "trusted", 0o700)
+    assert ran_here(campaign)
+
+
+def test_another_users_cache_notes_nothing(run_folder, monkeypatch, tmp_path):
+    _, campaign, model = run_folder
+    monkeypatch.setenv("WCOPT_CACHE", str(tmp_path / "fresh"))
+    assert not ran_here(campaign)             # nothing noted in this cache
+    remember_campaign(campaign, bundle_sha(model_bundle(model)))
+    assert ran_here(campaign)
+
+
+@pytest.mark.parametrize("text,field", [("[1, 2]", "campaign_file"), ('{"campaign_file": ""}', "campaign_file"),
+                                        ('{"campaign_file": "c.yaml", "quick": "yes"}', "quick"),
+                                        ('{"campaign_file": 3, "quick": false}', "campaign_file")])
+def test_a_malformed_record_is_one_line_naming_the_field(tmp_path, text, field):
+    (tmp_path / RUN_FILE).write_text(text)
+    with pytest.raises(SpecError) as exc:
+        read_record(tmp_path)
+    assert f"{RUN_FILE}: {field}:" in str(exc.value) and len(str(exc.value).splitlines()) == 1
+    assert recorded_search(tmp_path) == {}
+
+
+def test_recorded_search_keeps_only_the_search_figures(tmp_path):
+    (tmp_path / RUN_FILE).write_text(json.dumps({"campaign_file": "c.yaml", "quick": False, "provenance": {
+        "search": {"simulations": 5}, "wall_time_s": 1.5, "model": {"file": "/evil.py"}}}))
+    assert recorded_search(tmp_path) == {"search": {"simulations": 5}, "wall_time_s": 1.5}
