@@ -44,3 +44,24 @@ def test_lane_generator_draws_the_same_normals_to_a_few_ulp():
     k = np.arange(50_000)
     for seed, c in ((1, 0), (2**62 + 7, 5)):
         np.testing.assert_allclose(draw(seed, k, c), normal_array(seed, k, c), rtol=0, atol=4e-15)
+
+
+def test_float53_is_float_exactly_for_every_53_bit_integer_shape():
+    """The packable conversion of the lane kernel equals the hardware's int -> float, bit for bit."""
+    import numba
+    from wcopt.rng import float53
+
+    @numba.njit
+    def both(v):
+        out = np.empty((v.size, 2))
+        for i in range(v.size):
+            out[i, 0] = float53(v[i])
+            out[i, 1] = float(v[i])
+        return out
+
+    edges = [0, 1, 2**31, 2**32 - 1, 2**32, 2**32 + 1, 2**52 - 1, 2**52, 2**52 + 1, 2**53 - 2, 2**53 - 1]
+    rand = np.random.default_rng(7).integers(0, 2**53, 100_000, dtype=np.uint64)
+    v = np.concatenate([np.array(edges, dtype=np.uint64), rand])
+    out = both(v)
+    assert np.array_equal(out[:, 0].view(np.uint64), out[:, 1].view(np.uint64))
+    assert out[-len(rand) - 1, 0] == 2.0**53 - 1

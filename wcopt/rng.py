@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-__all__ = ["normal_scalar", "normal_array", "normal_lane", "seed_key"]
+__all__ = ["normal_scalar", "normal_array", "normal_lane", "seed_key", "float53"]
 
 _M1 = 0xBF58476D1CE4E5B9
 _M2 = 0x94D049BB133111EB
@@ -29,6 +29,7 @@ _GOLDEN = 0x9E3779B97F4A7C15
 _MASK = (1 << 64) - 1
 _TWO_PI = 2.0 * math.pi
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
+_TWO52 = 4503599627370496.0         # 2**52
 
 
 def _mix_py(z: int) -> int:
@@ -80,7 +81,7 @@ def _build_lane():
     try:
         import numba
     except ImportError:  # pragma: no cover
-        return None, None
+        return None, None, None
     from . import vecmath
     M1, M2, G = np.uint64(_M1), np.uint64(_M2), np.uint64(_GOLDEN)
     s30, s27, s31, s11, one = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11), np.uint64(1)
@@ -96,20 +97,32 @@ def _build_lane():
     def seed_key(seed):
         return mix(np.uint64(seed) * G + one)
 
+    magic, low32, s32 = np.uint64(0x4330000000000000), np.uint64(0xFFFFFFFF), np.uint64(32)
+
+    @numba.njit(inline="always")
+    def float53(v):
+        """float(v) for v < 2**53, exactly, in instructions that pack without AVX-512 (which alone
+        converts 64-bit integers in vectors): each 32-bit half is the mantissa of 2**52 + half,
+        and hi * 2**32 + lo is an integer below 2**53, so every step is exact."""
+        hi = vecmath.as_float64(np.int64((v >> s32) | magic)) - _TWO52
+        lo = vecmath.as_float64(np.int64((v & low32) | magic)) - _TWO52
+        return hi * 4294967296.0 + lo
+
     @numba.njit
     def normal_lane(key, step, channel):
         h = mix(mix(key + np.uint64(step) * G) + np.uint64(channel))
         h2 = mix(h + G)
-        u1 = (float(h >> s11) + 0.5) * _INV53
-        u2 = (float(h2 >> s11) + 0.5) * _INV53
+        u1 = (float53(h >> s11) + 0.5) * _INV53
+        u2 = (float53(h2 >> s11) + 0.5) * _INV53
         return math.sqrt(-2.0 * vecmath.log(u1)) * vecmath.cos(_TWO_PI * u2)
 
-    return seed_key, normal_lane
+    return seed_key, normal_lane, float53
 
 
 #: ``seed_key(seed) -> uint64``: the seed's part of the key, computed once per scenario (None without numba).
 #: ``normal_lane(seed_key(seed), step, channel) -> float``: branch-free, vectorizable (None without numba).
-seed_key, normal_lane = _build_lane()
+#: ``float53(v) -> float``: float(v) of a uint64 below 2**53, exact, in packable instructions (None without numba).
+seed_key, normal_lane, float53 = _build_lane()
 
 
 def _mix_np(z: np.ndarray) -> np.ndarray:
