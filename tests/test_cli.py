@@ -370,3 +370,43 @@ def test_several_problems_still_make_one_line(capsys, tmp_path):
     code = main(["run", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "evaluation.alpha" in err[0] and "evaluation.gamma" in err[0]
+
+
+def _run_and_signal(tmp_path, sig, ignore=None):
+    """A `wcopt run` of tiny.yaml, sent ``sig`` once its store exists (``ignore``: a signal ignored from the start)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "out"
+
+    def setup():
+        if ignore is not None:
+            signal.signal(ignore, signal.SIG_IGN)
+    p = subprocess.Popen([sys.executable, "-m", "wcopt.cli", "run", str(DATA / "tiny.yaml"), "--out", str(out),
+                          "--quiet", "--no-report"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=ROOT, preexec_fn=setup)
+    deadline = time.monotonic() + 120
+    while not (out / "store.sqlite").exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    p.send_signal(sig)
+    stdout, stderr = p.communicate(timeout=120)
+    return p.returncode, stderr
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP"])
+def test_a_kill_signal_is_one_line_and_its_exit_code(tmp_path, name):
+    import signal
+    sig = getattr(signal, name)
+    rc, stderr = _run_and_signal(tmp_path, sig)
+    if rc == 0:
+        pytest.skip("the run finished before the signal")
+    lines = stderr.strip().splitlines()
+    assert rc == 128 + sig and len(lines) == 1 and lines[0].startswith(f"wcopt: stopped by {name}"), stderr
+
+
+def test_an_ignored_sighup_stays_ignored(tmp_path):
+    """Under nohup, SIGHUP is ignored: wcopt does not take it back."""
+    import signal
+    rc, stderr = _run_and_signal(tmp_path, signal.SIGHUP, ignore=signal.SIGHUP)
+    assert rc == 0, stderr

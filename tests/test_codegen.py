@@ -68,3 +68,17 @@ def test_an_unwritable_cache_is_passed_over(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert cache_root() == tmp_path / "xdg" / "wcopt"
     assert (tmp_path / "xdg" / "wcopt" / "kernels").is_dir()
+
+
+def test_another_users_cache_is_passed_over(tmp_path, monkeypatch):
+    """Kernels are code: a cache folder that another user owns (say a shared /tmp) is never used."""
+    import os
+    from wcopt.codegen import cache_root
+    if os.getuid() != 0:
+        pytest.skip("needs root to give a folder to another user")
+    theirs = tmp_path / "theirs"
+    (theirs / "kernels").mkdir(parents=True)
+    os.chown(theirs, 12345, 12345)
+    monkeypatch.setenv("WCOPT_CACHE", str(theirs))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "wcopt"

@@ -50,3 +50,18 @@ def test_refuses_what_it_cannot_say(tmp_path):
 def test_old_file_error_points_to_migrate():
     with pytest.raises(SpecError, match="wcopt migrate FILE"):
         load_campaign(V1 / "paper.yaml")
+
+
+@pytest.mark.parametrize("old,new,field", [("alpha: 0.2, beta", "alpha: -1.0, beta", "evaluation.alpha"),
+                                           ("duration_s: 20.0", "duration_s: 0.0", "duration_s")])
+def test_values_version_2_would_refuse_are_refused_at_migration(tmp_path, old, new, field):
+    """A v1 file with a value that `wcopt run` would refuse after migration: one line now, nothing written."""
+    from wcopt.cli import main
+    bad = tmp_path / "bad.yaml"
+    text = (V1 / "paper_linear.yaml").read_text()
+    assert old in text
+    bad.write_text(text.replace(old, new).replace("model: ../../../", f"model: {ROOT}/"))
+    with pytest.raises(SpecError, match=rf"bad\.yaml: its version-2 form is invalid: {field}"):
+        migrate_campaign(bad)
+    assert main(["migrate", str(bad), "--out", str(tmp_path / "new.yaml")]) == 2
+    assert not (tmp_path / "new.yaml").exists()

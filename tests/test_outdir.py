@@ -43,7 +43,13 @@ def test_a_folder_created_and_left_empty_is_removed(tmp_path):
     with pytest.raises(SpecError, match="refused"):
         with writer(out):
             raise SpecError("refused before the first write")
-    assert not out.exists()
+    assert not (tmp_path / "a").exists()               # the parent it made too (`wcopt run` without --out: out/)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "other").write_text("")
+    with pytest.raises(SpecError, match="refused"):
+        with writer(out):
+            raise SpecError("refused before the first write")
+    assert not out.exists() and (tmp_path / "a" / "other").exists()     # a parent it did not make is kept
     with writer(out):
         (out / "f").write_text("kept")
     assert (out / "f").read_text() == "kept" and (out / LOCK_FILE).exists()

@@ -106,6 +106,8 @@ KNOWN_BUGS = {
 
 #: Bugs this tier found that have been fixed since: their pinned tests below now guard against a return.
 FIXED_BUGS = {
+    "store-point-shape": "a store row whose point had the wrong number of coordinates (zip truncated it) or lay "
+                         "outside its family's box was taken as a result",
     "report-imports-recorded-model": "`wcopt report OUT` imports, so runs, the model of whatever campaign OUT/run.json "
                                      "names, before any check (the store's hash refuses it only afterwards): "
                                      "anyone who can edit an output folder runs code, and writes files, as the "
@@ -1354,6 +1356,17 @@ def test_pinned_a_negative_seed_in_the_row_that_defines_a_bound(seed, golden, sc
 def test_pinned_an_overflowing_number_in_a_store_row(sup, golden, scratch):
     _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
         ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)), "store")
+
+
+@known("store-point-shape")
+@pinned()
+@given(x=st.sampled_from([["0x1.0p+2"], ["0x1.0p+2", "0x0.0p+0", "0x1.0p+0"], ["0x1.0p+40", "0x1.0p+40"]]))
+@example(x=["0x1.0p+2"])
+@example(x=["0x1.0p+40", "0x1.0p+40"])
+def test_pinned_a_store_row_whose_point_is_not_of_its_family(x, golden, scratch):
+    needle = "outside its family's box" if len(x) == 2 else "coordinates"
+    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(x),
+                                                                _values(_ONE), "1"), commands=("run",)), needle)
 
 
 @known("report-imports-recorded-model")

@@ -72,6 +72,9 @@ def test_float_codec_is_bit_exact():
         encode_float(True)
     with pytest.raises(TypeError):
         encode_float("1.0")
+    for text in ("nan:0", "nan:3ff0000000000000", "nan:7ff0000000000000"):   # the bits of 0, 1 and inf
+        with pytest.raises(ValueError, match="not a stored float"):
+            decode_float(text)
 
 
 def test_x_and_values_round_trip_bit_exactly(path):

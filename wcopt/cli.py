@@ -5,7 +5,7 @@ found a residual without a threshold, ``gate`` a margin regression, ``simulate
 --witness`` a replay that is not bit-identical, ``validate`` a scenario that
 crosses J_th); 2 bad input or a failed run
 (one line on stderr naming the file and the field, the scenario or the
-scheduler, never a traceback); 130 interrupted.
+scheduler, never a traceback); 130 interrupted (128 + the signal for SIGTERM, SIGHUP).
 """
 
 from __future__ import annotations
@@ -463,6 +463,17 @@ class _UsageExit(SystemExit):
     """argparse's own exit (``--help``, ``--version``, a usage error): passed through main()."""
 
 
+def _add_worker_options(parser, what: str) -> None:
+    """--workers, --backend and --scheduler, as ``run`` and ``validate`` share them."""
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local worker processes (joblib, or the LocalCluster of "
+                             "--backend dask); results do not depend on it")
+    parser.add_argument("--backend", choices=["serial", "joblib", "dask"],
+                        help=f"where {what} run (default: serial, or joblib with --workers > 1)")
+    parser.add_argument("--scheduler", help="dask scheduler address tcp://HOST:PORT (implies --backend dask; "
+                                            "default: a LocalCluster of --workers processes)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``wcopt`` command."""
     p = _Parser(prog="wcopt", description="Certified worst-case alarm thresholds for residual filters.")
@@ -479,13 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-report", action="store_true", help="skip report.html (it replays every witness)")
     r.add_argument("--max-simulations", type=float, default=None, metavar="N",
                    help="refuse a campaign that may need more simulations (default 20,000,000)")
-    r.add_argument("--workers", type=int, default=1,
-                   help="local worker processes (joblib, or the LocalCluster of "
-                        "--backend dask); results do not depend on it")
-    r.add_argument("--backend", choices=["serial", "joblib", "dask"],
-                   help="where families run (default: serial, or joblib with --workers > 1)")
-    r.add_argument("--scheduler", help="dask scheduler address tcp://HOST:PORT (implies --backend dask; "
-                                       "default: a LocalCluster of --workers processes)")
+    _add_worker_options(r, "families")
     r.add_argument("--quick", action="store_true",
                    help="a small version (budget <= 12 per subproblem, no restarts)")
     r.set_defaults(func=_cmd_run)
@@ -553,15 +558,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "per residual, and state what holds with confidence 1 - beta. Exit 1 when a "
                                    "scenario crosses J_th.")
     v.add_argument("outdir", metavar="OUTDIR", help="output folder of a finished `wcopt run`")
-    v.add_argument("--campaign", help="the run's campaign file (default: the one OUTDIR/run.json records, if "
+    v.add_argument("--campaign", metavar="FILE", help="the run's campaign file (default: the one OUTDIR/run.json records, if "
                                       "you ran it on this machine; wcopt imports no model that only a folder "
                                       "names)")
     v.add_argument("--epsilon", type=float, default=1e-3, help="target crossing probability (default 1e-3)")
     v.add_argument("--beta", type=float, default=1e-6, help="risk of the statement (default 1e-6)")
     v.add_argument("--seed", type=int, default=1, help="seed of the draws (default 1)")
-    v.add_argument("--workers", type=int, default=1, help="local worker processes (as for run)")
-    v.add_argument("--backend", choices=["serial", "joblib", "dask"], help="where batches run (as for run)")
-    v.add_argument("--scheduler", help="dask scheduler address tcp://HOST:PORT (implies --backend dask)")
+    _add_worker_options(v, "batches")
     v.add_argument("--quiet", action="store_true", help="no progress messages")
     v.add_argument("--json", action="store_true", help="print one JSON object")
     v.set_defaults(func=_cmd_validate)
@@ -580,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "subproblems.json is missing, first rebuild them from store.sqlite "
                                    "(no simulation; a run that has not finished is refused).")
     h.add_argument("outdir", metavar="OUTDIR", help="output folder of `wcopt run`")
-    h.add_argument("--campaign", help="the run's campaign file: its model replays the witnesses and, when "
+    h.add_argument("--campaign", metavar="FILE", help="the run's campaign file: its model replays the witnesses and, when "
                                       "thresholds.yaml or subproblems.json is missing, it rebuilds them from "
                                       "the store (default: the campaign OUTDIR/run.json records, if you ran it "
                                       "on this machine; wcopt imports no model that only a folder names)")
@@ -591,7 +594,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point; returns the exit code."""
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
-    previous = _watch_sigint(interrupted)
+    previous = _watch_signals(interrupted)
     try:
         args = build_parser().parse_args(argv)
         if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
@@ -612,8 +615,8 @@ def main(argv=None) -> int:
     finally:
         sys.stdout = stdout
         del _JSON_OUT[depth:]
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 class _Printable:
@@ -633,9 +636,14 @@ class _Printable:
 
 def _failed(exc: BaseException, interrupted: list) -> int:
     """The exit code of a command that raised ``exc``, with its one line on stderr."""
-    if interrupted:      # a Ctrl-C, whatever it broke on its way (numba's loader, nlopt's callback...)
-        print("wcopt: interrupted", file=sys.stderr)
-        return 130
+    if interrupted:      # a Ctrl-C or a kill, whatever it broke on its way (numba's loader, nlopt's callback...)
+        sig = interrupted[0]
+        if sig == signal.SIGINT:
+            print("wcopt: interrupted", file=sys.stderr)
+        else:
+            print(f"wcopt: stopped by {signal.Signals(sig).name}; every committed evaluation is kept, and the "
+                  "same command resumes a run", file=sys.stderr)
+        return 128 + sig
     if isinstance(exc, WcoptError):
         _error(str(exc))
     elif isinstance(exc, (MemoryError, RecursionError)):
@@ -688,16 +696,25 @@ def _model_frame(exc: BaseException):
     return None
 
 
-def _watch_sigint(seen: list):
-    """Note a real SIGINT (Ctrl-C) before raising KeyboardInterrupt; returns the previous handler, or None."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        return None
+def _watch_signals(seen: list) -> dict:
+    """Turn SIGINT (Ctrl-C), SIGTERM and SIGHUP into KeyboardInterrupt, noting which came.
 
-    def on_sigint(signum, frame):
+    Only signals at their default handling are taken (``nohup`` keeps its
+    SIGHUP ignored). Returns the previous handlers, to restore.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def on_signal(signum, frame):
         seen.append(signum)
         raise KeyboardInterrupt
-    return signal.signal(signal.SIGINT, on_sigint)
+    defaults = {signal.SIGINT: signal.default_int_handler}
+    previous = {}
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) is defaults.get(sig, signal.SIG_DFL):
+            previous[sig] = signal.signal(sig, on_signal)
+    return previous
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -72,7 +72,10 @@ def decode_float(text: str) -> float:
     """
     try:
         if text.startswith("nan:"):
-            return struct.unpack("<d", struct.pack("<Q", int(text[4:], 16)))[0]
+            value = struct.unpack("<d", struct.pack("<Q", int(text[4:], 16)))[0]
+            if value == value:            # a bit pattern that is not a NaN: never written by encode_float
+                raise ValueError(f"{text[:40]!r} is not a stored float (the bits of {value!r}, not of a NaN)")
+            return value
         if text == "nan":
             return _NAN
         return float.fromhex(text)

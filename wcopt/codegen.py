@@ -291,7 +291,8 @@ def cache_root() -> Path:
     Generated kernels (with numba's compiled code next to them) go to its
     ``kernels/`` and the model files that dask tasks carry to its ``models/``.
     A folder that cannot be written (a read-only home, a read-only shared
-    cache) is passed over for the next one.
+    cache), or that another user owns (its kernels would run as their
+    code), is passed over for the next one.
     """
     candidates = [os.environ.get("WCOPT_CACHE"),
                   os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
@@ -301,6 +302,8 @@ def cache_root() -> Path:
         path = Path(base)
         try:
             (path / "kernels").mkdir(parents=True, exist_ok=True)
+            if not _own(path) or not _own(path / "kernels"):
+                continue      # another user's folder (a shared /tmp): its kernels would be their code
             probe = path / "kernels" / f".probe-{os.getpid()}"
             probe.write_text("")
             probe.unlink()
@@ -308,6 +311,11 @@ def cache_root() -> Path:
         except OSError:
             continue
     raise OSError("no writable cache folder for wcopt's kernels: set WCOPT_CACHE to a writable folder")
+
+
+def _own(path: Path) -> bool:
+    """Whether ``path`` belongs to this user."""
+    return not hasattr(os, "getuid") or path.stat().st_uid == os.getuid()
 
 
 def kernel_cache_dir() -> Path:

@@ -173,4 +173,19 @@ def migrate_campaign(path, out_dir=None) -> tuple[str, list[str]]:
         target = (path.parent / ref).resolve()
         body["model"] = os.path.relpath(target, Path(out_dir).resolve()) + sep + func
     text = yaml.safe_dump({"version": 2, **body}, sort_keys=False, default_flow_style=None, width=110)
+    _check_version_2(path, {"version": 2, **body})
     return f"# migrated from {path.name} (version 1) by wcopt migrate\n" + text, notes
+
+
+def _check_version_2(path: Path, doc: dict) -> None:
+    """Refuse a version-1 file whose values version 2 would refuse (``run`` would, later), in one line."""
+    from pydantic import ValidationError
+    from .spec import Campaign
+    try:
+        Campaign.model_validate(doc)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = ".".join(str(x) for x in err["loc"] if not (isinstance(x, str) and (
+            x == "values" or x.startswith(("function-", "Literal")))))
+        raise SpecError(f"{path}: its version-2 form is invalid: {field}: "
+                        f"{err['msg'].removeprefix('Value error, ')}") from None

@@ -146,16 +146,26 @@ def writer(out_dir, create: bool = True):
     out_dir = Path(out_dir)
     if not create and not out_dir.is_dir():
         raise SpecError(f"{out_dir}: no such output folder")
-    created = not out_dir.exists()
+    made = _missing_parents(out_dir)      # the folders this call creates, deepest first
     prepare(out_dir)
     lock_path = out_dir / LOCK_FILE
     fd = acquire_lock(lock_path, f"output folder {out_dir}")
     try:
         yield out_dir
     finally:
-        if created:   # refused before writing anything: leave no trace (unlinked while still locked)
+        if made:   # refused before writing anything: leave no trace (unlinked while still locked)
             with contextlib.suppress(OSError):
                 if [p.name for p in out_dir.iterdir()] == [LOCK_FILE]:
                     lock_path.unlink()
-                    out_dir.rmdir()
+                    for folder in made:          # out/NAME, then out/ if this call made it too
+                        folder.rmdir()
         release_lock(fd)
+
+
+def _missing_parents(path: Path) -> list[Path]:
+    """``path`` and its ancestors that do not exist yet, deepest first."""
+    missing = []
+    while not path.exists() and path != path.parent:
+        missing.append(path)
+        path = path.parent
+    return missing

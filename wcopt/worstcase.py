@@ -222,8 +222,9 @@ def kernel_identity(model) -> str:
 def _check_rows(records, setup: _Setup, path: Path) -> list:
     """Store rows as the engine wrote them (per residual: sup, sup_t, wmin, wmin_t), or one SpecError line."""
     n = len(setup.model.residuals)
+    boxes = {f.id: [(lo, hi) for _, lo, hi, _ in f.variables] for f in setup.families}
     for r in records:
-        problem = _row_problem(r, n)
+        problem = _row_problem(r, n) or _point_problem(r.x, boxes.get(r.subproblem_id))
         if problem:
             raise SpecError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) {problem}: the store was not "
                             "written by this campaign's run")
@@ -249,6 +250,19 @@ def _row_problem(r, n: int) -> str:
         return f"has a negative noise seed ({r.seed})"
     if not all(math.isfinite(a) for a in r.x):
         return "has a point that is not finite"
+    return ""
+
+
+def _point_problem(x, box) -> str:
+    """What is wrong with a row's point in its family's box (empty if nothing; None box: not a family's row)."""
+    if box is None:
+        return ""
+    if len(x) != len(box):
+        return f"has a point of {len(x)} coordinates where its family has {len(box)}"
+    for a, (lo, hi) in zip(x, box):
+        slack = 1e-9 * max(hi - lo, abs(lo), abs(hi), 1.0)     # rounding of lo + (hi - lo) * u
+        if not lo - slack <= a <= hi + slack:
+            return f"has a point outside its family's box ({a!r} not in [{lo!r}, {hi!r}])"
     return ""
 
 
