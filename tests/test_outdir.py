@@ -97,3 +97,31 @@ def test_a_read_only_folder_is_one_line_and_left_alone(tmp_path, command):
     assert len(lines) == 1 and lines[0].startswith("wcopt: error:") and "cannot write there" in lines[0], p.stderr
     assert sorted(x.name for x in ro.iterdir()) == ["thresholds.yaml"]
     assert (ro / "thresholds.yaml").read_text() == "kept: 1\n"
+
+
+@pytest.mark.parametrize("name", [LOCK_FILE, "run.log", "store.sqlite", "store.sqlite-wal", "store.sqlite.lock",
+                                  "thresholds.yaml", "report.md"])
+def test_a_planted_link_never_carries_a_write_outside_the_folder(tmp_path, name):
+    """An output folder is data: a symbolic link in it is refused in one line, or replaced, never written through."""
+    out = tmp_path / "out"
+    out.mkdir()
+    target = tmp_path / "victim"
+    target.write_text("precious\n")
+    (out / name).symlink_to(target)
+    p = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(DATA / "tiny.yaml"), "--out", str(out),
+                        "--quick", "--no-report", "--quiet"], capture_output=True, text=True, timeout=300)
+    assert target.read_text() == "precious\n", f"{name}: written through the link"
+    lines = p.stderr.strip().splitlines()
+    if p.returncode == 0:      # an output file is written whole beside the link, then renamed over it
+        assert not (out / name).is_symlink() and name in ("thresholds.yaml", "report.md")
+    else:
+        assert p.returncode == 2 and len(lines) == 1 and "symbolic link" in lines[0] and name in lines[0], p.stderr
+
+
+def test_a_link_planted_at_the_temporary_name_is_not_followed(tmp_path):
+    from wcopt.export import write_text_atomic
+    target = tmp_path / "victim"
+    target.write_text("precious\n")
+    (tmp_path / f".f.txt.{os.getpid()}.tmp").symlink_to(target)
+    write_text_atomic(tmp_path / "f.txt", "new\n")
+    assert target.read_text() == "precious\n" and (tmp_path / "f.txt").read_text() == "new\n"

@@ -1162,8 +1162,9 @@ def _attack(data, conn: sqlite3.Connection, kinds) -> str:
     done = sorted(r[0] for r in conn.execute("SELECT subproblem_id FROM done"))
     sid = data.draw(st.sampled_from(families * 3 + ODD_IDS), label="subproblem id")
     if what == "forge row":      # decodes, so only the engine's own checks stand between it and the results
-        row = (data.draw(st.sampled_from(families), label="family"),
-               data.draw(st.lists(FINITE_HEX, min_size=2, max_size=2).map(json.dumps), label="x_key"),
+        fam = data.draw(st.sampled_from(families), label="family")
+        points = sorted(r[0] for r in conn.execute("SELECT x_key FROM evaluations WHERE subproblem_id = ?", (fam,)))
+        row = (fam, data.draw(st.sampled_from(points), label="x_key"),        # a point of the family, in its box
                data.draw(st.one_of(_rows(FINITE_HEX, FINITE_HEX | st.just("nan")), _misshapen(FINITE_HEX)),
                          label="values_json"), "1", 0.0, "{}")
         conn.execute("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "

@@ -77,10 +77,14 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     the file that was there before is left as it was (never truncated).
     """
     import os
+    from .outdir import NOFOLLOW
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "wb") as f:
+        if tmp.is_symlink() or tmp.exists():     # a stale one, or a link planted there: gone, not followed
+            tmp.unlink()
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC | NOFOLLOW, 0o666)
+        with open(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())

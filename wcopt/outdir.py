@@ -20,7 +20,7 @@ from pathlib import Path
 
 from .errors import SpecError
 
-__all__ = ["LOCK_FILE", "acquire_lock", "release_lock", "prepare", "writer"]
+__all__ = ["LOCK_FILE", "NOFOLLOW", "acquire_lock", "refuse_link", "release_lock", "prepare", "writer"]
 
 #: Name of the folder's lock file.
 LOCK_FILE = ".wcopt.lock"
@@ -40,6 +40,25 @@ def _same_file(fd: int, path: Path) -> bool:
     except OSError:
         return False
     return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+#: ``os.open`` flag that refuses a symbolic link as the last component (0 where the OS has none).
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+
+
+def refuse_link(path: Path, what: str) -> None:
+    """One SpecError line if ``path`` is a symbolic link: writing through it would write outside the folder.
+
+    Parameters
+    ----------
+    path : Path
+        A file wcopt writes (or opens for writing) in an output folder.
+    what : str
+        What the file is, for the message ("the store").
+    """
+    if Path(path).is_symlink():
+        raise SpecError(f"{path}: {what} is a symbolic link; wcopt writes only inside the output folder, "
+                        "never through a link (remove it)")
 
 
 def acquire_lock(lock_path: Path, subject: str) -> int:
@@ -66,8 +85,10 @@ def acquire_lock(lock_path: Path, subject: str) -> int:
     """
     for _ in range(10):   # the file may be unlinked by a holder tidying an empty folder: retry on the new one
         try:
-            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | NOFOLLOW, 0o644)
         except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                refuse_link(lock_path, "the lock file")
             raise SpecError(f"cannot create the lock file {lock_path} of {subject}: {exc.strerror}") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

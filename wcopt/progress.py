@@ -74,8 +74,12 @@ class Progress:
 
     def _to_log(self, text: str) -> None:
         if self._log is None and self._log_path is not None:
-            Path(self._log_path).parent.mkdir(parents=True, exist_ok=True)
-            self._log = open(self._log_path, "a", encoding="utf-8")
+            from .outdir import NOFOLLOW, refuse_link
+            path = Path(self._log_path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            refuse_link(path, "the run log")
+            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC | NOFOLLOW, 0o666)
+            self._log = open(fd, "a", encoding="utf-8")
         if self._log is not None:
             self._log.write(time.strftime("%Y-%m-%d %H:%M:%S ") + text + "\n")
             self._log.flush()
