@@ -410,3 +410,10 @@ def test_an_ignored_sighup_stays_ignored(tmp_path):
     import signal
     rc, stderr = _run_and_signal(tmp_path, signal.SIGHUP, ignore=signal.SIGHUP)
     assert rc == 0, stderr
+
+
+def test_an_output_path_too_long_for_the_system_is_one_line(tmp_path, capsys):
+    out = tmp_path / ("a" * 300) / "x"
+    assert main(["run", str(DATA / "tiny.yaml"), "--out", str(out), "--quick"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "File name too long" in lines[0] and "internal error" not in lines[0], lines

@@ -16,7 +16,7 @@ from wcopt.model import load_model
 from wcopt.scenarios import expand
 from wcopt.spec import load_campaign
 from wcopt.store import EvaluationStore
-from wcopt.validate import _bound, _draws, sample_size, validate
+from wcopt.validate import _bound, _draws, sample_size
 
 from tests.conftest import DATA, ROOT
 
@@ -207,3 +207,16 @@ def test_only_a_campaign_the_user_ran_or_names_is_imported(validated, tmp_path):
     assert len(res.stderr.strip().splitlines()) == 1 and "--campaign FILE" in res.stderr and str(evil) in res.stderr
     res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5", "--campaign", str(CAMPAIGN), "--json")
     assert res.returncode in (0, 1) and json.loads(res.stdout)["n_scenarios"] == 1, res.stderr
+
+
+def test_a_terminal_that_cannot_show_theta_still_gets_the_table(validated, tmp_path):
+    """stdout in ASCII (PYTHONIOENCODING=ascii, an old terminal): the θ of the table is escaped, never an error."""
+    import os
+    import shutil
+    out = tmp_path / "copy"
+    shutil.copytree(validated[0], out)
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "validate", str(out), "--epsilon", "0.5",
+                          "--beta", "0.5", "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=600,
+                         env=dict(os.environ, PYTHONIOENCODING="ascii"))
+    assert res.returncode in (0, 1) and res.stderr == "", res.stderr
+    assert "max \\u03b8" in res.stdout.splitlines()[0]

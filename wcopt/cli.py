@@ -594,6 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point; returns the exit code."""
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
+    for stream in (sys.stdout, sys.stderr):     # a terminal that cannot show theta gets \u03b8, not an error
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            stream.reconfigure(errors="backslashreplace")
     previous = _watch_signals(interrupted)
     try:
         args = build_parser().parse_args(argv)
@@ -649,6 +652,8 @@ def _failed(exc: BaseException, interrupted: list) -> int:
     elif isinstance(exc, (MemoryError, RecursionError)):
         _error(f"out of {'memory' if isinstance(exc, MemoryError) else 'stack'} ({type(exc).__name__}); "
                "nothing more was written")
+    elif isinstance(exc, OSError) and exc.filename is not None:     # the environment: a path too long, gone...
+        _error(f"{exc.filename}: {exc.strerror or exc}")
     elif os.environ.get("WCOPT_TRACEBACK"):
         raise exc
     else:     # a model's exit() or KeyboardInterrupt, or a case no check foresaw: still one line
