@@ -326,3 +326,24 @@ def test_progress_shows_a_dash_for_a_bound_not_found_yet():
     lines = []
     _report(lines.append, 1, 4, "x", {("r1", "false"): 0.5}, ["r1", "r2"])
     assert lines == ["[1/4] x | J^f/J^d r1 0.5/– r2 –/–"]
+
+
+def test_a_folder_made_elsewhere_replays_only_with_a_named_campaign(lin_out, tmp_path, capsys):
+    """run.json naming a campaign this user never ran: the report is written without replays, and says
+    why on stderr too; --campaign names the campaign, and the replays are back, identical."""
+    out = tmp_path / "theirs"
+    shutil.copytree(lin_out, out)
+    elsewhere = tmp_path / "elsewhere.yaml"             # the same campaign, under a path never run here
+    elsewhere.write_text((DATA / "tiny.yaml").read_text().replace("../../models", str(DATA.parent.parent / "models")))
+    info = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**info, "campaign_file": str(elsewhere)}))
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "the witnesses were not replayed" in err and "--campaign FILE" in err and str(elsewhere) in err
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert "witness replay skipped" in html and "identical" not in html
+    assert main(["report", str(out), "--campaign", str(elsewhere)]) == 0
+    assert "not replayed" not in capsys.readouterr().err
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert "identical" in html and "DIFFERENT" not in html

@@ -371,6 +371,12 @@ def _rebuild_report(out: Path, campaign) -> int:
               f"from {out / 'store.sqlite'}")
     path = write_report_html(out, campaign)
     print(f"wrote {path}")
+    from .runrecord import campaign_of
+    try:
+        campaign_of(out, campaign)
+    except SpecError as exc:      # the report says so too; a terminal user should not have to open it to learn
+        from .untrusted import printable
+        print(f"wcopt: note: the witnesses were not replayed: {printable(exc)}", file=sys.stderr)
     return 0
 
 
