@@ -57,7 +57,9 @@ __version__ = "0.1.0"
 _EXPORTS = {"run": "api", "write_outputs": "api", "Declaration": "contract", "FaultInput": "contract",
             "Kind": "contract", "OperatingPoint": "contract", "Parameter": "contract", "Scenario": "contract",
             "read_thresholds": "export", "LinearModel": "model", "load_model": "model", "Campaign": "spec",
-            "load_campaign": "spec", "ThresholdSet": "thresholds"}
+            "load_campaign": "spec", "ThresholdSet": "thresholds", "validate": "validate",
+            "write_report_html": "report", "rebuild_from_store": "worstcase", "compare_thresholds": "gate",
+            "detectability": "detectability", "migrate_campaign": "migrate"}
 
 
 def __getattr__(name: str):
@@ -75,4 +77,5 @@ def __dir__():
 
 __all__ = ["__version__", "run", "write_outputs", "load_campaign", "load_model", "read_thresholds",
            "ThresholdSet", "Campaign", "LinearModel", "Declaration", "Parameter", "Kind", "FaultInput",
-           "OperatingPoint", "Scenario"]
+           "OperatingPoint", "Scenario", "validate", "write_report_html", "rebuild_from_store", "compare_thresholds",
+           "detectability", "migrate_campaign"]
