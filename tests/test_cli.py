@@ -417,3 +417,24 @@ def test_an_output_path_too_long_for_the_system_is_one_line(tmp_path, capsys):
     assert main(["run", str(DATA / "tiny.yaml"), "--out", str(out), "--quick"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "File name too long" in lines[0] and "internal error" not in lines[0], lines
+
+
+@pytest.mark.parametrize("how", ["closed", "full"])
+def test_a_closed_or_full_stdout_is_one_line_or_silence(tmp_path, how):
+    """`wcopt ... >&-` runs with nothing to print to; `>/dev/full` is one line, never an internal error."""
+    import os
+    import subprocess
+    import sys
+    if how == "full" and not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full")
+    argv = [sys.executable, "-m", "wcopt.cli", "signatures", str(PAPER_MODEL)]
+    if how == "closed":
+        p = subprocess.run(argv, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=120,
+                           preexec_fn=lambda: os.close(1))
+        assert p.returncode == 0 and p.stderr == "", p.stderr
+    else:
+        with open("/dev/full", "w") as full:
+            p = subprocess.run(argv, stdout=full, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=120)
+        lines = p.stderr.strip().splitlines()
+        assert p.returncode == 2 and len(lines) == 1 and "No space left" in lines[0], p.stderr
+        assert "internal error" not in lines[0]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import json
 import math
 import os
@@ -599,6 +600,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point; returns the exit code."""
+    if sys.stdout is None or sys.stderr is None:       # started with `>&-` or `2>&-`: what they get is lost
+        sys.stdout = sys.stdout or open(os.devnull, "w", encoding="utf-8")
+        sys.stderr = sys.stderr or open(os.devnull, "w", encoding="utf-8")
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
     for stream in (sys.stdout, sys.stderr):     # a terminal that cannot show theta gets \u03b8, not an error
         with contextlib.suppress(AttributeError, ValueError, OSError):
@@ -660,6 +664,8 @@ def _failed(exc: BaseException, interrupted: list) -> int:
                "nothing more was written")
     elif isinstance(exc, OSError) and exc.filename is not None:     # the environment: a path too long, gone...
         _error(f"{exc.filename}: {exc.strerror or exc}")
+    elif isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EIO, errno.EBADF):   # >/dev/full
+        _error(f"cannot write the output: {exc.strerror or exc}")
     elif os.environ.get("WCOPT_TRACEBACK"):
         raise exc
     else:     # a model's exit() or KeyboardInterrupt, or a case no check foresaw: still one line
