@@ -432,9 +432,61 @@ def test_a_closed_or_full_stdout_is_one_line_or_silence(tmp_path, how):
         p = subprocess.run(argv, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=120,
                            preexec_fn=lambda: os.close(1))
         assert p.returncode == 0 and p.stderr == "", p.stderr
+        for close in (2, 1):       # bad input with stderr (then both) closed: still exit 2, not 1
+            p = subprocess.run([sys.executable, "-m", "wcopt.cli", "gate", str(tmp_path / "missing.yaml"),
+                                "--baseline", str(tmp_path / "missing.yaml")], cwd=ROOT, timeout=120,
+                               preexec_fn=lambda: [os.close(fd) for fd in range(close, 3)])
+            assert p.returncode == 2
     else:
         with open("/dev/full", "w") as full:
             p = subprocess.run(argv, stdout=full, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=120)
         lines = p.stderr.strip().splitlines()
         assert p.returncode == 2 and len(lines) == 1 and "No space left" in lines[0], p.stderr
         assert "internal error" not in lines[0]
+
+
+GOLDEN = ROOT / "tests" / "regression" / "paper_thresholds.yaml"
+
+
+def test_an_output_path_that_is_a_fifo_or_the_compared_file_is_refused(tmp_path, capsys):
+    """An atomic write swaps what is at the path: a FIFO or a device is refused, never replaced; --junit
+    onto a compared thresholds file is refused before it would overwrite it."""
+    import os
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    code, _, err = run_cli(capsys, "simulate", PAPER_MODEL, "--plot", fifo)
+    assert code == 2 and "not a regular file" in err and fifo.is_fifo()
+    new = tmp_path / "new.yaml"
+    new.write_bytes(GOLDEN.read_bytes())
+    code, _, err = run_cli(capsys, "gate", new, "--baseline", GOLDEN, "--junit", new)
+    assert code == 2 and "--junit" in err and new.read_bytes() == GOLDEN.read_bytes()
+
+
+@pytest.mark.parametrize("edit,field", [(("seed", 2**63), "scenario.seed"), (("window_s", [11.0, 6.0]), "window_s")])
+def test_a_witness_that_cannot_replay_is_refused_at_load(tmp_path, capsys, edit, field):
+    import yaml
+    d = yaml.safe_load(GOLDEN.read_text())
+    res = next(iter(d["residuals"].values()))
+    res["witness_detect"]["scenario"][edit[0]] = edit[1]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(d))
+    name = next(iter(d["residuals"]))
+    code, _, err = run_cli(capsys, "simulate", ROOT / "models" / "elevator_nonlinear.py", "--witness",
+                           f"{bad}:{name}:detect")
+    assert code == 2 and f"bad.yaml: residuals.{name}.witness_detect.scenario" in err and field in err, err
+
+
+@pytest.mark.parametrize("argv,needle", [(("--thresholds=-1,1,1,1,1,1,1",), "finite positive"),
+                                         (("--thresholds", "0,0,0,0,0,0,0"), "finite positive"),
+                                         (("--seed", str(2**63), "--noise-scale", "1"), "--seed")])
+def test_simulate_refuses_what_cannot_be_simulated(capsys, argv, needle):
+    code, _, err = run_cli(capsys, "simulate", PAPER_MODEL, *argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-1", "0"])
+def test_max_simulations_must_be_a_finite_positive_number(tmp_path, capsys, value):
+    """NaN compares false with everything: it would have switched the budget off."""
+    code, _, err = run_cli(capsys, "run", DATA / "tiny.yaml", "--quick", "--out", tmp_path / "o",
+                           "--max-simulations", value)
+    assert code == 2 and "--max-simulations" in err and not (tmp_path / "o").exists(), err

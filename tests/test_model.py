@@ -51,3 +51,13 @@ def test_a_nonlinear_model_with_a_control_character_in_a_name_is_refused(tmp_pat
         "residual name 'r\\x07' must be printable text of at most 64 characters",
         "fault name '' must be printable text of at most 64 characters",
         f"kind name '{'x' * 65}' must be printable text of at most 64 characters"]
+
+
+@pytest.mark.parametrize("limit", ["1e-7", "1e-30"])
+def test_a_limit_that_runs_out_around_the_model_is_still_the_models_line(monkeypatch, tmp_path, limit):
+    """A time limit so small that the alarm fires before (or after) the model's own code: one ModelError."""
+    model = tmp_path / f"slow_{limit.replace('-', '_').replace('.', '_')}.py"
+    model.write_text("import time\nX = sum(range(10**6))\ndef build():\n    return None\n")
+    monkeypatch.setenv("WCOPT_MODEL_TIMEOUT", limit)
+    with pytest.raises(ModelError, match=r"import: failed: TimeoutError: took more than .* s \(WCOPT_MODEL_TIMEOUT\)"):
+        load_model(str(model))

@@ -75,6 +75,8 @@ def run_estimate(n_subproblems: int, n_residuals: int, cfg, coverage) -> RunEsti
 def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> None:
     """Refuse a run that may exceed the simulation budget, with the figure and the limit."""
     limit = max_simulations if max_simulations is not None else env_limit("WCOPT_MAX_SIMULATIONS", MAX_SIMULATIONS)
+    if isinstance(limit, bool) or not (isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0):
+        raise SpecError(f"--max-simulations {limit!r}: must be a finite number > 0")   # nan would switch it off
     if estimate.simulations > limit:
         raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations "
                         f"({estimate.subproblems} subproblems), more than the limit of {int(limit):,}; "

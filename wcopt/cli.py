@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import io
 import json
 import math
 import os
@@ -170,6 +171,8 @@ def _adhoc_scenario(args, model):
         delay, length = _window(args.window)
         t0 = kernel.get(onset_parameter(model, flt), model.param_defaults[onset_parameter(model, flt)])
         window = (t0 + delay, t0 + delay + length)
+    if not 0 <= args.seed < 2**63:
+        raise SpecError(f"--seed {args.seed}: must be an integer in [0, 2**63)")
     return Scenario(tuple(sorted(kernel.items())), args.seed, args.duration, window)
 
 
@@ -200,8 +203,8 @@ def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None
             th = tuple(float(x) for x in value.split(","))
         except ValueError:
             raise SpecError(f"--thresholds {value!r}: expected a YAML file or comma-separated numbers") from None
-    if len(th) != n or not all(math.isfinite(x) for x in th):
-        raise SpecError(f"--thresholds: need {n} finite values, got {list(th)}")
+    if len(th) != n or not all(math.isfinite(x) and x > 0 for x in th):    # theta >= 0: J_th <= 0 fires at t = 0
+        raise SpecError(f"--thresholds: need {n} finite positive values, got {list(th)}")
     return tuple(th)
 
 
@@ -331,6 +334,8 @@ def _cmd_gate(args) -> int:
     t0 = time.perf_counter()
     tolerance = check_tolerance(args.tolerance)
     check_allowed(args.allow)
+    if args.junit and any(Path(args.junit).resolve() == Path(f).resolve() for f in (args.new, args.baseline)):
+        raise SpecError(f"--junit {args.junit}: is one of the thresholds files compared; give another file")
     old = load_thresholds(args.baseline)
     new = load_thresholds(args.new)
     report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged, args.allow)
@@ -600,9 +605,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point; returns the exit code."""
-    if sys.stdout is None or sys.stderr is None:       # started with `>&-` or `2>&-`: what they get is lost
-        sys.stdout = sys.stdout or open(os.devnull, "w", encoding="utf-8")
-        sys.stderr = sys.stderr or open(os.devnull, "w", encoding="utf-8")
+    sys.stdout, sys.stderr = _writable(sys.stdout), _writable(sys.stderr)
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
     for stream in (sys.stdout, sys.stderr):     # a terminal that cannot show theta gets \u03b8, not an error
         with contextlib.suppress(AttributeError, ValueError, OSError):
@@ -630,6 +633,32 @@ def main(argv=None) -> int:
         del _JSON_OUT[depth:]
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _writable(stream):
+    """``stream``, or the null device if it was closed before wcopt started (``>&-``, ``2>&-``): what would be
+    written there is lost, and the exit code is still the command's.
+
+    A closed descriptor 0, 1 or 2 is first taken by the null device, so that no file wcopt opens later (the
+    store) gets its number and receives what C code writes to "standard error".
+    """
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+    if stream is not None:
+        try:
+            os.fstat(stream.fileno())
+            return stream
+        except (AttributeError, ValueError, io.UnsupportedOperation):   # not a file (pytest's capture): usable
+            return stream
+        except OSError:
+            pass
+    return open(os.devnull, "w", encoding="utf-8")
 
 
 class _Printable:

@@ -78,7 +78,14 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     """
     import os
     from .outdir import NOFOLLOW
+    import stat
     path = Path(path)
+    try:
+        mode = path.lstat().st_mode
+    except OSError:
+        mode = None
+    if mode is not None and not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):    # a FIFO, a device, a folder
+        raise SpecError(f"{path}: exists and is not a regular file; give another file name")
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         if tmp.is_symlink() or tmp.exists():     # a stale one, or a link planted there: gone, not followed

@@ -172,6 +172,10 @@ def bundle_sha(bundle) -> str:
 MODEL_TIMEOUT_S = 120.0
 
 
+class _Expired(TimeoutError):
+    """The model's time limit ran out (raised by the SIGALRM handler of :func:`_guarded`)."""
+
+
 @contextlib.contextmanager
 def _guarded(where: str):
     """Run a model's own code: a time limit, no stdout, and SystemExit or any error as one ModelError line.
@@ -185,25 +189,28 @@ def _guarded(where: str):
     alarm = hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
 
     def expire(signum, frame):
-        raise TimeoutError(f"took more than {limit:g} s (WCOPT_MODEL_TIMEOUT)")
+        raise _Expired(f"took more than {limit:g} s (WCOPT_MODEL_TIMEOUT)")
 
     old = signal.signal(signal.SIGALRM, expire) if alarm else None
-    if alarm:
-        signal.setitimer(signal.ITIMER_REAL, min(limit, 1e8))   # setitimer refuses larger
     try:
-        with contextlib.redirect_stdout(out):
-            yield
-    except ModelError:
-        raise
-    except SystemExit as exc:
-        raise ModelError(f"{where}: called exit({exc.code!r}); a model must return, not exit") from None
-    except KeyboardInterrupt:
-        raise
-    except BaseException as exc:  # a model file's own bug (GeneratorExit, its own BaseException too): report
-        raise ModelError(f"{where}: failed: {type(exc).__name__}: {' '.join(str(exc).split())}") from None
+        try:
+            if alarm:
+                signal.setitimer(signal.ITIMER_REAL, min(limit, 1e8))   # setitimer refuses larger
+            with contextlib.redirect_stdout(out):
+                yield
+        except (ModelError, _Expired, KeyboardInterrupt):
+            raise
+        except SystemExit as exc:
+            raise ModelError(f"{where}: called exit({exc.code!r}); a model must return, not exit") from None
+        except BaseException as exc:  # a model file's own bug (GeneratorExit, its own BaseException too): report
+            raise ModelError(f"{where}: failed: {type(exc).__name__}: {' '.join(str(exc).split())}") from None
+        finally:
+            if alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+    except _Expired as exc:     # wherever it fired: in the model, or (a tiny limit) around it
+        raise ModelError(f"{where}: failed: TimeoutError: {exc}") from None
     finally:
         if alarm:
-            signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, old)
     if out.getvalue():
         raise ModelError(f"{where}: printed to standard output ({out.getvalue()[:60]!r}...); a model must not "

@@ -16,11 +16,12 @@ files, generated from the pydantic models; the shipped copies in
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
 from .errors import SpecError
 
@@ -39,9 +40,16 @@ class ScenarioDoc(_Doc):
     """A witness scenario: every kernel parameter, the seed, the horizon and the window."""
 
     parameters: dict[Name, Finite] = Field(max_length=10000)
-    seed: StrictInt = Field(ge=0)
+    seed: StrictInt = Field(ge=0, lt=2**63)
     duration_s: Finite = Field(gt=0)
     window_s: tuple[float, float]
+
+    @field_validator("window_s")
+    @classmethod
+    def _ordered(cls, w):
+        if not (math.isnan(w[0]) and math.isnan(w[1])) and not (0 <= w[0] <= w[1] and math.isfinite(w[1])):
+            raise ValueError(f"must be [start, end] with 0 <= start <= end (or both NaN: no window), got {list(w)}")
+        return w
 
 
 class WitnessDoc(_Doc):
