@@ -239,7 +239,12 @@ FAULT = "fault=fs1,kind=bias,amplitude=1,onset_s=5"
     (["simulate", str(PAPER_MODEL), "--duration", "-1"], "duration"),
     (["simulate", str(PAPER_MODEL), "--witness", "nofile.yaml:r1"], "--witness 'nofile.yaml:r1'"),
     (["signatures", str(PAPER_MODEL) + ":nosuch"], "has no function 'nosuch'"),
-    (["simulate", str(PAPER_MODEL), "--thresholds", "1,2"], "need 7 finite values"),
+    (["simulate", str(PAPER_MODEL), "--thresholds", "1,2"], "need 7 finite positive values"),
+    (["simulate", str(PAPER_MODEL), "--fault", "fault=fs2,kind=bias,amplitude=1,amplitude=2,onset_s=5"],
+     "amplitude is given twice"),
+    (["simulate", str(PAPER_MODEL), "--fault="], "--fault ''"),
+    (["simulate", str(PAPER_MODEL), "--window", "abc,def"], "--window 'abc,def'"),
+    (["simulate", str(PAPER_MODEL), "--parameter", "ka=1_0"], "ka='1_0'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
     code, out, err = run_cli(capsys, *argv)
@@ -257,6 +262,14 @@ def test_removed_simulate_flags_are_usage_errors(capsys, flag):
         main(["simulate", str(PAPER_MODEL), *flag])
     assert e.value.code == 2
     assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_a_second_fault_is_a_usage_error_not_a_silent_replacement(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", str(PAPER_MODEL), "--fault", "fault=fs2,kind=bias,amplitude=1,onset_s=5", "--fault",
+              "fault=fs1,kind=bias,amplitude=1,onset_s=5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and "--fault given twice" in err[0]
 
 
 @pytest.mark.parametrize("command", ["signatures", "detectability"])

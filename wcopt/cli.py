@@ -110,12 +110,17 @@ def _cmd_signatures(args) -> int:
 def _pairs(text: str, flag: str) -> dict:
     """``"k=v,k2=v2"`` -> dict, numbers as float, the rest as strings."""
     out = {}
-    for item in filter(None, (t.strip() for t in (text or "").split(","))):
+    items = [t.strip() for t in (text or "").split(",")]
+    if text is not None and not any(items):
+        raise SpecError(f"{flag} {text!r}: expected NAME=VALUE[,NAME=VALUE...]")
+    for item in filter(None, items):
         key, eq, val = item.partition("=")
         if not eq or not key:
             raise SpecError(f"{flag} {text!r}: expected NAME=VALUE[,NAME=VALUE...]")
+        if key in out:
+            raise SpecError(f"{flag} {text!r}: {key} is given twice")
         try:
-            out[key] = float(val)
+            out[key] = float(val) if "_" not in val else val      # float() would read 1_0 as 10
         except ValueError:
             out[key] = val
         if isinstance(out[key], float) and not math.isfinite(out[key]):
@@ -154,21 +159,21 @@ def _adhoc_scenario(args, model):
         for k, v in _pairs(text, "--parameter").items():
             params[k] = _validated(Value, v, f"--parameter {k}={v!r}")
     mv = _validated(Maneuver, _pairs(args.maneuver, "--maneuver"), f"--maneuver {args.maneuver!r}") \
-        if args.maneuver else None
+        if args.maneuver is not None else None
     flt, sign = None, 1.0
-    if args.fault:
+    if args.fault is not None:
         fd = _pairs(args.fault, "--fault")
         sign = fd.pop("sign", 1.0)
         if sign not in (1.0, -1.0):
             raise SpecError(f"--fault {args.fault!r}: sign must be 1 or -1, got {sign!r}")
         flt = _validated(FaultFamily, fd, f"--fault {args.fault!r}")
     op = _validated(OperatingPointCell, {"name": "cli", **_pairs(args.operating_point, "--operating-point")},
-                    f"--operating-point {args.operating_point!r}") if args.operating_point else None
+                    f"--operating-point {args.operating_point!r}") if args.operating_point is not None else None
     kernel = point_parameters(model, params, mv, flt, op, sign)
     kernel.update(noise_scale=args.noise_scale)
     window = (math.nan, math.nan)
+    delay, length = _window(args.window)           # checked even when no fault uses it
     if flt is not None:
-        delay, length = _window(args.window)
         t0 = kernel.get(onset_parameter(model, flt), model.param_defaults[onset_parameter(model, flt)])
         window = (t0 + delay, t0 + delay + length)
     if not 0 <= args.seed < 2**63:
@@ -401,7 +406,12 @@ def _cmd_detectability(args) -> int:
     for var in variants:
         if any(isinstance(x, str) for x in var.values()):
             raise SpecError(f"--scale {var}: expected NAME=FACTOR with a number")
-    d = detectability(model, thresholds, variants=variants, duration_s=args.duration)
+    try:
+        d = detectability(model, thresholds, variants=variants, duration_s=args.duration)
+    except SpecError as exc:       # a plant that the scale factors make non-finite: name the flag
+        if not args.scale:
+            raise
+        raise SpecError(f"--scale {' '.join(args.scale)}: {exc}") from None
     if args.json:
         from .export import strict_json
         _emit_json(strict_json(d.to_dict()))
@@ -486,6 +496,15 @@ def _add_worker_options(parser, what: str) -> None:
                                             "default: a LocalCluster of --workers processes)")
 
 
+class _Once(argparse.Action):
+    """An option that may be given once (``simulate`` runs one fault): a second one is a usage error."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if getattr(namespace, self.dest, None) is not None:
+            parser.error(f"{option_string} given twice (one scenario has one fault)")
+        setattr(namespace, self.dest, values)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``wcopt`` command."""
     p = _Parser(prog="wcopt", description="Certified worst-case alarm thresholds for residual filters.")
@@ -520,7 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a declared uncertain parameter (repeatable; default: nominal)")
     s.add_argument("--operating-point", metavar="FIELD=VALUE,...", help="operating-point fields the model declares")
     s.add_argument("--maneuver", metavar="kind=KIND,NAME=VALUE,...", help="a manoeuvre (command) the model declares")
-    s.add_argument("--fault", metavar="fault=NAME,kind=KIND,NAME=VALUE,...[,sign=-1]",
+    s.add_argument("--fault", action=_Once, metavar="fault=NAME,kind=KIND,NAME=VALUE,...[,sign=-1]",
                    help="a fault the model declares, e.g. fault=fs1,kind=bias,amplitude=5,onset_s=5")
     s.add_argument("--window", default="1,10", metavar="DELAY,LENGTH",
                    help="detection window after the fault onset [s] (default 1,10)")
