@@ -244,6 +244,7 @@ FAULT = "fault=fs1,kind=bias,amplitude=1,onset_s=5"
      "amplitude is given twice"),
     (["simulate", str(PAPER_MODEL), "--fault="], "--fault ''"),
     (["simulate", str(PAPER_MODEL), "--window", "abc,def"], "--window 'abc,def'"),
+    (["detectability", str(PAPER_MODEL), "--scale", "ka=1e308"], "--scale ka=1e308: state-space matrix"),
     (["simulate", str(PAPER_MODEL), "--parameter", "ka=1_0"], "ka='1_0'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):

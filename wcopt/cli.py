@@ -408,7 +408,7 @@ def _cmd_detectability(args) -> int:
             raise SpecError(f"--scale {var}: expected NAME=FACTOR with a number")
     try:
         d = detectability(model, thresholds, variants=variants, duration_s=args.duration)
-    except SpecError as exc:       # a plant that the scale factors make non-finite: name the flag
+    except WcoptError as exc:       # a plant that the scale factors make non-finite: name the flag
         if not args.scale:
             raise
         raise SpecError(f"--scale {' '.join(args.scale)}: {exc}") from None
