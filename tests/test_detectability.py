@@ -139,7 +139,7 @@ def test_cli_scale_variants(model, capsys):
     (["--scale", "kx=1.1"], "the model has no parameter 'kx'"),
     (["--scale", "ka=0"], "scale factor must be finite and > 0"),
     (["--scale", "ka=nan"], "must be finite"),
-    (["--thresholds", "1,2"], "need 7 finite values"),
+    (["--thresholds", "1,2"], "need 7 finite positive values"),
 ])
 def test_cli_bad_input_is_one_line(capsys, argv, needle):
     assert main(["detectability", str(MODEL), *argv]) == 2
