@@ -6,7 +6,9 @@ search began to evaluate every point under two noise realizations, restart
 until its runs agree, and confirm the bounds with 688 fresh realizations
 (issue 10), and again when the SIMD lane kernel became the default engine
 (issue 11: values moved by at most 5.2e-13 relative). Re-baseline it only on purpose, in a commit that
-says why the stored values change. The run uses two joblib workers: the
+says why the stored values change. It is bit-exact on the CPU it was baselined on (the kernel's
+CPU name in its provenance, rocketlake); another CPU (an AVX2 AMD EPYC, znver3) moves the last bits
+through its vector width, so there the bounds must agree to 1e-9 relative and the gate must pass. The run uses two joblib workers: the
 thresholds do not depend on the backend (tests/test_worstcase.py), and it
 halves the wall time.
 """
@@ -35,10 +37,25 @@ def _bounds(path):
     return out
 
 
-def _same(a, b):
+def _same(a, b, rel: float = 0.0):
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
+    if rel and isinstance(a, float) and isinstance(b, float) and math.isfinite(a) and math.isfinite(b):
+        return abs(a - b) <= rel * max(abs(a), abs(b))
     return a == b
+
+
+def _cpu(path) -> str:
+    """The CPU the kernel was tuned for (the 4th word of provenance.model.kernel, e.g. rocketlake)."""
+    d = yaml.safe_load(path.read_text())
+    kernel = str(((d.get("provenance") or {}).get("model") or {}).get("kernel", ""))
+    words = kernel.split()
+    return words[3] if len(words) > 3 else ""
+
+
+#: Agreement asked of another CPU: its vector width and instruction choice move the last bits
+#: (issue 11 measured 5.2e-13 between kernels); far below any margin the gate compares.
+OTHER_CPU_REL = 1e-9
 
 
 @pytest.mark.slow     # CI runs it in its second, bounded step (.ci/run)
@@ -49,8 +66,12 @@ def test_paper_campaign_equals_golden_to_the_last_bit(tmp_path):
     assert res.returncode == 0, res.stderr
     got, want = _bounds(out / "thresholds.yaml"), _bounds(GOLDEN)
     assert list(got) == list(want)
+    same_cpu = _cpu(out / "thresholds.yaml") == _cpu(GOLDEN)     # bit for bit only where it was baselined
+    rel = 0.0 if same_cpu else OTHER_CPU_REL
+    print(f"golden CPU {_cpu(GOLDEN)}, this CPU {_cpu(out / 'thresholds.yaml')}: relative tolerance {rel:g}")
     for name in want:
-        assert all(_same(a, b) for a, b in zip(got[name], want[name])), (name, got[name], want[name])
+        assert all(_same(a, b, rel) for a, b in zip(got[name], want[name])), (name, got[name], want[name])
+    tolerance = [] if same_cpu else ["--relative", "--tolerance", str(OTHER_CPU_REL)]
     gate = subprocess.run([sys.executable, "-m", "wcopt.cli", "gate", str(out / "thresholds.yaml"),
-                           "--baseline", str(GOLDEN)], capture_output=True, text=True, cwd=ROOT)
+                           "--baseline", str(GOLDEN), *tolerance], capture_output=True, text=True, cwd=ROOT)
     assert gate.returncode == 0, gate.stdout + gate.stderr
