@@ -1306,11 +1306,9 @@ def _pinned_store(golden: Path, scratch: Path, sql: str, args: tuple, commands=(
     return results
 
 
-def _refused_as_malformed(results, needle: str) -> None:
-    """Every command refused the store in one line that names it and says why."""
-    for res in results:
-        assert res.rc == 2, f"a malformed store row was taken as a result: exit {res.rc}"
-        assert "store.sqlite" in res.stderr_lines[0] and needle in res.stderr_lines[0], res.stderr_lines
+def _refusals(results) -> list:
+    """(exit code, first stderr line) of each command run on a hand-edited store."""
+    return [(res.rc, res.stderr_lines[0] if res.stderr_lines else "") for res in results]
 
 
 _ROW = ("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
@@ -1327,8 +1325,10 @@ def _values(sup) -> str:
 @given(result=st.sampled_from(["{}", "[1, 2]", '{"fun": null}']))
 @example(result="{}")
 def test_pinned_a_done_row_of_the_wrong_shape(result, golden, scratch):
-    _refused_as_malformed(_pinned_store(golden, scratch, "UPDATE done SET result_json = ? WHERE subproblem_id = ?",
-                                        (result, "m0:step/fault-free/r1:false")), "is malformed")
+    refusals = _refusals(_pinned_store(golden, scratch, "UPDATE done SET result_json = ? WHERE subproblem_id = ?",
+                                        (result, "m0:step/fault-free/r1:false")))
+    assert refusals and all(rc == 2 for rc, _ in refusals), f"a malformed store row was taken as a result: {refusals}"
+    assert all("store.sqlite" in line and "is malformed" in line for _, line in refusals), refusals
 
 
 @known("store-nonfinite")
@@ -1336,8 +1336,10 @@ def test_pinned_a_done_row_of_the_wrong_shape(result, golden, scratch):
 @given(sup=st.sampled_from(["inf", "nan"]))
 @example(sup="inf")
 def test_pinned_an_infinite_sup_in_a_store_row(sup, golden, scratch):
-    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
-        ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)), "not a finite number")
+    refusals = _refusals(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
+        ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)))
+    assert refusals and all(rc == 2 for rc, _ in refusals), f"a malformed store row was taken as a result: {refusals}"
+    assert all("store.sqlite" in line and "not a finite number" in line for _, line in refusals), refusals
 
 
 @known("store-nonfinite")
@@ -1345,8 +1347,10 @@ def test_pinned_an_infinite_sup_in_a_store_row(sup, golden, scratch):
 @given(seed=st.integers(-10, -1))
 @example(seed=-7)
 def test_pinned_a_negative_seed_in_the_row_that_defines_a_bound(seed, golden, scratch):
-    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
-        ["0x1.0p+2", "0x0.0p+0"]), _values(["0x1.0p+100"] * 7), str(seed)), commands=("run",)), "negative noise seed")
+    refusals = _refusals(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
+        ["0x1.0p+2", "0x0.0p+0"]), _values(["0x1.0p+100"] * 7), str(seed)), commands=("run",)))
+    assert refusals and all(rc == 2 for rc, _ in refusals), f"a malformed store row was taken as a result: {refusals}"
+    assert all("store.sqlite" in line and "negative noise seed" in line for _, line in refusals), refusals
 
 
 @known("store-overflow")
@@ -1355,8 +1359,11 @@ def test_pinned_a_negative_seed_in_the_row_that_defines_a_bound(seed, golden, sc
 @example(sup=10 ** 400)
 @example(sup="nan:1ffffffffffffffff")
 def test_pinned_an_overflowing_number_in_a_store_row(sup, golden, scratch):
-    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
-        ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)), "store")
+    refusals = _refusals(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(
+        ["0x1.0p+2", "0x0.0p+0"]), _values([sup] * 7), "1"), commands=("run",)))
+    assert refusals and all(rc == 2 for rc, _ in refusals), f"a malformed store row was taken as a result: {refusals}"
+    assert all("store.sqlite" in line and ("not a stored float" in line or "too large for a float" in line)
+               for _, line in refusals), refusals
 
 
 @known("store-point-shape")
@@ -1366,8 +1373,10 @@ def test_pinned_an_overflowing_number_in_a_store_row(sup, golden, scratch):
 @example(x=["0x1.0p+40", "0x1.0p+40"])
 def test_pinned_a_store_row_whose_point_is_not_of_its_family(x, golden, scratch):
     needle = "outside its family's box" if len(x) == 2 else "coordinates"
-    _refused_as_malformed(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(x),
-                                                                _values(_ONE), "1"), commands=("run",)), needle)
+    refusals = _refusals(_pinned_store(golden, scratch, _ROW, ("m0:step/fault-free", json.dumps(x),
+                                                                _values(_ONE), "1"), commands=("run",)))
+    assert refusals and all(rc == 2 for rc, _ in refusals), f"a malformed store row was taken as a result: {refusals}"
+    assert all("store.sqlite" in line and needle in line for _, line in refusals), refusals
 
 
 @known("report-imports-recorded-model")

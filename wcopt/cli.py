@@ -624,6 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point; returns the exit code."""
+    _reserve_std_fds()
     sys.stdout, sys.stderr = _writable(sys.stdout), _writable(sys.stderr)
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
     for stream in (sys.stdout, sys.stderr):     # a terminal that cannot show theta gets \u03b8, not an error
@@ -654,13 +655,9 @@ def main(argv=None) -> int:
             signal.signal(sig, handler)
 
 
-def _writable(stream):
-    """``stream``, or the null device if it was closed before wcopt started (``>&-``, ``2>&-``): what would be
-    written there is lost, and the exit code is still the command's.
-
-    A closed descriptor 0, 1 or 2 is first taken by the null device, so that no file wcopt opens later (the
-    store) gets its number and receives what C code writes to "standard error".
-    """
+def _reserve_std_fds() -> None:
+    """Give a closed descriptor 0, 1 or 2 to the null device, so that no file wcopt opens later (the store)
+    gets its number and receives what C code writes to "standard error"."""
     for fd in (0, 1, 2):
         try:
             os.fstat(fd)
@@ -669,6 +666,11 @@ def _writable(stream):
             if null != fd:
                 os.dup2(null, fd)
                 os.close(null)
+
+
+def _writable(stream):
+    """``stream``, or the null device if it was closed before wcopt started (``>&-``, ``2>&-``): what would be
+    written there is lost, and the exit code is still the command's."""
     if stream is not None:
         try:
             os.fstat(stream.fileno())
