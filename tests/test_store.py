@@ -539,3 +539,67 @@ def test_forked_child_neither_uses_nor_holds_the_store(tmp_path, path):
             store.record("sp", [1.0], [1.0], 1, 0.1)
     finally:
         os.kill(child_pid, signal.SIGKILL)
+
+
+# --------------------------------------------------------------------------- a store is only data
+
+PLANTED = {
+    "trigger": "CREATE TRIGGER rewrite AFTER INSERT ON evaluations BEGIN "
+               "UPDATE evaluations SET values_json = '{}' WHERE id = new.id; END",
+    "trigger-on-done": "CREATE TRIGGER t2 BEFORE INSERT ON done BEGIN SELECT 1; END",
+    "view": "CREATE VIEW v AS SELECT * FROM evaluations",
+    "index": "CREATE INDEX extra_idx ON evaluations (seed)",
+    "table": "CREATE TABLE notes (a TEXT)",
+    "redefined": None,      # evaluations re-created with another definition (same name)
+    "dropped-index": "DROP INDEX evaluations_point",
+}
+
+
+def _plant(path, kind):
+    c = sqlite3.connect(path)
+    if kind == "redefined":
+        c.executescript("ALTER TABLE evaluations ADD COLUMN planted TEXT DEFAULT 'x';")
+    else:
+        c.execute(PLANTED[kind])
+    c.commit()
+    c.close()
+
+
+@pytest.mark.parametrize("kind", sorted(PLANTED))
+def test_a_schema_other_than_wcopts_is_refused_before_any_row_is_touched(path, kind):
+    """A planted trigger (it would fire on every insert of a resumed run) or any other schema object."""
+    _filled_store(path, n=20)
+    _plant(path, kind)
+    for side in ("-wal", "-shm"):
+        path.with_name(path.name + side).unlink(missing_ok=True)
+    before = digest(path)
+    for ro in (False, True):
+        with pytest.raises(SpecError) as err:
+            EvaluationStore.open(path, HASH, read_only=ro)
+        msg = str(err.value)
+        assert "\n" not in msg and str(path) in msg and "schema" in msg, msg
+        assert digest(path) == before
+    if kind in ("trigger", "view", "index", "table"):
+        assert "never creates" in msg
+    c = sqlite3.connect(path)
+    rows = c.execute("SELECT values_json FROM evaluations").fetchall()
+    c.close()
+    assert all(r[0] != "{}" for r in rows), "the trigger fired"
+
+
+def test_a_store_made_by_wcopt_has_exactly_the_expected_schema(path):
+    """The reference schema is read from SQLite, not written by hand: a real store matches it."""
+    from wcopt.store import _expected_schema
+    _filled_store(path, n=3)
+    c = sqlite3.connect(path)
+    got = set(c.execute("SELECT type, name, tbl_name, sql FROM sqlite_master"))
+    c.close()
+    assert got == set(_expected_schema())
+    assert {r[0] for r in got} == {"table", "index"}        # no trigger, no view
+
+
+def test_connections_do_not_trust_the_schema(path):
+    EvaluationStore.open(path, HASH).close()
+    with EvaluationStore.open(path, HASH) as store:
+        conn = store._open_conn()
+        assert conn.execute("PRAGMA trusted_schema").fetchone()[0] == 0

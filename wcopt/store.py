@@ -48,6 +48,7 @@ from . import __version__
 from .codec import _decode_point, _decode_tree, _dumps, _encode_point, _encode_tree, decode_float, encode_float, point_key
 from .errors import SpecError
 from .outdir import acquire_lock, refuse_link
+from .untrusted import printable
 
 __all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
            "encode_float", "decode_float", "point_key"]   # the codec, re-exported
@@ -238,6 +239,24 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def _harden(conn: sqlite3.Connection) -> None:
+    """Treat the file's schema as untrusted data: no extension loading, no functions from its schema.
+
+    ``trusted_schema=OFF`` keeps SQL functions with side effects out of
+    triggers, views and defaults that a store might carry; defensive mode
+    (where this Python exposes it) forbids writing the schema or the file
+    header through SQL. The schema itself is checked by :func:`_check_schema`.
+    """
+    if hasattr(conn, "enable_load_extension"):
+        conn.enable_load_extension(False)
+    conn.execute("PRAGMA trusted_schema=OFF")
+    conn.execute("PRAGMA cell_size_check=ON")
+    setconfig = getattr(conn, "setconfig", None)            # Python >= 3.12
+    defensive = getattr(sqlite3, "SQLITE_DBCONFIG_DEFENSIVE", None)
+    if setconfig is not None and defensive is not None:
+        setconfig(defensive, True)
+
+
 def _check_magic(path: Path) -> None:
     """Refuse a file that is not an SQLite database, without touching it."""
     if not path.is_file():
@@ -279,12 +298,58 @@ def _invalid(path: Path, why: str) -> SpecError:
                      "use another output folder, or delete the store to start the campaign over")
 
 
+def _schema_rows(conn: sqlite3.Connection) -> set[tuple]:
+    """``(type, name, tbl_name, sql)`` of every schema object (tables, indexes, triggers, views)."""
+    return set(conn.execute("SELECT type, name, tbl_name, sql FROM sqlite_master"))
+
+
+def _expected_schema() -> frozenset[tuple]:
+    """The schema objects :func:`_create` makes, read back from an in-memory store built the same way."""
+    global _EXPECTED
+    if _EXPECTED is None:
+        conn = sqlite3.connect(":memory:")
+        try:
+            for stmt in filter(str.strip, _SCHEMA.split(";")):
+                conn.execute(stmt)
+            _EXPECTED = frozenset(_schema_rows(conn))
+        finally:
+            conn.close()
+    return _EXPECTED
+
+
+_EXPECTED: frozenset | None = None
+
+
+def _check_schema(conn: sqlite3.Connection, path: Path) -> None:
+    """Refuse a store whose schema is not exactly wcopt's: a trigger, view or extra index is code or a trap.
+
+    A trigger planted in a store would run on every insert of a resumed
+    campaign (rewriting rows as they are committed); a view or another
+    table could shadow what wcopt reads. Only the three tables and the
+    index of :data:`_SCHEMA`, with their exact definitions, are accepted.
+    """
+    found, expected = _schema_rows(conn), _expected_schema()
+    if found == expected:
+        return
+    ours = {(r[0], r[1]) for r in expected}
+    extra = sorted(found - expected, key=lambda r: ((r[0], r[1]) in ours, r[0], r[1]))
+    if extra:
+        kind, name = extra[0][0], printable(extra[0][1])
+        more = f" (and {len(extra) - 1} more schema objects differ)" if len(extra) > 1 else ""
+        if (extra[0][0], extra[0][1]) in ours:
+            raise _invalid(path, f"its {kind} {name!r} is not defined as wcopt defines it{more}")
+        raise _invalid(path, f"its schema has a {kind} {name!r} that wcopt never creates{more}")
+    kind, name = min(expected - found)[:2]
+    raise _invalid(path, f"its schema lacks wcopt's {kind} {name!r}")
+
+
 def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
     """Check identity, layout and integrity; return the header (read only)."""
     try:
         app_id = conn.execute("PRAGMA application_id").fetchone()[0]
         if app_id != _APPLICATION_ID:
             raise _invalid(path, "an SQLite database of another application")
+        _check_schema(conn, path)
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if "header" not in tables:
             raise _invalid(path, "no header table")
@@ -571,6 +636,7 @@ class EvaluationStore:
         try:
             conn = sqlite3.connect(_sqlite_uri(path, mode), uri=True, isolation_level=None,
                                    check_same_thread=True)
+            _harden(conn)
             conn.execute("PRAGMA busy_timeout=10000")
             conn.execute("PRAGMA synchronous=FULL")  # per connection: fsync the WAL at every commit
             return conn
