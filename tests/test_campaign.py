@@ -17,6 +17,7 @@ from wcopt.adapter import summarize
 from wcopt.contract import BatchOutput, parameter_matrix, window_frames
 from wcopt.spec import load_campaign
 from wcopt.worstcase import run_worstcase
+from wcopt.runrecord import read_subproblems
 
 from tests.conftest import DATA
 
@@ -159,7 +160,7 @@ def test_run_worstcase_equals_the_api_and_writes_a_store(tiny_result, tiny_store
     search = ts.provenance["search"]
     assert search["subproblems"] == 28 and search["families"] == 4 and search["backend"] == "serial"
     assert search["simulated_this_run"] == search["simulations"] > 0
-    subs = json.loads((out / "subproblems.json").read_text())
+    subs = read_subproblems(out / "subproblems.json").entries
     assert len(subs) == 28 and all(s["nfev"] <= 45 for s in subs)
     # J^f and J^d are the extremes over every subproblem of their side
     for r in ts.residuals:

@@ -18,6 +18,7 @@ import pytest
 from wcopt.cli import main
 from wcopt.export import read_thresholds
 from wcopt.report import family_isolation, witness_traces, write_report_html
+from wcopt.runrecord import read_subproblems
 
 DATA = Path(__file__).parent / "data"
 PNG_SIG = b"\x89PNG\r\n\x1a\n"
@@ -170,7 +171,7 @@ def test_family_isolation_table(which, nl_out, lin_out):
     campaign, n_families = CAMPAIGNS[which]
     html = (out / "report.html").read_text(encoding="utf-8")
     rows = _family_rows(html)
-    sp = json.loads((out / "subproblems.json").read_text())
+    sp = read_subproblems(out / "subproblems.json").entries
     families = list(dict.fromkeys(s["family"] for s in sp))
     expected = _expected_faults(DATA / campaign)
     assert list(rows) == families and set(families) == set(expected)
@@ -205,7 +206,7 @@ def test_family_isolation_goes_wrong_with_wrong_thresholds(which, nl_out, lin_ou
     """A must-fire threshold above every theta loses the fault; one below J^f makes fault-free fire."""
     out = nl_out if which == "nl" else lin_out
     ts = read_thresholds(out / "thresholds.yaml")
-    sp = json.loads((out / "subproblems.json").read_text())
+    sp = read_subproblems(out / "subproblems.json").entries
     expected = _expected_faults(DATA / CAMPAIGNS[which][0])
     base = {f.family: f for f in family_isolation(ts, sp)}
     assert all(f.ok and f.n_correct == f.n_points and f.replay_identical for f in base.values())
@@ -347,3 +348,43 @@ def test_a_folder_made_elsewhere_replays_only_with_a_named_campaign(lin_out, tmp
     assert "not replayed" not in capsys.readouterr().err
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "identical" in html and "DIFFERENT" not in html
+
+
+@pytest.fixture(scope="module")
+def other_lin_out(tmp_path_factory):
+    """Another run (the same campaign with --quick: another store hash)."""
+    out = tmp_path_factory.mktemp("report_lin_quick")
+    assert main(["run", str(DATA / "tiny.yaml"), "--out", str(out), "--quiet", "--quick", "--no-report"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("swapped", ["subproblems.json", "thresholds.yaml", "run.json"])
+def test_a_file_from_another_run_is_refused(lin_out, other_lin_out, tmp_path, capsys, swapped):
+    """A run folder's files carry one store hash; one copied in from another run is refused, in one line."""
+    out = tmp_path / "run"
+    shutil.copytree(lin_out, out)
+    (out / "report.html").unlink()
+    shutil.copy(other_lin_out / swapped, out / swapped)
+    capsys.readouterr()
+    assert main(["report", str(out), "--campaign", str(DATA / "tiny.yaml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "belongs to another run" in err and swapped in err, err
+    assert not (out / "report.html").exists()
+
+
+def test_an_untied_subproblems_list_of_an_older_wcopt_is_not_shown(lin_out, tmp_path):
+    """The list form of before (no store hash) cannot be shown to be this run's: skipped, and said so."""
+    out = tmp_path / "run"
+    shutil.copytree(lin_out, out)
+    entries = read_subproblems(out / "subproblems.json").entries
+    (out / "subproblems.json").write_text(json.dumps(entries))
+    html = write_report_html(out, DATA / "tiny.yaml").read_text(encoding="utf-8")
+    assert "without the run&#x27;s store hash" in html or "without the run's store hash" in html
+
+
+def test_the_files_of_a_run_carry_the_stores_hash(lin_out):
+    from wcopt.runrecord import tied_hashes
+    from wcopt.store import EvaluationStore
+    with EvaluationStore.open(lin_out / "store.sqlite", None, read_only=True) as store:
+        h = store.header.campaign_hash
+    assert tied_hashes(lin_out) == {"store.sqlite": h, "run.json": h, "thresholds.yaml": h, "subproblems.json": h}

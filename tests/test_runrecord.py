@@ -142,3 +142,52 @@ def test_recorded_search_keeps_only_the_search_figures(tmp_path):
     (tmp_path / RUN_FILE).write_text(json.dumps({"campaign_file": "c.yaml", "quick": False, "provenance": {
         "search": {"simulations": 5}, "wall_time_s": 1.5, "model": {"file": "/evil.py"}}}))
     assert recorded_search(tmp_path) == {"search": {"simulations": 5}, "wall_time_s": 1.5}
+
+
+# --------------------------------------------------------------------------- files tied by the store hash
+
+def _tied_folder(tmp_path, hashes: dict):
+    from wcopt.runrecord import subproblems_text
+    out = tmp_path / "tied"
+    out.mkdir(parents=True)
+    if "run.json" in hashes:
+        write_record(out, DATA / "tiny.yaml", False, hashes["run.json"])
+    if "subproblems.json" in hashes:
+        (out / "subproblems.json").write_text(subproblems_text(hashes["subproblems.json"], [{"id": "a"}]))
+    if "thresholds.yaml" in hashes:
+        (out / "thresholds.yaml").write_text(yaml.safe_dump({"provenance": {"store_hash": hashes["thresholds.yaml"]}}))
+    return out
+
+
+def test_check_tied_accepts_one_hash_and_refuses_two(tmp_path):
+    from wcopt.runrecord import check_tied, tied_hashes
+    same = _tied_folder(tmp_path / "a", {"run.json": "h1", "subproblems.json": "h1", "thresholds.yaml": "h1"})
+    check_tied(same)
+    check_tied(same, "h1")
+    assert tied_hashes(same) == {"run.json": "h1", "subproblems.json": "h1", "thresholds.yaml": "h1"}
+    with pytest.raises(SpecError, match="belongs to another run") as err:
+        check_tied(same, "h2")
+    assert "run.json" in str(err.value) and "\n" not in str(err.value)
+    mixed = _tied_folder(tmp_path / "b", {"run.json": "h1", "subproblems.json": "h9", "thresholds.yaml": "h1"})
+    with pytest.raises(SpecError, match="subproblems.json: belongs to another run"):
+        check_tied(mixed)
+
+
+@pytest.mark.parametrize("text, field", [
+    ('{"kind": "wcopt-subproblems", "subproblems": []}', "store_hash"),
+    ('{"kind": "wcopt-subproblems", "store_hash": "h", "subproblems": {}}', "subproblems"),
+    ('{"kind": "other"}', "kind"),
+    ('"text"', "kind"),
+])
+def test_a_malformed_subproblems_file_is_one_line_naming_the_field(tmp_path, text, field):
+    from wcopt.runrecord import read_subproblems
+    (tmp_path / "subproblems.json").write_text(text)
+    with pytest.raises(SpecError, match=f"subproblems.json: {field}:"):
+        read_subproblems(tmp_path / "subproblems.json")
+
+
+def test_an_older_untied_list_reads_without_a_hash(tmp_path):
+    from wcopt.runrecord import read_subproblems
+    (tmp_path / "subproblems.json").write_text('[{"id": "a"}]')
+    sub = read_subproblems(tmp_path / "subproblems.json")
+    assert sub.store_hash is None and sub.entries == [{"id": "a"}]

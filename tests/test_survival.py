@@ -71,6 +71,7 @@ import yaml
 
 from wcopt.cli import main
 from wcopt.errors import SpecError
+from wcopt.runrecord import read_subproblems
 from wcopt.store import EvaluationStore
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -234,6 +235,8 @@ def _check_run_json(text: str) -> None:
 
 def _check_subproblems(text: str) -> None:
     doc = json.loads(text)
+    assert isinstance(doc, dict) and doc.get("store_hash"), "not a subproblems.json"
+    doc = doc["subproblems"]
     assert isinstance(doc, list) and doc and all("id" in s and "value" in s for s in doc), "not a subproblems.json"
 
 
@@ -347,7 +350,7 @@ def _make_reference(tmp_path_factory, campaign: Path, args) -> Reference:
     st = _store_state(out)
     assert st.rows and not st.duplicates, "the reference store itself is wrong"
     return Reference(campaign, tuple(args), out, _thresholds_view(_load_yaml((out / "thresholds.yaml").read_text())),
-                     st, _canon(json.loads((out / "subproblems.json").read_text())),
+                     st, _canon(read_subproblems(out / "subproblems.json").entries),
                      _report_view((out / "report.md").read_text()))
 
 
@@ -375,7 +378,7 @@ def _assert_matches_reference(out: Path, ref: Reference, committed: dict | None 
             assert g is not None and g.get(key) == r[key], (f"thresholds.yaml {name}.{key}: {g and g.get(key)!r} "
                                                             f"!= reference {r[key]!r}")
     assert got == ref.thresholds, "thresholds.yaml differs from the reference outside the residuals"
-    assert _canon(json.loads((out / "subproblems.json").read_text())) == ref.subproblems
+    assert _canon(read_subproblems(out / "subproblems.json").entries) == ref.subproblems
     assert _report_view((out / "report.md").read_text()) == ref.report
 
 

@@ -24,6 +24,7 @@ from wcopt.scenarios import expand
 from wcopt.spec import load_campaign
 from wcopt.store import EvaluationStore
 from wcopt.worstcase import run_worstcase
+from wcopt.runrecord import read_subproblems
 
 from tests.conftest import DATA, ROOT
 
@@ -140,7 +141,7 @@ def test_provenance_and_subproblems_json(uninterrupted):
     """Provenance names the model's class; every subproblems.json entry has its witness and window."""
     ts, out = uninterrupted
     assert ts.provenance["model_kind"] == "NonlinearModel"
-    subs = json.loads((out / "subproblems.json").read_text())
+    subs = read_subproblems(out / "subproblems.json").entries
     assert len(subs) == ts.provenance["search"]["subproblems"]
     for s in subs:
         assert s["witness"] is not None and len(s["window_s"]) == 2, s["id"]
@@ -338,7 +339,7 @@ def test_report_rebuilds_thresholds_from_the_store_alone(uninterrupted, tmp_path
     ts_ref, out_ref = uninterrupted
     out = tmp_path / "copy"
     shutil.copytree(out_ref, out)
-    ref_subs = json.loads((out / "subproblems.json").read_text())
+    ref_subs = read_subproblems(out / "subproblems.json").entries
     for name in ("thresholds.yaml", "subproblems.json"):
         (out / name).unlink()
     assert main(["report", str(out)]) == 0
@@ -350,7 +351,7 @@ def test_report_rebuilds_thresholds_from_the_store_alone(uninterrupted, tmp_path
         assert repr(a.witness_detect) == repr(b.witness_detect)
     assert "rebuilt_from_store" in ts.provenance                      # marked, and the search figures are
     assert ts.provenance["search"] == ts_ref.provenance["search"]     # those of the run that made the store
-    new_subs = json.loads((out / "subproblems.json").read_text())
+    new_subs = read_subproblems(out / "subproblems.json").entries
     assert [(s["id"], s["value"]) for s in new_subs] == [(s["id"], s["value"]) for s in ref_subs]
     assert (out / "report.html").is_file()
     n_rows = EvaluationStore.open(out / "store.sqlite", None, read_only=True).count()
@@ -414,7 +415,7 @@ def test_linear_campaign_runs_through_the_engine(linear_run):
     assert search["subproblems"] == 122 and search["families"] == 18 and search["budget_per_subproblem"] == 8
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
         assert len(st.done()) == 122 and st.count() == search["simulations"] > 0
-    subs = json.loads((out / "subproblems.json").read_text())
+    subs = read_subproblems(out / "subproblems.json").entries
     assert len(subs) == 122 and all(s["witness"] is not None for s in subs)
     assert all(r.j_false < r.threshold <= r.j_detect for r in ts.residuals)
     html = (out / "report.html").read_text(encoding="utf-8")

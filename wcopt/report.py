@@ -757,20 +757,22 @@ def _read_subproblems(path: Path) -> tuple[list | None, str | None]:
     Returns
     -------
     subproblems : list of dict or None
-        None when the file is missing or unreadable.
+        None when the file is missing, unreadable, or an untied list of an
+        older wcopt (which cannot be shown to be this run's).
     error : str or None
         Why it is unreadable.
     """
-    from .untrusted import load_json
+    from .runrecord import read_subproblems
     if not path.is_file():
         return None, None
     try:
-        data = load_json(path, "subproblems.json")
+        sub = read_subproblems(path)
     except SpecError as exc:
         return None, str(exc)
-    if not isinstance(data, list) or not all(isinstance(s, dict) for s in data):
-        return None, f"{path}: not a list of subproblem entries"
-    return data, None
+    if sub.store_hash is None:
+        return None, (f"{path}: written by an older wcopt without the run's store hash, so it cannot be shown "
+                      "to belong to this run; remove it and `wcopt report --campaign FILE` rebuilds it from the store")
+    return sub.entries, None
 
 
 _ISOLATION_RULE = (
@@ -1006,11 +1008,13 @@ def write_report_html(out_dir, campaign=None) -> Path:
         The folder has no ``thresholds.yaml`` (or it is not readable).
     """
     from .export import read_thresholds
+    from .runrecord import check_tied
 
     out = Path(out_dir)
     yml = out / "thresholds.yaml"
     if not yml.is_file():
         raise SpecError(f"{out}: no thresholds.yaml (is this a `wcopt run` output folder?)")
+    check_tied(out)             # every file of the folder from one run, before any is shown
     ts = read_thresholds(yml)
     prov = ts.provenance or {}
     notes: list[str] = []

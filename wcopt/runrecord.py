@@ -14,6 +14,13 @@ campaign only when one of these holds:
   :func:`wcopt.codegen.cache_root`), which the folder cannot reach.
 
 Anything else is refused in one line that says how to trust the campaign.
+
+The files of a run folder are tied together by the store hash (campaign,
+model files, ``--quick`` and kernel: :mod:`wcopt.store`): the store's
+header, ``run.json``, ``thresholds.yaml`` (``provenance.store_hash``) and
+``subproblems.json`` each carry it, and :func:`check_tied` refuses a folder
+where two of them disagree, so a file copied in from another run is never
+read as this run's.
 """
 
 from __future__ import annotations
@@ -26,12 +33,18 @@ from pathlib import Path
 
 from .errors import SpecError
 
-__all__ = ["RUN_FILE", "RunRecord", "read_record", "write_record", "record_provenance", "recorded_search",
-           "remember_campaign",
-           "ran_here", "campaign_of"]
+__all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
+           "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
+           "subproblems_text", "read_subproblems", "tied_hashes", "check_tied"]
 
 #: In a run's output folder: the campaign file and the quick flag of the run (JSON).
 RUN_FILE = "run.json"
+
+#: In a run's output folder: the per-subproblem results of the search (JSON).
+SUBPROBLEMS_FILE = "subproblems.json"
+
+#: ``kind`` of a ``subproblems.json``.
+_SUBPROBLEMS_KIND = "wcopt-subproblems"
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,3 +277,184 @@ def campaign_of(out_dir, named=None) -> tuple[Path, bool]:
                         "machine as it is now: wcopt imports no model that an output folder names; give "
                         f"--campaign FILE to trust a campaign")
     return record.campaign_file, record.quick
+
+
+# --------------------------------------------------------------------------- files tied by the store hash
+
+@dataclass(frozen=True, slots=True)
+class Subproblems:
+    """What ``subproblems.json`` holds.
+
+    Attributes
+    ----------
+    store_hash : str or None
+        The store hash of the run that wrote it (None: a list written by a
+        wcopt before the files were tied, which cannot be checked).
+    entries : list of dict
+        One entry per subproblem (``id``, ``family``, ``residual``,
+        ``side``, ``value``, ``witness``, ``history``, ...).
+    """
+
+    store_hash: str | None
+    entries: list
+
+
+def subproblems_text(store_hash: str, entries: list) -> str:
+    """The text of a ``subproblems.json`` tied to the store ``store_hash``.
+
+    Parameters
+    ----------
+    store_hash : str
+        The run's store hash.
+    entries : list of dict
+        One entry per subproblem.
+
+    Returns
+    -------
+    str
+        JSON (NaN allowed, as the values of unfinished subproblems are).
+    """
+    return json.dumps({"kind": _SUBPROBLEMS_KIND, "store_hash": store_hash, "subproblems": entries},
+                      indent=1, allow_nan=True)
+
+
+def read_subproblems(path) -> Subproblems:
+    """Read a ``subproblems.json`` (untrusted), or one SpecError line.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+
+    Returns
+    -------
+    Subproblems
+        Its store hash (None for the untied list of an older wcopt) and entries.
+
+    Raises
+    ------
+    SpecError
+        Unreadable, not JSON, or not the shape wcopt writes.
+    """
+    from .untrusted import load_json
+    path = Path(path)
+    data = load_json(path, SUBPROBLEMS_FILE)
+    if isinstance(data, list):
+        hash_, entries = None, data
+    elif isinstance(data, dict) and data.get("kind") == _SUBPROBLEMS_KIND:
+        hash_, entries = data.get("store_hash"), data.get("subproblems")
+        if not isinstance(hash_, str) or not hash_:
+            raise SpecError(f"{path}: store_hash: must be the run's store hash (a string)")
+    else:
+        raise SpecError(f"{path}: kind: not a {SUBPROBLEMS_FILE} of wcopt")
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise SpecError(f"{path}: subproblems: not a list of subproblem entries")
+    return Subproblems(hash_, entries)
+
+
+def _store_hash_of_store(out_dir: Path) -> str | None:
+    from .store import EvaluationStore
+    path = out_dir / "store.sqlite"
+    if not path.is_file():
+        return None
+    try:
+        with EvaluationStore.open(path, None, read_only=True) as store:
+            return store.header.campaign_hash
+    except SpecError:       # an invalid store is refused where it is used, in its own words
+        return None
+
+
+def _store_hash_of_record(out_dir: Path) -> str | None:
+    from .untrusted import load_json
+    if not (out_dir / RUN_FILE).is_file():
+        return None
+    try:
+        info = load_json(out_dir / RUN_FILE, RUN_FILE)
+    except SpecError:
+        return None
+    value = info.get("store_hash") if isinstance(info, dict) else None
+    return value if isinstance(value, str) and value else None
+
+
+def _store_hash_of_thresholds(out_dir: Path) -> str | None:
+    from .untrusted import load_yaml
+    path = out_dir / "thresholds.yaml"
+    if not path.is_file():
+        return None
+    try:
+        doc, _ = load_yaml(path, "thresholds file")
+    except SpecError:
+        return None
+    prov = doc.get("provenance") if isinstance(doc, dict) else None
+    value = prov.get("store_hash") if isinstance(prov, dict) else None
+    return value if isinstance(value, str) and value else None
+
+
+def _store_hash_of_subproblems(out_dir: Path) -> str | None:
+    if not (out_dir / SUBPROBLEMS_FILE).is_file():
+        return None
+    try:
+        return read_subproblems(out_dir / SUBPROBLEMS_FILE).store_hash
+    except SpecError:
+        return None
+
+
+#: The files of a run folder that carry the store hash, in the order of trust (the store first).
+_TIED = (("store.sqlite", _store_hash_of_store), (RUN_FILE, _store_hash_of_record),
+         ("thresholds.yaml", _store_hash_of_thresholds), (SUBPROBLEMS_FILE, _store_hash_of_subproblems))
+
+
+def tied_hashes(out_dir) -> dict[str, str]:
+    """The store hash each file of a run folder carries, for the files that carry one.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder of ``wcopt run``.
+
+    Returns
+    -------
+    dict of str to str
+        ``{file name: store hash}`` over ``store.sqlite`` (its header),
+        ``run.json``, ``thresholds.yaml`` and ``subproblems.json``; a file
+        that is missing, unreadable or written before the files were tied
+        is left out (its own reader says what is wrong with it).
+    """
+    out_dir = Path(out_dir)
+    found = {}
+    for name, read in _TIED:
+        value = read(out_dir)
+        if value is not None:
+            found[name] = value
+    return found
+
+
+def check_tied(out_dir, expected: str | None = None) -> None:
+    """Refuse a run folder whose files come from different runs, in one line.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder of ``wcopt run``.
+    expected : str, optional
+        The store hash the caller computed from the campaign (``wcopt
+        validate``); every file must carry it.
+
+    Raises
+    ------
+    SpecError
+        Two files carry different store hashes (or one differs from
+        ``expected``): names both files and says how to rebuild.
+    """
+    out_dir = Path(out_dir)
+    found = tied_hashes(out_dir)
+    if expected is not None:
+        found = {"the campaign": expected, **found}
+    if len(set(found.values())) <= 1:
+        return
+    (ref_name, ref), = list(found.items())[:1]
+    other, value = next((n, v) for n, v in found.items() if v != ref)
+    where = ref_name if ref_name == "the campaign" else out_dir / ref_name
+    raise SpecError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
+                    f"{ref[:12]}): the files of a run folder must come from one run; remove {other} and "
+                    "`wcopt report` rebuilds it from the store (with --campaign FILE), or rerun the campaign")

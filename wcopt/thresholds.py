@@ -158,7 +158,7 @@ class ResidualThreshold:
         return None if not evs else all(e.convergence.converged for e in evs)
 
 
-_PROVENANCE_KEYS = ("campaign", "model", "wcopt_version", "python", "dependencies", "evaluation", "horizon",
+_PROVENANCE_KEYS = ("store_hash", "campaign", "model", "wcopt_version", "python", "dependencies", "evaluation", "horizon",
                     "detection_window", "search", "wall_time_s", "model_kind")
 
 
@@ -168,6 +168,11 @@ class Provenance(Mapping):
 
     Attributes
     ----------
+    store_hash : str
+        The hash of the run's store (campaign, model files, ``--quick``,
+        kernel), which ties ``thresholds.yaml`` to the other files of its
+        run folder (:func:`wcopt.runrecord.check_tied`); empty in files
+        written before it was recorded.
     campaign : dict
         ``name``, ``file``, ``sha256`` of its canonical JSON, ``quick``.
     model : dict
@@ -188,6 +193,7 @@ class Provenance(Mapping):
         Any other entry (e.g. ``rebuilt_from_store``), kept as written.
     """
 
+    store_hash: str = ""
     campaign: dict = field(default_factory=dict)
     model: dict = field(default_factory=dict)
     wcopt_version: str = ""

@@ -187,7 +187,7 @@ def _laws(families) -> str:
 def _open_run(out_dir: Path, named=None):
     """(campaign, setup, thresholds, store) of a finished run in ``out_dir``, or one SpecError line."""
     from .export import read_thresholds
-    from .runrecord import campaign_of
+    from .runrecord import campaign_of, check_tied
     from .spec import load_campaign
     from .store import EvaluationStore
     from .worstcase import _prepare
@@ -196,6 +196,7 @@ def _open_run(out_dir: Path, named=None):
     campaign_path, quick = campaign_of(out_dir, named)
     campaign = load_campaign(campaign_path)
     setup = _prepare(campaign, campaign_path, quick)
+    check_tied(out_dir, setup.store_hash)
     ts = read_thresholds(out_dir / "thresholds.yaml")
     if [r.residual for r in ts.residuals] != list(setup.model.residuals):
         raise SpecError(f"{out_dir / 'thresholds.yaml'}: its residuals are not those of {campaign_path}")

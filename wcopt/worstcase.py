@@ -57,7 +57,8 @@ from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from .search import SubproblemResult, settings
 from .spec import Campaign, campaign_hash, locate_error
 from .outdir import prepare
-from .runrecord import RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign, write_record
+from .runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
+                        subproblems_text, write_record)
 from .store import EvaluationStore
 from .thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
@@ -358,7 +359,7 @@ def _write_subproblems(path: Path, store, setup: _Setup) -> None:
                         "converged": res.converged if res else None, "spread": res.spread if res else None,
                         "runs": [{"seed": r.seed, "method": r.method, "value": abs(r.fun), "nfev": r.nfev,
                                   "history": [list(h) for h in r.history]} for r in res.runs] if res else []})
-    write_text_atomic(path, json.dumps(summary, indent=1, allow_nan=True))
+    write_text_atomic(path, subproblems_text(setup.store_hash, summary))
 
 
 def _final_bounds(rows, setup: _Setup, campaign: Campaign) -> tuple[list, list]:
@@ -538,6 +539,7 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
 def _provenance(campaign, campaign_path, setup: _Setup, quick: bool, search: dict, wall_s: float) -> Provenance:
     model = setup.model
     return Provenance(
+        store_hash=setup.store_hash,
         campaign={"name": campaign.name, "file": str(campaign_path), "sha256": campaign_hash(campaign),
                   "quick": quick},
         model={"file": str(setup.model_path), "function": setup.model_func,
