@@ -15,6 +15,7 @@ from wcopt.export import read_thresholds
 from wcopt.model import load_model
 from wcopt.scenarios import expand
 from wcopt.spec import load_campaign
+from wcopt.runrecord import tied_hashes
 from wcopt.store import EvaluationStore
 from wcopt.validate import _bound, _draws, sample_size
 
@@ -95,7 +96,9 @@ def test_counts_and_certificate(validated):
     assert res.returncode == (1 if v["crossings"] else 0)
     assert v["n_scenarios"] == sample_size(0.01, 0.01) == 459
     assert v["probability_bound"] == pytest.approx(_bound(v["crossings"], 459, 0.01))
-    assert json.loads((out / "validation.json").read_text()) == v
+    saved = json.loads((out / "validation.json").read_text())
+    assert saved.pop("store_hash") == tied_hashes(out)["store.sqlite"]       # tied to its run folder
+    assert saved == v
     for r, b in zip(v["residuals"], before.residuals):
         assert r["n_false"] + r["n_detect"] <= 459 and r["j_false"] == b.j_false
         mx = float(r["max_false"]) if r["n_false"] else -math.inf
@@ -220,3 +223,24 @@ def test_a_terminal_that_cannot_show_theta_still_gets_the_table(validated, tmp_p
                          env=dict(os.environ, PYTHONIOENCODING="ascii"))
     assert res.returncode in (0, 1) and res.stderr == "", res.stderr
     assert "max \\u03b8" in res.stdout.splitlines()[0]
+
+
+@pytest.mark.parametrize("name", ["thresholds.yaml", "validation.json"])
+def test_a_file_of_another_run_is_refused(validated, tmp_path, name):
+    """A thresholds.yaml (or validation.json) whose store hash is not the run's: one line, nothing simulated."""
+    import shutil
+    import yaml
+    out = tmp_path / "copy"
+    shutil.copytree(validated[0], out)
+    path = out / name
+    if name == "thresholds.yaml":
+        doc = yaml.safe_load(path.read_text())
+        doc["provenance"]["store_hash"] = "0" * 64
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    else:
+        path.write_text(json.dumps({**json.loads(path.read_text()), "store_hash": "0" * 64}))
+    before = (out / "store.sqlite").read_bytes()
+    res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5", "--campaign", str(CAMPAIGN))
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert f"{name}: belongs to another run" in res.stderr and "000000000000" in res.stderr
+    assert (out / "store.sqlite").read_bytes() == before

@@ -18,7 +18,7 @@ Anything else is refused in one line that says how to trust the campaign.
 The files of a run folder are tied together by the store hash (campaign,
 model files, ``--quick`` and kernel: :mod:`wcopt.store`): the store's
 header, ``run.json``, ``thresholds.yaml`` (``provenance.store_hash``) and
-``subproblems.json`` each carry it, and :func:`check_tied` refuses a folder
+``subproblems.json`` (and ``validation.json``) each carry it, and :func:`check_tied` refuses a folder
 where two of them disagree, so a file copied in from another run is never
 read as this run's.
 """
@@ -364,16 +364,24 @@ def _store_hash_of_store(out_dir: Path) -> str | None:
         return None
 
 
-def _store_hash_of_record(out_dir: Path) -> str | None:
+def _store_hash_in_json(path: Path) -> str | None:
     from .untrusted import load_json
-    if not (out_dir / RUN_FILE).is_file():
+    if not path.is_file():
         return None
     try:
-        info = load_json(out_dir / RUN_FILE, RUN_FILE)
+        info = load_json(path, path.name)
     except SpecError:
         return None
     value = info.get("store_hash") if isinstance(info, dict) else None
     return value if isinstance(value, str) and value else None
+
+
+def _store_hash_of_record(out_dir: Path) -> str | None:
+    return _store_hash_in_json(out_dir / RUN_FILE)
+
+
+def _store_hash_of_validation(out_dir: Path) -> str | None:
+    return _store_hash_in_json(out_dir / "validation.json")
 
 
 def _store_hash_of_thresholds(out_dir: Path) -> str | None:
@@ -401,7 +409,8 @@ def _store_hash_of_subproblems(out_dir: Path) -> str | None:
 
 #: The files of a run folder that carry the store hash, in the order of trust (the store first).
 _TIED = (("store.sqlite", _store_hash_of_store), (RUN_FILE, _store_hash_of_record),
-         ("thresholds.yaml", _store_hash_of_thresholds), (SUBPROBLEMS_FILE, _store_hash_of_subproblems))
+         ("thresholds.yaml", _store_hash_of_thresholds), (SUBPROBLEMS_FILE, _store_hash_of_subproblems),
+         ("validation.json", _store_hash_of_validation))
 
 
 def tied_hashes(out_dir) -> dict[str, str]:
@@ -416,7 +425,8 @@ def tied_hashes(out_dir) -> dict[str, str]:
     -------
     dict of str to str
         ``{file name: store hash}`` over ``store.sqlite`` (its header),
-        ``run.json``, ``thresholds.yaml`` and ``subproblems.json``; a file
+        ``run.json``, ``thresholds.yaml``, ``subproblems.json`` and
+        ``validation.json``; a file
         that is missing, unreadable or written before the files were tied
         is left out (its own reader says what is wrong with it).
     """

@@ -327,7 +327,8 @@ def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, pro
                  + (f" ({crossings} crossings in {n} draws)" if crossings else f" (0 crossings in {n} draws)"))
     v = Validation(float(epsilon), float(beta), n, seed, crossings, p_u, statement,
                    tuple(t.result() for t in tallies), committed)
-    write_text_atomic(out_dir / VALIDATION_FILE, json.dumps(strict_json(v.to_dict()), indent=1, allow_nan=False))
+    tied = {"store_hash": setup.store_hash, **v.to_dict()}     # tied to its run folder (wcopt.runrecord)
+    write_text_atomic(out_dir / VALIDATION_FILE, json.dumps(strict_json(tied), indent=1, allow_nan=False))
     _record_in_thresholds(out_dir / "thresholds.yaml", ts, v)
     return v
 
