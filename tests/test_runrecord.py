@@ -191,3 +191,24 @@ def test_an_older_untied_list_reads_without_a_hash(tmp_path):
     (tmp_path / "subproblems.json").write_text('[{"id": "a"}]')
     sub = read_subproblems(tmp_path / "subproblems.json")
     assert sub.store_hash is None and sub.entries == [{"id": "a"}]
+
+
+def test_a_thresholds_file_is_tied_by_the_hashes_its_provenance_records(tmp_path):
+    """store_hash is sha256 of campaign, model, quick and kernel: a file of before it is tied too, an edit is seen."""
+    import hashlib
+    from wcopt.runrecord import check_tied, store_hash, tied_hashes
+    prov = {"campaign": {"sha256": "c" * 64, "quick": False}, "model": {"sha256": "m" * 64, "kernel": "k1"}}
+    h = hashlib.sha256(f"{'c' * 64}:{'m' * 64}:False:k1".encode()).hexdigest()      # written out independently
+    assert store_hash("c" * 64, "m" * 64, False, "k1") == h
+    out = _tied_folder(tmp_path, {"run.json": h})
+    (out / "thresholds.yaml").write_text(yaml.safe_dump({"provenance": prov}))          # no store_hash: derived
+    assert tied_hashes(out)["thresholds.yaml"] == h
+    check_tied(out)
+    (out / "thresholds.yaml").write_text(yaml.safe_dump({"provenance": {**prov, "store_hash": "e" * 64}}))
+    with pytest.raises(SpecError, match="provenance.store_hash: eeeeeeeeeeee is not the hash"):
+        check_tied(out)
+    (out / "thresholds.yaml").write_text(yaml.safe_dump({"provenance": {"campaign": {"name": "x"}}}))
+    with pytest.raises(SpecError, match="cannot be shown to belong to this run folder"):
+        check_tied(out)
+    (out / "run.json").unlink()
+    check_tied(out)                  # a thresholds file alone is tied to nothing, and refused by nothing

@@ -35,7 +35,7 @@ from .errors import SpecError
 
 __all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
            "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
-           "subproblems_text", "read_subproblems", "tied_hashes", "check_tied"]
+           "store_hash", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied"]
 
 #: In a run's output folder: the campaign file and the quick flag of the run (JSON).
 RUN_FILE = "run.json"
@@ -384,6 +384,44 @@ def _store_hash_of_validation(out_dir: Path) -> str | None:
     return _store_hash_in_json(out_dir / "validation.json")
 
 
+def store_hash(campaign_sha: str, model_sha: str, quick: bool, kernel: str) -> str:
+    """The hash that ties a store, and every file of its run folder, to what made them.
+
+    Parameters
+    ----------
+    campaign_sha : str
+        Hash of the canonical campaign (:func:`wcopt.spec.campaign_hash`).
+    model_sha : str
+        Hash of the model's files (:func:`wcopt.model.bundle_sha`).
+    quick : bool
+        Whether the run is ``--quick``.
+    kernel : str
+        Identity of the code that computes the results
+        (:func:`wcopt.nonlinear.kernel_identity`).
+
+    Returns
+    -------
+    str
+        SHA-256, hexadecimal.
+    """
+    return hashlib.sha256(f"{campaign_sha}:{model_sha}:{quick}:{kernel}".encode()).hexdigest()
+
+
+def _derived_store_hash(prov: dict) -> str | None:
+    """The store hash that a thresholds file's provenance implies (files of before ``store_hash`` too)."""
+    campaign, model = prov.get("campaign"), prov.get("model")
+    if not isinstance(campaign, dict) or not isinstance(model, dict):
+        return None
+    parts = (campaign.get("sha256"), model.get("sha256"), campaign.get("quick"), model.get("kernel"))
+    if not all(isinstance(p, str) and p for p in parts[:2] + parts[3:]) or not isinstance(parts[2], bool):
+        return None
+    return store_hash(*parts)
+
+
+class _Untied(Exception):
+    """A file that names no store hash in a folder whose store does (see :func:`check_tied`)."""
+
+
 def _store_hash_of_thresholds(out_dir: Path) -> str | None:
     from .untrusted import load_yaml
     path = out_dir / "thresholds.yaml"
@@ -394,8 +432,15 @@ def _store_hash_of_thresholds(out_dir: Path) -> str | None:
     except SpecError:
         return None
     prov = doc.get("provenance") if isinstance(doc, dict) else None
-    value = prov.get("store_hash") if isinstance(prov, dict) else None
-    return value if isinstance(value, str) and value else None
+    prov = prov if isinstance(prov, dict) else {}
+    given, derived = prov.get("store_hash"), _derived_store_hash(prov)
+    if isinstance(given, str) and given and derived is not None and given != derived:
+        raise SpecError(f"{path}: provenance.store_hash: {given[:12]} is not the hash of the campaign, model "
+                        f"and kernel it records ({derived[:12]}): the file was edited")
+    value = given if isinstance(given, str) and given else derived
+    if value is None:
+        raise _Untied()
+    return value
 
 
 def _store_hash_of_subproblems(out_dir: Path) -> str | None:
@@ -433,10 +478,17 @@ def tied_hashes(out_dir) -> dict[str, str]:
     out_dir = Path(out_dir)
     found = {}
     for name, read in _TIED:
-        value = read(out_dir)
+        try:
+            value = read(out_dir)
+        except _Untied:
+            value = _UNTIED
         if value is not None:
             found[name] = value
     return found
+
+
+#: What :func:`tied_hashes` gives a thresholds file whose provenance names no store.
+_UNTIED = "(none)"
 
 
 def check_tied(out_dir, expected: str | None = None) -> None:
@@ -460,6 +512,12 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     found = tied_hashes(out_dir)
     if expected is not None:
         found = {"the campaign": expected, **found}
+    if found.get("thresholds.yaml") == _UNTIED:
+        if len(found) == 1:          # a thresholds file alone (no store, no record): nothing to tie it to
+            return
+        raise SpecError(f"{out_dir / 'thresholds.yaml'}: provenance: names no campaign, model and kernel hash, "
+                        "so it cannot be shown to belong to this run folder; remove it and `wcopt report` "
+                        "rebuilds it from the store (with --campaign FILE)")
     if len(set(found.values())) <= 1:
         return
     (ref_name, ref), = list(found.items())[:1]

@@ -58,7 +58,7 @@ from .search import SubproblemResult, settings
 from .spec import Campaign, campaign_hash, locate_error
 from .outdir import prepare
 from .runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
-                        subproblems_text, write_record)
+                        store_hash, subproblems_text, write_record)
 from .store import EvaluationStore
 from .thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
@@ -202,7 +202,7 @@ def _prepare(campaign: Campaign, campaign_path: Path, quick: bool) -> _Setup:
     bundle = model_bundle(model_path)
     model_sha = bundle_sha(bundle)
     kernel = kernel_identity(model)
-    chash = hashlib.sha256(f"{campaign_hash(campaign)}:{model_sha}:{quick}:{kernel}".encode()).hexdigest()
+    chash = store_hash(campaign_hash(campaign), model_sha, quick, kernel)
     return _Setup(model, model_path, model_func, families, subs, S, bundle, model_sha, chash, kernel)
 
 
