@@ -449,7 +449,10 @@ def _cmd_migrate(args) -> int:
 
     from .export import write_text_atomic
     from .untrusted import printable
+    from .outdir import check_output
     out = Path(args.out) if args.out else None
+    if out is not None:
+        check_output(out, "--out")      # --force replaces a regular file only: never a link, FIFO or device
     if out is not None and (out.resolve() == Path(args.campaign).resolve() or (out.exists() and not args.force)):
         raise SpecError(f"--out {out}: exists (or is the input); give another file or --force")
     if out is not None and not out.parent.is_dir():

@@ -75,17 +75,18 @@ def write_bytes_atomic(path, data: bytes) -> Path:
 
     A full disk or a read-only folder is one :class:`SpecError` line, and
     the file that was there before is left as it was (never truncated).
+
+    What is at ``path`` must be missing or a regular file with one link
+    (:func:`wcopt.outdir.check_output`): a symbolic link, a hard link, a
+    FIFO, a device or a folder is refused in one line and left as it is,
+    never written through nor renamed over. A link planted at the temporary
+    name is removed, not followed, and the temporary file is created
+    exclusively (``O_EXCL | O_NOFOLLOW``).
     """
     import os
-    from .outdir import NOFOLLOW
-    import stat
+    from .outdir import NOFOLLOW, check_output
     path = Path(path)
-    try:
-        mode = path.lstat().st_mode
-    except OSError:
-        mode = None
-    if mode is not None and not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):    # a FIFO, a device, a folder
-        raise SpecError(f"{path}: exists and is not a regular file; give another file name")
+    check_output(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         if tmp.is_symlink() or tmp.exists():     # a stale one, or a link planted there: gone, not followed

@@ -8,6 +8,15 @@ its files with the first's. The lock is the kernel's: it goes with the
 process (a killed run never blocks the next), and the file left behind
 blocks nobody. The store keeps its own lock (:mod:`wcopt.store`), taken
 with the same :func:`acquire_lock`.
+
+No write goes through a link. Every file wcopt writes in place (a lock
+file, ``run.log``) is opened with :func:`open_output`, and every file it
+replaces whole (:func:`wcopt.export.write_bytes_atomic`) is checked with
+:func:`check_output` first: what is at the path must be missing or a
+regular file with one link (``st_nlink == 1``). A symbolic link, a hard
+link (a file with another name, possibly outside the folder), a FIFO, a
+device, a socket or a folder is refused in one line naming the path, never
+written through, replaced or waited on.
 """
 
 from __future__ import annotations
@@ -16,19 +25,23 @@ import contextlib
 import errno
 import fcntl
 import os
+import stat
+import tempfile
 from pathlib import Path
 
 from .errors import SpecError
 
-__all__ = ["LOCK_FILE", "NOFOLLOW", "acquire_lock", "refuse_link", "release_lock", "prepare", "writer"]
+__all__ = ["LOCK_FILE", "NOFOLLOW", "acquire_lock", "check_output", "open_output", "refuse_link", "release_lock",
+           "prepare", "writer"]
 
 #: Name of the folder's lock file.
 LOCK_FILE = ".wcopt.lock"
 
 
-def _holder_pid(lock_path: Path) -> str:
+def _holder_pid(fd: int) -> str:
+    """The pid the holder wrote into the lock file open as ``fd`` ("unknown" if none)."""
     try:
-        text = lock_path.read_text(encoding="ascii", errors="replace").strip()
+        text = os.pread(fd, 32, 0).decode("ascii", errors="replace").strip()
     except OSError:
         return "unknown"
     return text if text.isdigit() else "unknown"
@@ -61,6 +74,118 @@ def refuse_link(path: Path, what: str) -> None:
                         "never through a link (remove it)")
 
 
+def _not_own_file(st: os.stat_result) -> str | None:
+    """Why a file of status ``st`` is not one wcopt may write (None: a regular file with one link)."""
+    mode = st.st_mode
+    kinds = ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+             (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"), (stat.S_ISSOCK, "a socket"))
+    for test, kind in kinds:
+        if test(mode):
+            return f"is {kind}, not a regular file"
+    if not stat.S_ISREG(mode):     # pragma: no cover - a door, a whiteout...
+        return "is not a regular file"
+    if st.st_nlink > 1:
+        return f"is a hard link (one file with {st.st_nlink} names, maybe outside the folder)"
+    return None
+
+
+def _label(path, what: str) -> str:
+    return f"{path} ({what})" if what else f"{path}"
+
+
+def _refuse(path, what: str, reason: str) -> SpecError:
+    return SpecError(f"{_label(path, what)}: {reason}; wcopt writes only a regular file with one link there, "
+                     "never through or over a link, a FIFO or a device (remove it, or give another name)")
+
+
+def check_output(path, what: str = "") -> None:
+    """Refuse a path that is not missing or a file with one link.
+
+    For a file that is replaced whole (written beside it, then renamed
+    over it): one line if something is at ``path`` and it is not a regular
+    file with one link. The rename itself would write through nothing: over
+    a symbolic link it replaces the link, over a hard link it leaves the
+    file of the other name as it was. Both are refused all the same, like a
+    FIFO, a device or a folder: what is at an output path is either wcopt's
+    own file or a mistake to report, never something to replace silently
+    (a user's link, ``/dev/stdout``), and a folder keeps one rule for the
+    files replaced and the files written in place (:func:`open_output`).
+    A link swapped in after the check is still only renamed over.
+
+    Parameters
+    ----------
+    path : path
+        The file about to be written.
+    what : str
+        What it is, for the message ("--out"); may be empty.
+
+    Raises
+    ------
+    SpecError
+        One line naming the path and what it is (a symbolic link, a hard
+        link, a FIFO, a device, a socket, a folder).
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise SpecError(f"{_label(path, what)}: cannot examine it: {exc.strerror or exc}") from None
+    reason = _not_own_file(st)
+    if reason is not None:
+        raise _refuse(path, what, reason)
+
+
+def open_output(path, flags: int, what: str, mode: int = 0o666) -> int:
+    """Open a file written in place, checked on its descriptor.
+
+    The open never follows a symbolic link (``O_NOFOLLOW``) and never waits
+    (``O_NONBLOCK``: a FIFO with no reader is refused, not waited on), and
+    the descriptor is close-on-exec. The file it opened is then checked with
+    ``fstat``, so nothing can be swapped in between the check and the
+    write: it must be a regular file with one link, else it is closed,
+    untouched, and refused. ``O_NONBLOCK`` is cleared again for the caller.
+
+    Parameters
+    ----------
+    path : path
+        The file (created if ``flags`` has ``O_CREAT``).
+    flags : int
+        ``os.open`` flags (``O_WRONLY | O_APPEND | O_CREAT``, ...).
+    what : str
+        What it is, for the message ("the run log").
+    mode : int
+        Permission bits of a new file.
+
+    Returns
+    -------
+    int
+        The descriptor.
+
+    Raises
+    ------
+    SpecError
+        One line naming the path: a symbolic link, a hard link, a FIFO, a
+        device, a socket or a folder there, or the file cannot be opened.
+    """
+    try:
+        fd = os.open(path, flags | os.O_CLOEXEC | NOFOLLOW | os.O_NONBLOCK, mode)
+    except OSError as exc:
+        check_output(path, what)           # ELOOP, ENXIO, EISDIR...: say what is there
+        raise SpecError(f"{_label(path, what)}: cannot open it: {exc.strerror or exc}") from None
+    try:
+        reason = _not_own_file(os.fstat(fd))
+        if reason is None:
+            fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~os.O_NONBLOCK)
+    except OSError as exc:
+        os.close(fd)
+        raise SpecError(f"{_label(path, what)}: cannot open it: {exc.strerror or exc}") from None
+    if reason is not None:
+        os.close(fd)
+        raise _refuse(path, what, reason)
+    return fd
+
+
 def acquire_lock(lock_path: Path, subject: str) -> int:
     """Take the exclusive lock ``lock_path`` without waiting; returns its descriptor.
 
@@ -68,6 +193,8 @@ def acquire_lock(lock_path: Path, subject: str) -> int:
     ----------
     lock_path : Path
         The lock file (created if missing; it receives this process's pid).
+        It must be a regular file with one link (:func:`open_output`,
+        checked before anything is locked or written).
     subject : str
         What the lock protects, for the messages ("store out/store.sqlite").
 
@@ -80,22 +207,19 @@ def acquire_lock(lock_path: Path, subject: str) -> int:
     Raises
     ------
     SpecError
-        One line: another process holds the lock (with its pid), or the
-        lock file cannot be created.
+        One line: another process holds the lock (with its pid), the
+        lock file cannot be created, or it is not a regular file with one
+        link (a symbolic or hard link, a FIFO, a device, a folder).
     """
     for _ in range(10):   # the file may be unlinked by a holder tidying an empty folder: retry on the new one
-        try:
-            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | NOFOLLOW, 0o644)
-        except OSError as exc:
-            if exc.errno == errno.ELOOP:
-                refuse_link(lock_path, "the lock file")
-            raise SpecError(f"cannot create the lock file {lock_path} of {subject}: {exc.strerror}") from None
+        fd = open_output(lock_path, os.O_RDWR | os.O_CREAT, f"the lock file of {subject}", 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
+            holder = _holder_pid(fd)
             os.close(fd)
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise SpecError(f"{subject} is in use by another wcopt process (pid {_holder_pid(lock_path)}); "
+                raise SpecError(f"{subject} is in use by another wcopt process (pid {holder}); "
                                 "wait for it to finish or stop it, or use another output folder") from None
             raise SpecError(f"cannot lock {subject} ({lock_path}): {exc.strerror}") from None
         if _same_file(fd, lock_path):
@@ -138,9 +262,9 @@ def prepare(out_dir: Path) -> None:
         raise SpecError(f"--out {out_dir}: exists and is not a folder")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / f".wcopt-write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
+        fd, probe = tempfile.mkstemp(prefix=".wcopt-write-test-", dir=out_dir)   # O_EXCL: a new file, no link
+        os.close(fd)
+        os.unlink(probe)
     except OSError as exc:
         raise SpecError(f"--out {out_dir}: cannot write there: {exc.strerror or exc}") from None
 

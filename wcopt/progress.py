@@ -53,7 +53,9 @@ class Progress:
     quiet : bool
         Nothing on the stream (the log file still gets everything).
     log_path : path, optional
-        Log file, appended to.
+        Log file, appended to. It must be a regular file with one link
+        (:func:`wcopt.outdir.open_output`): a symbolic or hard link, a
+        FIFO or a device there is one SpecError line at the first message.
 
     Notes
     -----
@@ -74,11 +76,11 @@ class Progress:
 
     def _to_log(self, text: str) -> None:
         if self._log is None and self._log_path is not None:
-            from .outdir import NOFOLLOW, refuse_link
+            from .outdir import open_output
             path = Path(self._log_path)
             path.parent.mkdir(parents=True, exist_ok=True)
-            refuse_link(path, "the run log")
-            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC | NOFOLLOW, 0o666)
+            # a regular file with one link, or one line: never a write through a link, never a FIFO waited on
+            fd = open_output(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, "the run log")
             self._log = open(fd, "a", encoding="utf-8")
         if self._log is not None:
             self._log.write(time.strftime("%Y-%m-%d %H:%M:%S ") + text + "\n")

@@ -94,7 +94,9 @@ def write_record(out_dir, campaign_path, quick: bool, store_hash: str) -> None:
         The hash that ties the store to campaign and model.
     """
     from .export import write_text_atomic
+    from .outdir import check_output
     path = Path(out_dir) / RUN_FILE
+    check_output(path)      # a FIFO there would hang the read; a link is refused by the write anyway
     try:
         earlier = json.loads(path.read_text()).get("provenance")
     except (OSError, ValueError, AttributeError):
@@ -117,7 +119,9 @@ def record_provenance(out_dir, provenance: dict) -> None:
         The run's provenance (its ``search`` and ``wall_time_s`` are kept).
     """
     from .export import write_text_atomic
+    from .outdir import check_output
     path = Path(out_dir) / RUN_FILE
+    check_output(path)
     try:
         info = json.loads(path.read_text())
     except (OSError, ValueError):

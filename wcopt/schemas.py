@@ -157,13 +157,17 @@ def json_schemas() -> dict:
 
 
 def write_schemas(folder) -> list[Path]:
-    """Write :func:`json_schemas` into ``folder``; returns the paths."""
+    """Write :func:`json_schemas` into ``folder``; returns the paths.
+
+    Each file is written whole (:func:`wcopt.export.write_text_atomic`).
+    """
+    from .export import write_text_atomic
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out = []
     for name, schema in json_schemas().items():
         path = folder / name
-        path.write_text(json.dumps(schema, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+        write_text_atomic(path, json.dumps(schema, indent=1, sort_keys=True) + "\n")
         out.append(path)
     return out
 

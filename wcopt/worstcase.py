@@ -36,7 +36,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import platform
 import time
 from pathlib import Path
@@ -527,10 +526,8 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
     bounds = prove_bracket(setup.model, campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps([b.to_dict() for b in bounds]))
-        os.replace(tmp, path)
-    except OSError:
+        write_text_atomic(path, json.dumps([b.to_dict() for b in bounds]))    # never through a link
+    except (OSError, SpecError):
         pass                      # a cache that cannot be written only costs time
     return bounds
 
