@@ -176,3 +176,26 @@ def test_a_full_disk_leaves_the_previous_file_whole(tmp_path, monkeypatch):
         write_text_atomic(path, "a new file that never lands\n" * 1000)
     assert path.read_text() == "the previous run's file\n"
     assert [p.name for p in tmp_path.iterdir()] == ["thresholds.yaml"]      # no temporary file left
+
+
+@pytest.mark.parametrize("kind", ["symbolic link", "hard link", "FIFO", "folder"])
+def test_an_atomic_write_never_replaces_nor_writes_through_a_link(tmp_path, kind):
+    """Renaming over a link would write through nothing, but it would replace a user's link (or
+    /dev/stdout) silently: what is at the path must be a regular file with one link, else one line."""
+    import os
+
+    from wcopt.export import write_text_atomic
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n")
+    path = tmp_path / "thresholds.yaml"
+    {"symbolic link": lambda: path.symlink_to(victim), "hard link": lambda: os.link(victim, path),
+     "FIFO": lambda: os.mkfifo(path), "folder": path.mkdir}[kind]()
+    before = os.lstat(path)
+    with pytest.raises(SpecError, match=rf"thresholds\.yaml: is a {kind}"):
+        write_text_atomic(path, "new\n")
+    after = os.lstat(path)
+    assert (after.st_ino, after.st_mode, after.st_nlink) == (before.st_ino, before.st_mode, before.st_nlink)
+    assert victim.read_text() == "precious\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["thresholds.yaml", "victim"]     # no temporary left
+    write_text_atomic(tmp_path / "fresh.yaml", "new\n")                                       # a new file: written
+    assert (tmp_path / "fresh.yaml").read_text() == "new\n"

@@ -1,5 +1,6 @@
 """wcopt migrate: version-1 campaigns (the files of commit 3625f03) become version-2 campaigns with the same families."""
 
+import os
 import subprocess
 import sys
 
@@ -65,3 +66,50 @@ def test_values_version_2_would_refuse_are_refused_at_migration(tmp_path, old, n
         migrate_campaign(bad)
     assert main(["migrate", str(bad), "--out", str(tmp_path / "new.yaml")]) == 2
     assert not (tmp_path / "new.yaml").exists()
+
+
+def _migrate_to(out, *flags) -> tuple[int, list[str]]:
+    """Exit code and stderr lines of ``wcopt migrate paper_linear.yaml --out OUT`` in a child (no hang)."""
+    p = subprocess.run([sys.executable, "-m", "wcopt.cli", "migrate", str(V1 / "paper_linear.yaml"), "--out",
+                        str(out), *flags], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                       stdin=subprocess.DEVNULL)
+    return p.returncode, p.stderr.strip().splitlines()
+
+
+@pytest.mark.parametrize("kind", ["symbolic link", "terminal link", "hard link", "FIFO", "folder"])
+def test_force_replaces_a_regular_file_only(tmp_path, kind):
+    """`--out LINK --force` once replaced the link (with /dev/stdout, the system's link): a symbolic link,
+    a hard link, a FIFO or a folder at --out is one line naming it, with or without --force, left as it is."""
+    victim = tmp_path / "victim.yaml"
+    victim.write_text("precious\n")
+    out = tmp_path / "new.yaml"
+    if kind == "symbolic link":
+        out.symlink_to(victim)
+    elif kind == "terminal link":            # what /dev/stdout is: a link to the process's descriptor 1
+        out.symlink_to("/proc/self/fd/1")
+    elif kind == "hard link":
+        os.link(victim, out)
+    elif kind == "FIFO":
+        os.mkfifo(out)
+    else:
+        out.mkdir()
+    before = os.lstat(out)
+    for flags in ((), ("--force",)):
+        code, lines = _migrate_to(out, *flags)
+        shown = kind if kind != "terminal link" else "symbolic link"
+        assert code == 2 and len(lines) == 1 and lines[0].startswith("wcopt: error:"), (flags, code, lines)
+        assert f"{out} (--out): is a {shown}" in lines[0], lines
+    after = os.lstat(out)
+    assert (after.st_ino, after.st_mode) == (before.st_ino, before.st_mode) and victim.read_text() == "precious\n"
+    if kind == "terminal link":
+        assert os.readlink(out) == "/proc/self/fd/1"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new.yaml", "victim.yaml"]     # no temporary left
+
+
+def test_force_still_replaces_a_regular_file(tmp_path):
+    out = tmp_path / "new.yaml"
+    out.write_text("an older migration\n")
+    assert _migrate_to(out)[0] == 2 and out.read_text() == "an older migration\n"    # exists: --force needed
+    code, lines = _migrate_to(out, "--force")
+    assert code == 0, lines
+    assert load_campaign(out).name and os.stat(out).st_nlink == 1

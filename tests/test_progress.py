@@ -123,3 +123,29 @@ def test_cli_writes_clean_lines_when_piped(tmp_path):
     lines = text.splitlines()
     assert any(re.match(r"wcopt: \[\d+/\d+\] +\d+% ETA", ln) for ln in lines)
     assert lines == [ln for ln in lines if ln.startswith("wcopt: ")]
+
+
+def test_a_hard_link_as_the_log_is_refused_and_its_other_name_untouched(tmp_path):
+    """A hard link planted as run.log is a file outside the folder under a second name: never appended to."""
+    from wcopt.errors import SpecError
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n")
+    os.link(victim, tmp_path / "run.log")
+    p = Progress(stream=io.StringIO(), log_path=tmp_path / "run.log")
+    with pytest.raises(SpecError, match=r"run\.log \(the run log\): is a hard link"):
+        p("starting")
+    p.close()
+    assert victim.read_text() == "precious\n"
+
+
+def test_a_fifo_as_the_log_is_one_line_never_a_hang(tmp_path):
+    """Opening a FIFO for writing waits for a reader: the log is opened without waiting (in a child, so a
+    regression fails at the timeout instead of hanging the suite)."""
+    os.mkfifo(tmp_path / "run.log")
+    code = ("import io, sys\nfrom wcopt.progress import Progress\nfrom wcopt.errors import SpecError\n"
+            f"p = Progress(stream=io.StringIO(), log_path={str(tmp_path / 'run.log')!r})\n"
+            "try:\n    p('starting')\nexcept SpecError as exc:\n    print(exc)\n    sys.exit(2)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert re.search(r"run\.log \(the run log\): is a FIFO, not a regular file", res.stdout), res.stdout
+    assert (tmp_path / "run.log").is_fifo()
