@@ -95,7 +95,8 @@ def _label(path, what: str) -> str:
 
 def _refuse(path, what: str, reason: str) -> SpecError:
     return SpecError(f"{_label(path, what)}: {reason}; wcopt writes only a regular file with one link there, "
-                     "never through or over a link, a FIFO or a device (remove it, or give another name)")
+                     "never through or over a link, a FIFO or a device (give another name, or remove it if it "
+                     "does not belong there)")
 
 
 def check_output(path, what: str = "") -> None:
