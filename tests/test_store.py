@@ -12,6 +12,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+from pathlib import Path
 import time
 
 import numpy as np
@@ -603,3 +604,30 @@ def test_connections_do_not_trust_the_schema(path):
     with EvaluationStore.open(path, HASH) as store:
         conn = store._open_conn()
         assert conn.execute("PRAGMA trusted_schema").fetchone()[0] == 0
+
+
+@pytest.mark.parametrize("suffix", ["", "-wal", "-shm", "-journal"])
+@pytest.mark.parametrize("kind", ["hard link", "FIFO"])
+def test_a_store_file_that_is_a_hard_link_or_a_fifo_is_refused_untouched(tmp_path, path, suffix, kind):
+    """SQLite would write through a second name of another file, or block on a FIFO: one line, before it opens."""
+    _filled_store(path, n=5)
+    target = Path(f"{path}{suffix}")
+    outside = tmp_path / "outside"
+    if kind == "hard link":
+        if suffix:
+            outside.write_bytes(b"not yours")
+        else:
+            os.replace(path, outside)
+        os.link(outside, target)
+    else:
+        if not suffix:
+            path.unlink()
+        os.mkfifo(target)
+    before = outside.read_bytes() if outside.exists() else None
+    for ro in (False, True):
+        with pytest.raises(SpecError) as err:
+            EvaluationStore.open(path, HASH, read_only=ro)
+        msg = str(err.value)
+        assert "\n" not in msg and str(target) in msg and kind in msg, msg
+    if before is not None:
+        assert outside.read_bytes() == before

@@ -47,7 +47,7 @@ from urllib.parse import quote
 from . import __version__
 from .codec import _decode_point, _decode_tree, _dumps, _encode_point, _encode_tree, decode_float, encode_float, point_key
 from .errors import SpecError
-from .outdir import acquire_lock, refuse_link
+from .outdir import acquire_lock, check_output
 from .untrusted import printable
 
 __all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
@@ -585,7 +585,7 @@ class EvaluationStore:
         if not isinstance(campaign_name, str):
             raise ValueError(f"campaign_name must be a str, got {campaign_name!r}")
         for suffix in ("", "-wal", "-shm", "-journal", ".lock"):    # SQLite would write through any of them
-            refuse_link(Path(f"{path}{suffix}"), "a file of the store")
+            check_output(Path(f"{path}{suffix}"), "a file of the store")   # a link, a hard link, a FIFO...
         if read_only:
             return cls._open_reader(path, campaign_hash)
         return cls._open_writer(path, campaign_hash, campaign_name, create)
