@@ -22,9 +22,13 @@ Inputs and outputs must be dense vectors (column ``SX``).
 
 from __future__ import annotations
 
+import atexit
+import glob
 import hashlib
 import importlib.util
 import os
+import shutil
+import stat
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -291,8 +295,10 @@ def cache_root() -> Path:
     Generated kernels (with numba's compiled code next to them) go to its
     ``kernels/`` and the model files that dask tasks carry to its ``models/``.
     A folder that cannot be written (a read-only home, a read-only shared
-    cache), or that another user owns (its kernels would run as their
-    code), is passed over for the next one.
+    cache) is passed over for the next one; so is, with a one-line warning,
+    a folder that someone else could write: one that another user owns, or
+    that is writable by its group or by others (its kernels would be their
+    code). When none is left, a fresh private folder of this process is used.
     """
     candidates = [os.environ.get("WCOPT_CACHE"),
                   os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
@@ -301,26 +307,169 @@ def cache_root() -> Path:
     for base in filter(None, candidates):
         path = Path(base)
         try:
-            (path / "kernels").mkdir(parents=True, exist_ok=True)
-            if not _own(path) or not _own(path / "kernels"):
-                continue      # another user's folder (a shared /tmp): its kernels would be their code
+            why = _make_private_folders(path, path / "kernels")
+            if why is not None:
+                _warn(f"cache {path} passed over: {why}")
+                continue
             probe = path / "kernels" / f".probe-{os.getpid()}"
             probe.write_text("")
             probe.unlink()
             return path
         except OSError:
             continue
-    raise OSError("no writable cache folder for wcopt's kernels: set WCOPT_CACHE to a writable folder")
+    return _private_root()
 
 
-def _own(path: Path) -> bool:
-    """Whether ``path`` belongs to this user."""
-    return not hasattr(os, "getuid") or path.stat().st_uid == os.getuid()
+#: This process's private cache (a fresh ``mkdtemp`` folder), once every shared one was passed over.
+_PRIVATE_ROOT: Path | None = None
+_WARNED: set = set()
+
+
+def _private_root() -> Path:
+    """This process's own cache folder (mode 0700, removed at exit), made on first use."""
+    global _PRIVATE_ROOT
+    if _PRIVATE_ROOT is None or not _PRIVATE_ROOT.is_dir():
+        try:
+            root = Path(tempfile.mkdtemp(prefix="wcopt-private-cache-"))
+            (root / "kernels").mkdir(mode=0o700)
+        except OSError:
+            raise OSError("no writable cache folder for wcopt's kernels: set WCOPT_CACHE to a writable folder "
+                          "that only you can write") from None
+        atexit.register(shutil.rmtree, root, True)
+        _PRIVATE_ROOT = root
+    return _PRIVATE_ROOT
+
+
+def _warn(message: str) -> None:
+    """One line on stderr, ``wcopt: warning: ...``, once per process."""
+    from .untrusted import printable
+    line = "wcopt: warning: " + printable(message).replace("\n", "?").replace("\t", " ")
+    if line not in _WARNED:
+        _WARNED.add(line)
+        print(line, file=sys.stderr, flush=True)
+
+
+def _write_issue(path: Path, folder: bool) -> str | None:
+    """Why someone but this user could write ``path``, or None.
+
+    A folder must be this user's (a link to one is followed) and not writable
+    by its group or others; a file must moreover be a regular file, not a link.
+    """
+    st = path.stat() if folder else path.lstat()
+    if not (stat.S_ISDIR if folder else stat.S_ISREG)(st.st_mode):
+        return f"{path} is not a {'folder' if folder else 'regular file'}"
+    if not hasattr(os, "geteuid"):
+        return None                 # no owners and mode bits to check (Windows)
+    if st.st_uid != os.geteuid():
+        return f"{path} belongs to another user (uid {st.st_uid})"
+    if st.st_mode & 0o022:
+        who = " and ".join(w for w, bit in (("its group", 0o020), ("others", 0o002)) if st.st_mode & bit)
+        return f"{path} is writable by {who} (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _make_private_folders(*folders: Path) -> str | None:
+    """Create the folders (mode 0700) where missing; why one of them is not private, or None."""
+    for folder in folders:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        why = _write_issue(folder, folder=True)
+        if why is not None:
+            return why
+    return None
 
 
 def kernel_cache_dir() -> Path:
     """Folder for generated kernels (``cache_root() / "kernels"``)."""
     return cache_root() / "kernels"
+
+
+def _cache_issue(folder: Path, name: str) -> str | None:
+    """Why the kernel folder cannot be trusted with kernel ``name``, or None.
+
+    The cache root, the folder and numba's ``__pycache__`` in it must be
+    private (:func:`_write_issue`), and so must numba's files of the kernel
+    there: its index is a pickle, which runs code when loaded.
+    """
+    try:
+        why = _make_private_folders(folder.parent, folder, folder / "__pycache__")
+        return why or _files_issue(folder / "__pycache__", name)
+    except OSError as exc:
+        return f"{exc.filename or folder}: {exc.strerror or exc}"
+
+
+def _files_issue(folder: Path, name: str) -> str | None:
+    """Why one of the files ``name.*`` in ``folder`` (numba's cache of a kernel) is not private, or None."""
+    for path in sorted(folder.glob(glob.escape(name) + ".*")):
+        why = _write_issue(path, folder=False)
+        if why is not None:
+            return why
+    return None
+
+
+def _place(path: Path, data: bytes) -> None:
+    """Make ``path`` a private regular file holding ``data`` (its folder is private)."""
+    if os.path.lexists(path):
+        why = _write_issue(path, folder=False) or (None if path.read_bytes() == data else
+                                                   f"{path} does not hold the generated source")
+        if why is None:
+            return
+        _warn(f"kernel cache {path.parent}: {why}; the kernel file is written anew")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")     # mode 0600
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _trusted_folder(name: str) -> Path:
+    """The kernel folder to hold kernel ``name``: the cache's if private, else this process's own."""
+    folder = kernel_cache_dir()
+    why = _cache_issue(folder, name)
+    if why is None:
+        return folder
+    private = _private_root() / "kernels"
+    _warn(f"kernel cache {folder} passed over: {why}; compiling into the private cache {private}")
+    why = _cache_issue(private, name)
+    if why is not None:
+        raise OSError(f"the private kernel cache {private} is not private: {why}")
+    return private
+
+
+def _chain(top, where: Path) -> list:
+    """The folders from ``top`` down to ``where`` (``where``'s parent and itself when not under ``top``)."""
+    if not top or not where.is_relative_to(top):
+        return [where.parent, where]
+    parts = where.relative_to(top).parts
+    return [Path(top).joinpath(*parts[:i]) for i in range(len(parts) + 1)]
+
+
+def _numba_cache_issues(module, path: Path) -> None:
+    """Turn numba's disk cache off for the module's functions whose cache folder others could write.
+
+    numba keeps the cache next to the file (checked before the import) unless
+    configured otherwise (``NUMBA_CACHE_DIR``): that folder, from numba's
+    cache root down, and the kernel's files in it must be private as well.
+    """
+    for name, obj in list(vars(module).items()):
+        where = getattr(getattr(obj, "_cache", None), "cache_path", None)
+        code = getattr(getattr(obj, "py_func", None), "__code__", None)
+        if not where or code is None or code.co_filename != str(path) or \
+                Path(where) == path.parent / "__pycache__":
+            continue
+        from numba.core import config
+        from numba.core.caching import NullCache
+        where = Path(where)
+        try:
+            why = next(filter(None, (_write_issue(p, folder=True) for p in _chain(config.CACHE_DIR, where))), None) \
+                or _files_issue(where, path.stem)
+        except OSError as exc:
+            why = f"{exc.filename or where}: {exc.strerror or exc}"
+        if why is not None:
+            obj._cache = NullCache()
+            _warn(f"numba cache {where} passed over for {name} of {path.name}: {why}; compiled in this process")
 
 
 def import_source(text: str, stem: str):
@@ -329,6 +478,13 @@ def import_source(text: str, stem: str):
     The file name carries the hash of the text, so an unchanged source maps to
     the same file in every process, and numba's on-disk cache (``cache=True``,
     kept in ``__pycache__`` next to the file) is reused instead of recompiling.
+
+    The cache is verified, not trusted: the code run is ``text`` itself, never
+    the file's bytes (nor a ``.pyc``); the file must hold exactly ``text``, or
+    it is written anew; the folders from the cache root down and numba's
+    files of the kernel must be this user's and writable by no one else, or
+    the kernel goes to a private cache of this process, with a one-line
+    warning on stderr naming the cache passed over and why.
 
     Parameters
     ----------
@@ -341,20 +497,19 @@ def import_source(text: str, stem: str):
     -------
     module
     """
-    digest = hashlib.sha256(text.encode()).hexdigest()[:20]
-    path = kernel_cache_dir() / f"{stem}_{digest}.py"
-    if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
+    data = text.encode()
+    digest = hashlib.sha256(data).hexdigest()[:20]
     mod_name = f"wcopt_kernel_{stem}_{digest}"
     if mod_name in sys.modules:
         return sys.modules[mod_name]
+    path = _trusted_folder(f"{stem}_{digest}") / f"{stem}_{digest}.py"
+    _place(path, data)
     spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[mod_name] = module
     try:
-        spec.loader.exec_module(module)
+        exec(compile(text, str(path), "exec"), module.__dict__)     # the verified text, not the file
+        _numba_cache_issues(module, path)
     except BaseException:
         del sys.modules[mod_name]
         raise

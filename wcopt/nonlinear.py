@@ -299,7 +299,7 @@ def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     text, stem, options = _kernel_text(model, engine, lanes_n)
     module = import_source(text, stem)
     if not module.kernel.signatures and not _kernel_is_cached(module):
-        _compile_in_child(module.__file__, stem, options)
+        _compile_in_child(module.__file__, stem, text, options)
     if not _warm(module):
         warnings.warn("numba could not cache the batched kernel (is the kernel cache folder writable? see "
                       "WCOPT_CACHE); this process runs freshly compiled code, which may differ in the last bit "
@@ -325,27 +325,32 @@ def _kernel_is_cached(module) -> bool:
     return bool(path) and any(Path(path).glob(f"{Path(module.__file__).stem}.kernel-*.{tag}.nbi"))
 
 
-def _compile_in_child(path: str, stem: str, llvm_options=()) -> None:
+def _compile_in_child(path: str, stem: str, text: str, llvm_options=()) -> None:
     """Compile a kernel file in a child process, which writes numba's disk cache.
 
     ``llvm_options`` (e.g. ``-force-vector-width=8``) are set in the child
     only: they shape the cached machine code and nothing else in this process.
+    The child gets the kernel's source ``text`` on its stdin (never the
+    file's bytes), imports it as this process did (:func:`wcopt.codegen.import_source`:
+    same cache, same file, same module name: numba's cache records the module
+    by name), and writes its cache files with mode 0600 (umask 077).
     """
     import os
     import subprocess
 
     root = str(Path(__file__).resolve().parents[1])
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
-    # imported exactly as this process imports it (same file, same module name: numba's cache
-    # records the module by name)
-    code = ("import sys\nfrom pathlib import Path\nimport llvmlite.binding as llvm\n"
-            "for o in sys.argv[3:]:\n    llvm.set_option('', o)\n"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]),
+               WCOPT_CACHE=str(Path(path).parents[1]))
+    code = ("import os, sys\nos.umask(0o077)\nimport llvmlite.binding as llvm\n"
+            "for o in sys.argv[2:]:\n    llvm.set_option('', o)\n"
             "from wcopt.codegen import import_source\n"
-            "from wcopt.nonlinear import _warm\n_warm(import_source(Path(sys.argv[1]).read_text(), sys.argv[2]))\n")
-    res = subprocess.run([sys.executable, "-c", code, path, stem, *llvm_options], env=env, capture_output=True,
-                         text=True)
+            "from wcopt.nonlinear import _warm\n"
+            "_warm(import_source(sys.stdin.buffer.read().decode('utf-8'), sys.argv[1]))\n")
+    res = subprocess.run([sys.executable, "-c", code, stem, *llvm_options], env=env, input=text.encode("utf-8"),
+                         capture_output=True)
     if res.returncode != 0:
-        raise SimulationError(f"compiling the batched kernel {path} failed:\n{res.stderr[-3000:]}")
+        raise SimulationError(f"compiling the batched kernel {path} failed:\n"
+                              f"{res.stderr.decode('utf-8', 'replace')[-3000:]}")
 
 
 def _warm(module) -> bool:
