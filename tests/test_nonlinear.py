@@ -189,3 +189,41 @@ def test_one_kernel_signature_whatever_the_input_layout(engine):
             thresholds=np.array([0.5, 0.1])[:1], traces=np.bool_(True))
     sim.run(P, [1, 2, 3], 1.0)
     assert len(sim._kernel.signatures) == 1
+
+
+def test_a_planted_lane_kernel_in_a_shared_cache_is_not_run(tmp_path, monkeypatch, capsys):
+    """The issue's case: a line added to a cached lane kernel file (another user's, when run as root)
+    in a 0777 cache folder. It is not run: the kernel is compiled into a private cache, with one
+    warning line, and gives the numpy engine's results. Pays one child compile (~25 s): the 8-lane
+    kernel serves as the wide one too. The numba engine's kernel takes the same path (_load_kernel)."""
+    engine = "lanes"
+    import hashlib
+    from wcopt import lanes, nonlinear
+    pytest.importorskip("numba")
+    m = toy_model()
+    monkeypatch.setattr(lanes, "LANES", nonlinear.SMALL_LANES)     # one kernel to compile, not two
+    shared = tmp_path / "shared"
+    (shared / "kernels").mkdir(parents=True)
+    marker = tmp_path / "planted-code-ran"
+    for lanes_n in (None, nonlinear.SMALL_LANES):
+        text, stem, _ = nonlinear._kernel_text(m, engine, lanes_n)
+        name = f"{stem}_{hashlib.sha256(text.encode()).hexdigest()[:20]}"
+        planted = shared / "kernels" / f"{name}.py"
+        planted.write_text(text + f"\nopen({str(marker)!r}, 'w').close()\n")
+        if os.geteuid() == 0:
+            os.chown(planted, 65534, 65534)
+        monkeypatch.delitem(sys.modules, f"wcopt_kernel_{name}", raising=False)
+    for folder in (shared, shared / "kernels"):
+        folder.chmod(0o777)
+    monkeypatch.setenv("WCOPT_CACHE", str(shared))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    sim = BatchSimulator(m, engine)
+    assert not marker.exists()
+    warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("wcopt: warning:")]
+    assert len(warned) == 1 and f"cache {shared} passed over" in warned[0] and "(mode 777)" in warned[0]
+    assert Path(sim._kernel.py_func.__code__.co_filename).parents[1] == tmp_path / "xdg" / "wcopt"
+    P = m.parameters([{"k": k, "U": U, "sigma": 0.1} for k in (3.0, 15.0) for U in (-2.0, 1.0)])
+    got = sim.run(P, [3, 4, 5, 6], 1.0)
+    ref = BatchSimulator(m, "numpy").run(P, [3, 4, 5, 6], 1.0)
+    np.testing.assert_allclose(got.sup, ref.sup, rtol=1e-11)
+    assert sum(sim._kernel.stats.cache_hits.values()) == 1       # compiled in the child, loaded from its cache

@@ -508,7 +508,7 @@ def import_source(text: str, stem: str):
     module = importlib.util.module_from_spec(spec)
     sys.modules[mod_name] = module
     try:
-        exec(compile(text, str(path), "exec"), module.__dict__)     # the verified text, not the file
+        exec(compile(text, str(path), "exec", dont_inherit=True), module.__dict__)   # the verified text
         _numba_cache_issues(module, path)
     except BaseException:
         del sys.modules[mod_name]
