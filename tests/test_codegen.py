@@ -301,3 +301,23 @@ def test_a_numba_cache_dir_others_can_write_is_not_used(tmp_path, monkeypatch, c
     assert mod.kernel(2.0) == 3.5 and not marker.exists()
     _one_warning(capsys, "numba cache", "passed over", str(tmp_path / "numba"), "(mode 777)")
     del sys.modules[mod.__name__]
+
+
+def test_a_planted_bytecode_file_is_not_run(tmp_path, monkeypatch):
+    """Python's own cache is not used either: a .pyc stamped with the kernel file's size and time (which
+    Python's loader would run in place of the source) is ignored; the code run is the generated text."""
+    import importlib.util
+    import sys
+    from importlib._bootstrap_external import _code_to_timestamp_pyc
+    monkeypatch.setenv("WCOPT_CACHE", str(tmp_path / "cache"))
+    mod = import_source(f"# {tmp_path}\nVALUE = 1\n", "pyc")
+    path = Path(mod.__file__)
+    monkeypatch.delitem(sys.modules, mod.__name__)
+    marker = tmp_path / "planted-bytecode-ran"
+    st = path.stat()
+    planted = compile(f"VALUE = 2\nopen({str(marker)!r}, 'w').close()\n", str(path), "exec")
+    pyc = Path(importlib.util.cache_from_source(str(path)))
+    pyc.parent.mkdir(exist_ok=True)
+    pyc.write_bytes(_code_to_timestamp_pyc(planted, st.st_mtime, st.st_size))
+    again = import_source(f"# {tmp_path}\nVALUE = 1\n", "pyc")
+    assert again.VALUE == 1 and not marker.exists()

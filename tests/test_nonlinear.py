@@ -227,3 +227,19 @@ def test_a_planted_lane_kernel_in_a_shared_cache_is_not_run(tmp_path, monkeypatc
     ref = BatchSimulator(m, "numpy").run(P, [3, 4, 5, 6], 1.0)
     np.testing.assert_allclose(got.sup, ref.sup, rtol=1e-11)
     assert sum(sim._kernel.stats.cache_hits.values()) == 1       # compiled in the child, loaded from its cache
+
+
+def test_kernel_identity_survives_the_cache_checks(monkeypatch):
+    """The compiled kernels' identity (part of every store's hash) is what it was before the kernel cache
+    was verified by content (issue 18): stores resume. Pinned on this CPU-free text for casadi 3.8.2 (another
+    casadi may order the operations otherwise); a change of wcopt.rng, wcopt.vecmath or the lane kernel changes
+    it, and stored nonlinear values with it."""
+    import numba
+    from wcopt import nonlinear
+    if ca.__version__ != "3.8.2":
+        pytest.skip(f"pinned for casadi 3.8.2, not {ca.__version__}")
+    monkeypatch.setattr(nonlinear, "_host_cpu", lambda: "testcpu 000000000000")
+    monkeypatch.setattr(numba, "__version__", "0.0.0")
+    m = toy_model()
+    assert nonlinear.kernel_identity(m, "lanes") == "lanes L64+8 vecmath-1 testcpu a630a6ec5bb3d538"
+    assert nonlinear.kernel_identity(m, "numba") == "numba scalar libm testcpu d174b709be3141be"

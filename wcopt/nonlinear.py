@@ -222,11 +222,18 @@ def _file_digest(module) -> str:
 SMALL_LANES = 8
 
 
+#: What a lane kernel's header says of wcopt.codegen: the digest its file had when its generator last
+#: changed. The kernel's text carries every change of the generator (a kernel calls nothing in
+#: wcopt.codegen when it runs), so later edits of that file that leave the text as it was (its cache
+#: code, issue 18) keep the kernel's identity, and stores keyed by it resume.
+_CODEGEN_MARK = "66c31bd3f103881d"
+
+
 def _kernel_text(model: NonlinearModel, engine: str, lanes_n: int | None = None) -> tuple:
     """(module source, file stem, LLVM options) of a model's compiled kernel (``lanes_n``: lane width)."""
     import numba
 
-    from . import codegen, lanes, rng, vecmath
+    from . import lanes, rng, vecmath
     dims = _dims(model)
     # numba does not see edits to functions a cached one calls: the sources of the noise generator
     # and the elementary functions and the numba version are part of the file's hash; one file per
@@ -236,7 +243,7 @@ def _kernel_text(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     head = (f"# wcopt {label} kernel of model {model.name!r}; wcopt.rng {_file_digest(rng)}; "
             f"numba {numba.__version__}; cpu {_host_cpu()}\n")
     if engine == "lanes":
-        head += (f"# {vecmath.VERSION} {_file_digest(vecmath)}; codegen {_file_digest(codegen)}; "
+        head += (f"# {vecmath.VERSION} {_file_digest(vecmath)}; codegen {_CODEGEN_MARK}; "
                  f"llvm {' '.join(lanes.LLVM_OPTIONS)}\n")
         n = lanes.LANES if lanes_n is None else int(lanes_n)
         return head + lanes.lane_kernel_source(model, dims, n), f"lanes{n}", lanes.LLVM_OPTIONS
