@@ -504,3 +504,51 @@ def test_max_simulations_must_be_a_finite_positive_number(tmp_path, capsys, valu
     code, _, err = run_cli(capsys, "run", DATA / "tiny.yaml", "--quick", "--out", tmp_path / "o",
                            "--max-simulations", value)
     assert code == 2 and "--max-simulations" in err and not (tmp_path / "o").exists(), err
+
+
+def _wcopt_process(*argv, timeout=90):
+    """``python -m wcopt.cli ARGV`` in a subprocess; a hang fails at ``timeout`` seconds instead of forever."""
+    import os
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "wcopt.cli", *map(str, argv)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout, env={**os.environ, "WCOPT_MODEL_TIMEOUT": "30"})
+
+
+def test_a_model_that_writes_to_descriptor_1_cannot_break_json(tmp_path):
+    """os.write(1, ...) and C's printf at import, in build() and in its plant (called later): all to stderr."""
+    body = ("    os.write(1, b'build says hi\\n')\n    libc.printf(b'printf in build\\n')\n"
+            "    m = base.build()\n    plant = m.make_plant\n"
+            "    def noisy(*a, **k):\n        os.write(1, b'plant says hi\\n')\n        return plant(*a, **k)\n"
+            "    import dataclasses\n    return dataclasses.replace(m, make_plant=noisy)")
+    p = _wrapped_valve(tmp_path, body)
+    p.write_text("import ctypes, os\nlibc = ctypes.CDLL(None)\nos.write(1, b'import says hi\\n')\n" + p.read_text())
+    res = _wcopt_process("signatures", p, "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["residuals"]
+    for text in ("import says hi", "build says hi", "printf in build", "plant says hi"):
+        assert text in res.stderr and text not in res.stdout
+
+
+@pytest.mark.parametrize("where", ["build", "import"])
+def test_a_thread_the_model_leaves_running_does_not_keep_wcopt_alive(tmp_path, where):
+    """A non-daemon thread sleeping 10 min: the results are printed, exit 0, and a warning names the thread."""
+    start = "threading.Thread(target=time.sleep, args=(600,), name='lingerer', daemon=False).start()"
+    p = _wrapped_valve(tmp_path, f"    {start if where == 'build' else ''}\n    return base.build()")
+    p.write_text(f"import threading, time\n{start if where == 'import' else ''}\n" + p.read_text())
+    res = _wcopt_process("signatures", p, "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["residuals"]
+    assert res.stderr.strip().splitlines() == ["wcopt: warning: the model's code left 1 thread(s) running "
+                                               "(lingerer); wcopt does not wait for them"]
+
+
+def test_a_failing_model_that_leaves_a_thread_is_still_one_line_and_exit_2(tmp_path):
+    body = ("    threading.Thread(target=time.sleep, args=(600,), daemon=False).start()\n"
+            "    raise ValueError('broken')")
+    p = _wrapped_valve(tmp_path, body)
+    p.write_text("import threading, time\n" + p.read_text())
+    res = _wcopt_process("signatures", p, "--json")
+    assert res.returncode == 2 and res.stdout == ""
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "bad_valve.py:build: failed: ValueError: broken" in lines[0], res.stderr

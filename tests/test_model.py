@@ -1,6 +1,8 @@
 """wcopt.model: what a model file must be before wcopt trusts its names, S-bar and noise."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import pytest
 
@@ -61,3 +63,91 @@ def test_a_limit_that_runs_out_around_the_model_is_still_the_models_line(monkeyp
     monkeypatch.setenv("WCOPT_MODEL_TIMEOUT", limit)
     with pytest.raises(ModelError, match=r"import: failed: TimeoutError: took more than .* s \(WCOPT_MODEL_TIMEOUT\)"):
         load_model(str(model))
+
+
+# ------------------------------------------------------------------ a model inside a fence (issue 18, item 5)
+def _planted(folder, name: str, build_body: str, top: str = "") -> "Path":
+    """A copy of the valve model whose ``build()`` runs ``build_body`` first (and its module ``top``)."""
+    source = VALVE.read_text().replace("def build() -> LinearModel:", "def _valve() -> LinearModel:")
+    body = "".join(f"    {line}\n" for line in build_body.strip("\n").splitlines())
+    path = folder / name
+    path.write_text(f"{source}\n{top}\n\ndef build():\n{body}    return _valve()\n")
+    return path
+
+
+def _wcopt(*argv, cwd, timeout_env="1", timeout=90):
+    """``python -m wcopt.cli ARGV`` with a 1 s model time limit; a hang fails at ``timeout`` seconds, not forever."""
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "WCOPT_MODEL_TIMEOUT": timeout_env, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    return subprocess.run([sys.executable, "-m", "wcopt.cli", *map(str, argv)], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=timeout)
+
+
+@pytest.mark.parametrize("name,body", [
+    ("catches.py", "import time\nwhile True:\n    try:\n        time.sleep(0.05)\n    except BaseException:\n"
+                   "        pass\n"),
+    ("ignores.py", "import signal, time\nsignal.signal(signal.SIGALRM, signal.SIG_IGN)\nwhile True:\n"
+                   "    time.sleep(0.05)\n"),
+    ("disarms.py", "import signal, time\nsignal.setitimer(signal.ITIMER_REAL, 0)\nwhile True:\n    time.sleep(0.05)\n"),
+    ("blocks.py", "import signal, time\nsignal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGALRM])\nwhile True:\n"
+                  "    time.sleep(0.05)\n"),
+])
+def test_a_model_that_catches_or_masks_the_time_limit_meets_the_hard_deadline(tmp_path, name, body):
+    """It never returns: without the watchdog the command would hang until the test's own timeout."""
+    model = _planted(tmp_path, name, body)
+    res = _wcopt("signatures", model, "--json", cwd=tmp_path)
+    assert res.returncode == 2 and res.stdout == "", res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"wcopt: error: {model}:build: "), res.stderr
+    assert "took more than 1 s (WCOPT_MODEL_TIMEOUT)" in lines[0]
+
+
+def test_a_model_that_stops_when_told_keeps_the_soft_time_limit(tmp_path):
+    model = _planted(tmp_path, "slow.py", "import time\ntime.sleep(600)\n")
+    res = _wcopt("signatures", model, "--json", cwd=tmp_path)
+    assert res.returncode == 2 and res.stderr == (f"wcopt: error: {model}:build: failed: TimeoutError: took more "
+                                                  "than 1 s (WCOPT_MODEL_TIMEOUT)\n")
+
+
+def test_the_signal_handlers_a_model_changes_are_put_back(tmp_path):
+    import signal
+    model = _planted(tmp_path, "handlers.py", "import signal\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+                     "signal.signal(signal.SIGALRM, signal.SIG_IGN)\n"
+                     "signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGTERM])\n")
+    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGALRM), signal.pthread_sigmask(signal.SIG_BLOCK, []))
+    load_model(str(model))
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGALRM),
+            signal.pthread_sigmask(signal.SIG_BLOCK, [])) == before
+
+
+def test_a_model_that_changes_folder_leaves_wcopt_where_it_was(tmp_path, monkeypatch):
+    """At import, in build() and in its plant function (called later): the working directory is put back."""
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    model = _planted(tmp_path, "wanders.py", f"os.chdir({str(elsewhere)!r})\n", top=f"import os\nos.chdir({str(elsewhere)!r})\n"
+                     f"_plant = plant\ndef plant(**p):\n    os.chdir({str(elsewhere)!r})\n    return _plant(**p)\n")
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    m = load_linear_model(str(model))
+    assert Path.cwd() == work
+    m.plant(g=5.0)
+    assert Path.cwd() == work
+
+
+def test_a_run_whose_model_changes_folder_writes_its_store_and_log_in_out(tmp_path):
+    """``wcopt run`` with a relative --out and a model whose import and build() move to another folder."""
+    import shutil
+    camp, work, elsewhere = tmp_path / "camp", tmp_path / "work", tmp_path / "elsewhere"
+    for d in (camp, work, elsewhere):
+        d.mkdir()
+    shutil.copy(DATA / "own_model" / "valve.yaml", camp / "valve.yaml")
+    _planted(camp, "valve.py", f"os.chdir({str(elsewhere)!r})\n", top=f"import os\nos.chdir({str(elsewhere)!r})\n")
+    res = _wcopt("run", camp / "valve.yaml", "--quick", "--no-report", "--out", "out", "--json", cwd=work,
+                 timeout_env="60", timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["out"] == "out"
+    assert {"store.sqlite", "thresholds.yaml", "run.log", "run.json"} <= {p.name for p in (work / "out").iterdir()}
+    assert list(elsewhere.iterdir()) == []

@@ -65,7 +65,8 @@ def _cmd_run(args) -> int:
 
     campaign = load_campaign(args.campaign)
     check_backend(args.workers, args.backend, args.scheduler)   # before anything is written
-    out = Path(args.out) if args.out else Path("out") / (campaign.name + ("-quick" if args.quick else ""))
+    shown = Path(args.out) if args.out else Path("out") / (campaign.name + ("-quick" if args.quick else ""))
+    out = Path(os.path.abspath(shown))     # fixed before the model's code runs, whatever folder it moves to
     with writer(out):    # one writer per output folder
         prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")
         try:
@@ -74,7 +75,8 @@ def _cmd_run(args) -> int:
         finally:
             prog.close()
         written = write_outputs(ts, out, not args.no_report, args.campaign)
-    yml = out / "thresholds.yaml"
+    written = [shown / p.relative_to(out) if p.is_relative_to(out) else p for p in written]
+    out, yml = shown, shown / "thresholds.yaml"
     if args.json:
         from .export import strict_json
         _emit_json(strict_json({
@@ -623,7 +625,42 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point; returns the exit code."""
+    """Entry point; returns the exit code.
+
+    Called without ``argv``, as the program (the ``wcopt`` script,
+    ``python -m wcopt.cli``), it ends the process itself, with that code,
+    when threads that a model's code started are still running: they would
+    keep it alive after its results are written (:func:`_end_despite_threads`).
+    """
+    code = _main(argv)
+    if argv is None:
+        _end_despite_threads(code)
+    return code
+
+
+def _end_despite_threads(code: int) -> None:
+    """End the process with ``code`` now if a model left non-daemon threads running (else return).
+
+    Python would wait for them at exit, possibly forever. Standard output
+    and error are flushed first (``os._exit`` does not), and the threads
+    are named on stderr unless the command already failed with its line.
+    """
+    model = sys.modules.get(f"{__package__}.model")
+    threads = model.lingering_threads() if model is not None else []
+    if not threads:
+        return
+    if code != 2:
+        names = ", ".join(t.name for t in threads[:3]) + (", ..." if len(threads) > 3 else "")
+        print(f"wcopt: warning: the model's code left {len(threads)} thread(s) running ({names}); wcopt does not "
+              "wait for them", file=sys.stderr)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
+def _main(argv) -> int:
+    """The command of ``argv``, and its exit code."""
     _reserve_std_fds()
     sys.stdout, sys.stderr = _writable(sys.stdout), _writable(sys.stderr)
     stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
