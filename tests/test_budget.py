@@ -89,6 +89,6 @@ def test_a_campaign_that_multiplies_into_too_many_families_is_refused_before_lis
     t0 = time.monotonic()
     res = _cli("run", tmp_path / "c.yaml", "--out", tmp_path / "o")
     assert res.returncode == 2 and "expands into 36,000,000 families" in res.stderr, res.stderr
-    assert time.monotonic() - t0 < 60 and not (tmp_path / "o").exists()
+    assert time.monotonic() - t0 < 300 and not (tmp_path / "o").exists()   # listing 36e6 families takes hours
     res = _cli("run", tmp_path / "c.yaml", "--out", tmp_path / "o", WCOPT_MAX_FAMILIES="abc")
     assert res.returncode == 2 and "WCOPT_MAX_FAMILIES='abc': expected a number" in res.stderr

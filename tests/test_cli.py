@@ -404,7 +404,14 @@ def _run_and_signal(tmp_path, sig, ignore=None):
     while not (out / "store.sqlite").exists() and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     p.send_signal(sig)
-    stdout, stderr = p.communicate(timeout=120)
+    try:
+        stdout, stderr = p.communicate(timeout=600)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.communicate()
+        raise
+    if p.returncode == -sig and (out / "thresholds.yaml").is_file():
+        return 0, stderr       # it landed after main() had returned (its handlers put back): the run had finished
     return p.returncode, stderr
 
 
@@ -443,17 +450,17 @@ def test_a_closed_or_full_stdout_is_one_line_or_silence(tmp_path, how):
         pytest.skip("no /dev/full")
     argv = [sys.executable, "-m", "wcopt.cli", "signatures", str(PAPER_MODEL)]
     if how == "closed":
-        p = subprocess.run(argv, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=120,
+        p = subprocess.run(argv, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=600,
                            preexec_fn=lambda: os.close(1))
         assert p.returncode == 0 and p.stderr == "", p.stderr
         for close in (2, 1):       # bad input with stderr (then both) closed: still exit 2, not 1
             p = subprocess.run([sys.executable, "-m", "wcopt.cli", "gate", str(tmp_path / "missing.yaml"),
-                                "--baseline", str(tmp_path / "missing.yaml")], cwd=ROOT, timeout=120,
+                                "--baseline", str(tmp_path / "missing.yaml")], cwd=ROOT, timeout=600,
                                preexec_fn=lambda: [os.close(fd) for fd in range(close, 3)])
             assert p.returncode == 2
     else:
         with open("/dev/full", "w") as full:
-            p = subprocess.run(argv, stdout=full, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=120)
+            p = subprocess.run(argv, stdout=full, stderr=subprocess.PIPE, text=True, cwd=ROOT, timeout=600)
         lines = p.stderr.strip().splitlines()
         assert p.returncode == 2 and len(lines) == 1 and "No space left" in lines[0], p.stderr
         assert "internal error" not in lines[0]

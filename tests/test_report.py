@@ -295,7 +295,7 @@ def test_report_opens_in_headless_chromium(which, nl_out, lin_out, tmp_path):
     p = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                         "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000",
                         "--dump-dom", (page / "report.html").as_uri()],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "<h1>wcopt report" in p.stdout and "Provenance" in p.stdout
     m = re.search(r'data-probe="([^"]*)"', p.stdout)

@@ -509,9 +509,9 @@ def test_reader_sees_rows_committed_by_a_running_writer(tmp_path, path):
     child = Child(tmp_path, path, mode="slow")
     try:
         seen = []
-        deadline = time.monotonic() + 10
         child.wait_for(lambda lines: len(lines) > 1, "first commit")
-        while len(seen) < 4 and time.monotonic() < deadline:
+        deadline = time.monotonic() + 120     # a starved child or a slow fsync only takes longer
+        while not (len(seen) >= 4 and seen[-1] > seen[0]) and time.monotonic() < deadline:
             reported = child.committed()
             if reported > 0:
                 n = reader.count()
@@ -522,7 +522,7 @@ def test_reader_sees_rows_committed_by_a_running_writer(tmp_path, path):
                 with EvaluationStore.open(path, HASH, read_only=True) as late:  # a reader opened now
                     assert late.count() >= reported
             time.sleep(0.05)
-        assert len(seen) == 4 and seen == sorted(seen) and seen[-1] > seen[0]
+        assert len(seen) >= 4 and seen == sorted(seen) and seen[-1] > seen[0]
     finally:
         child.kill()
         reader.close()

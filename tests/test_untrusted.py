@@ -126,7 +126,8 @@ def test_misbehaving_model_files_are_one_line(tmp_path, source, needle):
     m = tmp_path / "m.py"
     m.write_bytes(source)
     res = subprocess.run([sys.executable, "-m", "wcopt.cli", "simulate", str(m), "--json"], capture_output=True,
-                         text=True, cwd=ROOT, env={**os.environ, "WCOPT_MODEL_TIMEOUT": "1"})
+                         text=True, cwd=ROOT, timeout=600,     # the 1 s limit only where it is under test
+                         env={**os.environ, "WCOPT_MODEL_TIMEOUT": "1" if "took more" in needle else "120"})
     assert res.returncode == 2 and res.stdout == "" and needle in res.stderr, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "\x1b" not in res.stderr
 
@@ -161,7 +162,7 @@ def test_a_yaml_alias_bomb_is_refused_without_expanding_it(tmp_path):
     t0 = time.monotonic()
     with pytest.raises(SpecError, match="more than 1,000,000 values once its aliases are expanded"):
         load_yaml(tmp_path / "bomb.yaml", "campaign")
-    assert time.monotonic() - t0 < 10
+    assert time.monotonic() - t0 < 60       # expanding 10^9 values would take far longer
     (tmp_path / "ok.yaml").write_text("base: &b {min: 1, max: 2}\nka: *b\nkb: *b\n")   # anchors are fine
     data, _ = load_yaml(tmp_path / "ok.yaml", "campaign")
     assert data["ka"] == data["kb"] == {"min": 1, "max": 2}

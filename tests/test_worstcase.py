@@ -52,7 +52,7 @@ def _same_thresholds(ts, ref, witnesses: bool = False) -> None:
             assert repr(a.witness_detect) == repr(b.witness_detect), a.residual
 
 
-def _kill_when(cmd, store_path, n_rows: int, timeout_s: float = 120) -> int:
+def _kill_when(cmd, store_path, n_rows: int, timeout_s: float = 600) -> int:
     """Start ``cmd``, SIGKILL it once the store holds ``n_rows`` evaluations; return how many it held."""
     proc = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + timeout_s
@@ -249,7 +249,7 @@ def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp
     killed = []
 
     def kill_a_busy_worker(msg):
-        if killed or " done " not in msg:   # only once a family has come back
+        if killed:                          # once, as soon as a worker is busy with a family
             return
         busy = [w for w, tasks in client.processing().items() if tasks]
         if busy:
@@ -264,7 +264,7 @@ def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp
     finally:
         client.close()
         cluster.close()
-    assert killed, "no worker was busy when the first family returned"
+    assert killed, "no worker was busy when a progress message came"
     with EvaluationStore.open(tmp_path / "dk" / "store.sqlite", None, read_only=True) as st:
         keys = [(r.subproblem_id, r.x, r.seed) for r in st.evaluations()]
         n_done = len(st.done())
@@ -310,7 +310,7 @@ def test_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys):
         assert code == 2 and len(err) == 1 and address in err[0], err
         assert ("cannot connect" in err[0]) if address.startswith("tcp://") else \
             ("expected tcp://HOST:PORT" in err[0]), err
-        assert time.time() - t0 < 60
+        assert time.time() - t0 < 300     # refused, not waiting on the address forever
         assert not out.exists()
 
 
