@@ -323,6 +323,27 @@ def test_a_usage_error_is_one_wcopt_error_line(capsys):
     assert err[0].startswith("wcopt: error: wcopt run: argument --workers: invalid int value: 'two'")
 
 
+@pytest.mark.parametrize("argv,rest", [(["model"], "argument COMMAND: invalid choice: 'model'"),
+                                       ([], "the following arguments are required: COMMAND")])
+def test_a_top_level_usage_error_says_wcopt_once(capsys, argv, rest):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1, err
+    assert err[0].startswith(f"wcopt: error: {rest}") and err[0].count("wcopt:") == 1, err
+
+
+def test_an_error_message_that_already_says_wcopt_is_not_prefixed_twice(capsys, monkeypatch):
+    from wcopt import cli
+    from wcopt.errors import SpecError
+
+    def boom(args):
+        raise SpecError("wcopt: error: wcopt: something the user can fix")
+    monkeypatch.setattr(cli, "_cmd_signatures", boom)
+    code, _, err = run_cli(capsys, "signatures", PAPER_MODEL)
+    assert code == 2 and err.splitlines() == ["wcopt: error: something the user can fix"], err
+
+
 VALVE = DATA / "own_model" / "valve.py"
 
 

@@ -237,6 +237,12 @@ LINEAR_BAD = {
                                            "the model has no operating point"),
     "linear parameter out of bounds": (("ka: {min: 5.625, max: 9.375}", "ka: {min: 1.0, max: 9.375}"),
                                        "parameters.ka", "outside the model's bounds [3.75, 11.25]"),
+    "linear range outside by one ulp": (("ka: {min: 5.625, max: 9.375}", "ka: {min: 3.7499999999999996, max: 11.25}"),
+                                        "parameters.ka", "[3.7499999999999996, 11.25] is outside the model's bounds "
+                                                         "[3.75, 11.25] mm/s/mA"),
+    "linear value outside by one ulp": (("ka: {min: 5.625, max: 9.375}", "ka: 11.250000000000002"),
+                                        "parameters.ka", "11.250000000000002 is outside the model's bounds "
+                                                         "[3.75, 11.25] mm/s/mA"),
     "linear undeclared parameter": (("  ka: {min", "  kq: {min"), "parameters.kq", "it has a, kp, ka, kf"),
     "linear undeclared command kind": (("kind: step", "kind: sweep"), "maneuvers.0.kind", "no manoeuvre 'sweep'"),
     "linear fault kind": (("kind: ramp", "kind: jam"), "faults.1.kind", "not 'jam'"),

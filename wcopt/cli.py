@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -471,8 +472,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse, with a usage error as one ``wcopt: error:`` line (exit 2) like every other error."""
 
     def error(self, message: str):
-        from .untrusted import printable
-        print(f"wcopt: error: {self.prog}: {printable(message)} (see {self.prog} --help)", file=sys.stderr)
+        _error(f"{self.prog}: {message} (see {self.prog} --help)")     # "wcopt: ..." is not said twice
         raise _UsageExit(2)
 
     def exit(self, status=0, message=None):
@@ -723,11 +723,16 @@ def _failed(exc: BaseException, interrupted: list) -> int:
     return 2
 
 
+#: What ``_error`` prints itself: a message that already begins so is not prefixed twice.
+_WCOPT_PREFIX = re.compile(r"^(?:wcopt:\s*(?:error:\s*)?)+")
+
+
 def _error(text: str) -> None:
     """Print ``text`` as one ``wcopt: error:`` line, control characters made visible."""
     from .untrusted import printable     # names and units from files never reach the terminal raw
     lines = [" ".join(x.split()) for x in text.splitlines() if x.strip()] or ["error"]
     line = lines[0] + (f" (and: {'; '.join(lines[1:])})" if len(lines) > 1 else "")
+    line = _WCOPT_PREFIX.sub("", line) or "error"    # a message that already starts "wcopt: (error:)"
     print(f"wcopt: error: {printable(line)[:2000]}", file=sys.stderr)
 
 

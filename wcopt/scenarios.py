@@ -27,7 +27,8 @@ import numpy as np
 from .errors import ModelError, SpecError
 from .budget import check_families
 
-__all__ = ["Family", "Subproblem", "expand", "designed_matrix", "point_parameters", "onset_parameter"]
+__all__ = ["Family", "Subproblem", "expand", "designed_matrix", "point_parameters", "onset_parameter",
+           "distinct_numbers"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +110,41 @@ class Subproblem:
     side: str
 
 
+def distinct_numbers(*values: float) -> list[str]:
+    """``values`` as short text (``:g``), or exact (``repr``) if two unequal ones would print alike.
+
+    A range just outside a bound must not read as equal to it.
+
+    Parameters
+    ----------
+    *values : float
+        The numbers of one message (e.g. a range and the bounds it leaves).
+
+    Returns
+    -------
+    list of str
+        One text per value, in order.
+
+    Examples
+    --------
+    >>> distinct_numbers(3.75, 11.25)
+    ['3.75', '11.25']
+    >>> distinct_numbers(3.7499999999999996, 3.75)
+    ['3.7499999999999996', '3.75']
+    """
+    short = [f"{float(v):g}" for v in values]
+    clash = any(a != b and sa == sb for a, sa in zip(values, short) for b, sb in zip(values, short))
+    return [repr(float(v)) for v in values] if clash else short
+
+
+def _outside(where: str, got: tuple, lower: float, upper: float, unit: str) -> SpecError:
+    """``where: GOT is outside the model's bounds [lower, upper] unit``, every number distinct."""
+    *text, lo, hi = distinct_numbers(*got, lower, upper)
+    shown = text[0] if len(text) == 1 else f"[{', '.join(text)}]"
+    return SpecError(f"{where}: {shown} is outside the model's bounds [{lo}, {hi}]"
+                     + ("" if unit in ("", "-") else f" {unit}"))
+
+
 #: One way to set a group of parameters: (id label, fixed kernel values, variables).
 _Option = tuple
 
@@ -134,9 +170,8 @@ def _assign(values: dict, declared, where: str, sign: float = 1.0, nominal: bool
             continue
         v = values[p.name]
         if v.min < p.lower or v.max > p.upper:
-            got = f"{v.min:g}" if v.is_fixed else f"[{v.min:g}, {v.max:g}]"
-            raise SpecError(f"{where}.{p.name}: {got} is outside the model's bounds [{p.lower:g}, {p.upper:g}]"
-                            + ("" if p.unit in ("", "-") else f" {p.unit}"))
+            raise _outside(f"{where}.{p.name}", (v.min,) if v.is_fixed else (v.min, v.max), p.lower, p.upper,
+                           p.unit)
         mult = p.factor * (sign if p.signed else 1.0)
         if v.is_set:
             options = [(f"{lab},{p.name}={x:g}", {**fx, p.target: mult * x}, vs)
@@ -173,8 +208,7 @@ def _cells(cells, decl) -> list[_Option]:
             elif isinstance(v, str):
                 raise SpecError(f"{where}.{name}: expected a number in {p.unit}, got {v!r}")
             elif not p.lower <= v <= p.upper:
-                raise SpecError(f"{where}.{name}: {v:g} is outside the model's bounds [{p.lower:g}, {p.upper:g}] "
-                                f"{p.unit}")
+                raise _outside(f"{where}.{name}", (v,), p.lower, p.upper, p.unit)
             kw[name] = v
         try:
             trimmed = {k: float(x) for k, x in dict(op.trim(**kw)).items()}
