@@ -105,6 +105,14 @@ def test_bad_input(model):
         detectability(model, variants=[{"kx": 1.1}])
     with pytest.raises(SpecError, match="at least one"):
         detectability(model, variants=[])
+    # the scaled parameter must stay inside the model's bounds, as for `simulate` (ka in [3.75, 11.25])
+    with pytest.raises(SpecError, match=r"--scale ka=1e-300: ka = 7.5e-300 \(nominal 7.5 x 1e-300\) is outside "
+                                        r"the model's bounds \[3.75, 11.25\] mm/s/mA"):
+        detectability(model, variants=[{"ka": 1e-300}])
+    with pytest.raises(SpecError, match=r"ka = 11.250000000000002 .* bounds \[3.75, 11.25\]"):
+        detectability(model, variants=[{"ka": 1.5000000000000002}])
+    with pytest.raises(SpecError, match=r"ka = inf .* bounds"):
+        detectability(model, variants=[{"ka": 1e308}])
     with pytest.raises(SpecError, match="onset"):
         detectability(model, duration_s=1.0, onset_s=2.0)
 
@@ -140,11 +148,38 @@ def test_cli_scale_variants(model, capsys):
     (["--scale", "ka=0"], "scale factor must be finite and > 0"),
     (["--scale", "ka=nan"], "must be finite"),
     (["--thresholds", "1,2"], "need 7 finite positive values"),
+    (["--scale", "ka=1e-300"], "wcopt: error: --scale ka=1e-300: ka = 7.5e-300 (nominal 7.5 x 1e-300) is outside "
+                               "the model's bounds [3.75, 11.25] mm/s/mA"),
+    (["--scale", "kp=2,ka=1e300"], "--scale ka=1e+300: ka = 7.5e+300"),
 ])
 def test_cli_bad_input_is_one_line(capsys, argv, needle):
     assert main(["detectability", str(MODEL), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_cli_refuses_the_scaled_value_that_simulate_refuses(capsys):
+    """detectability --scale ka=F and simulate --parameter ka=7.5 F: the same bounds, both refused in one line."""
+    for argv in (["detectability", str(MODEL), "--scale", "ka=1e-300"],
+                 ["simulate", str(MODEL), "--parameter", "ka=7.5e-300"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "outside the model's bounds [3.75, 11.25] mm/s/mA" in err[0], (argv, err)
+        assert err[0].count("wcopt: error:") == 1 and err[0].count("--scale") <= 1
+
+
+def test_table_columns_never_run_together(nominal):
+    """Numbers of any width are separated by at least one space; ordinary ones keep the 10-wide columns."""
+    import dataclasses
+    lines = nominal.format().splitlines()
+    assert lines[1] == "fault  unit " + "".join(f"{r:>10}" for r in nominal.residuals)
+    huge = dataclasses.replace(nominal, min_amplitude=np.full_like(nominal.min_amplitude, 1.6012345e297),
+                               faults=("a_very_long_fault_name",) + nominal.faults[1:])
+    rows = huge.format().splitlines()[2:2 + len(huge.faults)]
+    for row in rows:
+        assert row.split()[2:] == ["1.601e+297"] * len(huge.residuals), row
+    assert rows[0].startswith("a_very_long_fault_name mm ")
+    assert len({len(r) for r in rows}) == 1        # still a table: the columns line up
 
 
 @pytest.mark.parametrize("flag", [["--ka-scale", "0.75"]])

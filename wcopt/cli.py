@@ -410,7 +410,7 @@ def _cmd_detectability(args) -> int:
     try:
         d = detectability(model, thresholds, variants=variants, duration_s=args.duration)
     except WcoptError as exc:       # a plant that the scale factors make non-finite: name the flag
-        if not args.scale:
+        if not args.scale or str(exc).startswith("--scale"):
             raise
         raise SpecError(f"--scale {' '.join(args.scale)}: {exc}") from None
     if args.json:

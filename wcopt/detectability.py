@@ -33,6 +33,7 @@ import numpy as np
 from .errors import SpecError
 from .evaluate import isolate, narendra
 from .model import LinearModel
+from .scenarios import distinct_numbers
 from .simulate import Fault, Scenario, Simulator, time_grid
 
 __all__ = ["Detectability", "detectability"]
@@ -101,15 +102,17 @@ class Detectability:
 
     def format(self) -> str:
         """A table: minimum amplitude per fault (rows) and residual (columns), then isolation ranges."""
-        w = 10
+        cells = [[_g(self.min_amplitude[j, i]) for j in range(len(self.residuals))] for i in range(len(self.faults))]
+        # a column is at least 10 wide and always one space wider than its widest entry: never run together
+        widths = [max(10, 1 + len(r), *(1 + len(row[j]) for row in cells)) for j, r in enumerate(self.residuals)]
+        fw, uw = max(6, *map(len, self.faults)), max(5, *map(len, self.fault_units))
         lines = [f"minimum constant-fault amplitude that fires each residual (J_th / sup theta of the unit "
                  f"fault; over {', '.join(_variant(v) for v in self.variants)}: the latest where "
                  f"S-bar = 1, the "
                  f"earliest elsewhere)",
-                 f"{'fault':6} {'unit':5}" + "".join(f"{r:>{w}}" for r in self.residuals)]
-        for i, (f, u) in enumerate(zip(self.faults, self.fault_units)):
-            lines.append(f"{f:6} {u:5}" + "".join(f"{_g(self.min_amplitude[j, i]):>{w}}"
-                                                  for j in range(len(self.residuals))))
+                 f"{'fault':{fw}} {'unit':{uw}}" + "".join(f"{r:>{w}}" for r, w in zip(self.residuals, widths))]
+        for f, u, row in zip(self.faults, self.fault_units, cells):
+            lines.append(f"{f:{fw}} {u:{uw}}" + "".join(f"{c:>{w}}" for c, w in zip(row, widths)))
         lines.append("")
         lines.append("isolated as itself (eqs. 17-19) for |amplitude| in:")
         for f, u, (lo, hi), note in zip(self.faults, self.fault_units, self.isolation_range, self.isolation_note):
@@ -164,6 +167,7 @@ def detectability(model: LinearModel, thresholds: Sequence[float] | None = None,
                 raise SpecError(f"--scale {k}: the model has no parameter {k!r}; it has {sorted(model.parameters)}")
             if not math.isfinite(v) or v <= 0:
                 raise SpecError(f"--scale {k}={v}: a scale factor must be finite and > 0")
+            _check_scaled(model, k, v)
     if not variants:
         raise SpecError("need at least one parameter variant")
     if not (0 <= onset_s < duration_s) or not math.isfinite(duration_s):
@@ -195,6 +199,25 @@ def detectability(model: LinearModel, thresholds: Sequence[float] | None = None,
     units = tuple(plant.units.get(f, "-") for f in faults)
     return Detectability(residuals, tuple(faults), units, tuple(float(x) for x in th), variants, gain, a_min,
                          tuple(ranges), tuple(notes), float(duration_s), float(onset_s))
+
+
+def _check_scaled(model: LinearModel, name: str, factor: float) -> None:
+    """Refuse a scale factor that moves a parameter outside the model's bounds, as ``simulate`` refuses it.
+
+    Raises
+    ------
+    SpecError
+        Naming ``--scale``, the scaled value and the bounds.
+    """
+    nominal = float(model.parameters[name])
+    lower, upper = model.parameter_bounds.get(name, (-math.inf, math.inf))
+    value = nominal * factor
+    if math.isfinite(value) and lower <= value <= upper:
+        return
+    unit = model.parameter_units.get(name, "")
+    shown_factor, shown, lo, hi = distinct_numbers(factor, value, lower, upper)
+    raise SpecError(f"--scale {name}={shown_factor}: {name} = {shown} (nominal {nominal:g} x {shown_factor}) is "
+                    f"outside the model's bounds [{lo}, {hi}]" + ("" if unit in ("", "-") else f" {unit}"))
 
 
 def _isolated_spans(a_min, S, faults, name) -> list:
