@@ -61,3 +61,43 @@ def test_a_limit_that_runs_out_around_the_model_is_still_the_models_line(monkeyp
     monkeypatch.setenv("WCOPT_MODEL_TIMEOUT", limit)
     with pytest.raises(ModelError, match=r"import: failed: TimeoutError: took more than .* s \(WCOPT_MODEL_TIMEOUT\)"):
         load_model(str(model))
+
+
+# ------------------------------------------------------------------ a ':' in the path of a model
+@pytest.fixture()
+def colon_dir(tmp_path):
+    """A folder ``run:2/models`` holding a copy of the valve model."""
+    folder = tmp_path / "run:2" / "models"
+    folder.mkdir(parents=True)
+    (folder / "valve.py").write_text(VALVE.read_text())
+    return folder
+
+
+def test_a_colon_in_a_folder_name_belongs_to_the_path(colon_dir, tmp_path):
+    from wcopt.model import parse_model_ref
+    model = colon_dir / "valve.py"
+    assert parse_model_ref(str(model)) == (model, "build")
+    assert parse_model_ref(f"{model}:build") == (model, "build")
+    assert parse_model_ref("run:2/models/valve.py:build", base=tmp_path) == (model, "build")
+    assert parse_model_ref("run:2/models/valve.py", base=tmp_path) == (model, "build")
+    assert parse_model_ref(f"{model}:") == (model, "build")
+    assert parse_model_ref(f"{model}:1x") == (model, "1x")      # a bad name, on the real file
+    assert load_linear_model(str(model)).designed == ((1, 1, 0), (1, 0, 1), (0, 1, 1))
+
+
+def test_a_file_whose_own_name_ends_in_a_colon_and_a_word_is_that_file(tmp_path):
+    from wcopt.model import parse_model_ref
+    odd = tmp_path / "valve.py:build"
+    odd.write_text(VALVE.read_text())
+    assert parse_model_ref(str(odd)) == (odd, "build")
+    assert parse_model_ref(f"{odd}:build") == (odd, "build")
+
+
+@pytest.mark.parametrize("tail,needle", [("missing.py", "missing.py: model file not found"),
+                                         ("valve.py:nofunc", "valve.py: has no function 'nofunc'"),
+                                         ("valve.py:1x", "valve.py: has no function '1x'")])
+def test_an_error_names_the_real_file_under_a_colon_folder(colon_dir, capsys, tail, needle):
+    from wcopt.cli import main
+    assert main(["signatures", f"{colon_dir}/{tail}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"wcopt: error: {colon_dir}/{needle}"], err

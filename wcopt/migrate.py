@@ -169,9 +169,10 @@ def migrate_campaign(path, out_dir=None) -> tuple[str, list[str]]:
     except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise SpecError(f"{path}: malformed version-1 campaign: {type(exc).__name__}: {exc}") from None
     if out_dir is not None and "model" in body:
-        ref, sep, func = str(body["model"]).partition(":")
+        from .model import split_model_ref
+        ref, func = split_model_ref(body["model"], path.parent)
         target = (path.parent / ref).resolve()
-        body["model"] = os.path.relpath(target, Path(out_dir).resolve()) + sep + func
+        body["model"] = os.path.relpath(target, Path(out_dir).resolve()) + (f":{func}" if func or str(body["model"]).endswith(":") else "")
     text = yaml.safe_dump({"version": 2, **body}, sort_keys=False, default_flow_style=None, width=110)
     _check_version_2(path, {"version": 2, **body})
     return f"# migrated from {path.name} (version 1) by wcopt migrate\n" + text, notes

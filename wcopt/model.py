@@ -28,7 +28,7 @@ from .filters import FilterBank
 from .plant import Plant
 
 __all__ = ["LinearModel", "load_model", "load_linear_model", "import_model_file", "model_bundle", "bundle_sha",
-           "parse_model_ref"]
+           "parse_model_ref", "split_model_ref"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,12 +119,47 @@ def check_parameters(values: Mapping[str, float], known: Mapping[str, float]) ->
 
 
 def parse_model_ref(ref: str, base: Path | None = None) -> tuple[Path, str]:
-    """Split ``path.py[:function]`` into an absolute path and a function name."""
-    path_s, _, func = str(ref).partition(":")
+    """Split ``path.py[:function]`` into an absolute path and a function name.
+
+    A ``:`` may appear in the path (a folder ``run:2``): only the last one
+    can start the function, when what follows is a Python name (no ``/``) and
+    the whole text is not itself an existing file.
+
+    Parameters
+    ----------
+    ref : str
+        ``path/to/file.py`` or ``path/to/file.py:function``.
+    base : Path, optional
+        Folder that a relative path is taken from (default: the working dir).
+
+    Returns
+    -------
+    path : Path
+        The model file, absolute.
+    function : str
+        The function to call (default ``build``).
+    """
+    path_s, func = split_model_ref(ref, base)
+    return _absolute(path_s, base), (func or "build")
+
+
+def split_model_ref(ref: str, base: Path | None = None) -> tuple[str, str]:
+    """``(path text, function or "")`` of ``path.py[:function]``, as :func:`parse_model_ref` splits it."""
+    text = str(ref)
+    head, sep, tail = text.rpartition(":")
+    named = tail == "" or tail.isidentifier() or ("/" not in tail and _absolute(head, base).is_file())
+    if not sep or not named:
+        return text, ""               # no function: any ':' belongs to the path
+    if tail and _absolute(text, base).is_file() and not _absolute(head, base).is_file():
+        return text, ""               # a file named 'x.py:build' itself
+    return head, tail
+
+
+def _absolute(path_s: str, base: Path | None) -> Path:
     path = Path(path_s)
     if base is not None and not path.is_absolute():
         path = Path(base) / path
-    return path.resolve(), (func or "build")
+    return path.resolve()
 
 
 def model_bundle(model_path: Path) -> tuple[tuple[str, str], ...]:
