@@ -146,6 +146,29 @@ def test_bad_options_are_one_line(validated, args, needle):
     assert res.returncode == 2 and needle in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
+def test_an_epsilon_near_1_that_would_draw_fewer_scenarios_than_families_is_one_line(validated):
+    """(1 - eps)^N <= beta holds with N = 1 for eps = 1 - 1e-16: a run's other families would go undrawn
+    (their J^d sides counted on 0 scenarios). Refused in one line with the usable range, nothing written."""
+    import re
+    out, _, _ = validated
+    assert sample_size(0.9999999999999999, 0.9999999999) == 1         # never 0 draws
+    kept = {f: (out / f).read_bytes() for f in ("validation.json", "thresholds.yaml")}
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        n = st.count()
+    res = _cli("validate", str(out), "--epsilon", "0.9999999999999999")
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    m = re.fullmatch(r"wcopt: error: --epsilon 0\.9999999999999999 --beta 1e-06: 1 scenario to draw, fewer than "
+                     r"the run's (\d+) families \(each must be drawn at least once\); give an epsilon in "
+                     r"\(0, ([0-9.]+)\]", lines[0])
+    assert m, lines[0]
+    families, largest = int(m[1]), float(m[2])
+    assert sample_size(largest, 1e-6) >= families > sample_size(min(1 - 1e-16, largest * 1.01), 1e-6)
+    assert {f: (out / f).read_bytes() for f in kept} == kept
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        assert st.count() == n
+
+
 def test_no_run_or_unfinished_run_is_refused_and_the_store_kept(tmp_path):
     res = _cli("validate", str(tmp_path))
     assert res.returncode == 2 and "no finished `wcopt run` here" in res.stderr

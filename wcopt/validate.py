@@ -46,7 +46,28 @@ def sample_size(epsilon: float, beta: float) -> int:
     for name, v in (("epsilon", epsilon), ("beta", beta)):
         if not (isinstance(v, (int, float)) and 0 < v < 1):
             raise SpecError(f"--{name} {v!r}: must lie in (0, 1)")
-    return int(math.ceil(math.log(beta) / math.log1p(-epsilon) - 1e-9))
+    return max(1, int(math.ceil(math.log(beta) / math.log1p(-epsilon) - 1e-9)))    # (1 - epsilon)^0 > beta
+
+
+def _check_every_family_drawn(n: int, n_families: int, epsilon: float, beta: float) -> None:
+    """Refuse fewer draws than families: a family never drawn (its residuals' J^d sides) would go unchecked.
+
+    Raises
+    ------
+    SpecError
+        Naming ``--epsilon``, N, the families and the largest epsilon that
+        draws each of them (``1 - beta^(1 / families)``).
+    """
+    if n >= n_families:
+        return
+    largest = 1.0 - beta ** (1.0 / n_families)
+    shown = f"{largest:.3g}"
+    while sample_size(float(shown), beta) < n_families:      # the figure we print must itself be usable
+        largest = math.nextafter(float(shown), 0.0) * (1 - 1e-3)
+        shown = f"{largest:.3g}"
+    raise SpecError(f"--epsilon {epsilon!r} --beta {beta:g}: {n} scenario{'s' if n != 1 else ''} to draw, fewer "
+                    f"than the run's {n_families} families (each must be drawn at least once); give an epsilon "
+                    f"in (0, {shown}]")
 
 
 @dataclass(frozen=True, slots=True)
@@ -303,6 +324,13 @@ def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, pro
     try:
         campaign, setup, ts, store = _open_run(out_dir, named)
     except Exception:
+        if hasattr(runner, "close"):
+            runner.close()
+        raise
+    try:
+        _check_every_family_drawn(n, len(setup.families), epsilon, beta)
+    except SpecError:
+        store.close()
         if hasattr(runner, "close"):
             runner.close()
         raise
