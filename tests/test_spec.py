@@ -242,6 +242,40 @@ def test_unsafe_campaign_names_are_rejected(tmp_path, name):
     assert msg.startswith(f"{p}:2: name: "), msg
 
 
+@pytest.mark.parametrize("old,new,line,field,kind", [
+    ("name: t", "name: !!binary dGlueQ==", 2, "name", "!!binary value (bytes)"),
+    ("name: t", "name: 2024-01-01", 2, "name", "!!timestamp value (a date or time; quote it to make it text)"),
+    ("name: t", "name: !!set {a, b}", 2, "name", "!!set value (a set)"),
+    ("model: m.py", "model: !!binary bS5weQ==", 3, "model", "!!binary value (bytes)"),
+    ("model: m.py", "model: m.py\ndescription: !!timestamp 2024-01-01 12:00:00", 4, "description",
+     "!!timestamp value (a date or time; quote it to make it text)"),
+    ("kind: doublet", "kind: !!binary ZG91YmxldA==", 7, "maneuvers.0.kind", "!!binary value (bytes)"),
+    ("  - fault: fs1", "  - fault: !!binary ZnMx", 9, "faults.0.fault", "!!binary value (bytes)"),
+    ("  ka_scale: {min", "  ? !!binary a2Ffc2NhbGU=\n  : {min", 5, "parameters", "!!binary key (bytes)"),
+])
+def test_a_value_that_is_not_text_where_text_is_expected_is_one_line(tmp_path, capsys, old, new, line, field,
+                                                                      kind):
+    """bytes (which pydantic would decode into a name), dates and sets are refused by the reader, by field."""
+    from wcopt.cli import main
+    assert old in BASE
+    p = write(tmp_path, BASE.replace(old, new, 1))
+    assert error_of(p) == f"{p}:{line}: {field}: a {kind}: a campaign holds text, numbers, lists and mappings only"
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"wcopt: error: {error_of(p)}"]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("field", ["name", "model", "description"])
+def test_bytes_given_to_the_python_api_are_not_text(field):
+    from pydantic import ValidationError
+    import yaml
+    data = yaml.safe_load(BASE)
+    data[field] = b"t"
+    with pytest.raises(ValidationError, match=f"{field}\n.*expected text, got bytes"):
+        Campaign.model_validate(data)
+
+
 @pytest.mark.parametrize("name", ["paper", "paper-linear", "nl_tiny.v2", "a+b", "X1"])
 def test_safe_campaign_names(tmp_path, name):
     assert load_campaign(write(tmp_path, BASE.replace("name: t", f"name: {name}"))).name == name

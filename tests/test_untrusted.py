@@ -165,3 +165,33 @@ def test_a_yaml_alias_bomb_is_refused_without_expanding_it(tmp_path):
     (tmp_path / "ok.yaml").write_text("base: &b {min: 1, max: 2}\nka: *b\nkb: *b\n")   # anchors are fine
     data, _ = load_yaml(tmp_path / "ok.yaml", "campaign")
     assert data["ka"] == data["kb"] == {"min": 1, "max": 2}
+
+
+@pytest.mark.parametrize("content,line,field,kind", [
+    (b"kind: wcopt-thresholds\nresiduals:\n  r1: {unit: !!binary bW0=}\n", 3, "residuals.r1.unit", "!!binary value"),
+    (b"a:\n  - 1\n  - 2001-12-14t21:59:43.10-05:00\n", 3, "a.1", "!!timestamp value"),
+    (b"a: !!omap [x: 1]\n", 1, "a", "!!omap value"),
+    (b"a: !!pairs [x: 1]\n", 1, "a", "!!pairs value"),
+    (b"a: {? !!set {x} : 1}\n", 1, "a", "!!set key"),
+    (b"!!binary aGk=\n", 1, "(top level)", "!!binary value"),
+])
+def test_a_yaml_type_no_wcopt_file_holds_is_refused_by_field(tmp_path, content, line, field, kind):
+    p = tmp_path / "x.yaml"
+    p.write_bytes(content)
+    with pytest.raises(SpecError) as e:
+        load_yaml(p, "wcopt thresholds file")
+    assert str(e.value).startswith(f"{p}:{line}: {field}: a {kind} ("), str(e.value)
+    assert str(e.value).endswith("a wcopt thresholds file holds text, numbers, lists and mappings only")
+
+
+def test_a_thresholds_file_with_bytes_is_one_line_at_the_gate(tmp_path, capsys):
+    from wcopt.cli import main
+    good = DATA / "thresholds_schema1.yaml"
+    text = good.read_text()
+    assert "  r1:\n    unit: mm\n" in text
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("  r1:\n    unit: mm\n", "  r1:\n    unit: !!binary bW0=\n", 1))
+    for argv in (["gate", str(bad), "--baseline", str(good)], ["gate", str(good), "--baseline", str(bad)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert len(err) == 1 and err[0].startswith(f"wcopt: error: {bad}:") and "residuals.r1.unit: a !!binary" in err[0]

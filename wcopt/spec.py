@@ -43,6 +43,8 @@ class _Strict(BaseModel):
             raise ValueError(f"expected a number, got {v!r}")
         if kinds & {bool} and not kinds & {float, int, str} and not isinstance(v, bool):
             raise ValueError(f"expected true or false, got {v!r}")
+        if str in kinds and isinstance(v, (bytes, bytearray)):     # pydantic would decode them
+            raise ValueError("expected text, got bytes")
         return v
 
 

@@ -10,7 +10,11 @@ edit. Every one of them is read here:
   :data:`MAX_DEPTH` deep, so a hostile file cannot exhaust the stack;
 * a mapping may not repeat a key (YAML and JSON would keep the last one
   silently);
-* YAML is read with a :class:`yaml.SafeLoader` subclass only.
+* YAML is read with a :class:`yaml.SafeLoader` subclass only, and holds
+  only text, numbers, booleans, null, lists and mappings: a ``!!binary``
+  (bytes), a date or time (``!!timestamp``, also an unquoted
+  ``2024-01-01``), a ``!!set``, ``!!omap`` or ``!!pairs`` is refused, naming
+  the field (a name or a model path must not arrive as bytes).
 
 Each failure is one :class:`~wcopt.errors.SpecError` line that names the
 file (and the line, where there is one). Text that came from a file goes
@@ -134,6 +138,50 @@ _UniqueKeyLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
+class _Refused:
+    """A YAML value of a type no wcopt file holds, kept with its tag and line to be refused by field."""
+
+    __slots__ = ("tag", "line")
+
+    def __init__(self, tag: str, line: int):
+        self.tag, self.line = tag, line
+
+
+#: YAML types that no wcopt file holds: what each is, for the message.
+_REFUSED_TAGS = {"binary": "bytes", "timestamp": "a date or time; quote it to make it text", "set": "a set",
+                 "omap": "an ordered map", "pairs": "a list of pairs"}
+
+
+def _refuse(loader, node) -> _Refused:
+    return _Refused(node.tag.rpartition(":")[2], node.start_mark.line + 1)
+
+
+for _tag in _REFUSED_TAGS:
+    _UniqueKeyLoader.add_constructor(f"tag:yaml.org,2002:{_tag}", _refuse)
+
+
+def _check_plain(path: Path, tree, what: str) -> None:
+    """Refuse the first :class:`_Refused` value (or key) of ``tree``, naming its line and field."""
+    todo = [(tree, ())]
+    while todo:
+        node, loc = todo.pop()
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if isinstance(key, _Refused):
+                    _refused(path, key, loc, what, key=True)
+                todo.append((value, loc + (key,)))
+        elif isinstance(node, (list, tuple)):
+            todo += [(v, loc + (i,)) for i, v in enumerate(node)]
+        elif isinstance(node, _Refused):
+            _refused(path, node, loc, what)
+
+
+def _refused(path: Path, node: _Refused, loc: tuple, what: str, key: bool = False):
+    field = ".".join(printable(x) for x in loc) or "(top level)"
+    raise SpecError(f"{path}:{node.line}: {field}: a !!{node.tag} {'key' if key else 'value'} "
+                    f"({_REFUSED_TAGS[node.tag]}): a {what} holds text, numbers, lists and mappings only")
+
+
 def _check_depth(path: Path, text: str, what: str) -> None:
     if _nesting(text) > MAX_DEPTH:
         raise SpecError(f"{path}: not a {what}: nested more than {MAX_DEPTH} levels deep")
@@ -159,6 +207,7 @@ def load_yaml(path, what: str = "YAML file", max_bytes: int = MAX_BYTES):
         raise SpecError(f"{path}: not a {what}: nested more than {MAX_DEPTH} levels deep")
     if nodes > MAX_NODES:
         raise SpecError(f"{path}: not a {what}: more than {MAX_NODES:,} values once its aliases are expanded")
+    _check_plain(path, data, what)
     return data, text
 
 
