@@ -244,7 +244,8 @@ FAULT = "fault=fs1,kind=bias,amplitude=1,onset_s=5"
      "amplitude is given twice"),
     (["simulate", str(PAPER_MODEL), "--fault="], "--fault ''"),
     (["simulate", str(PAPER_MODEL), "--window", "abc,def"], "--window 'abc,def'"),
-    (["detectability", str(PAPER_MODEL), "--scale", "ka=1e308"], "--scale ka=1e308: state-space matrix"),
+    (["detectability", str(PAPER_MODEL), "--scale", "ka=1e308"],
+     "--scale ka=1e+308: ka = inf (nominal 7.5 x 1e+308) is not a finite number"),
     (["simulate", str(PAPER_MODEL), "--parameter", "ka=1_0"], "ka='1_0'"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
@@ -525,3 +526,68 @@ def test_max_simulations_must_be_a_finite_positive_number(tmp_path, capsys, valu
     code, _, err = run_cli(capsys, "run", DATA / "tiny.yaml", "--quick", "--out", tmp_path / "o",
                            "--max-simulations", value)
     assert code == 2 and "--max-simulations" in err and not (tmp_path / "o").exists(), err
+
+
+#: A fault-free scenario of the paper's linear model, in its kernel's names (what `wcopt run tiny.yaml` records).
+LINEAR_WITNESS = {"parameters": {"alpha": 0.2, "beta": 0.2, "command_amplitude": -5.0, "command_code": 1.0,
+                                 "command_onset_s": 1.0, "gamma": 0.2, "ka": 5.625, "noise_scale": 0.0},
+                  "seed": 1, "duration_s": 12.0, "window_s": [float("nan"), float("nan")]}
+
+
+def _linear_witness_file(tmp_path, name="w.yaml", keep_hash=False, **edit):
+    """The golden thresholds file with r1's J^f witness made a paper_linear scenario (edited by ``edit``), and
+    no model hash (so that the linear model may replay it)."""
+    import yaml
+    d = yaml.safe_load(GOLDEN.read_text())
+    if not keep_hash:
+        del d["provenance"]["model"]["sha256"]
+    scenario = {**LINEAR_WITNESS, "parameters": dict(LINEAR_WITNESS["parameters"])}
+    for key, value in edit.items():
+        if key in scenario:
+            scenario[key] = value
+        elif value is None:
+            del scenario["parameters"][key]
+        else:
+            scenario["parameters"][key] = value
+    d["residuals"]["r1"]["witness_false"]["scenario"] = scenario
+    d["residuals"]["r2"]["witness_detect"] = None
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(d, sort_keys=False))
+    return p
+
+
+def test_a_linear_witness_file_replays(tmp_path, capsys):
+    p = _linear_witness_file(tmp_path)
+    code, out, err = run_cli(capsys, "simulate", PAPER_MODEL, "--witness", f"{p}:r1:false")
+    assert code == 1 and "DIFFERENT" in out and not err, err     # a replay (of another value): not an error
+
+
+@pytest.mark.parametrize("edit,side,message", [
+    ({"bogus": 1.0}, "r1:false", "witness_false.scenario: unknown model parameter 'bogus'"),
+    ({"command_code": 7.0}, "r1:false", "witness_false.scenario: command_code = 7: unknown command code"),
+    ({"duration_s": 1e12}, "r1:false", "witness_false.scenario: duration_s 1e+12 s: 100,000,000,000,001 frames"),
+    ({"duration_s": 0.001}, "r1:false", "witness_false.scenario: duration_s 0.001 must be finite and span"),
+    ({"ka": 1e300}, "r1:false", "witness_false.scenario: the simulation diverged"),
+    ({}, "r2:detect", "residuals.r2.witness_detect: none (no fault to detect)"),
+])
+def test_a_witness_error_names_its_file_and_field(tmp_path, capsys, edit, side, message):
+    p = _linear_witness_file(tmp_path, **edit)
+    code, out, err = run_cli(capsys, "simulate", PAPER_MODEL, "--witness", f"{p}:{side}")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and str(p) in lines[0] and message in lines[0], lines
+    if side.startswith("r1"):
+        assert lines[0].startswith(f"wcopt: error: {p}: residuals.r1.witness_false.scenario: ")
+
+
+def test_an_unknown_witness_residual_or_another_model_names_the_thresholds_file(tmp_path, capsys):
+    p = _linear_witness_file(tmp_path)
+    code, _, err = run_cli(capsys, "simulate", PAPER_MODEL, "--witness", f"{p}:r9:false")
+    assert code == 2 and err.strip().splitlines() == [f"wcopt: error: --witness '{p}:r9:false': {p}: no residual "
+                                                      f"'r9'; residuals are {['r' + str(j) for j in range(1, 8)]}"]
+    code, _, err = run_cli(capsys, "simulate", VALVE, "--witness", f"{p}:r1:false")    # residuals rA, rB, rC
+    assert code == 2 and err.strip().splitlines() == [f"wcopt: error: {p}: residuals.r1.witness_false: not a "
+                                                      f"residual of {VALVE} (it has rA, rB, rC)"]
+    p = _linear_witness_file(tmp_path, "hashed.yaml", keep_hash=True)
+    code, _, err = run_cli(capsys, "simulate", PAPER_MODEL, "--witness", f"{p}:r1:false")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "not the model of this witness" in lines[0] and str(p) in lines[0]

@@ -111,7 +111,7 @@ def test_bad_input(model):
         detectability(model, variants=[{"ka": 1e-300}])
     with pytest.raises(SpecError, match=r"ka = 11.250000000000002 .* bounds \[3.75, 11.25\]"):
         detectability(model, variants=[{"ka": 1.5000000000000002}])
-    with pytest.raises(SpecError, match=r"ka = inf .* bounds"):
+    with pytest.raises(SpecError, match=r"ka = inf .* is not a finite number"):
         detectability(model, variants=[{"ka": 1e308}])
     with pytest.raises(SpecError, match="onset"):
         detectability(model, duration_s=1.0, onset_s=2.0)
@@ -166,6 +166,20 @@ def test_cli_refuses_the_scaled_value_that_simulate_refuses(capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "outside the model's bounds [3.75, 11.25] mm/s/mA" in err[0], (argv, err)
         assert err[0].count("wcopt: error:") == 1 and err[0].count("--scale") <= 1
+
+
+def test_a_scale_that_makes_an_unbounded_plant_non_finite_names_the_flag(tmp_path, capsys):
+    """A model without bounds: the factor passes the bounds check, the plant it makes is refused by --scale."""
+    p = tmp_path / "unbounded.py"
+    p.write_text("import dataclasses, importlib.util\n"
+                 f"spec = importlib.util.spec_from_file_location('paper_base', {str(MODEL)!r})\n"
+                 "base = importlib.util.module_from_spec(spec)\nspec.loader.exec_module(base)\n\n"
+                 "def build():\n    return dataclasses.replace(base.build(), parameter_bounds={})\n")
+    for factor, needle in (("1e308", "ka = inf (nominal 7.5 x 1e+308) is not a finite number"),
+                           ("1e300", "simulation diverged")):
+        assert main(["detectability", str(p), "--scale", f"ka={factor}"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("wcopt: error: --scale ka=") and needle in err[0], err
 
 
 def test_table_columns_never_run_together(nominal):

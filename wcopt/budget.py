@@ -90,7 +90,8 @@ def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> No
                         "or noise.realizations, or raise the limit (WCOPT_MAX_MEMORY_GIB)")
 
 
-def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scenarios: int = 1) -> int:
+def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scenarios: int = 1,
+                       flag: str = "--duration") -> int:
     """Frames of a horizon whose traces fit the memory budget; one SpecError line otherwise.
 
     Parameters
@@ -101,14 +102,16 @@ def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scena
         Time series kept per scenario (residuals, theta, inputs...).
     n_scenarios : int
         Scenarios in the batch.
+    flag : str
+        Where the horizon came from, for the message (an option, or a file's field).
     """
     if not (math.isfinite(duration_s) and duration_s > 0):
-        raise SpecError(f"--duration {duration_s!r}: must be a finite number > 0 [s]")
+        raise SpecError(f"{flag} {duration_s!r}: must be a finite number > 0 [s]")
     frames = math.floor(duration_s / frame_s) + 1
     need = frames * n_series * n_scenarios * 8 * 2
     limit = env_limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
     if need > limit * 2**30:
-        raise SpecError(f"--duration {duration_s:g} s: {frames:,} frames of {frame_s:g} s would need about "
+        raise SpecError(f"{flag} {duration_s:g} s: {frames:,} frames of {frame_s:g} s would need about "
                         f"{need / 2**30:,.1f} GiB of traces, more than the limit of {limit:g} GiB "
                         "(WCOPT_MAX_MEMORY_GIB)")
     return frames

@@ -224,21 +224,41 @@ def _witness_scenario(ref: str):
     try:
         res = ts.residual(parts[1])
     except KeyError as exc:
-        raise SpecError(f"--witness: {exc.args[0]}") from None
+        raise SpecError(f"--witness {ref!r}: {parts[0]}: {exc.args[0]}") from None
     w = res.witness_false if parts[2] == "false" else res.witness_detect
     if w is None:
-        raise SpecError(f"--witness: {parts[1]} has no {parts[2]} witness (no fault to detect)")
+        raise SpecError(f"--witness {ref!r}: {_witness_field(ref)}: none (no fault to detect)")
     return w, ts
 
 
-def _check_witness_model(ref: str, ts) -> None:
+def _witness_field(ref: str) -> str:
+    """``FILE: residuals.RESIDUAL.witness_SIDE`` of a ``--witness FILE:RESIDUAL:SIDE``."""
+    path, name, side = ref.rsplit(":", 2)
+    return f"{path}: residuals.{name}.witness_{side}"
+
+
+@contextlib.contextmanager
+def _naming_witness(ref: str | None):
+    """An error while a witness is checked or replayed names its thresholds file and field (none without one)."""
+    try:
+        yield
+    except WcoptError as exc:
+        text = str(exc)
+        if ref is None or text.startswith(ref.rsplit(":", 2)[0]):
+            raise
+        text = re.sub(r"^scenario 0: ", "", text)         # the one scenario of the batch
+        raise type(exc)(f"{_witness_field(ref)}.scenario: {text}") from None
+
+
+def _check_witness_model(ref: str, ts, thresholds: str = "") -> None:
     """Refuse to replay a witness on a model other than the run's (by the hash of its files)."""
     from .model import bundle_sha, model_bundle, parse_model_ref
     recorded = ts.provenance.get("model", {}).get("sha256")
     path, _ = parse_model_ref(ref)
     if recorded and path.is_file() and bundle_sha(model_bundle(path)) != recorded:
         raise SpecError(f"{path}: not the model of this witness (its files hash to another value than the "
-                        f"{str(recorded)[:12]} recorded in the thresholds file): a replay would not be the run's")
+                        f"{str(recorded)[:12]} recorded in the thresholds file {thresholds}): a replay would not "
+                        "be the run's")
 
 
 def _cmd_simulate(args) -> int:
@@ -251,7 +271,10 @@ def _cmd_simulate(args) -> int:
     S = np.array(model.designed)
     if args.witness:
         witness, ts = _witness_scenario(args.witness)
-        _check_witness_model(args.model, ts)
+        _check_witness_model(args.model, ts, args.witness.rsplit(":", 2)[0])
+        if args.witness.rsplit(":", 2)[1] not in model.residuals:     # a file without a model hash
+            raise SpecError(f"{_witness_field(args.witness)}: not a residual of {args.model} (it has "
+                            f"{', '.join(model.residuals)})")
         scenario, S = witness.scenario, np.array(ts.designed)   # isolate with the campaign's S-bar
         th = ts.thresholds if all(math.isfinite(x) for x in ts.thresholds) else model.thresholds
     else:
@@ -259,10 +282,12 @@ def _cmd_simulate(args) -> int:
         th = _thresholds_arg(args.thresholds, len(model.residuals), model.thresholds, model.residuals,
                              model.residual_units)
     from .budget import check_trace_memory
-    check_trace_memory(scenario.duration_s, model.frame_s, 3 * len(model.residuals) + 8)
-    out = model.simulator().run(model.parameters([dict(scenario.parameters)]), [scenario.seed],
-                                scenario.duration_s, window_s=[list(scenario.window_s)], thresholds=th,
-                                traces=True)
+    with _naming_witness(args.witness):
+        check_trace_memory(scenario.duration_s, model.frame_s, 3 * len(model.residuals) + 8,
+                           flag="duration_s" if witness is not None else "--duration")
+        out = model.simulator().run(model.parameters([dict(scenario.parameters)]), [scenario.seed],
+                                    scenario.duration_s, window_s=[list(scenario.window_s)], thresholds=th,
+                                    traces=True)
     fired_mask = np.isfinite(out.first_fire_s[0])
     names = model.residuals
     res = {
@@ -291,8 +316,9 @@ def _cmd_simulate(args) -> int:
                           "replayed": got, "identical": same}
     if res["diverged"]:
         from .errors import SimulationError
-        raise SimulationError(f"the simulation diverged (a state left the model's envelope): scenario "
-                              f"{scenario.describe()}")
+        with _naming_witness(args.witness):
+            raise SimulationError(f"the simulation diverged (a state left the model's envelope): scenario "
+                                  f"{scenario.describe()}")
     if args.json:
         _emit_json(res)
         return 0 if same else 1

@@ -216,8 +216,10 @@ def _check_scaled(model: LinearModel, name: str, factor: float) -> None:
         return
     unit = model.parameter_units.get(name, "")
     shown_factor, shown, lo, hi = distinct_numbers(factor, value, lower, upper)
-    raise SpecError(f"--scale {name}={shown_factor}: {name} = {shown} (nominal {nominal:g} x {shown_factor}) is "
-                    f"outside the model's bounds [{lo}, {hi}]" + ("" if unit in ("", "-") else f" {unit}"))
+    where = f"--scale {name}={shown_factor}: {name} = {shown} (nominal {nominal:g} x {shown_factor})"
+    if not math.isfinite(value):
+        raise SpecError(f"{where} is not a finite number")
+    raise SpecError(f"{where} is outside the model's bounds [{lo}, {hi}]" + ("" if unit in ("", "-") else f" {unit}"))
 
 
 def _isolated_spans(a_min, S, faults, name) -> list:
