@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -225,21 +226,41 @@ def _witness_scenario(ref: str):
     try:
         res = ts.residual(parts[1])
     except KeyError as exc:
-        raise SpecError(f"--witness: {exc.args[0]}") from None
+        raise SpecError(f"--witness {ref!r}: {parts[0]}: {exc.args[0]}") from None
     w = res.witness_false if parts[2] == "false" else res.witness_detect
     if w is None:
-        raise SpecError(f"--witness: {parts[1]} has no {parts[2]} witness (no fault to detect)")
+        raise SpecError(f"--witness {ref!r}: {_witness_field(ref)}: none (no fault to detect)")
     return w, ts
 
 
-def _check_witness_model(ref: str, ts) -> None:
+def _witness_field(ref: str) -> str:
+    """``FILE: residuals.RESIDUAL.witness_SIDE`` of a ``--witness FILE:RESIDUAL:SIDE``."""
+    path, name, side = ref.rsplit(":", 2)
+    return f"{path}: residuals.{name}.witness_{side}"
+
+
+@contextlib.contextmanager
+def _naming_witness(ref: str | None):
+    """An error while a witness is checked or replayed names its thresholds file and field (none without one)."""
+    try:
+        yield
+    except WcoptError as exc:
+        text = str(exc)
+        if ref is None or text.startswith(ref.rsplit(":", 2)[0]):
+            raise
+        text = re.sub(r"^scenario 0: ", "", text)         # the one scenario of the batch
+        raise type(exc)(f"{_witness_field(ref)}.scenario: {text}") from None
+
+
+def _check_witness_model(ref: str, ts, thresholds: str = "") -> None:
     """Refuse to replay a witness on a model other than the run's (by the hash of its files)."""
     from .model import bundle_sha, model_bundle, parse_model_ref
     recorded = ts.provenance.get("model", {}).get("sha256")
     path, _ = parse_model_ref(ref)
     if recorded and path.is_file() and bundle_sha(model_bundle(path)) != recorded:
         raise SpecError(f"{path}: not the model of this witness (its files hash to another value than the "
-                        f"{str(recorded)[:12]} recorded in the thresholds file): a replay would not be the run's")
+                        f"{str(recorded)[:12]} recorded in the thresholds file {thresholds}): a replay would not "
+                        "be the run's")
 
 
 def _cmd_simulate(args) -> int:
@@ -252,7 +273,10 @@ def _cmd_simulate(args) -> int:
     S = np.array(model.designed)
     if args.witness:
         witness, ts = _witness_scenario(args.witness)
-        _check_witness_model(args.model, ts)
+        _check_witness_model(args.model, ts, args.witness.rsplit(":", 2)[0])
+        if args.witness.rsplit(":", 2)[1] not in model.residuals:     # a file without a model hash
+            raise SpecError(f"{_witness_field(args.witness)}: not a residual of {args.model} (it has "
+                            f"{', '.join(model.residuals)})")
         scenario, S = witness.scenario, np.array(ts.designed)   # isolate with the campaign's S-bar
         th = ts.thresholds if all(math.isfinite(x) for x in ts.thresholds) else model.thresholds
     else:
@@ -260,10 +284,12 @@ def _cmd_simulate(args) -> int:
         th = _thresholds_arg(args.thresholds, len(model.residuals), model.thresholds, model.residuals,
                              model.residual_units)
     from .budget import check_trace_memory
-    check_trace_memory(scenario.duration_s, model.frame_s, 3 * len(model.residuals) + 8)
-    out = model.simulator().run(model.parameters([dict(scenario.parameters)]), [scenario.seed],
-                                scenario.duration_s, window_s=[list(scenario.window_s)], thresholds=th,
-                                traces=True)
+    with _naming_witness(args.witness):
+        check_trace_memory(scenario.duration_s, model.frame_s, 3 * len(model.residuals) + 8,
+                           flag="duration_s" if witness is not None else "--duration")
+        out = model.simulator().run(model.parameters([dict(scenario.parameters)]), [scenario.seed],
+                                    scenario.duration_s, window_s=[list(scenario.window_s)], thresholds=th,
+                                    traces=True)
     fired_mask = np.isfinite(out.first_fire_s[0])
     names = model.residuals
     res = {
@@ -292,8 +318,9 @@ def _cmd_simulate(args) -> int:
                           "replayed": got, "identical": same}
     if res["diverged"]:
         from .errors import SimulationError
-        raise SimulationError(f"the simulation diverged (a state left the model's envelope): scenario "
-                              f"{scenario.describe()}")
+        with _naming_witness(args.witness):
+            raise SimulationError(f"the simulation diverged (a state left the model's envelope): scenario "
+                                  f"{scenario.describe()}")
     if args.json:
         _emit_json(res)
         return 0 if same else 1
@@ -411,7 +438,7 @@ def _cmd_detectability(args) -> int:
     try:
         d = detectability(model, thresholds, variants=variants, duration_s=args.duration)
     except WcoptError as exc:       # a plant that the scale factors make non-finite: name the flag
-        if not args.scale:
+        if not args.scale or str(exc).startswith("--scale"):
             raise
         raise SpecError(f"--scale {' '.join(args.scale)}: {exc}") from None
     if args.json:
@@ -476,8 +503,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse, with a usage error as one ``wcopt: error:`` line (exit 2) like every other error."""
 
     def error(self, message: str):
-        from .untrusted import printable
-        print(f"wcopt: error: {self.prog}: {printable(message)} (see {self.prog} --help)", file=sys.stderr)
+        _error(f"{self.prog}: {message} (see {self.prog} --help)")     # "wcopt: ..." is not said twice
         raise _UsageExit(2)
 
     def exit(self, status=0, message=None):
@@ -763,11 +789,16 @@ def _failed(exc: BaseException, interrupted: list) -> int:
     return 2
 
 
+#: What ``_error`` prints itself: a message that already begins so is not prefixed twice.
+_WCOPT_PREFIX = re.compile(r"^(?:wcopt:\s*(?:error:\s*)?)+")
+
+
 def _error(text: str) -> None:
     """Print ``text`` as one ``wcopt: error:`` line, control characters made visible."""
     from .untrusted import printable     # names and units from files never reach the terminal raw
     lines = [" ".join(x.split()) for x in text.splitlines() if x.strip()] or ["error"]
     line = lines[0] + (f" (and: {'; '.join(lines[1:])})" if len(lines) > 1 else "")
+    line = _WCOPT_PREFIX.sub("", line) or "error"    # a message that already starts "wcopt: (error:)"
     print(f"wcopt: error: {printable(line)[:2000]}", file=sys.stderr)
 
 
