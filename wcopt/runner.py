@@ -18,17 +18,23 @@ is the same for every runner.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
+import sys
+import tempfile
 import threading
 import time
+import warnings
 
 from .errors import SimulationError, SpecError, WcoptError
 from .model import bundle_sha, load_model
 from .scenarios import expand
 from .search import run_points, solve_family
 
-__all__ = ["check_backend", "probe_scheduler", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner"]
+__all__ = ["check_backend", "probe_scheduler", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner",
+           "WORKER_TIMEOUT_S", "WorkerWatch", "quiet_machinery"]
 
 
 def check_backend(workers: int, backend: str | None, scheduler: str | None) -> str:
@@ -208,10 +214,250 @@ def _end_with_parent(poll_s: float = 1.0) -> None:
     _WATCHING[0].start()
 
 
-def _loky_task(fn, spec, item, driver_pid: int):
-    if os.getpid() != driver_pid:     # joblib runs n_jobs=1 in the driver itself
-        _end_with_parent()
-    return fn(spec, item)
+def _loky_task(fn, spec, item, driver_pid: int, busy_dir: str | None = None):
+    if os.getpid() == driver_pid:     # joblib runs n_jobs=1 in the driver itself
+        return fn(spec, item)
+    _end_with_parent()
+    if busy_dir is None:
+        return fn(spec, item)
+    marker = os.path.join(busy_dir, str(os.getpid()))
+    open(marker, "w").close()     # the driver watches this worker while the marker is there
+    try:
+        return fn(spec, item)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(marker)
+
+
+#: Seconds a busy worker may show no sign of life before the run ends (WCOPT_WORKER_TIMEOUT overrides).
+WORKER_TIMEOUT_S = 300.0
+
+
+def _proc_stat(pid: int) -> tuple[str, int] | None:
+    """(state letter, CPU ticks of the process and its children) from ``/proc``; None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    # fields[0] is the state; utime, stime, cutime, cstime are fields 14-17 of stat(5)
+    return fields[0].decode(), sum(int(v) for v in fields[11:15])
+
+
+def _descendants(pid: int) -> list[int]:
+    """Pids of the live children of ``pid``, recursively (``/proc/PID/task/*/children``)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            tasks = os.listdir(f"/proc/{p}/task")
+        except OSError:
+            continue
+        for t in tasks:
+            try:
+                with open(f"/proc/{p}/task/{t}/children") as f:
+                    kids = [int(c) for c in f.read().split()]
+            except (OSError, ValueError):
+                continue
+            out += kids
+            todo += kids
+    return out
+
+
+def _sign_of_life(pid: int) -> tuple | None:
+    """What changes while ``pid`` works: its CPU ticks and its children's (a compiler it waits for)."""
+    own = _proc_stat(pid)
+    if own is None:
+        return None
+    kids = tuple((c, st[1]) for c in _descendants(pid) if (st := _proc_stat(c)) is not None)
+    return own[1], kids
+
+
+class WorkerWatch:
+    """A daemon thread that ends a local worker which has stopped answering.
+
+    A worker holds a marker file (its pid) in :attr:`busy_dir` while it runs
+    a task. Every second the thread reads each busy worker's CPU time (and
+    that of the processes it started) from ``/proc``: a worker whose time has
+    not moved for ``timeout_s`` (stopped by SIGSTOP, or blocked for good) is
+    ended with SIGKILL, and :attr:`stalled` says which and why, so the
+    driver can turn the broken pool into one line. Linux only; elsewhere
+    nothing is watched.
+
+    Parameters
+    ----------
+    backend : str
+        The runner's name, for the message.
+    timeout_s : float, optional
+        Seconds without a sign of life (default :data:`WORKER_TIMEOUT_S`,
+        or ``$WCOPT_WORKER_TIMEOUT``).
+    poll_s : float
+        Seconds between two looks.
+    """
+
+    def __init__(self, backend: str, timeout_s: float | None = None, poll_s: float = 1.0):
+        if timeout_s is None:
+            from .budget import env_limit
+            timeout_s = env_limit("WCOPT_WORKER_TIMEOUT", WORKER_TIMEOUT_S)
+        self.backend, self.timeout_s, self.poll_s = backend, timeout_s, min(poll_s, timeout_s / 4)
+        self.stalled: str | None = None
+        self._tmp = tempfile.TemporaryDirectory(prefix="wcopt-workers-")
+        self.busy_dir = self._tmp.name
+        self._stop = threading.Event()
+        self._thread = None
+        if os.path.isdir("/proc/self/task"):
+            self._thread = threading.Thread(target=self._watch, name="wcopt-worker-watch", daemon=True)
+            self._thread.start()
+
+    def _watch(self) -> None:
+        seen: dict = {}      # pid -> (last sign of life, when it last changed)
+        while not self._stop.wait(self.poll_s):
+            now = time.monotonic()
+            try:
+                busy = {int(n) for n in os.listdir(self.busy_dir) if n.isdigit()}
+            except OSError:
+                return
+            seen = {p: v for p, v in seen.items() if p in busy}
+            for pid in sorted(busy):
+                life = _sign_of_life(pid)
+                if life is None:
+                    continue      # gone: the pool reports a dead worker itself
+                if pid not in seen or seen[pid][0] != life:
+                    seen[pid] = (life, now)
+                elif now - seen[pid][1] >= self.timeout_s:
+                    self._end(pid)
+                    return
+
+    def _end(self, pid: int) -> None:
+        st = _proc_stat(pid)
+        how = "stopped" if st and st[0] in "Tt" else "no CPU time used"
+        self.stalled = (f"{self.backend} worker pid {pid} has not answered for {self.timeout_s:g} s ({how}; "
+                        f"WCOPT_WORKER_TIMEOUT={self.timeout_s:g}): the run ends here; every family that "
+                        "finished is in the store, and the same command resumes the run")
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+
+    def close(self) -> None:
+        """Stop watching and remove the marker folder."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        self._tmp.cleanup()
+
+
+def _watched(watch: WorkerWatch, results):
+    """Yield from ``results``; once ``watch`` has ended a worker, its one line instead of the pool's error."""
+    try:
+        yield from results
+    except Exception:
+        if watch.stalled:
+            raise SimulationError(watch.stalled) from None
+        raise
+
+
+#: Where joblib's and dask's own code lives, by the name a warning line gives it.
+_MACHINERY = (("joblib", ("/joblib/", "/loky/")), ("dask", ("/distributed/", "/dask/")))
+
+#: Prefixed to the code of loky's resource tracker process: it prints nothing (its driver's warning
+#: says that it died and was relaunched; a relaunched tracker then meets names it never saw).
+_QUIET_TRACKER = "import sys, warnings; sys.excepthook = lambda *a: None; warnings.simplefilter('ignore'); "
+
+
+def _source(filename: str) -> str | None:
+    """``joblib`` or ``dask`` if ``filename`` is their code, else None."""
+    path = filename.replace(os.sep, "/")
+    return next((name for name, parts in _MACHINERY if any(p in path for p in parts)), None)
+
+
+class _OneLine:
+    """At most one ``wcopt: warning:`` line per source for what joblib's or dask's machinery says."""
+
+    def __init__(self):
+        self.said: set = set()
+        self.lock = threading.Lock()
+
+    def say(self, source: str, text: str) -> None:
+        with self.lock:
+            if source in self.said:
+                return
+            self.said.add(source)
+        first = " ".join((text.strip().splitlines() or ["(no message)"])[0].split())[:300]
+        with contextlib.suppress(OSError, ValueError):
+            print(f"wcopt: warning: {source}'s own machinery (not the campaign): {first}; the run goes on, "
+                  "more such messages are not shown", file=sys.stderr, flush=True)
+
+
+def _quiet_tracker() -> None:
+    """Make loky's resource tracker process silent (installed once per process)."""
+    try:
+        from joblib.externals.loky.backend import resource_tracker as rt
+    except ImportError:
+        return
+    spawn = rt.spawnv_passfds
+    if getattr(spawn, "_wcopt", False):
+        return
+
+    def quiet_spawn(path, args, passfds):
+        args = list(args)
+        if "-c" in args:
+            i = args.index("-c") + 1
+            args[i] = _QUIET_TRACKER + args[i]
+        return spawn(path, args, passfds)
+
+    quiet_spawn._wcopt = True
+    rt.spawnv_passfds = quiet_spawn
+
+
+@contextlib.contextmanager
+def quiet_machinery():
+    """While joblib or dask run: their warnings, thread tracebacks and error logs become one line.
+
+    A traceback from their own machinery (loky's resource tracker or
+    executor manager thread, distributed's logging) is not about the user's
+    campaign, and the results do not depend on it: it becomes one
+    ``wcopt: warning:`` line per library. Everything else passes through.
+    """
+    _quiet_tracker()
+    out = _OneLine()
+    show, hook = warnings.showwarning, threading.excepthook
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        source = _source(filename)
+        if source is None:
+            return show(message, category, filename, lineno, file, line)
+        out.say(source, f"{category.__name__}: {message}")
+
+    def excepthook(args):
+        tb, source = args.exc_traceback, None
+        while tb is not None:
+            source = _source(tb.tb_frame.f_code.co_filename) or source
+            tb = tb.tb_next
+        if source is None or args.exc_type is SystemExit:
+            return hook(args)
+        out.say(source, f"{args.exc_type.__name__}: {args.exc_value}")
+
+    handler = _LogLine(out)
+    dask_log = logging.getLogger("distributed")
+    warnings.showwarning, threading.excepthook = showwarning, excepthook
+    saved = dask_log.handlers[:], dask_log.propagate
+    dask_log.handlers, dask_log.propagate = [handler], False
+    try:
+        yield
+    finally:
+        warnings.showwarning, threading.excepthook = show, hook
+        dask_log.handlers, dask_log.propagate = saved
+
+
+class _LogLine(logging.Handler):
+    """distributed's log records of level ERROR and above, as one warning line."""
+
+    def __init__(self, out: _OneLine):
+        super().__init__(logging.ERROR)
+        self.out = out
+
+    def emit(self, record) -> None:
+        with contextlib.suppress(Exception):
+            self.out.say("dask", f"{record.name}: {record.getMessage()}")
 
 
 class JoblibRunner:
@@ -227,11 +473,23 @@ class JoblibRunner:
         return self.map(solve_family_task, tasks, ordered=False)
 
     def map(self, fn, items, ordered: bool = True):
-        """``fn(spec, item)`` for every item in the workers; results in item order, or as they come."""
+        """``fn(spec, item)`` for every item in the workers; results in item order, or as they come.
+
+        A worker that shows no sign of life for ``WCOPT_WORKER_TIMEOUT``
+        seconds while it holds a task ends the run in one line
+        (:class:`WorkerWatch`).
+        """
         import joblib
-        run = joblib.Parallel(n_jobs=self.workers, backend="loky",
-                              return_as="generator" if ordered else "generator_unordered")
-        yield from _failures(self.name, run(joblib.delayed(_loky_task)(fn, self.spec, it, os.getpid()) for it in items))
+        watch = WorkerWatch(self.name)
+        try:
+            with quiet_machinery():
+                run = joblib.Parallel(n_jobs=self.workers, backend="loky",
+                                      return_as="generator" if ordered else "generator_unordered")
+                results = run(joblib.delayed(_loky_task)(fn, self.spec, it, os.getpid(), watch.busy_dir)
+                              for it in items)
+                yield from _failures(self.name, _watched(watch, results))
+        finally:
+            watch.close()
 
 
 #: Seconds a dask scheduler has to send its handshake (WCOPT_DASK_HANDSHAKE_S overrides).
@@ -353,7 +611,8 @@ class DaskRunner:
         # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
         # a task that raises is not retried: the error is deterministic, and reported once
         futures = self.client.map(fn, [spec_f] * len(items), items, pure=False)
-        yield from _failures(self.name, (f.result() for f in (futures if ordered else as_completed(futures))))
+        with quiet_machinery():
+            yield from _failures(self.name, (f.result() for f in (futures if ordered else as_completed(futures))))
 
     def close(self) -> None:
         """Close the client and the LocalCluster this runner started."""
