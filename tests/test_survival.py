@@ -700,9 +700,9 @@ def test_signal_at_a_random_moment_then_resume(reference, tmp_path, sig, example
 # ============================================================================ 3. a full disk
 
 FILLER = r'''
-import os, re, sqlite3, sys, time
-mnt, out, mode, arg, delay, marker = sys.argv[1:7]
-arg, delay = int(arg), float(delay)
+import json, os, re, signal, sqlite3, sys, time
+mnt, out, mode, arg, delay, marker, victim = sys.argv[1:8]
+arg, delay, victim = int(arg), float(delay), int(victim)
 
 def ready():
     if mode == "now":
@@ -730,28 +730,61 @@ while not ready():
         sys.exit(3)
     time.sleep(0.002)
 time.sleep(delay)
-with open(marker, "w") as f:      # on the real disk: the filling starts now
-    f.write("%.6f\n" % time.time())
-fd = os.open(os.path.join(mnt, "fill"), os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
-chunk = 1 << 20
-while chunk >= 256:
+
+def state(pid):
     try:
-        os.write(fd, b"\0" * chunk)
-    except OSError:
-        chunk //= 2
-os.close(fd)
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "gone"
+
+# the fault is one moment: the victim is stopped while the disk fills, so what it wrote before the
+# disk was full is exactly what the folder holds now
+alive = False
+if victim:
+    try:
+        os.kill(victim, signal.SIGSTOP)
+        alive = True
+    except ProcessLookupError:
+        pass
+try:
+    stop_by = time.monotonic() + 30
+    while alive and state(victim) not in ("T", "t", "Z", "X", "gone") and time.monotonic() < stop_by:
+        time.sleep(0.001)
+    alive = alive and state(victim) in ("T", "t")
+    files = {}
+    for name in os.listdir(out) if os.path.isdir(out) else ():
+        st = os.stat(os.path.join(out, name))
+        files[name] = [st.st_size, st.st_mtime_ns]
+    with open(marker, "w") as f:      # on the real disk: the filling starts now
+        json.dump({"t": time.time(), "victim_alive": alive, "files": files}, f)
+    fd = os.open(os.path.join(mnt, "fill"), os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
+    chunk = 1 << 20
+    while chunk >= 256:
+        try:
+            os.write(fd, b"\0" * chunk)
+        except OSError:
+            chunk //= 2
+    os.close(fd)
+finally:
+    if alive:
+        os.kill(victim, signal.SIGCONT)
 '''
 
 SMALL_DISK = r'''
 mount -t tmpfs -o "size=$SURV_SIZE" tmpfs "$SURV_MNT" || exit 97
 if [ -n "$SURV_PRELOAD" ]; then cp -a "$SURV_PRELOAD" "$SURV_MNT/out" || exit 98; fi
 if [ "$SURV_MODE" = now ]; then
-  "$SURV_PY" "$SURV_FILLER" "$SURV_MNT" "$SURV_MNT/out" now 0 0 "$SURV_REAL/filled" || exit 96
-elif [ -n "$SURV_MODE" ]; then
-  "$SURV_PY" "$SURV_FILLER" "$SURV_MNT" "$SURV_MNT/out" "$SURV_MODE" "$SURV_ARG" "$SURV_DELAY" "$SURV_REAL/filled" &
+  "$SURV_PY" "$SURV_FILLER" "$SURV_MNT" "$SURV_MNT/out" now 0 0 "$SURV_REAL/filled" 0 || exit 96
+fi
+"$SURV_PY" -m wcopt.cli run "$SURV_CAMPAIGN" --out "$SURV_MNT/out" $SURV_ARGS >"$SURV_REAL/stdout" 2>"$SURV_REAL/stderr" &
+victim=$!
+if [ -n "$SURV_MODE" ] && [ "$SURV_MODE" != now ]; then
+  "$SURV_PY" "$SURV_FILLER" "$SURV_MNT" "$SURV_MNT/out" "$SURV_MODE" "$SURV_ARG" "$SURV_DELAY" "$SURV_REAL/filled" \
+    "$victim" &
   filler=$!
 fi
-"$SURV_PY" -m wcopt.cli run "$SURV_CAMPAIGN" --out "$SURV_MNT/out" $SURV_ARGS >"$SURV_REAL/stdout" 2>"$SURV_REAL/stderr"
+wait "$victim"
 echo $? >"$SURV_REAL/rc"
 if [ -n "${filler:-}" ]; then kill "$filler" 2>/dev/null; wait "$filler" 2>/dev/null; fi
 rm -f "$SURV_MNT/fill"
@@ -767,6 +800,29 @@ class DiskRun:
     filled: bool          # the helper filled the disk (always true for a small tmpfs)
     out: Path             # the folder, copied out of the namespace (may not exist)
     watch_problems: list
+    fault: dict | None = None   # the helper's note: the folder's files (size, mtime) when the disk filled
+
+
+#: What a run writes as its results (the store's files and run.log are checked otherwise).
+_OUTPUTS = ("thresholds.yaml", "run.json", "subproblems.json", "report.md", "report.html")
+
+
+def _written_after_the_fault(d: DiskRun) -> list[str]:
+    """Output files of ``d.out`` that are new or changed since the helper filled the disk.
+
+    The victim was stopped while the disk filled, so the helper's list of files is what had been
+    written before the fault; a file written after it was written on a full disk.
+    """
+    if d.fault is None or not d.out.exists():
+        return []        # the disk was never filled during the run (its helper came too late, or not at all)
+    before = d.fault["files"]
+    changed = []
+    for p in sorted(d.out.iterdir()):
+        if p.name in _OUTPUTS or p.suffix == ".png":
+            st = p.stat()
+            if before.get(p.name) != [st.st_size, st.st_mtime_ns]:
+                changed.append(p.name)
+    return changed
 
 
 def _run_on_small_disk(tmp_path: Path, *, size: str, mode: str = "", arg: int = 0, delay: float = 0.0,
@@ -800,8 +856,9 @@ def _run_on_small_disk(tmp_path: Path, *, size: str, mode: str = "", arg: int = 
     assert proc.returncode == 0, f"the namespace script failed ({proc.returncode}): {se.strip()}"
     assert not any(mnt.iterdir()), "the tmpfs was visible outside its namespace"
     stderr = (real / "stderr").read_text(errors="replace").replace(str(mnt), "<tmpfs>")   # no words from paths
-    return DiskRun(int((real / "rc").read_text()), stderr,
-                   (real / "filled").exists(), real / "out", list(watcher.problems))
+    note = (real / "filled").read_text() if (real / "filled").exists() else ""
+    return DiskRun(int((real / "rc").read_text()), stderr, (real / "filled").exists(), real / "out",
+                   list(watcher.problems), json.loads(note) if note.strip() else None)
 
 
 def _intact_store(out: Path) -> int | None:
@@ -855,8 +912,10 @@ def test_full_disk_at_a_random_point_then_resume(reference, small_disk, tmp_path
     print(note)
     assert d.watch_problems == [], d.watch_problems
     assert "Traceback" not in d.stderr, d.stderr
-    if d.rc == 0:
-        assert phase == "outputs", f"the run succeeded on a full disk: {note}"
+    if d.rc == 0:     # only if the disk filled after the run's last write (then the results must be the reference's)
+        assert phase != "create", f"the run succeeded on a disk too small for its store: {note}"
+        written = _written_after_the_fault(d)
+        assert not written, f"the run succeeded on a full disk: {note}; written after the disk was full: {written}"
         assert lines == []
     else:
         assert d.filled or phase == "create", "the run failed before the disk was filled"
