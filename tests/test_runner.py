@@ -1,5 +1,7 @@
 """Runners: a dask address that is not a scheduler, and loky workers that end with their driver."""
 
+import contextlib
+import glob
 import os
 import signal
 import socket
@@ -138,3 +140,144 @@ def test_loky_workers_end_when_their_driver_is_killed(tmp_path):
 def test_check_backend_refuses_a_scheduler_without_dask():
     with pytest.raises(SpecError, match="needs --backend dask"):
         check_backend(1, "joblib", "tcp://127.0.0.1:1")
+
+
+# ---------------------------------------------------------------- workers that stop answering, joblib's noise
+
+TINY = os.path.join(os.path.dirname(__file__), "data", "tiny.yaml")    # linear, 4 families; --quick: seconds
+WORKER_TIMEOUT_S = 5
+
+
+def _run_argv(out) -> list:
+    return [sys.executable, "-m", "wcopt.cli", "run", TINY, "--out", str(out), "--workers", "2",
+            "--quick", "--quiet", "--no-report"]
+
+
+def _state(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "gone"
+
+
+def _thresholds(out) -> dict:
+    import yaml
+    return yaml.safe_load((out / "thresholds.yaml").read_text())["residuals"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "out"
+    p = subprocess.run(_run_argv(out), capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return _thresholds(out)
+
+
+def _stop_a_busy_worker(proc, tmp: str, deadline_s: float = 240) -> int:
+    """SIGSTOP a worker while it holds a task (its marker is there once it is stopped); its pid."""
+    deadline = time.monotonic() + deadline_s
+    while proc.poll() is None and time.monotonic() < deadline:
+        for marker in glob.glob(os.path.join(tmp, "wcopt-workers-*", "*")):
+            pid = int(os.path.basename(marker))
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGSTOP)
+                while _state(pid) not in ("T", "t", "Z", "gone"):
+                    time.sleep(0.005)
+                if os.path.exists(marker):     # stopped inside its task: it holds a family
+                    return pid
+                os.kill(pid, signal.SIGCONT)   # it had just finished: let it go, try the next one
+        time.sleep(0.005)
+    pytest.fail("no worker was seen inside a task")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_stopped_worker_is_named_and_the_run_resumes(tmp_path, uninterrupted):
+    """SIGSTOP a worker inside its family: one line naming its pid and the timeout, exit 2, the store
+    intact, and the same command resumes to the thresholds of an uninterrupted run."""
+    from wcopt.store import EvaluationStore
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, WCOPT_WORKER_TIMEOUT=str(WORKER_TIMEOUT_S), TMPDIR=str(tmp))
+    proc = subprocess.Popen(_run_argv(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        pid = _stop_a_busy_worker(proc, str(tmp))
+        t_stop = time.monotonic()
+        err = proc.communicate(timeout=120)[1]     # bounded: the limit is 5 s
+        waited = time.monotonic() - t_stop
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    lines = err.strip().splitlines()
+    assert proc.returncode == 2, err
+    assert len(lines) == 1 and lines[0].startswith("wcopt: error: "), err
+    assert f"pid {pid}" in lines[0] and f"WCOPT_WORKER_TIMEOUT={WORKER_TIMEOUT_S}" in lines[0] \
+        and "stopped" in lines[0] and "resumes" in lines[0], lines[0]
+    assert WORKER_TIMEOUT_S - 1 <= waited < 120, waited
+    assert _state(pid) in ("gone", "Z"), "the stopped worker was left behind"
+    assert not glob.glob(str(tmp / "wcopt-workers-*")), "the marker folder was left behind"
+    with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
+        assert len(st.done()) < 28, "the run should not have finished"
+    p = subprocess.run(_run_argv(out), capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert _thresholds(out) == uninterrupted
+
+
+def test_worker_timeout_is_checked():
+    from wcopt.runner import WorkerWatch
+    for bad in ("0", "-1", "nan", "soon"):
+        os.environ["WCOPT_WORKER_TIMEOUT"] = bad
+        try:
+            with pytest.raises(SpecError, match="WCOPT_WORKER_TIMEOUT"):
+                WorkerWatch("joblib")
+        finally:
+            del os.environ["WCOPT_WORKER_TIMEOUT"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_resource_tracker_is_one_warning_line(tmp_path, uninterrupted):
+    """SIGKILL loky's resource tracker while the workers run: no traceback, at most one warning line,
+    the same results."""
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.Popen(_run_argv(out), env=dict(os.environ, TMPDIR=str(tmp)), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    killed = None
+    try:
+        deadline = time.monotonic() + 240
+        while killed is None and proc.poll() is None and time.monotonic() < deadline:
+            if glob.glob(str(tmp / "wcopt-workers-*" / "*")):     # a worker holds a task: the tracker is up
+                for pid in os.listdir("/proc"):
+                    if pid.isdigit() and _parent(int(pid)) == proc.pid and "loky.backend.resource_tracker" in \
+                            _cmdline(int(pid)):
+                        os.kill(int(pid), signal.SIGKILL)
+                        killed = int(pid)
+            time.sleep(0.01)
+        err = proc.communicate(timeout=300)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert killed, "loky's resource tracker was not found"
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) <= 1 and all(ln.startswith("wcopt: warning: joblib") for ln in lines), err
+    assert _thresholds(out) == uninterrupted
+
+
+def _parent(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return -1
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
