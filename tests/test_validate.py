@@ -231,8 +231,8 @@ def test_only_a_campaign_the_user_ran_or_names_is_imported(validated, tmp_path):
     res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5")
     assert res.returncode == 2 and not marker.exists()
     assert len(res.stderr.strip().splitlines()) == 1 and "--campaign FILE" in res.stderr and str(evil) in res.stderr
-    res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5", "--campaign", str(CAMPAIGN), "--json")
-    assert res.returncode in (0, 1) and json.loads(res.stdout)["n_scenarios"] == 1, res.stderr
+    res = _cli("validate", str(out), "--epsilon", "0.2", "--beta", "0.5", "--campaign", str(CAMPAIGN), "--json")
+    assert res.returncode in (0, 1) and json.loads(res.stdout)["n_scenarios"] == 4, res.stderr   # one per family at least
 
 
 def test_a_terminal_that_cannot_show_theta_still_gets_the_table(validated, tmp_path):
@@ -241,7 +241,7 @@ def test_a_terminal_that_cannot_show_theta_still_gets_the_table(validated, tmp_p
     import shutil
     out = tmp_path / "copy"
     shutil.copytree(validated[0], out)
-    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "validate", str(out), "--epsilon", "0.5",
+    res = subprocess.run([sys.executable, "-m", "wcopt.cli", "validate", str(out), "--epsilon", "0.2",
                           "--beta", "0.5", "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=600,
                          env=dict(os.environ, PYTHONIOENCODING="ascii"))
     assert res.returncode in (0, 1) and res.stderr == "", res.stderr
@@ -265,5 +265,7 @@ def test_a_file_of_another_run_is_refused(validated, tmp_path, name):
     before = (out / "store.sqlite").read_bytes()
     res = _cli("validate", str(out), "--epsilon", "0.5", "--beta", "0.5", "--campaign", str(CAMPAIGN))
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
-    assert f"{name}: belongs to another run" in res.stderr and "000000000000" in res.stderr
+    why = "provenance.store_hash: 000000000000 is not the hash" if name == "thresholds.yaml" else \
+        "validation.json: belongs to another run (store hash 000000000000"
+    assert why in res.stderr, res.stderr
     assert (out / "store.sqlite").read_bytes() == before
