@@ -631,3 +631,66 @@ def test_a_store_file_that_is_a_hard_link_or_a_fifo_is_refused_untouched(tmp_pat
         assert "\n" not in msg and str(target) in msg and kind in msg, msg
     if before is not None:
         assert outside.read_bytes() == before
+
+
+def _hot_journal(path):
+    """A store switched to a rollback journal, with a writer killed mid-transaction: a hot ``-journal``."""
+    c = sqlite3.connect(path, isolation_level=None)
+    c.execute("PRAGMA journal_mode=DELETE")
+    c.close()
+    code = textwrap.dedent(f"""
+        import os, sqlite3
+        c = sqlite3.connect({str(path)!r}, isolation_level=None)
+        c.execute("PRAGMA cache_size=1")
+        c.execute("BEGIN")
+        c.execute("UPDATE evaluations SET values_json = '[]'")
+        os._exit(0)
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("kind", ["hot", "garbage"])
+def test_a_rollback_journal_next_to_the_store_is_refused_before_sqlite_plays_it_back(path, kind):
+    """wcopt's stores keep a WAL: a planted ``-journal`` would be copied into the store at its first read."""
+    _filled_store(path, n=20)
+    journal = Path(f"{path}-journal")
+    if kind == "hot":
+        _hot_journal(path)
+    else:
+        journal.write_bytes(b"\xd9\xd5\x05\xf9\x20\xa1\x63\xd7" + random.Random(1).randbytes(4096))
+    assert journal.stat().st_size > 0
+    before, planted = digest(path), journal.read_bytes()
+    for ro in (False, True):
+        with pytest.raises(SpecError) as err:
+            EvaluationStore.open(path, HASH, read_only=ro)
+        msg = str(err.value)
+        assert "\n" not in msg and str(journal) in msg and "rollback journal" in msg, msg
+        assert digest(path) == before and journal.read_bytes() == planted
+    journal.unlink()
+    with EvaluationStore.open(path, HASH, read_only=True) as store:    # the store itself is fine
+        assert store.count() == 20
+
+
+@pytest.mark.parametrize("column, value", [
+    ("values_json", "[" * 200_000 + "]" * 200_000),
+    ("extra_json", '{"a":' * 100_000 + "1" + "}" * 100_000),
+    ("x_key", "[" * 200_000 + "]" * 200_000),
+    ("result_json", "[" * 200_000 + "]" * 200_000),
+])
+def test_json_nested_too_deep_for_the_parser_is_one_line_not_a_recursion_error(path, column, value):
+    """A hand-edited row whose JSON nests deeper than Python's parser goes: a corrupt store, in one line."""
+    _filled_store(path, n=5)
+    with EvaluationStore.open(path, HASH) as store:
+        store.mark_done("sp0", {"fun": 1.0})
+    c = sqlite3.connect(path, isolation_level=None)
+    table = "done" if column == "result_json" else "evaluations"
+    c.execute(f"UPDATE {table} SET {column} = ? WHERE rowid = 1", (value,))
+    c.close()
+    with EvaluationStore.open(path, HASH, read_only=True) as store:
+        with pytest.raises(SpecError) as err:
+            store.done() if table == "done" else store.evaluations()
+        msg = str(err.value)
+        assert "\n" not in msg and str(path) in msg and "corrupt" in msg, msg
+        if column == "values_json":
+            with pytest.raises(SpecError, match="corrupt"):
+                store.lookup("sp0", [0.0, 0.0])

@@ -272,6 +272,29 @@ def _check_magic(path: Path) -> None:
                         "point the campaign at another output folder or move the file away")
 
 
+def _check_no_journal(path: Path) -> None:
+    """Refuse a rollback journal next to the store: wcopt never writes one, and SQLite would play it back.
+
+    wcopt's stores keep a write-ahead log from their creation on, so a
+    non-empty ``<path>-journal`` was put there by someone else. SQLite
+    treats it as a hot journal and copies its pages into the store at the
+    first read (a read-only reader fails instead, with "attempt to write a
+    readonly database"): refused before SQLite opens the store, both files
+    left as they are.
+    """
+    journal = Path(f"{path}-journal")
+    try:
+        size = journal.lstat().st_size
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise SpecError(f"cannot read {journal}: {exc.strerror}") from None
+    if size > 0:
+        raise SpecError(f"{journal}: a rollback journal next to evaluation store {path}, which wcopt never writes "
+                        "(its stores keep a write-ahead log); SQLite would copy its pages into the store, so both "
+                        "were left unchanged: remove it if it does not belong there, or use another output folder")
+
+
 #: SQLite messages that say the environment failed (space, permissions, I/O), not the store.
 _ENVIRONMENT = ("disk is full", "disk i/o error", "unable to open database file", "readonly database",
                 "out of memory")
@@ -586,6 +609,7 @@ class EvaluationStore:
             raise ValueError(f"campaign_name must be a str, got {campaign_name!r}")
         for suffix in ("", "-wal", "-shm", "-journal", ".lock"):    # SQLite would write through any of them
             check_output(Path(f"{path}{suffix}"), "a file of the store")   # a link, a hard link, a FIFO...
+        _check_no_journal(path)
         if read_only:
             return cls._open_reader(path, campaign_hash)
         return cls._open_writer(path, campaign_hash, campaign_name, create)
@@ -850,7 +874,7 @@ class EvaluationStore:
             return None
         try:
             return _decode_tree(json.loads(row[0][0]))
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, RecursionError) as exc:
             raise SpecError(f"evaluation store {self._path} is corrupt (values of {subproblem_id}: "
                             f"{exc})") from None
 
@@ -905,7 +929,7 @@ class EvaluationStore:
         rows = self._query("SELECT subproblem_id, result_json FROM done ORDER BY rowid", ())
         try:
             return {sid: json.loads(text) for sid, text in rows}
-        except ValueError as exc:
+        except (ValueError, TypeError, RecursionError) as exc:   # a nesting too deep for the parser, a blob
             raise SpecError(f"evaluation store {self._path} is corrupt (done table: {exc})") from None
 
     def _decode_row(self, r: tuple) -> EvaluationRecord:
@@ -913,7 +937,7 @@ class EvaluationStore:
         try:
             return EvaluationRecord(sid, _decode_point(x_key), _decode_tree(json.loads(values_json)),
                                     int(seed), float(wall), json.loads(extra_json), int(row_id))
-        except (ValueError, TypeError, OverflowError) as exc:
+        except (ValueError, TypeError, OverflowError, RecursionError) as exc:   # RecursionError: nested too deep
             raise SpecError(f"evaluation store {self._path} is corrupt (row {row_id}: {exc})") from None
 
     def _query(self, sql: str, args: tuple) -> list[tuple]:
