@@ -212,3 +212,34 @@ def test_a_thresholds_file_is_tied_by_the_hashes_its_provenance_records(tmp_path
         check_tied(out)
     (out / "run.json").unlink()
     check_tied(out)                  # a thresholds file alone is tied to nothing, and refused by nothing
+
+
+@pytest.mark.parametrize("name", ["run.json", "validation.json"])
+@pytest.mark.parametrize("value", ["missing", None, 42, True, "", ["h1"], {"h": "h1"}])
+def test_a_json_file_whose_store_hash_was_removed_or_is_not_text_is_not_this_runs(tmp_path, name, value):
+    """Another run's run.json or validation.json, its hash removed or made a number, is refused, not left out."""
+    from wcopt.runrecord import check_tied
+    out = _tied_folder(tmp_path, {"run.json": "h1", "thresholds.yaml": "h1", "subproblems.json": "h1"})
+    path = out / name
+    info = json.loads(path.read_text()) if path.exists() else {"residuals": [], "statement": "from another run"}
+    info.pop("store_hash", None)
+    if value != "missing":
+        info["store_hash"] = value
+    path.write_text(json.dumps(info))
+    with pytest.raises(SpecError) as err:
+        check_tied(out)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: store_hash:") and "cannot be shown to belong" in msg, msg
+    for other in ("thresholds.yaml", "subproblems.json"):
+        (out / other).unlink()
+    if name == "validation.json":
+        (out / "run.json").unlink()
+    check_tied(out)             # nothing else names a hash: nothing to tie it to (its own reader decides)
+
+
+def test_a_json_file_of_another_shape_is_left_to_its_reader(tmp_path):
+    from wcopt.runrecord import check_tied, tied_hashes
+    out = _tied_folder(tmp_path, {"run.json": "h1", "thresholds.yaml": "h1"})
+    (out / "validation.json").write_text("[1, 2]")
+    assert tied_hashes(out) == {"run.json": "h1", "thresholds.yaml": "h1"}
+    check_tied(out)

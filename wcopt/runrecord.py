@@ -376,8 +376,12 @@ def _store_hash_in_json(path: Path) -> str | None:
         info = load_json(path, path.name)
     except SpecError:
         return None
-    value = info.get("store_hash") if isinstance(info, dict) else None
-    return value if isinstance(value, str) and value else None
+    if not isinstance(info, dict):
+        return None         # not the shape wcopt writes: its own reader refuses it
+    value = info.get("store_hash")
+    if not (isinstance(value, str) and value):
+        raise _Untied()     # a file of another run with its hash removed (or made a number) is not this run's
+    return value
 
 
 def _store_hash_of_record(out_dir: Path) -> str | None:
@@ -491,8 +495,18 @@ def tied_hashes(out_dir) -> dict[str, str]:
     return found
 
 
-#: What :func:`tied_hashes` gives a thresholds file whose provenance names no store.
+#: What :func:`tied_hashes` gives a file that names no store hash (a thresholds file: nor the hashes it derives from).
 _UNTIED = "(none)"
+
+#: Why a file that names no store hash is refused in a folder whose other files name one.
+_UNTIED_WHY = {
+    "thresholds.yaml": "provenance: names no campaign, model and kernel hash, so it cannot be shown to belong to "
+                       "this run folder; remove it and `wcopt report` rebuilds it from the store (with --campaign FILE)",
+    RUN_FILE: "store_hash: missing or not a string, so the file cannot be shown to belong to this run folder; "
+              "remove it and rerun the campaign (`wcopt run CAMPAIGN --out` this folder resumes from the store)",
+    "validation.json": "store_hash: missing or not a string, so the file cannot be shown to belong to this run "
+                       "folder; remove it and `wcopt validate` writes it again",
+}
 
 
 def check_tied(out_dir, expected: str | None = None) -> None:
@@ -516,12 +530,11 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     found = tied_hashes(out_dir)
     if expected is not None:
         found = {"the campaign": expected, **found}
-    if found.get("thresholds.yaml") == _UNTIED:
-        if len(found) == 1:          # a thresholds file alone (no store, no record): nothing to tie it to
+    untied = [n for n, v in found.items() if v == _UNTIED]
+    if untied:
+        if len(untied) == len(found):    # no file names a hash (no store, files of an older wcopt): nothing to tie to
             return
-        raise SpecError(f"{out_dir / 'thresholds.yaml'}: provenance: names no campaign, model and kernel hash, "
-                        "so it cannot be shown to belong to this run folder; remove it and `wcopt report` "
-                        "rebuilds it from the store (with --campaign FILE)")
+        raise SpecError(f"{out_dir / untied[0]}: {_UNTIED_WHY[untied[0]]}")
     if len(set(found.values())) <= 1:
         return
     (ref_name, ref), = list(found.items())[:1]
