@@ -321,3 +321,55 @@ def test_a_planted_bytecode_file_is_not_run(tmp_path, monkeypatch):
     pyc.write_bytes(_code_to_timestamp_pyc(planted, st.st_mtime, st.st_size))
     again = import_source(f"# {tmp_path}\nVALUE = 1\n", "pyc")
     assert again.VALUE == 1 and not marker.exists()
+
+
+@pytest.mark.parametrize("sub, mode, owner", [
+    ("models", 0o755, 65534), ("models", 0o1777, None), ("proofs", 0o777, None), ("proofs", 0o775, None),
+    ("trusted", 0o775, None)])
+def test_a_cache_whose_models_proofs_or_trusted_folder_others_can_write_is_passed_over(tmp_path, monkeypatch, capsys,
+                                                                                        sub, mode, owner):
+    """models/ holds code the workers import, proofs/ results reported as proven: private, like kernels/."""
+    from wcopt.codegen import CACHE_SUBFOLDERS, cache_root
+    if owner is not None and os.geteuid() != 0:
+        pytest.skip("needs root to give a folder to another user")
+    cache = tmp_path / "cache"
+    (cache / sub).mkdir(parents=True, mode=0o700)
+    cache.chmod(0o755)
+    (cache / sub).chmod(mode)
+    if owner is not None:
+        os.chown(cache / sub, owner, owner)
+    monkeypatch.setenv("WCOPT_CACHE", str(cache))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "wcopt"
+    _one_warning(capsys, str(cache / sub), "passed over")
+    assert all((tmp_path / "xdg" / "wcopt" / s).stat().st_mode & 0o777 == 0o700 for s in CACHE_SUBFOLDERS)
+
+
+def test_a_cache_below_a_folder_others_can_write_is_passed_over(tmp_path, monkeypatch, capsys):
+    """In a 0777 folder without the sticky bit anyone could rename the cache away and put theirs in its place."""
+    from wcopt.codegen import cache_root
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("WCOPT_CACHE", str(shared / "cache"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "wcopt"
+    _one_warning(capsys, str(shared), "without the sticky bit", "(mode 777)")
+    assert not (shared / "cache").exists()
+    shared.chmod(0o1777)                # sticky, like /tmp: only the owner may rename what is in it
+    assert cache_root() == shared / "cache"
+
+
+@pytest.mark.parametrize("value, why", [("relative/cache", "not an absolute path"), ("/dev/null", "not a folder"),
+                                        ("FILE", "not a folder")])
+def test_a_wcopt_cache_that_cannot_be_used_is_named_in_a_warning(tmp_path, monkeypatch, capsys, value, why):
+    from wcopt.codegen import cache_root
+    if value == "FILE":
+        value = str(tmp_path / "a-file")
+        Path(value).write_text("")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("WCOPT_CACHE", value)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "wcopt"
+    _one_warning(capsys, value, "passed over", why)
+    assert not (tmp_path / "relative").exists()

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["generate_source", "generate_lane_source", "LaneSource", "compile_function", "import_source",
+__all__ = ["CACHE_SUBFOLDERS", "generate_source", "generate_lane_source", "LaneSource", "compile_function", "import_source",
            "cache_root", "kernel_cache_dir"]
 
 _OPS = {getattr(ca, k): k[3:] for k in dir(ca) if k.startswith("OP_")}
@@ -298,16 +298,25 @@ def cache_root() -> Path:
     cache) is passed over for the next one; so is, with a one-line warning,
     a folder that someone else could write: one that another user owns, or
     that is writable by its group or by others (its kernels would be their
-    code). When none is left, a fresh private folder of this process is used.
+    code). So is one whose ``kernels/``, ``models/``, ``proofs/`` or
+    ``trusted/`` (:data:`CACHE_SUBFOLDERS`, made 0700 here) is not private,
+    one below a folder that others can write without the sticky bit (they
+    could swap the cache), and a relative ``$WCOPT_CACHE``. When none is
+    left, a fresh private folder of this process is used.
     """
     candidates = [os.environ.get("WCOPT_CACHE"),
                   os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
                                "wcopt"),
                   os.path.join(tempfile.gettempdir(), f"wcopt-cache-{os.getuid() if hasattr(os, 'getuid') else 0}")]
-    for base in filter(None, candidates):
+    for i, base in enumerate(candidates):
+        if not base:
+            continue
         path = Path(base)
+        if not path.is_absolute():     # it would name another folder whenever the working directory changes
+            _warn(f"cache {base} passed over: not an absolute path")
+            continue
         try:
-            why = _make_private_folders(path, path / "kernels")
+            why = _ancestor_issue(path) or _make_private_folders(path, *(path / sub for sub in CACHE_SUBFOLDERS))
             if why is not None:
                 _warn(f"cache {path} passed over: {why}")
                 continue
@@ -315,9 +324,43 @@ def cache_root() -> Path:
             probe.write_text("")
             probe.unlink()
             return path
-        except OSError:
+        except OSError as exc:
+            if i == 0:                  # the folder the user named: say why it is not used
+                why = "it is not a folder" if isinstance(exc, FileExistsError) else exc.strerror or exc
+                _warn(f"cache {path} (WCOPT_CACHE) passed over: {why}")
             continue
     return _private_root()
+
+
+#: The folders of the cache root, each private: kernels (code), the model files workers import (code), proofs
+#: of bounds (results) and the campaigns this user ran (which models a folder may import).
+CACHE_SUBFOLDERS = ("kernels", "models", "proofs", "trusted")
+
+
+def _ancestor_issue(path: Path) -> str | None:
+    """Why someone else could replace ``path`` through a folder above it, or None.
+
+    A folder that others can write, without the sticky bit (``/tmp`` has
+    it), lets them rename the cache away and put their own in its place.
+    Both the folders above the path as given and those above where it
+    leads (a link) are checked.
+    """
+    if not hasattr(os, "geteuid"):
+        return None
+    seen = set()
+    for start in (path.parent, Path(os.path.realpath(path)).parent):
+        for folder in (start, *start.parents):
+            if folder in seen:
+                continue
+            seen.add(folder)
+            try:
+                st = folder.stat()
+            except OSError:
+                continue            # not there yet: made by this user, with the folders below it
+            if stat.S_ISDIR(st.st_mode) and st.st_mode & 0o002 and not st.st_mode & stat.S_ISVTX:
+                return (f"{folder}, a folder above it, is writable by others without the sticky bit "
+                        f"(mode {stat.S_IMODE(st.st_mode):o}): they could put their own cache in its place")
+    return None
 
 
 #: This process's private cache (a fresh ``mkdtemp`` folder), once every shared one was passed over.
