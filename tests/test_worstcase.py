@@ -478,3 +478,28 @@ def test_linear_report_rebuilds_thresholds_from_the_store_alone(linear_run, tmp_
     _same_thresholds(ts, ts_ref, witnesses=True)
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
         assert st.count() == n_rows                                  # nothing was simulated
+
+
+@pytest.mark.parametrize("kind", ["fifo", "deep", "not-a-bound", "folder"])
+def test_a_proof_cache_file_that_is_not_a_proof_is_proved_again_not_waited_on(tmp_path, monkeypatch, kind):
+    """cache_root()/proofs/KEY.json: a FIFO there never blocks, JSON nested too deep or of another shape is redone."""
+    import types
+    from wcopt import l1bound, worstcase
+    monkeypatch.setenv("WCOPT_CACHE", str(tmp_path / "cache"))
+    campaign = load_campaign(DATA / "tiny.yaml")
+    setup = types.SimpleNamespace(model_sha="m" * 64, model=None, families=None, S=None)
+    proved = []
+    monkeypatch.setattr(l1bound, "prove_bracket", lambda *a, **k: proved.append(1) or ())
+    assert worstcase._proven(setup, campaign) == ()
+    path, = (tmp_path / "cache" / "proofs").glob("*.json")
+    path.unlink()
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "deep":
+        path.write_text("[" * 100_000 + "]" * 100_000)
+    elif kind == "folder":
+        path.mkdir()
+    else:
+        path.write_text('["x", 1]')
+    assert worstcase._proven(setup, campaign) == ()
+    assert len(proved) == 2

@@ -36,7 +36,9 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import platform
+import stat
 import time
 from pathlib import Path
 from typing import Callable
@@ -520,9 +522,10 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
     from .l1bound import ProvenBound, prove_bracket
     key = hashlib.sha256(f"{campaign_hash(campaign)}:{setup.model_sha}:{__version__}:l1".encode()).hexdigest()
     path = cache_root() / "proofs" / f"{key[:32]}.json"
-    try:
-        return tuple(ProvenBound.from_dict(d) for d in json.loads(path.read_text()))
-    except (OSError, ValueError, TypeError, KeyError):
+    try:       # a regular file only (a FIFO there would block the read); a bad one is proved again
+        if stat.S_ISREG(os.lstat(path).st_mode):
+            return tuple(ProvenBound.from_dict(d) for d in json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, RecursionError):
         pass
     bounds = prove_bracket(setup.model, campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
     try:
