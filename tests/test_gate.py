@@ -403,3 +403,23 @@ def test_what_the_hunt_found_the_gate_passing(capsys, base, tmp_path):
     assert code == 0, out
     code, _, err = gate(capsys, path, "--baseline", path, "--tolerance", 1, "--relative")
     assert code == 2 and "must be < 1" in err
+
+
+def test_the_thresholds_file_of_a_run_folder_must_belong_to_its_run(capsys, base, tmp_path):
+    """A CI artefact's thresholds.yaml swapped for another run's (or edited) does not pass the gate as this run's."""
+    from wcopt.runrecord import write_record
+    path, doc = base
+    out = tmp_path / "run"
+    out.mkdir()
+    write_record(out, DATA / "tiny.yaml", False, doc["provenance"]["store_hash"])
+    (out / "thresholds.yaml").write_text(path.read_text())
+    code, stdout, err = gate(capsys, out / "thresholds.yaml", "--baseline", path)
+    assert code == 0, err                                       # the folder's own file: gated as before
+    write_record(out, DATA / "tiny.yaml", False, "f" * 64)      # the folder is another run's
+    code, stdout, err = gate(capsys, out / "thresholds.yaml", "--baseline", path)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and stdout == "", err
+    assert lines[0].startswith("wcopt: error: ") and str(out / "thresholds.yaml") in lines[0]
+    assert "belongs to another run" in lines[0]
+    code, stdout, err = gate(capsys, path, "--baseline", out / "thresholds.yaml")     # as the baseline too
+    assert code == 2 and "belongs to another run" in err

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -440,6 +441,18 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
 
 
 def load_thresholds(path) -> ThresholdSet:
-    """Read a ``thresholds.yaml`` for the gate (see :func:`wcopt.export.read_thresholds`)."""
+    """Read a ``thresholds.yaml`` for the gate (see :func:`wcopt.export.read_thresholds`).
+
+    The ``thresholds.yaml`` of a run folder (a store or a ``run.json``
+    beside it, a CI artefact) must belong to that folder's run
+    (:func:`wcopt.runrecord.check_tied`): a file copied in from another
+    run, or edited, would otherwise pass the gate as this run's result.
+    """
+    from pathlib import Path
+
+    from .runrecord import RUN_FILE, check_tied
+    folder = Path(path).parent
+    if Path(path).name == "thresholds.yaml" and any(os.path.lexists(folder / n) for n in ("store.sqlite", RUN_FILE)):
+        check_tied(folder)
     return read_thresholds(path)
 
