@@ -646,3 +646,14 @@ def test_an_unknown_witness_residual_or_another_model_names_the_thresholds_file(
     code, _, err = run_cli(capsys, "simulate", PAPER_MODEL, "--witness", f"{p}:r1:false")
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and "not the model of this witness" in lines[0] and str(p) in lines[0]
+
+
+def test_a_witness_from_a_run_folders_thresholds_file_of_another_run_is_refused(capsys, tmp_path):
+    """simulate --witness OUT/thresholds.yaml:...: the file must be the folder's run's, like for report and gate."""
+    from wcopt.runrecord import write_record
+    write_record(tmp_path, DATA / "tiny.yaml", False, "f" * 64)
+    (tmp_path / "thresholds.yaml").write_text((DATA / "thresholds_schema1.yaml").read_text())
+    code, out, err = run_cli(capsys, "simulate", PAPER_MODEL, "--witness", f"{tmp_path / 'thresholds.yaml'}:r1:false")
+    lines = err.strip().splitlines()
+    assert code == 2 and out == "" and len(lines) == 1, err
+    assert lines[0].startswith(f"wcopt: error: {tmp_path / 'thresholds.yaml'}: ") and "belong" in lines[0]

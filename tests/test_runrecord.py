@@ -243,3 +243,14 @@ def test_a_json_file_of_another_shape_is_left_to_its_reader(tmp_path):
     (out / "validation.json").write_text("[1, 2]")
     assert tied_hashes(out) == {"run.json": "h1", "thresholds.yaml": "h1"}
     check_tied(out)
+
+
+def test_check_in_folder_ties_only_the_thresholds_file_of_a_run_folder(tmp_path):
+    from wcopt.runrecord import check_in_folder
+    out = _tied_folder(tmp_path, {"run.json": "h1", "thresholds.yaml": "h2"})
+    with pytest.raises(SpecError, match="belongs to another run"):
+        check_in_folder(out / "thresholds.yaml")
+    (out / "other.yaml").write_text((out / "thresholds.yaml").read_text())
+    check_in_folder(out / "other.yaml")                  # not the folder's thresholds file: its reader decides
+    (out / "run.json").unlink()
+    check_in_folder(out / "thresholds.yaml")             # no store, no run.json: not a run folder

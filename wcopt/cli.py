@@ -222,6 +222,8 @@ def _witness_scenario(ref: str):
     parts = ref.rsplit(":", 2)
     if len(parts) != 3 or parts[2] not in ("false", "detect"):
         raise SpecError(f"--witness {ref!r}: expected FILE.yaml:RESIDUAL:false|detect")
+    from .runrecord import check_in_folder
+    check_in_folder(parts[0])          # a run folder's thresholds.yaml must be that run's
     ts = read_thresholds(parts[0])
     try:
         res = ts.residual(parts[1])

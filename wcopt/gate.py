@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -445,14 +444,9 @@ def load_thresholds(path) -> ThresholdSet:
 
     The ``thresholds.yaml`` of a run folder (a store or a ``run.json``
     beside it, a CI artefact) must belong to that folder's run
-    (:func:`wcopt.runrecord.check_tied`): a file copied in from another
+    (:func:`wcopt.runrecord.check_in_folder`): a file copied in from another
     run, or edited, would otherwise pass the gate as this run's result.
     """
-    from pathlib import Path
-
-    from .runrecord import RUN_FILE, check_tied
-    folder = Path(path).parent
-    if Path(path).name == "thresholds.yaml" and any(os.path.lexists(folder / n) for n in ("store.sqlite", RUN_FILE)):
-        check_tied(folder)
+    from .runrecord import check_in_folder
+    check_in_folder(path)
     return read_thresholds(path)
-

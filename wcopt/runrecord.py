@@ -35,7 +35,7 @@ from .errors import SpecError
 
 __all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
            "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
-           "store_hash", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied"]
+           "store_hash", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied", "check_in_folder"]
 
 #: In a run's output folder: the campaign file and the quick flag of the run (JSON).
 RUN_FILE = "run.json"
@@ -543,3 +543,28 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     raise SpecError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
                     f"{ref[:12]}): the files of a run folder must come from one run; remove {other} and "
                     "`wcopt report` rebuilds it from the store (with --campaign FILE), or rerun the campaign")
+
+
+def check_in_folder(thresholds_path) -> None:
+    """Refuse the ``thresholds.yaml`` of a run folder that is not that run's (``gate``, ``simulate --witness``).
+
+    A thresholds file named ``thresholds.yaml`` with a store or a
+    ``run.json`` beside it is part of a run folder (a CI artefact): it must
+    carry the folder's store hash (:func:`check_tied`), else a file copied
+    in from another run, or edited, would be read as this run's result. A
+    thresholds file anywhere else is checked by its reader only.
+
+    Parameters
+    ----------
+    thresholds_path : path
+        The thresholds file a command reads.
+
+    Raises
+    ------
+    SpecError
+        The folder's files come from different runs (one line naming both).
+    """
+    path = Path(thresholds_path)
+    folder = path.parent
+    if path.name == "thresholds.yaml" and any(os.path.lexists(folder / n) for n in ("store.sqlite", RUN_FILE)):
+        check_tied(folder)
