@@ -694,3 +694,27 @@ def test_json_nested_too_deep_for_the_parser_is_one_line_not_a_recursion_error(p
         if column == "values_json":
             with pytest.raises(SpecError, match="corrupt"):
                 store.lookup("sp0", [0.0, 0.0])
+
+
+def test_a_schema_change_held_in_the_wal_is_refused_and_neither_file_is_changed(tmp_path, path):
+    """A trigger committed to ``-wal`` only (never checkpointed): refused by a writer too, and its WAL not merged."""
+    import shutil
+    _filled_store(path, n=20)
+    work = tmp_path / "work"
+    work.mkdir()
+    shutil.copy(path, work / path.name)
+    c = sqlite3.connect(work / path.name, isolation_level=None)
+    c.execute("PRAGMA wal_autocheckpoint=0")
+    c.execute(PLANTED["trigger"])
+    for suffix in ("", "-wal"):        # copied while the planting connection is open: the trigger is in -wal only
+        shutil.copy(f"{work / path.name}{suffix}", f"{path}{suffix}")
+    c.close()
+    Path(f"{path}-shm").unlink(missing_ok=True)
+    wal = Path(f"{path}-wal")
+    assert wal.stat().st_size > 0
+    before = digest(path), digest(wal)
+    for ro in (True, False):
+        with pytest.raises(SpecError, match="never creates") as err:
+            EvaluationStore.open(path, HASH, read_only=ro)
+        assert str(path) in str(err.value) and "\n" not in str(err.value)
+        assert (digest(path), digest(wal)) == before

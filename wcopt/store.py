@@ -642,6 +642,7 @@ class EvaluationStore:
             if not path.exists():
                 _create(path, campaign_hash, campaign_name)
             _check_magic(path)
+            cls._check_read_only(path, campaign_hash)    # a refused store's -wal is never merged into it
             conn = cls._connect(path, "rw")
             header = cls._check(conn, path, campaign_hash)
             try:
@@ -654,6 +655,21 @@ class EvaluationStore:
             os.close(lock_fd)
             raise
         return cls(path, conn, header, False, lock_fd)
+
+    @classmethod
+    def _check_read_only(cls, path: Path, campaign_hash: str) -> None:
+        """Check the store through a read-only connection, before a writer's connection opens it.
+
+        Closing the last read-write connection merges ``-wal`` into the
+        store; a read-only one never writes. So a store refused here (a
+        schema change planted in its ``-wal``, another campaign's) is left
+        byte for byte as it was.
+        """
+        conn = cls._connect(path, "ro")
+        try:
+            cls._check(conn, path, campaign_hash)
+        finally:
+            conn.close()
 
     @staticmethod
     def _connect(path: Path, mode: str) -> sqlite3.Connection:
