@@ -718,3 +718,27 @@ def test_a_schema_change_held_in_the_wal_is_refused_and_neither_file_is_changed(
             EvaluationStore.open(path, HASH, read_only=ro)
         assert str(path) in str(err.value) and "\n" not in str(err.value)
         assert (digest(path), digest(wal)) == before
+
+
+def test_a_write_ahead_log_left_without_its_store_is_not_replayed_into_a_new_one(tmp_path, path):
+    """The store deleted by hand (or a -wal planted in an empty folder): its rows must not appear in a new store."""
+    import shutil
+    _filled_store(path, n=3)
+    c = sqlite3.connect(path, isolation_level=None)
+    c.execute("PRAGMA wal_autocheckpoint=0")
+    c.execute("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
+              "VALUES ('planted', '[]', '[]', '1', 0, '{}')")
+    shutil.copy(f"{path}-wal", tmp_path / "saved")
+    c.close()
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{path}{suffix}").unlink(missing_ok=True)
+    wal = Path(f"{path}-wal")
+    shutil.copy(tmp_path / "saved", wal)
+    with pytest.raises(SpecError) as err:
+        EvaluationStore.open(path, "cd" * 32, "another")
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{wal}: a write-ahead log without its store"), msg
+    assert not path.exists() and wal.read_bytes() == (tmp_path / "saved").read_bytes()
+    wal.write_bytes(b"")                  # an empty log (what a clean close leaves) holds nothing to replay
+    with EvaluationStore.open(path, "cd" * 32, "another") as store:
+        assert store.count() == 0

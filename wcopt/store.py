@@ -295,6 +295,26 @@ def _check_no_journal(path: Path) -> None:
                         "were left unchanged: remove it if it does not belong there, or use another output folder")
 
 
+def _check_no_orphan_log(path: Path) -> None:
+    """Refuse to create a store next to a write-ahead log left without its store.
+
+    SQLite would replay that ``-wal`` into the new store at its first
+    opening: the rows of a deleted store (or of a planted log) would appear
+    in a campaign that never computed them. The log is left as it is.
+    """
+    wal = Path(f"{path}-wal")
+    try:
+        size = wal.lstat().st_size
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise SpecError(f"cannot read {wal}: {exc.strerror}") from None
+    if size > 0:
+        raise SpecError(f"{wal}: a write-ahead log without its store {path.name} (the store was deleted, or the log "
+                        "put there); SQLite would replay it into the new store, so nothing was created: remove "
+                        f"{wal.name} and {path.name}-shm to start the campaign over, or use another output folder")
+
+
 #: SQLite messages that say the environment failed (space, permissions, I/O), not the store.
 _ENVIRONMENT = ("disk is full", "disk i/o error", "unable to open database file", "readonly database",
                 "out of memory")
@@ -640,6 +660,7 @@ class EvaluationStore:
         conn = None
         try:
             if not path.exists():
+                _check_no_orphan_log(path)
                 _create(path, campaign_hash, campaign_name)
             _check_magic(path)
             cls._check_read_only(path, campaign_hash)    # a refused store's -wal is never merged into it
