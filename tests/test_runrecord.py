@@ -254,3 +254,28 @@ def test_check_in_folder_ties_only_the_thresholds_file_of_a_run_folder(tmp_path)
     check_in_folder(out / "other.yaml")                  # not the folder's thresholds file: its reader decides
     (out / "run.json").unlink()
     check_in_folder(out / "thresholds.yaml")             # no store, no run.json: not a run folder
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000 + "]" * 100_000, '{"provenance": ' + "[" * 100_000 + "]" * 100_000 + "}",
+                                  '"text"', "[1]", "{not json", "\x00"])
+def test_a_hostile_run_json_is_rewritten_by_the_run_not_an_internal_error(tmp_path, text):
+    """run.json nested deeper than the parser goes, or not a mapping: the run records itself anew."""
+    from wcopt.runrecord import read_record, record_provenance
+    (tmp_path / RUN_FILE).write_text(text)
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")
+    assert read_record(tmp_path).quick is False
+    (tmp_path / RUN_FILE).write_text(text)
+    record_provenance(tmp_path, {"search": {"simulated_this_run": 3}, "wall_time_s": 1.0})
+    assert json.loads((tmp_path / RUN_FILE).read_text())["provenance"]["search"] == {"simulated_this_run": 3}
+
+
+def test_the_search_figures_of_another_runs_run_json_are_not_carried_over(tmp_path):
+    (tmp_path / RUN_FILE).write_text(json.dumps({"campaign_file": "x.yaml", "quick": False, "store_hash": "other",
+                                                 "provenance": {"search": {"simulations": 10 ** 9}}}))
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")
+    assert json.loads((tmp_path / RUN_FILE).read_text())["provenance"] is None
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")       # a resume of the same run keeps its own
+    (tmp_path / RUN_FILE).write_text(json.dumps({**json.loads((tmp_path / RUN_FILE).read_text()),
+                                                 "provenance": {"search": {"simulations": 5}}}))
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")
+    assert json.loads((tmp_path / RUN_FILE).read_text())["provenance"] == {"search": {"simulations": 5}}

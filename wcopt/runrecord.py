@@ -110,10 +110,8 @@ def write_record(out_dir, campaign_path, quick: bool, store_hash: str) -> None:
     from .outdir import check_output
     path = Path(out_dir) / RUN_FILE
     check_output(path)      # a FIFO there would hang the read; a link is refused by the write anyway
-    try:
-        earlier = json.loads(path.read_text()).get("provenance")
-    except (OSError, ValueError, AttributeError):
-        earlier = None
+    earlier = _earlier_record(path)
+    earlier = earlier.get("provenance") if earlier.get("store_hash") == store_hash else None   # another run's: not ours
     write_text_atomic(path, json.dumps({"campaign_file": str(Path(campaign_path).resolve()), "quick": quick,
                                         "store_hash": store_hash, "provenance": earlier}, indent=1))
 
@@ -135,13 +133,22 @@ def record_provenance(out_dir, provenance: dict) -> None:
     from .outdir import check_output
     path = Path(out_dir) / RUN_FILE
     check_output(path)
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, ValueError):
-        info = {}
+    info = _earlier_record(path)
     if provenance["search"]["simulated_this_run"] > 0 or not info.get("provenance"):
         info["provenance"] = {k: provenance[k] for k in ("search", "wall_time_s")}
         write_text_atomic(path, json.dumps(info, indent=1))
+
+
+def _earlier_record(path: Path) -> dict:
+    """What ``run.json`` held before this run rewrites it: a mapping, else {} (missing, too deep, not JSON...)."""
+    from .untrusted import load_json
+    if not path.exists():
+        return {}
+    try:
+        info = load_json(path, "run.json")      # the one reader: size, depth, encoding checked
+    except SpecError:
+        return {}
+    return info if isinstance(info, dict) else {}
 
 
 def recorded_search(out_dir) -> dict:
