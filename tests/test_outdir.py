@@ -222,3 +222,19 @@ def test_a_link_planted_at_the_temporary_name_is_not_followed(tmp_path):
     (tmp_path / f".f.txt.{os.getpid()}.tmp").symlink_to(target)
     write_text_atomic(tmp_path / "f.txt", "new\n")
     assert target.read_text() == "precious\n" and (tmp_path / "f.txt").read_text() == "new\n"
+
+
+def test_out_as_a_link_to_a_folder_is_used_and_a_dangling_link_is_one_line(tmp_path):
+    """--out names a link the user made: its folder is the output folder; a link to nowhere is named, not followed."""
+    from wcopt.outdir import prepare
+    (tmp_path / "real").mkdir()
+    (tmp_path / "out").symlink_to(tmp_path / "real")
+    with writer(tmp_path / "out"):
+        pass
+    assert (tmp_path / "real" / LOCK_FILE).is_file()
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(SpecError) as err:
+        prepare(tmp_path / "dangling")
+    msg = str(err.value)
+    assert "\n" not in msg and "symbolic link" in msg and str(tmp_path / "nowhere") in msg, msg
+    assert not (tmp_path / "nowhere").exists()

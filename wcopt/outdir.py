@@ -261,6 +261,9 @@ def prepare(out_dir: Path) -> None:
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SpecError(f"--out {out_dir}: exists and is not a folder")
+    if out_dir.is_symlink() and not out_dir.exists():     # a link the user named may lead to a folder, not nowhere
+        raise SpecError(f"--out {out_dir}: a symbolic link to {os.readlink(out_dir)}, which does not exist; "
+                        "wcopt does not create a folder through a link: make that folder, or give another --out")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".wcopt-write-test-", dir=out_dir)   # O_EXCL: a new file, no link
