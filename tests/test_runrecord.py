@@ -212,3 +212,70 @@ def test_a_thresholds_file_is_tied_by_the_hashes_its_provenance_records(tmp_path
         check_tied(out)
     (out / "run.json").unlink()
     check_tied(out)                  # a thresholds file alone is tied to nothing, and refused by nothing
+
+
+@pytest.mark.parametrize("name", ["run.json", "validation.json"])
+@pytest.mark.parametrize("value", ["missing", None, 42, True, "", ["h1"], {"h": "h1"}])
+def test_a_json_file_whose_store_hash_was_removed_or_is_not_text_is_not_this_runs(tmp_path, name, value):
+    """Another run's run.json or validation.json, its hash removed or made a number, is refused, not left out."""
+    from wcopt.runrecord import check_tied
+    out = _tied_folder(tmp_path, {"run.json": "h1", "thresholds.yaml": "h1", "subproblems.json": "h1"})
+    path = out / name
+    info = json.loads(path.read_text()) if path.exists() else {"residuals": [], "statement": "from another run"}
+    info.pop("store_hash", None)
+    if value != "missing":
+        info["store_hash"] = value
+    path.write_text(json.dumps(info))
+    with pytest.raises(SpecError) as err:
+        check_tied(out)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: store_hash:") and "cannot be shown to belong" in msg, msg
+    for other in ("thresholds.yaml", "subproblems.json"):
+        (out / other).unlink()
+    if name == "validation.json":
+        (out / "run.json").unlink()
+    check_tied(out)             # nothing else names a hash: nothing to tie it to (its own reader decides)
+
+
+def test_a_json_file_of_another_shape_is_left_to_its_reader(tmp_path):
+    from wcopt.runrecord import check_tied, tied_hashes
+    out = _tied_folder(tmp_path, {"run.json": "h1", "thresholds.yaml": "h1"})
+    (out / "validation.json").write_text("[1, 2]")
+    assert tied_hashes(out) == {"run.json": "h1", "thresholds.yaml": "h1"}
+    check_tied(out)
+
+
+def test_check_in_folder_ties_only_the_thresholds_file_of_a_run_folder(tmp_path):
+    from wcopt.runrecord import check_in_folder
+    out = _tied_folder(tmp_path, {"run.json": "h1", "thresholds.yaml": "h2"})
+    with pytest.raises(SpecError, match="belongs to another run"):
+        check_in_folder(out / "thresholds.yaml")
+    (out / "other.yaml").write_text((out / "thresholds.yaml").read_text())
+    check_in_folder(out / "other.yaml")                  # not the folder's thresholds file: its reader decides
+    (out / "run.json").unlink()
+    check_in_folder(out / "thresholds.yaml")             # no store, no run.json: not a run folder
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000 + "]" * 100_000, '{"provenance": ' + "[" * 100_000 + "]" * 100_000 + "}",
+                                  '"text"', "[1]", "{not json", "\x00"])
+def test_a_hostile_run_json_is_rewritten_by_the_run_not_an_internal_error(tmp_path, text):
+    """run.json nested deeper than the parser goes, or not a mapping: the run records itself anew."""
+    from wcopt.runrecord import read_record, record_provenance
+    (tmp_path / RUN_FILE).write_text(text)
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")
+    assert read_record(tmp_path).quick is False
+    (tmp_path / RUN_FILE).write_text(text)
+    record_provenance(tmp_path, {"search": {"simulated_this_run": 3}, "wall_time_s": 1.0})
+    assert json.loads((tmp_path / RUN_FILE).read_text())["provenance"]["search"] == {"simulated_this_run": 3}
+
+
+def test_the_search_figures_of_another_runs_run_json_are_not_carried_over(tmp_path):
+    (tmp_path / RUN_FILE).write_text(json.dumps({"campaign_file": "x.yaml", "quick": False, "store_hash": "other",
+                                                 "provenance": {"search": {"simulations": 10 ** 9}}}))
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")
+    assert json.loads((tmp_path / RUN_FILE).read_text())["provenance"] is None
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")       # a resume of the same run keeps its own
+    (tmp_path / RUN_FILE).write_text(json.dumps({**json.loads((tmp_path / RUN_FILE).read_text()),
+                                                 "provenance": {"search": {"simulations": 5}}}))
+    write_record(tmp_path, DATA / "tiny.yaml", False, "h1")
+    assert json.loads((tmp_path / RUN_FILE).read_text())["provenance"] == {"search": {"simulations": 5}}

@@ -631,3 +631,114 @@ def test_a_store_file_that_is_a_hard_link_or_a_fifo_is_refused_untouched(tmp_pat
         assert "\n" not in msg and str(target) in msg and kind in msg, msg
     if before is not None:
         assert outside.read_bytes() == before
+
+
+def _hot_journal(path):
+    """A store switched to a rollback journal, with a writer killed mid-transaction: a hot ``-journal``."""
+    c = sqlite3.connect(path, isolation_level=None)
+    c.execute("PRAGMA journal_mode=DELETE")
+    c.close()
+    code = textwrap.dedent(f"""
+        import os, sqlite3
+        c = sqlite3.connect({str(path)!r}, isolation_level=None)
+        c.execute("PRAGMA cache_size=1")
+        c.execute("BEGIN")
+        c.execute("UPDATE evaluations SET values_json = '[]'")
+        os._exit(0)
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("kind", ["hot", "garbage"])
+def test_a_rollback_journal_next_to_the_store_is_refused_before_sqlite_plays_it_back(path, kind):
+    """wcopt's stores keep a WAL: a planted ``-journal`` would be copied into the store at its first read."""
+    _filled_store(path, n=20)
+    journal = Path(f"{path}-journal")
+    if kind == "hot":
+        _hot_journal(path)
+    else:
+        journal.write_bytes(b"\xd9\xd5\x05\xf9\x20\xa1\x63\xd7" + random.Random(1).randbytes(4096))
+    assert journal.stat().st_size > 0
+    before, planted = digest(path), journal.read_bytes()
+    for ro in (False, True):
+        with pytest.raises(SpecError) as err:
+            EvaluationStore.open(path, HASH, read_only=ro)
+        msg = str(err.value)
+        assert "\n" not in msg and str(journal) in msg and "rollback journal" in msg, msg
+        assert digest(path) == before and journal.read_bytes() == planted
+    journal.unlink()
+    with EvaluationStore.open(path, HASH, read_only=True) as store:    # the store itself is fine
+        assert store.count() == 20
+
+
+@pytest.mark.parametrize("column, value", [
+    ("values_json", "[" * 200_000 + "]" * 200_000),
+    ("extra_json", '{"a":' * 100_000 + "1" + "}" * 100_000),
+    ("x_key", "[" * 200_000 + "]" * 200_000),
+    ("result_json", "[" * 200_000 + "]" * 200_000),
+])
+def test_json_nested_too_deep_for_the_parser_is_one_line_not_a_recursion_error(path, column, value):
+    """A hand-edited row whose JSON nests deeper than Python's parser goes: a corrupt store, in one line."""
+    _filled_store(path, n=5)
+    with EvaluationStore.open(path, HASH) as store:
+        store.mark_done("sp0", {"fun": 1.0})
+    c = sqlite3.connect(path, isolation_level=None)
+    table = "done" if column == "result_json" else "evaluations"
+    c.execute(f"UPDATE {table} SET {column} = ? WHERE rowid = 1", (value,))
+    c.close()
+    with EvaluationStore.open(path, HASH, read_only=True) as store:
+        with pytest.raises(SpecError) as err:
+            store.done() if table == "done" else store.evaluations()
+        msg = str(err.value)
+        assert "\n" not in msg and str(path) in msg and "corrupt" in msg, msg
+        if column == "values_json":
+            with pytest.raises(SpecError, match="corrupt"):
+                store.lookup("sp0", [0.0, 0.0])
+
+
+def test_a_schema_change_held_in_the_wal_is_refused_and_neither_file_is_changed(tmp_path, path):
+    """A trigger committed to ``-wal`` only (never checkpointed): refused by a writer too, and its WAL not merged."""
+    import shutil
+    _filled_store(path, n=20)
+    work = tmp_path / "work"
+    work.mkdir()
+    shutil.copy(path, work / path.name)
+    c = sqlite3.connect(work / path.name, isolation_level=None)
+    c.execute("PRAGMA wal_autocheckpoint=0")
+    c.execute(PLANTED["trigger"])
+    for suffix in ("", "-wal"):        # copied while the planting connection is open: the trigger is in -wal only
+        shutil.copy(f"{work / path.name}{suffix}", f"{path}{suffix}")
+    c.close()
+    Path(f"{path}-shm").unlink(missing_ok=True)
+    wal = Path(f"{path}-wal")
+    assert wal.stat().st_size > 0
+    before = digest(path), digest(wal)
+    for ro in (True, False):
+        with pytest.raises(SpecError, match="never creates") as err:
+            EvaluationStore.open(path, HASH, read_only=ro)
+        assert str(path) in str(err.value) and "\n" not in str(err.value)
+        assert (digest(path), digest(wal)) == before
+
+
+def test_a_write_ahead_log_left_without_its_store_is_not_replayed_into_a_new_one(tmp_path, path):
+    """The store deleted by hand (or a -wal planted in an empty folder): its rows must not appear in a new store."""
+    import shutil
+    _filled_store(path, n=3)
+    c = sqlite3.connect(path, isolation_level=None)
+    c.execute("PRAGMA wal_autocheckpoint=0")
+    c.execute("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
+              "VALUES ('planted', '[]', '[]', '1', 0, '{}')")
+    shutil.copy(f"{path}-wal", tmp_path / "saved")
+    c.close()
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{path}{suffix}").unlink(missing_ok=True)
+    wal = Path(f"{path}-wal")
+    shutil.copy(tmp_path / "saved", wal)
+    with pytest.raises(SpecError) as err:
+        EvaluationStore.open(path, "cd" * 32, "another")
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{wal}: a write-ahead log without its store"), msg
+    assert not path.exists() and wal.read_bytes() == (tmp_path / "saved").read_bytes()
+    wal.write_bytes(b"")                  # an empty log (what a clean close leaves) holds nothing to replay
+    with EvaluationStore.open(path, "cd" * 32, "another") as store:
+        assert store.count() == 0

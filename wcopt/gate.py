@@ -440,6 +440,13 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
 
 
 def load_thresholds(path) -> ThresholdSet:
-    """Read a ``thresholds.yaml`` for the gate (see :func:`wcopt.export.read_thresholds`)."""
-    return read_thresholds(path)
+    """Read a ``thresholds.yaml`` for the gate (see :func:`wcopt.export.read_thresholds`).
 
+    The ``thresholds.yaml`` of a run folder (a store or a ``run.json``
+    beside it, a CI artefact) must belong to that folder's run
+    (:func:`wcopt.runrecord.check_in_folder`): a file copied in from another
+    run, or edited, would otherwise pass the gate as this run's result.
+    """
+    from .runrecord import check_in_folder
+    check_in_folder(path)
+    return read_thresholds(path)

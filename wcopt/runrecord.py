@@ -35,7 +35,7 @@ from .errors import SpecError
 
 __all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
            "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
-           "store_hash", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied"]
+           "store_hash", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied", "check_in_folder"]
 
 #: In a run's output folder: the campaign file and the quick flag of the run (JSON).
 RUN_FILE = "run.json"
@@ -110,10 +110,8 @@ def write_record(out_dir, campaign_path, quick: bool, store_hash: str) -> None:
     from .outdir import check_output
     path = Path(out_dir) / RUN_FILE
     check_output(path)      # a FIFO there would hang the read; a link is refused by the write anyway
-    try:
-        earlier = json.loads(path.read_text()).get("provenance")
-    except (OSError, ValueError, AttributeError):
-        earlier = None
+    earlier = _earlier_record(path)
+    earlier = earlier.get("provenance") if earlier.get("store_hash") == store_hash else None   # another run's: not ours
     write_text_atomic(path, json.dumps({"campaign_file": str(Path(campaign_path).resolve()), "quick": quick,
                                         "store_hash": store_hash, "provenance": earlier}, indent=1))
 
@@ -135,13 +133,22 @@ def record_provenance(out_dir, provenance: dict) -> None:
     from .outdir import check_output
     path = Path(out_dir) / RUN_FILE
     check_output(path)
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, ValueError):
-        info = {}
+    info = _earlier_record(path)
     if provenance["search"]["simulated_this_run"] > 0 or not info.get("provenance"):
         info["provenance"] = {k: provenance[k] for k in ("search", "wall_time_s")}
         write_text_atomic(path, json.dumps(info, indent=1))
+
+
+def _earlier_record(path: Path) -> dict:
+    """What ``run.json`` held before this run rewrites it: a mapping, else {} (missing, too deep, not JSON...)."""
+    from .untrusted import load_json
+    if not path.exists():
+        return {}
+    try:
+        info = load_json(path, "run.json")      # the one reader: size, depth, encoding checked
+    except SpecError:
+        return {}
+    return info if isinstance(info, dict) else {}
 
 
 def recorded_search(out_dir) -> dict:
@@ -376,8 +383,12 @@ def _store_hash_in_json(path: Path) -> str | None:
         info = load_json(path, path.name)
     except SpecError:
         return None
-    value = info.get("store_hash") if isinstance(info, dict) else None
-    return value if isinstance(value, str) and value else None
+    if not isinstance(info, dict):
+        return None         # not the shape wcopt writes: its own reader refuses it
+    value = info.get("store_hash")
+    if not (isinstance(value, str) and value):
+        raise _Untied()     # a file of another run with its hash removed (or made a number) is not this run's
+    return value
 
 
 def _store_hash_of_record(out_dir: Path) -> str | None:
@@ -491,8 +502,18 @@ def tied_hashes(out_dir) -> dict[str, str]:
     return found
 
 
-#: What :func:`tied_hashes` gives a thresholds file whose provenance names no store.
+#: What :func:`tied_hashes` gives a file that names no store hash (a thresholds file: nor the hashes it derives from).
 _UNTIED = "(none)"
+
+#: Why a file that names no store hash is refused in a folder whose other files name one.
+_UNTIED_WHY = {
+    "thresholds.yaml": "provenance: names no campaign, model and kernel hash, so it cannot be shown to belong to "
+                       "this run folder; remove it and `wcopt report` rebuilds it from the store (with --campaign FILE)",
+    RUN_FILE: "store_hash: missing or not a string, so the file cannot be shown to belong to this run folder; "
+              "remove it and rerun the campaign (`wcopt run CAMPAIGN --out` this folder resumes from the store)",
+    "validation.json": "store_hash: missing or not a string, so the file cannot be shown to belong to this run "
+                       "folder; remove it and `wcopt validate` writes it again",
+}
 
 
 def check_tied(out_dir, expected: str | None = None) -> None:
@@ -516,12 +537,11 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     found = tied_hashes(out_dir)
     if expected is not None:
         found = {"the campaign": expected, **found}
-    if found.get("thresholds.yaml") == _UNTIED:
-        if len(found) == 1:          # a thresholds file alone (no store, no record): nothing to tie it to
+    untied = [n for n, v in found.items() if v == _UNTIED]
+    if untied:
+        if len(untied) == len(found):    # no file names a hash (no store, files of an older wcopt): nothing to tie to
             return
-        raise SpecError(f"{out_dir / 'thresholds.yaml'}: provenance: names no campaign, model and kernel hash, "
-                        "so it cannot be shown to belong to this run folder; remove it and `wcopt report` "
-                        "rebuilds it from the store (with --campaign FILE)")
+        raise SpecError(f"{out_dir / untied[0]}: {_UNTIED_WHY[untied[0]]}")
     if len(set(found.values())) <= 1:
         return
     (ref_name, ref), = list(found.items())[:1]
@@ -530,3 +550,28 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     raise SpecError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
                     f"{ref[:12]}): the files of a run folder must come from one run; remove {other} and "
                     "`wcopt report` rebuilds it from the store (with --campaign FILE), or rerun the campaign")
+
+
+def check_in_folder(thresholds_path) -> None:
+    """Refuse the ``thresholds.yaml`` of a run folder that is not that run's (``gate``, ``simulate --witness``).
+
+    A thresholds file named ``thresholds.yaml`` with a store or a
+    ``run.json`` beside it is part of a run folder (a CI artefact): it must
+    carry the folder's store hash (:func:`check_tied`), else a file copied
+    in from another run, or edited, would be read as this run's result. A
+    thresholds file anywhere else is checked by its reader only.
+
+    Parameters
+    ----------
+    thresholds_path : path
+        The thresholds file a command reads.
+
+    Raises
+    ------
+    SpecError
+        The folder's files come from different runs (one line naming both).
+    """
+    path = Path(thresholds_path)
+    folder = path.parent
+    if path.name == "thresholds.yaml" and any(os.path.lexists(folder / n) for n in ("store.sqlite", RUN_FILE)):
+        check_tied(folder)
