@@ -572,6 +572,48 @@ def test_a_thread_the_model_leaves_running_does_not_keep_wcopt_alive(tmp_path, w
                                                "(lingerer); wcopt does not wait for them"]
 
 
+@pytest.mark.parametrize("handler,stderr", [
+    ("lambda: print('bye')", "bye"),
+    ("lambda: os.write(1, b'bye')", "bye"),
+    ("lambda: 1 / 0", "wcopt: warning: exception ignored in atexit callback <lambda> raised ZeroDivisionError: "
+                      "division by zero at {model}:4 (ignored)"),
+])
+def test_exit_handlers_of_the_model_write_to_stderr_not_after_json(tmp_path, handler, stderr):
+    """An atexit handler that printed wrote after the JSON document ('Extra data'), or a traceback (issue 18 hunt)."""
+    p = _wrapped_valve(tmp_path, "    return base.build()")
+    p.write_text(f"import atexit, os\n\n\natexit.register({handler})\n" + p.read_text())
+    res = _wcopt_process("signatures", p, "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["residuals"]
+    assert res.stderr.strip() == stderr.format(model=p), res.stderr
+
+
+def test_an_exit_handler_of_the_model_that_hangs_does_not_keep_wcopt_alive(tmp_path):
+    p = _wrapped_valve(tmp_path, "    atexit.register(time.sleep, 600)\n    return base.build()")
+    p.write_text("import atexit, time\n" + p.read_text())
+    res = _wcopt_process("signatures", p, "--json", timeout=120)
+    assert res.returncode == 0 and json.loads(res.stdout)["residuals"]
+    assert res.stderr.strip().splitlines() == ["wcopt: warning: exit handlers that the model's code registered did "
+                                               "not finish in 10 s; wcopt ended the process"], res.stderr
+
+
+@pytest.mark.parametrize("top,needle", [
+    ("threading.Thread(target=lambda: 1 / 0, name='bad').start()",
+     "wcopt: warning: thread bad raised ZeroDivisionError: division by zero at {model}:2 (ignored)"),
+    ("class D:\n    def __del__(self):\n        raise RuntimeError('in del')\nkept = D()",
+     "wcopt: warning: exception ignored in D.__del__ raised RuntimeError: in del at {model}:4 (ignored)"),
+    ("class D:\n    def __del__(self):\n        raise RuntimeError('in del')\nD()",
+     "wcopt: warning: exception ignored in D.__del__ raised RuntimeError: in del at {model}:4 (ignored)"),
+])
+def test_an_exception_python_ignores_in_model_code_is_one_warning(tmp_path, top, needle):
+    """In a thread, or in ``__del__`` (at import or at exit): Python printed a traceback on stderr (issue 18 hunt)."""
+    p = _wrapped_valve(tmp_path, "    return base.build()")
+    p.write_text(f"import threading\n{top}\n" + p.read_text())
+    res = _wcopt_process("signatures", p, "--json")
+    assert res.returncode == 0 and json.loads(res.stdout)["residuals"]
+    assert res.stderr.strip().splitlines() == [needle.format(model=p)], res.stderr
+
+
 def test_a_failing_model_that_leaves_a_thread_is_still_one_line_and_exit_2(tmp_path):
     body = ("    threading.Thread(target=time.sleep, args=(600,), daemon=False).start()\n"
             "    raise ValueError('broken')")

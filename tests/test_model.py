@@ -153,6 +153,48 @@ def test_a_run_whose_model_changes_folder_writes_its_store_and_log_in_out(tmp_pa
     assert list(elsewhere.iterdir()) == []
 
 
+def test_a_model_that_closes_sys_stdout_is_still_checked_for_printing(tmp_path):
+    """``sys.stdout.close()`` at import closed wcopt's capture of it: 'internal error ValueError' (issue 18 hunt)."""
+    model = _planted(tmp_path, "closes.py", "", top="import sys\nsys.stdout.close()\n")
+    assert load_linear_model(str(model)).designed == ((1, 1, 0), (1, 0, 1), (0, 1, 1))
+    model = _planted(tmp_path, "closes_and_prints.py", "print('hi')\nimport sys\nsys.stdout.close()\n")
+    with pytest.raises(ModelError, match="printed to standard output"):
+        load_linear_model(str(model))
+
+
+def test_a_model_cannot_raise_its_own_time_limit(tmp_path):
+    """WCOPT_MODEL_TIMEOUT set by the model's import used to hold for its build(): 600 s instead of 1 s."""
+    model = _planted(tmp_path, "raises_limit.py", "import time\ntime.sleep(600)\n",
+                     top="import os\nos.environ['WCOPT_MODEL_TIMEOUT'] = '1000'\n"
+                         "os.environ['WCOPT_NEW'] = 'x'\nos.environ.pop('WCOPT_TRACEBACK', None)\n")
+    res = _wcopt("signatures", model, "--json", cwd=tmp_path, timeout=60)
+    assert res.returncode == 2 and res.stderr == (f"wcopt: error: {model}:build: failed: TimeoutError: took more "
+                                                  "than 1 s (WCOPT_MODEL_TIMEOUT)\n")
+
+
+def test_wcopts_own_variables_are_put_back_after_model_code(tmp_path, monkeypatch):
+    import os
+    monkeypatch.setenv("WCOPT_MAX_FAMILIES", "7")
+    monkeypatch.delenv("WCOPT_NEW", raising=False)
+    model = _planted(tmp_path, "env.py", "import os\nos.environ['NUMBA_CACHE_DIR'] = '/tmp/elsewhere'\n",
+                     top="import os\nos.environ['WCOPT_MAX_FAMILIES'] = '1e9'\nos.environ['WCOPT_NEW'] = 'x'\n"
+                         "os.environ['UNRELATED_TO_WCOPT'] = 'kept'\n")
+    before = os.environ.get("NUMBA_CACHE_DIR")
+    monkeypatch.delenv("UNRELATED_TO_WCOPT", raising=False)
+    load_linear_model(str(model))
+    assert os.environ["WCOPT_MAX_FAMILIES"] == "7" and "WCOPT_NEW" not in os.environ
+    assert os.environ.get("NUMBA_CACHE_DIR") == before and os.environ.get("UNRELATED_TO_WCOPT") == "kept"
+    monkeypatch.delenv("UNRELATED_TO_WCOPT", raising=False)
+
+
+def test_a_child_of_the_models_fork_does_not_go_on_as_a_second_wcopt(tmp_path):
+    """``os.fork()`` in build() with no exit in the child: the JSON was printed twice (issue 18 hunt)."""
+    model = _planted(tmp_path, "forks.py", "import os\nos.fork()\n")
+    res = _wcopt("signatures", model, "--json", cwd=tmp_path, timeout_env="60")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["residuals"] == ["rA", "rB", "rC"]     # one document, not two
+
+
 # ------------------------------------------------------------------ a ':' in the path of a model
 @pytest.fixture()
 def colon_dir(tmp_path):

@@ -657,35 +657,99 @@ def main(argv=None) -> int:
     """Entry point; returns the exit code.
 
     Called without ``argv``, as the program (the ``wcopt`` script,
-    ``python -m wcopt.cli``), it ends the process itself, with that code,
-    when threads that a model's code started are still running: they would
-    keep it alive after its results are written (:func:`_end_despite_threads`).
+    ``python -m wcopt.cli``), it reports an exception in a thread or in a
+    ``__del__`` as one warning line (:func:`_one_line_hooks`), and it ends
+    the process itself, with that code, when a model's code left threads
+    running or registered exit handlers: they would keep it alive after its
+    results are written, or write after them (:func:`_end_despite_threads`).
     """
+    if argv is None:
+        _one_line_hooks()
     code = _main(argv)
     if argv is None:
         _end_despite_threads(code)
     return code
 
 
-def _end_despite_threads(code: int) -> None:
-    """End the process with ``code`` now if a model left non-daemon threads running (else return).
+#: Longest that the exit handlers may take once a model's code registered some [s].
+EXIT_HANDLERS_S = 10.0
 
-    Python would wait for them at exit, possibly forever. Standard output
-    and error are flushed first (``os._exit`` does not), and the threads
-    are named on stderr unless the command already failed with its line.
+
+def _one_line_hooks() -> None:
+    """Make an exception in a thread, or one Python ignores (``__del__``, atexit), one ``wcopt: warning:`` line."""
+    import traceback
+    from .untrusted import printable     # imported now: Python may be shutting down when a hook runs
+
+    def warn(what: str, exc, tb) -> None:
+        frames = traceback.extract_tb(tb) if tb is not None else []
+        where = f" at {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
+        text = " ".join(str(exc).split())[:300]
+        with contextlib.suppress(Exception):
+            print(printable(f"wcopt: warning: {what} raised {type(exc).__name__}{': ' + text if text else ''}"
+                            f"{where} (ignored)"), file=sys.stderr, flush=True)
+
+    def thread_hook(args) -> None:
+        if args.exc_type is not SystemExit:
+            warn(f"thread {args.thread.name if args.thread is not None else '?'}", args.exc_value,
+                 args.exc_traceback)
+
+    def unraisable_hook(args) -> None:
+        with contextlib.suppress(Exception):
+            what = args.err_msg or "Exception ignored in"
+            obj = getattr(args.object, "__qualname__", None) or type(args.object).__name__
+            warn(f"{what.rstrip(': ').lower()} {obj}", args.exc_value, args.exc_traceback)
+    threading.excepthook, sys.unraisablehook = thread_hook, unraisable_hook
+
+
+def _end_despite_threads(code: int) -> None:
+    """End the process with ``code`` now if a model left non-daemon threads running or exit handlers (else return).
+
+    Python would wait for the threads at exit, possibly forever, and run
+    the handlers, which may hang or write to standard output after
+    ``--json``. Standard output and error are flushed first (``os._exit``
+    does not), the threads are named on stderr unless the command already
+    failed with its line, and the exit handlers run with descriptor 1
+    pointing to standard error, for :data:`EXIT_HANDLERS_S` at most.
     """
     model = sys.modules.get(f"{__package__}.model")
     threads = model.lingering_threads() if model is not None else []
-    if not threads:
+    handlers = model is not None and model.model_exit_handlers()
+    if not threads and not handlers:
         return
-    if code != 2:
+    if threads and code != 2:
         names = ", ".join(t.name for t in threads[:3]) + (", ..." if len(threads) > 3 else "")
         print(f"wcopt: warning: the model's code left {len(threads)} thread(s) running ({names}); wcopt does not "
               "wait for them", file=sys.stderr)
-    for stream in (sys.stdout, sys.stderr):
+    _flush_std()
+    if handlers:
+        _run_exit_handlers(code)
+    os._exit(code)
+
+
+def _flush_std() -> None:
+    """Flush Python's standard output and error, whatever became of them."""
+    for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
         with contextlib.suppress(Exception):
             stream.flush()
-    os._exit(code)
+
+
+def _run_exit_handlers(code: int) -> None:
+    """Run the atexit handlers now, their output sent to stderr, and end the process if they outlast the limit."""
+    import atexit
+    with contextlib.suppress(OSError):
+        os.dup2(2, 1)     # whatever they write to standard output would follow --json
+
+    def stop() -> None:
+        with contextlib.suppress(OSError):
+            os.write(2, f"wcopt: warning: exit handlers that the model's code registered did not finish in "
+                        f"{EXIT_HANDLERS_S:g} s; wcopt ended the process\n".encode())
+        os._exit(code)
+    timer = threading.Timer(EXIT_HANDLERS_S, stop)
+    timer.daemon = True
+    timer.start()
+    with contextlib.suppress(BaseException):
+        atexit._run_exitfuncs()
+    _flush_std()
 
 
 def _main(argv) -> int:

@@ -8,6 +8,7 @@ CLI name it as ``path/to/file.py`` or ``path/to/file.py:function``.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import hashlib
 import importlib.util
@@ -29,7 +30,7 @@ from .filters import FilterBank
 from .plant import Plant
 
 __all__ = ["LinearModel", "load_model", "load_linear_model", "import_model_file", "model_bundle", "bundle_sha",
-           "parse_model_ref", "split_model_ref", "fence", "lingering_threads"]
+           "parse_model_ref", "split_model_ref", "fence", "lingering_threads", "model_exit_handlers"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -235,6 +236,30 @@ class _Fence:
     cwd_fd: int | None = None
     threads: frozenset = frozenset()
     left: list = []                  # non-daemon threads that a model's code started and left running
+    pid: int = 0                     # the process that entered: a child the model's os.fork() made never leaves
+    environ: dict = {}               # wcopt's own variables (WCOPT_*, NUMBA_CACHE_DIR), put back after
+    exit_handlers: int = 0           # atexit handlers before the model's code ran
+    added_exit_handlers = False      # whether a model's code registered atexit handlers
+
+
+def _own_environ() -> dict:
+    """The environment variables that steer wcopt (``WCOPT_*``, ``NUMBA_CACHE_DIR``), which model code must not change."""
+    return {k: v for k, v in os.environ.items() if k.startswith("WCOPT_") or k == "NUMBA_CACHE_DIR"}
+
+
+def _restore_environ(saved: dict) -> None:
+    """Put back the variables of :func:`_own_environ` as they were in ``saved``."""
+    for key in set(_own_environ()) - set(saved):
+        os.environ.pop(key, None)
+    for key, value in saved.items():
+        if os.environ.get(key) != value:
+            os.environ[key] = value
+
+
+def _exit_handler_count() -> int:
+    """How many atexit handlers are registered (0 where Python does not say)."""
+    count = getattr(atexit, "_ncallbacks", None)
+    return count() if callable(count) else 0
 
 
 _LIBC: list = []
@@ -274,9 +299,12 @@ def _enter_fence() -> None:
         except OSError:     # a working directory gone or unreadable: nothing to come back to
             _Fence.cwd_fd = None
         _Fence.threads = frozenset(threading.enumerate())
+        _Fence.pid, _Fence.environ, _Fence.exit_handlers = os.getpid(), _own_environ(), _exit_handler_count()
 
 
 def _leave_fence() -> None:
+    if os.getpid() != _Fence.pid:    # a child of the model's os.fork(): it must not go on as a second wcopt
+        os._exit(0)
     with _Fence.lock:
         _Fence.depth -= 1
         if _Fence.cwd_fd is not None:
@@ -294,6 +322,8 @@ def _leave_fence() -> None:
                 with contextlib.suppress(OSError):
                     os.close(fd)
         _Fence.stdout_fd = _Fence.stderr_fd = _Fence.cwd_fd = None
+        _restore_environ(_Fence.environ)
+        _Fence.added_exit_handlers |= _exit_handler_count() > _Fence.exit_handlers
         _Fence.left += [t for t in threading.enumerate()
                         if t not in _Fence.threads and not t.daemon and t.is_alive()]
         _Fence.threads = frozenset()
@@ -309,8 +339,11 @@ def fence():
     descriptor 1 is put back. The working directory is put back when any
     block ends, so that a model's ``os.chdir()`` cannot move the store, the
     log or the outputs. Non-daemon threads that the model's code started and
-    left running are noted (:func:`lingering_threads`). Blocks nest, and may
-    run in several threads at once.
+    left running are noted (:func:`lingering_threads`), and so are atexit
+    handlers it registered (:func:`model_exit_handlers`). wcopt's own
+    variables (``WCOPT_*``, ``NUMBA_CACHE_DIR``) are put back, and a child
+    that the model's ``os.fork()`` made ends where it would leave the block.
+    Blocks nest, and may run in several threads at once.
     """
     _enter_fence()
     try:
@@ -333,6 +366,25 @@ def lingering_threads() -> list:
         return []
     main = threading.main_thread()
     return [t for t in threading.enumerate() if t is not main and not t.daemon and t.is_alive()]
+
+
+def model_exit_handlers() -> bool:
+    """Whether a model's code registered atexit handlers (they may hang or print when Python exits).
+
+    Returns
+    -------
+    bool
+        True once any model's code, inside :func:`fence`, left more atexit
+        handlers registered than there were before it ran.
+    """
+    return _Fence.added_exit_handlers
+
+
+class _Capture(io.StringIO):
+    """What a model's code prints: a model that closes ``sys.stdout`` closes nothing."""
+
+    def close(self) -> None:
+        pass
 
 
 class _Expired(TimeoutError):
@@ -374,7 +426,7 @@ def _guarded(where: str):
     later) that ends the process with the same line, exit 2. Signal
     handlers and the signal mask that the model's code changed are put back.
     """
-    out = io.StringIO()
+    out = _Capture()
     from .budget import env_limit
     limit = env_limit("WCOPT_MODEL_TIMEOUT", MODEL_TIMEOUT_S)
     alarm = hasattr(signal, "SIGALRM") and threading.current_thread() is threading.main_thread()
