@@ -2,6 +2,7 @@
 
 import contextlib
 import glob
+import json
 import os
 import signal
 import socket
@@ -281,3 +282,46 @@ def _cmdline(pid: int) -> str:
             return f.read().replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return ""
+
+
+# ------------------------------------------------------------------ a model that misbehaves only in workers
+#: Model code that runs only in a worker: the first process to import the valve model is the driver.
+_IN_WORKER = ("import os as _os\nif 'VALVE_DRIVER_PID' not in _os.environ:\n"
+              "    _os.environ['VALVE_DRIVER_PID'] = str(_os.getpid())\n"
+              "IN_WORKER = _os.getpid() != int(_os.environ['VALVE_DRIVER_PID'])\n")
+
+
+def _valve_run(tmp_path, top: str, build: str) -> subprocess.CompletedProcess:
+    """``wcopt run`` of the valve campaign with 2 workers, on a valve model whose build() runs ``build`` first."""
+    from pathlib import Path
+    data = Path(__file__).parent / "data" / "own_model"
+    source = (data / "valve.py").read_text().replace("def build() -> LinearModel:", "def _valve() -> LinearModel:")
+    body = "".join(f"    {line}\n" for line in build.strip("\n").splitlines())
+    (tmp_path / "valve.py").write_text(f"{_IN_WORKER}{top}\n{source}\n\ndef build():\n{body}    return _valve()\n")
+    (tmp_path / "valve.yaml").write_text((data / "valve.yaml").read_text())
+    env = {**os.environ, "WCOPT_MODEL_TIMEOUT": "3", "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    env.pop("VALVE_DRIVER_PID", None)
+    return subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(tmp_path / "valve.yaml"), "--quick",
+                           "--no-report", "--json", "--workers", "2", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=240, env=env)
+
+
+@pytest.mark.parametrize("top,build", [
+    ("import threading, time", "if IN_WORKER:\n    threading.Thread(target=time.sleep, args=(600,)).start()"),
+    ("import atexit, time", "if IN_WORKER:\n    atexit.register(time.sleep, 600)"),
+])
+def test_a_worker_the_model_left_a_thread_or_exit_handler_in_does_not_outlive_the_run(tmp_path, top, build):
+    """The worker lived on after the run (loky's idle timeout, 5 min) and held the pipe: the caller hung."""
+    p = _valve_run(tmp_path, top, build)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["out"] == str(tmp_path / "out")
+
+
+def test_a_model_that_catches_the_time_limit_in_a_worker_is_one_line(tmp_path):
+    """Each worker's hard deadline printed its own line, then joblib's TerminatedWorkerError a third."""
+    p = _valve_run(tmp_path, "import time", "while IN_WORKER:\n    try:\n        time.sleep(0.05)\n"
+                                             "    except BaseException:\n        pass")
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and p.stdout == "" and len(lines) == 1, p.stderr
+    assert "valve.py:build: failed: TimeoutError: took more than 3 s (WCOPT_MODEL_TIMEOUT) and did not stop" in lines[0]
+    assert "(in joblib worker pid " in lines[0]

@@ -240,6 +240,7 @@ class _Fence:
     environ: dict = {}               # wcopt's own variables (WCOPT_*, NUMBA_CACHE_DIR), put back after
     exit_handlers: int = 0           # atexit handlers before the model's code ran
     added_exit_handlers = False      # whether a model's code registered atexit handlers
+    deadline_file: str | None = None  # where a worker's hard deadline leaves its line, for the driver to tell
 
 
 def _own_environ() -> dict:
@@ -406,6 +407,8 @@ def _hard_deadline(limit: float, where: str) -> threading.Timer:
     def stop():
         fd = _Fence.stderr_fd if _Fence.stderr_fd is not None else 2
         with contextlib.suppress(OSError):
+            if _Fence.deadline_file is not None:     # in a worker: the driver tells it, as its one line
+                fd = os.open(_Fence.deadline_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
             os.write(fd, line)
         os._exit(2)
 

@@ -29,7 +29,7 @@ import time
 import warnings
 
 from .errors import SimulationError, SpecError, WcoptError
-from .model import bundle_sha, load_model
+from .model import _Fence, bundle_sha, load_model
 from .scenarios import expand
 from .search import run_points, solve_family
 
@@ -214,19 +214,47 @@ def _end_with_parent(poll_s: float = 1.0) -> None:
     _WATCHING[0].start()
 
 
+_LEFTOVERS: list = []
+
+
+def _exit_despite_model_leftovers() -> None:
+    """In a loky worker: when it is told to exit, exit at once if the model's code left threads or exit handlers.
+
+    Python would wait for the threads, and run the handlers, which may
+    hang: the worker would outlive the run and hold its standard output
+    open, so that ``$(wcopt run ... --json)`` never returns. Once per process.
+    """
+    from .model import lingering_threads, model_exit_handlers
+    if _LEFTOVERS or not (lingering_threads() or model_exit_handlers()):
+        return
+    _LEFTOVERS.append(True)
+
+    def leave() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(0)
+    with contextlib.suppress(Exception):    # run before Python joins the threads (concurrent.futures' hook)
+        threading._register_atexit(leave)
+
+
 def _loky_task(fn, spec, item, driver_pid: int, busy_dir: str | None = None):
     if os.getpid() == driver_pid:     # joblib runs n_jobs=1 in the driver itself
         return fn(spec, item)
     _end_with_parent()
-    if busy_dir is None:
-        return fn(spec, item)
-    marker = os.path.join(busy_dir, str(os.getpid()))
-    open(marker, "w").close()     # the driver watches this worker while the marker is there
     try:
-        return fn(spec, item)
+        if busy_dir is None:
+            return fn(spec, item)
+        marker = os.path.join(busy_dir, str(os.getpid()))
+        _Fence.deadline_file = f"{marker}.deadline"     # a model's hard deadline leaves its line there
+        open(marker, "w").close()     # the driver watches this worker while the marker is there
+        try:
+            return fn(spec, item)
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(marker)
     finally:
-        with contextlib.suppress(OSError):
-            os.unlink(marker)
+        _exit_despite_model_leftovers()
 
 
 #: Seconds a busy worker may show no sign of life before the run ends (WCOPT_WORKER_TIMEOUT overrides).
@@ -487,9 +515,25 @@ class JoblibRunner:
                                       return_as="generator" if ordered else "generator_unordered")
                 results = run(joblib.delayed(_loky_task)(fn, self.spec, it, os.getpid(), watch.busy_dir)
                               for it in items)
-                yield from _failures(self.name, _watched(watch, results))
+                try:
+                    yield from _failures(self.name, _watched(watch, results))
+                except SimulationError:
+                    _raise_deadline(watch.busy_dir)
+                    raise
         finally:
             watch.close()
+
+
+def _raise_deadline(busy_dir: str) -> None:
+    """Raise the one line a worker's model left when its hard deadline ended the worker (if one did)."""
+    from .errors import ModelError
+    for name in sorted(os.listdir(busy_dir)):
+        if name.endswith(".deadline"):
+            with contextlib.suppress(OSError, UnicodeDecodeError):
+                with open(os.path.join(busy_dir, name), encoding="utf-8") as f:
+                    text = f.read(4000).strip().removeprefix("wcopt: error:").strip()
+                if text:
+                    raise ModelError(f"{text} (in joblib worker pid {name.split('.')[0]})")
 
 
 #: Seconds a dask scheduler has to send its handshake (WCOPT_DASK_HANDSHAKE_S overrides).
