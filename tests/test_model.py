@@ -217,6 +217,15 @@ def test_a_colon_in_a_folder_name_belongs_to_the_path(colon_dir, tmp_path):
     assert load_linear_model(str(model)).designed == ((1, 1, 0), (1, 0, 1), (0, 1, 1))
 
 
+@pytest.mark.parametrize("ref", ["", ":", ":build", " :build"])
+def test_a_model_ref_without_a_path_names_no_folder(capsys, ref):
+    """'' and ':' were 'WORKING-DIRECTORY: model file not found' (a folder named as the model file)."""
+    from wcopt.cli import main
+    assert main(["signatures", ref]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"wcopt: error: {ref!r}: no model file given (expected path/to/file.py[:function])"], err
+
+
 def test_a_file_whose_own_name_ends_in_a_colon_and_a_word_is_that_file(tmp_path):
     from wcopt.model import parse_model_ref
     odd = tmp_path / "valve.py:build"

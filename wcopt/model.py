@@ -146,6 +146,8 @@ def parse_model_ref(ref: str, base: Path | None = None) -> tuple[Path, str]:
         The function to call (default ``build``).
     """
     path_s, func = split_model_ref(ref, base)
+    if not path_s.strip():     # '' or ':build': the working directory is no model file
+        raise ModelError(f"{str(ref)!r}: no model file given (expected path/to/file.py[:function])")
     return _absolute(path_s, base), (func or "build")
 
 
