@@ -699,3 +699,22 @@ def test_a_witness_from_a_run_folders_thresholds_file_of_another_run_is_refused(
     lines = err.strip().splitlines()
     assert code == 2 and out == "" and len(lines) == 1, err
     assert lines[0].startswith(f"wcopt: error: {tmp_path / 'thresholds.yaml'}: ") and "belong" in lines[0]
+
+
+def test_a_ctrl_c_swallowed_on_its_way_still_ends_as_interrupted(monkeypatch, capsys):
+    """A SIGINT whose KeyboardInterrupt a finalizer or a library swallows is honoured when the command returns."""
+    import os
+    import signal
+    import wcopt.cli as cli
+
+    def swallowing(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10_000):     # the handler runs at the next bytecode: inside this try
+                pass
+        except KeyboardInterrupt:
+            pass
+        return 0
+    monkeypatch.setattr(cli, "_cmd_gate", swallowing)
+    assert cli.main(["gate", "a.yaml", "--baseline", "b.yaml"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["wcopt: interrupted"]

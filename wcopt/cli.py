@@ -696,6 +696,8 @@ def _one_line_hooks() -> None:
                  args.exc_traceback)
 
     def unraisable_hook(args) -> None:
+        if isinstance(args.exc_value, KeyboardInterrupt):
+            return      # wcopt's own signal, raised inside a finalizer: main() still ends as interrupted
         with contextlib.suppress(Exception):
             what = args.err_msg or "Exception ignored in"
             obj = getattr(args.object, "__qualname__", None) or type(args.object).__name__
@@ -768,9 +770,13 @@ def _main(argv) -> int:
         if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
             _JSON_OUT.append(stdout)
             with contextlib.redirect_stdout(_Printable(sys.stderr)):
-                return int(args.func(args) or 0)
-        with contextlib.redirect_stdout(_Printable(stdout)):   # names and units from files, never raw
-            return int(args.func(args) or 0)
+                code = int(args.func(args) or 0)
+        else:
+            with contextlib.redirect_stdout(_Printable(stdout)):   # names and units from files, never raw
+                code = int(args.func(args) or 0)
+        if interrupted:     # its KeyboardInterrupt was swallowed on the way (a finalizer, a library): still honoured
+            return _failed(KeyboardInterrupt(), interrupted)
+        return code
     except BrokenPipeError:  # output piped into `head`: not an error of ours
         sys.stderr.close()
         return 0
