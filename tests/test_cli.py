@@ -1,6 +1,9 @@
 """The command line: exit codes, one-line errors, JSON keys, isolation of the Sec. VI faults."""
 
 import json
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -701,20 +704,25 @@ def test_a_witness_from_a_run_folders_thresholds_file_of_another_run_is_refused(
     assert lines[0].startswith(f"wcopt: error: {tmp_path / 'thresholds.yaml'}: ") and "belong" in lines[0]
 
 
-def test_a_ctrl_c_swallowed_on_its_way_still_ends_as_interrupted(monkeypatch, capsys):
-    """A SIGINT whose KeyboardInterrupt a finalizer or a library swallows is honoured when the command returns."""
-    import os
-    import signal
-    import wcopt.cli as cli
+def test_a_ctrl_c_swallowed_on_its_way_still_ends_as_interrupted():
+    """A SIGINT whose KeyboardInterrupt a finalizer or a library swallows is honoured when the command returns.
 
-    def swallowing(args):
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(10_000):     # the handler runs at the next bytecode: inside this try
+    In a child whose SIGINT is at Python's default (a test runner in the background inherits it ignored)."""
+    code = textwrap.dedent("""
+        import os, signal, sys
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        import wcopt.cli as cli
+
+        def swallowing(args):
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(100_000):     # the handler runs at a next bytecode: inside this try
+                    pass
+            except KeyboardInterrupt:
                 pass
-        except KeyboardInterrupt:
-            pass
-        return 0
-    monkeypatch.setattr(cli, "_cmd_gate", swallowing)
-    assert cli.main(["gate", "a.yaml", "--baseline", "b.yaml"]) == 130
-    assert capsys.readouterr().err.strip().splitlines() == ["wcopt: interrupted"]
+            return 0
+        cli._cmd_gate = swallowing
+        sys.exit(cli.main(["gate", "a.yaml", "--baseline", "b.yaml"]))
+    """)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert res.returncode == 130 and res.stderr.strip().splitlines() == ["wcopt: interrupted"], res

@@ -144,7 +144,7 @@ def _wrap_default_signals(argv: list[str]) -> list[str]:
         return argv
     code = ("import os, signal, sys\n"
             "for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP): signal.signal(s, signal.SIG_DFL)\n"
-            "os.execv(sys.argv[1], sys.argv[1:])")
+            "os.execvp(sys.argv[1], sys.argv[1:])")     # argv[0] may be a bare name (unshare): searched in PATH
     return [sys.executable, "-c", code, *argv]
 
 
