@@ -1,40 +1,76 @@
 """wcopt: certified worst-case alarm thresholds for residual filter banks.
 
-Stages and the module that owns each (imports point downstream only):
+The data path, top to bottom (each layer imports only the ones above it;
+``tests/test_architecture.py`` checks that no import cycle exists, function-level
+imports included):
 
-=====================  ===================================================
-stage                  module
-=====================  ===================================================
-errors                 :mod:`wcopt.errors`
-LTI algebra            :mod:`wcopt.lti` (state space, exact transfer matrices)
-plant as data          :mod:`wcopt.plant` (named input groups u, d, f, n)
-residual filter bank   :mod:`wcopt.filters` (Q(s), realizations, internal form R)
-fault signatures       :mod:`wcopt.signatures` (structure matrix, AFSM, isolation)
-model contract         :mod:`wcopt.contract` (declarations, Scenario, BatchOutput)
-model files            :mod:`wcopt.model` (LinearModel; the one importer of model files)
-linear adapter         :mod:`wcopt.adapter` (a LinearModel through the contract)
-expansion              :mod:`wcopt.scenarios` (campaign -> families, subproblems)
-Python API             :mod:`wcopt.api` (``wcopt.run``)
-signals                :mod:`wcopt.signals` (commands and faults of time)
-simulation             :mod:`wcopt.simulate` (linear closed loop, batched)
-code generation        :mod:`wcopt.codegen` (casadi SX -> numba / numpy kernels)
-random numbers         :mod:`wcopt.rng` (counter-based normals, (seed, step, channel))
-nonlinear simulation   :mod:`wcopt.nonlinear` (NonlinearModel, BatchSimulator)
-manoeuvres             :mod:`wcopt.maneuvers` (pitch-rate commands, casadi)
-symbolic helpers       :mod:`wcopt.symbolic` (numbers or casadi symbols, kind codes)
-turbulence             :mod:`wcopt.turbulence` (Dryden, MIL-F-8785C)
-global optimizers      :mod:`wcopt.optimize` (nlopt, scipy, baselines)
-evaluation store       :mod:`wcopt.store` (SQLite, resume)
-campaigns              :mod:`wcopt.worstcase` (search, store, resume, serial/joblib/dask)
-CI gate                :mod:`wcopt.gate` (margin regressions, JUnit)
-detectability          :mod:`wcopt.detectability` (minimum fault amplitudes, linear)
-report, progress       :mod:`wcopt.report` (report.html), :mod:`wcopt.progress` (bar, log)
-evaluation, decision   :mod:`wcopt.evaluate` (Narendra theta, eq. 17, eq. 19)
-campaign spec          :mod:`wcopt.spec` (YAML -> frozen pydantic models)
-threshold synthesis    :mod:`wcopt.thresholds` (J^f, J^d, J_th, margins)
-export                 :mod:`wcopt.export` (thresholds.yaml, report)
-command line           :mod:`wcopt.cli`
-=====================  ===================================================
+    campaign YAML --spec--> Campaign --scenarios--> families, subproblems
+    model file --model.loader--> a model of the contract (linear.adapter | kernel.nonlinear)
+    search + optimize --runner--> model.simulator(P) --> BatchOutput --> store (SQLite)
+    store --worstcase--> confirm, evidence --> thresholds --> files.export (thresholds.yaml)
+    thresholds.yaml --checks.validate | checks.gate | report--> verdicts, report.html
+
+=========================  =======================================================================
+layer / module             what it owns
+=========================  =======================================================================
+**foundation**
+errors                     :mod:`wcopt.errors`: the exception kinds under WcoptError
+_package                   :mod:`wcopt._package`: the version; the old flat import paths (``wcopt.plant``)
+files/ (untrusted input)   :mod:`~wcopt.files.untrusted` (bounded YAML/JSON/text),
+                           :mod:`~wcopt.files.outdir` (output folders, locks),
+                           :mod:`~wcopt.files.codec` (exact float and point encoding)
+**model layer**            :mod:`wcopt.model`
+model.contract             declarations, Scenario, BatchOutput, check_model (what every model meets)
+model.evaluate             Narendra theta (eq. 16), decision (eq. 17), isolation (eq. 19)
+model.guard                the fence around a model's own code (output, cwd, time limit, threads)
+**linear analysis**        :mod:`wcopt.linear`
+linear.lti                 state space, exact transfer matrices, realizations
+linear.plant               the plant as data (named input groups u, d, f, n)
+linear.filters             residual filter bank Q(s), realizations, internal form R
+linear.model               LinearModel (plant + filter bank + evaluation defaults)
+linear.signals             commands and faults as functions of time
+linear.simulate            linear closed loop, batched, exact discretization
+linear.adapter             a LinearModel through the model contract
+linear.signatures          structure matrix, AFSM, isolation (``wcopt signatures``)
+linear.l1bound             proven L1 brackets of the bounds (linear models)
+linear.detectability       minimum detectable fault amplitudes (linear)
+**kernel (nonlinear)**     :mod:`wcopt.kernel`
+kernel.codegen             casadi SX -> numba / numpy source, the kernel cache
+kernel.vecmath             vector libm for the lane kernel
+kernel.rng                 counter-based normals, keyed (seed, step, channel)
+kernel.lanes               the SIMD lane kernel (L scenarios per instruction)
+kernel.nonlinear           NonlinearModel, BatchSimulator
+**signal library**         :mod:`wcopt.library` (used by model files only)
+library.symbolic           numbers or casadi symbols, kind codes
+library.maneuvers          pitch-rate manoeuvre commands (casadi)
+library.turbulence         Dryden turbulence, MIL-F-8785C
+model.loader               the one importer of model files: ``load_model`` (linear or nonlinear)
+**engine**
+spec                       campaign YAML -> frozen pydantic models
+scenarios                  campaign -> families, subproblems, designed S-bar columns
+budget                     run estimates, time and size limits
+optimize                   global optimizers (nlopt, scipy, baselines)
+search                     one subproblem's search: restarts, evaluator, SubproblemResult
+store                      the SQLite evaluation store (resume)
+runner                     serial, joblib and dask runners
+confirm                    confirmation of bounds with fresh noise realizations
+evidence                   convergence and noise-coverage evidence of a bound
+thresholds                 J^f, J^d, J_th, margins: ThresholdSet
+progress                   progress bar and run.log
+worstcase                  the campaign: expand, search, store, resume, confirm, synthesize
+**files written**          :mod:`wcopt.files`
+files.export               thresholds.yaml, figures, atomic writes
+files.schemas              JSON schemas of the files wcopt writes
+files.runrecord            run.json, subproblems.json, the hashes that tie a run's files
+files.migrate              ``wcopt migrate`` (older campaign and thresholds files)
+**after a run**            :mod:`wcopt.checks`, :mod:`wcopt.report`
+checks.validate            validation with fresh noise (``wcopt validate``)
+checks.gate                margin regressions, JUnit (``wcopt gate``)
+report.html                witness replay, figures, report.html
+**front ends**
+api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)
+cli.commands               :mod:`wcopt.cli`: the command line (``cli.__main__``: ``python -m wcopt.cli``)
+=========================  =======================================================================
 
 Glossary
 --------
@@ -50,16 +86,20 @@ j_detect   J^d_j: inf of theta_j over the detection window, over scenarios
 margin     j_detect - j_false; a threshold exists iff margin > 0.
 """
 
-__version__ = "0.1.0"
+from wcopt import _package
+from wcopt._package import __version__
+
+_package.install()
 
 #: Where each public name lives: imported on first use (PEP 562), so that ``wcopt --help`` and a
 #: Ctrl-C at start-up do not wait for numpy, casadi and sympy.
-_EXPORTS = {"run": "api", "write_outputs": "api", "Declaration": "contract", "FaultInput": "contract",
-            "Kind": "contract", "OperatingPoint": "contract", "Parameter": "contract", "Scenario": "contract",
-            "read_thresholds": "export", "LinearModel": "model", "load_model": "model", "Campaign": "spec",
-            "load_campaign": "spec", "ThresholdSet": "thresholds", "validate": "validate",
-            "write_report_html": "report", "rebuild_from_store": "worstcase", "compare_thresholds": "gate",
-            "detectability": "detectability", "migrate_campaign": "migrate"}
+_EXPORTS = {"run": "api", "write_outputs": "api", "Declaration": "model.contract", "FaultInput": "model.contract",
+            "Kind": "model.contract", "OperatingPoint": "model.contract", "Parameter": "model.contract",
+            "Scenario": "model.contract", "read_thresholds": "files.export", "LinearModel": "linear.model",
+            "load_model": "model.loader", "Campaign": "spec", "load_campaign": "spec", "ThresholdSet": "thresholds",
+            "validate": "checks.validate", "write_report_html": "report.html", "rebuild_from_store": "worstcase",
+            "compare_thresholds": "checks.gate", "detectability": "linear.detectability",
+            "migrate_campaign": "files.migrate"}
 
 
 def __getattr__(name: str):

@@ -12,8 +12,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
-from .spec import Campaign, load_campaign
-from .thresholds import ThresholdSet
+from wcopt.spec import Campaign, load_campaign
+from wcopt.thresholds import ThresholdSet
 
 __all__ = ["run", "write_outputs"]
 
@@ -38,14 +38,14 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> 
     list of Path
         The files written.
     """
-    from .errors import SpecError
-    from .export import format_report, plot_margins, write_text_atomic, write_thresholds
+    from wcopt.errors import SpecError
+    from wcopt.files.export import format_report, plot_margins, write_text_atomic, write_thresholds
     out = Path(out)
     try:
         written = [write_thresholds(ts, out / "thresholds.yaml"),
                    write_text_atomic(out / "report.md", format_report(ts)), plot_margins(ts, out / "margins.png")]
         if report:
-            from .report import write_report_html
+            from wcopt.report.html import write_report_html
             written.insert(0, write_report_html(out, campaign))
     except SpecError as exc:
         if not (out / "store.sqlite").is_file():
@@ -89,9 +89,9 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     -------
     ThresholdSet
     """
-    from .outdir import writer
-    from .runner import check_backend
-    from .worstcase import run_worstcase
+    from wcopt.files.outdir import writer
+    from wcopt.runner import check_backend
+    from wcopt.worstcase import run_worstcase
     if isinstance(campaign, Campaign):
         path = Path(campaign_path) if campaign_path else Path.cwd() / f"{campaign.name}.yaml"
     else:

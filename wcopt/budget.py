@@ -13,7 +13,7 @@ import math
 import os
 from dataclasses import dataclass
 
-from .errors import SpecError
+from wcopt.errors import SpecError
 
 __all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "MAX_FAMILIES", "check_families", "check_validation", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
            "check_workers", "max_local_workers"]

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .runner import simulate_draws
-from .search import row_values, worst_of
+from wcopt.runner import simulate_draws
+from wcopt.search import row_values, worst_of
 
 __all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
 
@@ -106,7 +106,7 @@ def confirm(store, setup, campaign, runner, progress=lambda message: None, simul
     for i, res in enumerate(simulate_draws(runner, setup, campaign, batches)):
         batch = batches[i]
         if res.diverged.any():
-            from .errors import SimulationError
+            from wcopt.errors import SimulationError
             f, x, s = batch[int(np.flatnonzero(res.diverged)[0])]
             raise SimulationError(f"confirmation: simulation diverged in family {setup.families[f].id} at "
                                   f"{dict(zip([v[0] for v in setup.families[f].variables], x))}, seed {s}")

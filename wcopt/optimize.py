@@ -60,8 +60,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .codec import decode_float, encode_float
-from .errors import SpecError
+from wcopt.files.codec import decode_float, encode_float
+from wcopt.errors import SpecError
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "POLISH_SHARE", "OptimizeResult", "minimize"]
 

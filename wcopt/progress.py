@@ -76,7 +76,7 @@ class Progress:
 
     def _to_log(self, text: str) -> None:
         if self._log is None and self._log_path is not None:
-            from .outdir import open_output
+            from wcopt.files.outdir import open_output
             path = Path(self._log_path)
             path.parent.mkdir(parents=True, exist_ok=True)
             # a regular file with one link, or one line: never a write through a link, never a FIFO waited on

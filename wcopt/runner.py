@@ -28,10 +28,11 @@ import threading
 import time
 import warnings
 
-from .errors import SimulationError, SpecError, WcoptError
-from .model import _Fence, bundle_sha, load_model
-from .scenarios import expand
-from .search import run_points, solve_family
+from wcopt.errors import SimulationError, SpecError, WcoptError
+from wcopt.model.guard import _Fence
+from wcopt.model.loader import bundle_sha, load_model
+from wcopt.scenarios import expand
+from wcopt.search import run_points, solve_family
 
 __all__ = ["check_backend", "probe_scheduler", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner",
            "WORKER_TIMEOUT_S", "WorkerWatch", "quiet_machinery"]
@@ -41,7 +42,7 @@ def check_backend(workers: int, backend: str | None, scheduler: str | None) -> s
     """Validate the execution options; returns the backend (default: serial, or joblib if workers > 1)."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise SpecError(f"--workers {workers}: need at least 1 (an integer)")
-    from .budget import check_workers
+    from wcopt.budget import check_workers
     check_workers(workers, scheduler)
     if backend is None:
         backend = "dask" if scheduler else "serial" if workers == 1 else "joblib"
@@ -76,7 +77,7 @@ def _worker_state(spec: dict):
     """(campaign, families, subproblems by id, simulator) for a task spec, built once per worker."""
     key = spec["store_hash"]
     if key not in _WORKER_CACHE:
-        from .codegen import cache_root
+        from wcopt.kernel.codegen import cache_root
         # the driver's model files, written where this worker can import them (content-addressed)
         folder = cache_root() / "models" / bundle_sha(spec["bundle"])[:20]
         folder.mkdir(parents=True, exist_ok=True)
@@ -224,7 +225,7 @@ def _exit_despite_model_leftovers() -> None:
     hang: the worker would outlive the run and hold its standard output
     open, so that ``$(wcopt run ... --json)`` never returns. Once per process.
     """
-    from .model import lingering_threads, model_exit_handlers
+    from wcopt.model.guard import lingering_threads, model_exit_handlers
     if _LEFTOVERS or not (lingering_threads() or model_exit_handlers()):
         return
     _LEFTOVERS.append(True)
@@ -325,7 +326,7 @@ class WorkerWatch:
 
     def __init__(self, backend: str, timeout_s: float | None = None, poll_s: float = 1.0):
         if timeout_s is None:
-            from .budget import env_limit
+            from wcopt.budget import env_limit
             timeout_s = env_limit("WCOPT_WORKER_TIMEOUT", WORKER_TIMEOUT_S)
         self.backend, self.timeout_s, self.poll_s = backend, timeout_s, min(poll_s, timeout_s / 4)
         self.stalled: str | None = None
@@ -526,7 +527,7 @@ class JoblibRunner:
 
 def _raise_deadline(busy_dir: str) -> None:
     """Raise the one line a worker's model left when its hard deadline ended the worker (if one did)."""
-    from .errors import ModelError
+    from wcopt.errors import ModelError
     for name in sorted(os.listdir(busy_dir)):
         if name.endswith(".deadline"):
             with contextlib.suppress(OSError, UnicodeDecodeError):
@@ -586,7 +587,7 @@ def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> int | Non
     if address is None:
         return None
     if timeout_s is None:
-        from .budget import env_limit
+        from wcopt.budget import env_limit
         timeout_s = env_limit("WCOPT_DASK_HANDSHAKE_S", HANDSHAKE_S)
     try:
         with socket.create_connection(address, timeout=timeout_s) as sock:

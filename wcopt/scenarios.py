@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ModelError, SpecError
-from .budget import check_families
+from wcopt.errors import ModelError, SpecError
+from wcopt.budget import check_families
 
 __all__ = ["Family", "Subproblem", "expand", "designed_matrix", "point_parameters", "onset_parameter",
            "distinct_numbers"]

@@ -18,11 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contract import Scenario
-from .errors import SimulationError
-from .optimize import minimize
-from .scenarios import Family, Subproblem
-from .spec import Campaign
+from wcopt.model.contract import Scenario
+from wcopt.errors import SimulationError
+from wcopt.optimize import minimize
+from wcopt.scenarios import Family, Subproblem
+from wcopt.spec import Campaign
 
 __all__ = ["Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points", "row_values", "worst_of", "Evaluator", "solve",
            "solve_family", "settings", "objective_value"]

@@ -24,7 +24,7 @@ from typing import Annotated, Literal, Optional, Union, get_args
 import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .errors import SpecError
+from wcopt.errors import SpecError
 
 __all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Coverage", "Distribution", "Noise",
            "ThresholdPolicy", "Optimizer", "Campaign", "load_campaign", "campaign_hash", "locate_error"]
@@ -416,7 +416,7 @@ def load_campaign(path) -> Campaign:
         UTF-8 text, too large or too deep, a YAML syntax error, a repeated
         key, an unknown key or an invalid value (:mod:`wcopt.untrusted`).
     """
-    from .untrusted import load_yaml
+    from wcopt.files.untrusted import load_yaml
     path = Path(path)
     data, text = load_yaml(path, "campaign")
     if not isinstance(data, dict):

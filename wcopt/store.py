@@ -44,11 +44,11 @@ from pathlib import Path
 from typing import Any, Sequence
 from urllib.parse import quote
 
-from . import __version__
-from .codec import _decode_point, _decode_tree, _dumps, _encode_point, _encode_tree, decode_float, encode_float, point_key
-from .errors import SpecError
-from .outdir import acquire_lock, check_output
-from .untrusted import printable
+from wcopt._package import __version__
+from wcopt.files.codec import _decode_point, _decode_tree, _dumps, _encode_point, _encode_tree, decode_float, encode_float, point_key
+from wcopt.errors import SpecError
+from wcopt.files.outdir import acquire_lock, check_output
+from wcopt.files.untrusted import printable
 
 __all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
            "encode_float", "decode_float", "point_key"]   # the codec, re-exported

@@ -21,10 +21,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
-from . import __version__
-from .errors import SpecError
-from .contract import Scenario
-from .evidence import BoundEvidence, optional_float
+from wcopt._package import __version__
+from wcopt.errors import SpecError
+from wcopt.model.contract import Scenario
+from wcopt.evidence import BoundEvidence, optional_float
 
 __all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "ThresholdSet", "place_threshold",
            "synthesize_thresholds"]

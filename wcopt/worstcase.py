@@ -45,23 +45,23 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from .errors import SpecError
-from .contract import Scenario
-from .model import bundle_sha, load_model, model_bundle, parse_model_ref
-from .runner import SerialRunner, open_runner
-from .scenarios import Subproblem, expand
-from .budget import check_run, run_estimate
-from .export import write_text_atomic
-from .confirm import Confirmation, confirm
-from .evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
-from .search import SubproblemResult, settings
-from .spec import Campaign, campaign_hash, locate_error
-from .outdir import prepare
-from .runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
+from wcopt._package import __version__
+from wcopt.errors import SpecError
+from wcopt.model.contract import Scenario
+from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
+from wcopt.runner import SerialRunner, open_runner
+from wcopt.scenarios import Subproblem, expand
+from wcopt.budget import check_run, run_estimate
+from wcopt.files.outdir import write_text_atomic
+from wcopt.confirm import Confirmation, confirm
+from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
+from wcopt.search import SubproblemResult, settings
+from wcopt.spec import Campaign, campaign_hash, locate_error
+from wcopt.files.outdir import prepare
+from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
                         store_hash, subproblems_text, write_record)
-from .store import EvaluationStore
-from .thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
+from wcopt.store import EvaluationStore
+from wcopt.thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
 __all__ = ["rebuild_from_store", "run_worstcase", "RUN_FILE"]
 
@@ -111,7 +111,7 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
         No store, no campaign, a store of another campaign, or a run that
         has not finished (nothing is simulated here: ``wcopt run`` resumes it).
     """
-    from .spec import load_campaign
+    from wcopt.spec import load_campaign
     out_dir = Path(out_dir)
     store_path = out_dir / "store.sqlite"
     if not store_path.is_file():
@@ -217,7 +217,7 @@ def kernel_identity(model) -> str:
     """
     if getattr(model, "linear", None) is not None:
         return "linear-zoh"
-    from .nonlinear import kernel_identity as nonlinear_identity
+    from wcopt.kernel.nonlinear import kernel_identity as nonlinear_identity
     return nonlinear_identity(model)
 
 
@@ -518,8 +518,8 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
     The proof is a pure function of the campaign, the model's files and
     wcopt's version: a resume, a rebuild or another output folder reuses it.
     """
-    from .codegen import cache_root
-    from .l1bound import ProvenBound, prove_bracket
+    from wcopt.kernel.codegen import cache_root
+    from wcopt.linear.l1bound import ProvenBound, prove_bracket
     key = hashlib.sha256(f"{campaign_hash(campaign)}:{setup.model_sha}:{__version__}:l1".encode()).hexdigest()
     path = cache_root() / "proofs" / f"{key[:32]}.json"
     try:       # a regular file only (a FIFO there would block the read); a bad one is proved again

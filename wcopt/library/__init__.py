@@ -1,0 +1,1 @@
+"""The signal library that model files use: pitch manoeuvres, Dryden turbulence, symbolic helpers."""

@@ -1,0 +1,399 @@
+"""A :class:`~wcopt.model.LinearModel` seen through the model contract.
+
+:class:`LinearAdapter` presents a linear model as every model of
+:mod:`wcopt.contract`: declared parameters, manoeuvre and fault kinds, a
+kernel parameter vector and a batched ``simulator().run``. Its kernel
+parameters are
+
+* every parameter of the linear model by its own name, absolute, in the
+  model's units (default: nominal); the plant is built at these values, the
+  filter bank always at the nominal ones;
+* ``command_code`` (0 none, 1 step, 2 doublet), ``command_amplitude`` (unit
+  of the command u), ``command_onset_s``, ``command_width_s``;
+* ``fault_input`` (index into the plant's fault inputs), ``fault_code``
+  (0 none, 1 bias, 2 step, 3 ramp, 4 drift: :func:`wcopt.signals.fault_signal`),
+  ``fault_amplitude`` (fault unit; ramp: per s), ``fault_onset_s``,
+  ``fault_duration_s`` (1e300: permanent), ``fault_time_constant_s``,
+  ``fault_limit`` (1e300: no cap);
+* the contract's ``alpha``, ``beta``, ``gamma`` and ``noise_scale``.
+
+Each row of ``P`` becomes a :class:`wcopt.simulate.Scenario` with absolute
+``parameters`` and is simulated exactly (zero-order hold) on the frames
+``0, T, ..., duration_s`` (:func:`wcopt.simulate.time_grid`); theta is
+:func:`wcopt.evaluate.narendra` and the summaries follow the nonlinear
+kernel's rules (:func:`summarize`). Noise is ``numpy.random.default_rng(seed)``
+as in :mod:`wcopt.simulate`. A scenario's result does not depend on the
+batch it runs in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from wcopt.model.contract import (BatchOutput, Declaration, FaultInput, Kind, Parameter, check_batch, check_diverged,
+                       parameter_matrix)
+from wcopt.errors import ModelError, SpecError
+from wcopt.model.evaluate import narendra
+from wcopt.linear.model import LinearModel
+from wcopt.linear.signals import FAULT_KINDS
+from wcopt.linear.simulate import Command, Fault, Scenario, Simulator, time_grid
+
+__all__ = ["LinearAdapter", "LinearBatchSimulator", "summarize", "COMMAND_CODES", "FAULT_CODES"]
+
+#: Command kind of each ``command_code``.
+COMMAND_CODES = ("none", "step", "doublet")
+#: Fault kind of each ``fault_code`` (0: no fault).
+FAULT_CODES = ("none",) + FAULT_KINDS
+#: "Never" for durations and caps: finite, so that it survives JSON and campaign files.
+FOREVER = 1e300
+#: Smallest positive float: an inclusive lower bound meaning "> 0".
+_POSITIVE = math.ulp(0.0)
+#: Bytes of the per-chunk work arrays above which a chunk is made smaller than ``chunk``.
+_CHUNK_BYTES = 256e6
+
+
+def _kernel_parameters(linear: LinearModel, command_unit: str) -> tuple:
+    """(name, default, unit) of every kernel parameter, in column order."""
+    rows = [(n, float(v), linear.parameter_units.get(n, "")) for n, v in linear.parameters.items()]
+    rows += [("command_code", 0.0, "-"), ("command_amplitude", 0.0, command_unit),
+             ("command_onset_s", 0.0, "s"), ("command_width_s", 1.0, "s"),
+             ("fault_input", 0.0, "-"), ("fault_code", 0.0, "-"),
+             ("fault_amplitude", 0.0, "fault unit (ramp: per s)"), ("fault_onset_s", 0.0, "s"),
+             ("fault_duration_s", FOREVER, "s"), ("fault_time_constant_s", 1.0, "s"),
+             ("fault_limit", FOREVER, "fault unit"),
+             ("alpha", float(linear.alpha), "-"), ("beta", float(linear.beta), "1/s"),
+             ("gamma", float(linear.gamma), "1/s"), ("noise_scale", 1.0, "-")]
+    names = [n for n, _, _ in rows]
+    clash = sorted({n for n in names if names.count(n) > 1})
+    if clash:
+        raise ModelError(f"model parameters {clash} clash with the linear adapter's kernel parameters")
+    return tuple(rows)
+
+
+def _maneuvers(command_unit: str, has_command: bool) -> tuple:
+    """Manoeuvre kinds: none, and step and doublet when the plant has a command."""
+    none = Kind("none", (("command_code", 0.0),), (), "no command")
+    if not has_command:
+        return (none,)
+    amplitude = Parameter("amplitude", command_unit, 0.0, description="command amplitude",
+                          kernel="command_amplitude")
+    onset = Parameter("onset_s", "s", 0.0, 0.0, math.inf, "command start", kernel="command_onset_s")
+    width = Parameter("width_s", "s", 1.0, _POSITIVE, math.inf, "doublet pulse width", kernel="command_width_s")
+    return (none, Kind("step", (("command_code", 1.0),), (amplitude, onset), "step from onset_s on"),
+            Kind("doublet", (("command_code", 2.0),), (amplitude, onset, width),
+                 "+amplitude for width_s, then -amplitude for width_s"))
+
+
+def _fault_kinds() -> tuple:
+    """Fault kinds bias, step, ramp, drift (``fault_code`` 1..4) and their parameters."""
+    def amplitude(unit):
+        return Parameter("amplitude", unit, 0.0, description="size, times the family's sign",
+                         kernel="fault_amplitude", signed=True)
+    onset = Parameter("onset_s", "s", 0.0, 0.0, math.inf, "onset", kernel="fault_onset_s")
+    extra = {
+        "duration_s": Parameter("duration_s", "s", FOREVER, _POSITIVE, math.inf,
+                                "how long it lasts (1e300: permanent)", kernel="fault_duration_s"),
+        "time_constant_s": Parameter("time_constant_s", "s", 1.0, _POSITIVE, math.inf, "drift time constant",
+                                     kernel="fault_time_constant_s"),
+        "limit": Parameter("limit", "fault unit", FOREVER, _POSITIVE, math.inf, "cap on |f| (1e300: none)",
+                           kernel="fault_limit"),
+    }
+    spec = {"bias": ("fault unit", "duration_s"), "step": ("fault unit", "duration_s"),
+            "ramp": ("fault unit/s", "limit"), "drift": ("fault unit", "time_constant_s")}
+    return tuple(Kind(k, (("fault_code", float(FAULT_CODES.index(k))),), (amplitude(unit), onset, extra[x]))
+                 for k, (unit, x) in spec.items())
+
+
+def _declaration(linear: LinearModel, plant) -> Declaration:
+    """What a campaign may name: the plant parameters, the command kinds, the plant's faults."""
+    params = []
+    for n, v in linear.parameters.items():
+        lo, hi = linear.parameter_bounds.get(n, (-math.inf, math.inf))
+        params.append(Parameter(n, linear.parameter_units.get(n, ""), float(v), float(lo), float(hi),
+                                "plant parameter, absolute (the filter keeps the nominal)"))
+    commands = plant.inputs["u"]
+    unit = plant.units.get(commands[0], "") if commands else ""
+    faults = tuple(FaultInput(f, plant.units.get(f, ""), f"input {f}", FAULT_KINDS, (("fault_input", float(i)),))
+                   for i, f in enumerate(plant.inputs["f"]))
+    return Declaration(tuple(params), _maneuvers(unit, bool(commands)), _fault_kinds(), faults, None)
+
+
+@dataclass(frozen=True, slots=True)
+class LinearAdapter:
+    """A linear model through the model contract (:mod:`wcopt.contract`).
+
+    Parameters
+    ----------
+    linear : LinearModel
+        The model; everything else is derived from it (plant and filter bank
+        built once at nominal).
+
+    Attributes
+    ----------
+    name : str
+        The model's name.
+    residuals : tuple of str
+        The filter bank's residuals.
+    residual_units : tuple of str
+        Their units.
+    thresholds : tuple of float
+        Reference J_th, in each residual's unit.
+    faults : tuple of str
+        The plant's fault inputs (S-bar columns).
+    designed : tuple of tuple of int
+        S-bar, shape (n_residuals, n_faults).
+    frame_s : float
+        Sample time of the residuals [s].
+    param_names : tuple of str
+        Kernel parameters (module docstring), the columns of ``P``.
+    param_defaults : mapping of str to float
+        Their defaults.
+    param_units : mapping of str to str
+        Their units.
+    declaration : Declaration
+        What campaigns may name.
+    """
+
+    linear: LinearModel
+    name: str = field(init=False)
+    residuals: tuple = field(init=False)
+    residual_units: tuple = field(init=False)
+    thresholds: tuple = field(init=False)
+    faults: tuple = field(init=False)
+    designed: tuple = field(init=False, repr=False)
+    frame_s: float = field(init=False)
+    param_names: tuple = field(init=False, repr=False)
+    param_defaults: Mapping[str, float] = field(init=False, repr=False)
+    param_units: Mapping[str, str] = field(init=False, repr=False)
+    declaration: Declaration = field(init=False, repr=False)
+
+    def __post_init__(self):
+        m = self.linear
+        if not isinstance(m, LinearModel):
+            raise ModelError(f"LinearAdapter needs a wcopt.model.LinearModel, got {type(m).__name__}")
+        plant, bank = m.plant(), m.filter_bank()
+        commands = plant.inputs["u"]
+        rows = _kernel_parameters(m, plant.units.get(commands[0], "") if commands else "-")
+        values = dict(name=m.name, residuals=tuple(bank.residuals), residual_units=tuple(m.residual_units),
+                      thresholds=tuple(float(x) for x in m.thresholds), faults=tuple(plant.inputs["f"]),
+                      designed=tuple(tuple(int(x) for x in row) for row in m.designed),
+                      frame_s=float(m.sample_time_s), param_names=tuple(n for n, _, _ in rows),
+                      param_defaults={n: v for n, v, _ in rows}, param_units={n: u for n, _, u in rows},
+                      declaration=_declaration(m, plant))
+        for k, v in values.items():
+            object.__setattr__(self, k, v)
+
+    @property
+    def plant_parameters(self) -> tuple:
+        """Names of the linear model's parameters (the first kernel parameters)."""
+        return tuple(self.linear.parameters)
+
+    def parameters(self, overrides: Sequence[Mapping[str, float]]) -> np.ndarray:
+        """Parameter matrix, shape (n_scenarios, n_params), from per-scenario overrides."""
+        return parameter_matrix(self, overrides)
+
+    def simulator(self, engine: str | None = None) -> "LinearBatchSimulator":
+        """The batched evaluation of the contract (:class:`LinearBatchSimulator`)."""
+        return LinearBatchSimulator(self, engine)
+
+
+def summarize(theta: np.ndarray, k0: np.ndarray, k1: np.ndarray, thresholds: np.ndarray) -> dict:
+    """Per-scenario summaries of theta, in frames, by the nonlinear kernel's rules.
+
+    A frame counts while every residual of the scenario has been finite
+    since frame 0 (the kernel stops recording at a non-finite state). The
+    sup keeps the first maximum (strict ``>``), the window minimum the first
+    minimum (strict ``<``) over frames ``k0..k1``, the window end is theta at
+    frame ``k1``, and a residual fires at the first frame with
+    ``theta >= J_th``.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n_scenarios, n_residuals, n_frames)
+        Evaluated residuals, in each residual's unit.
+    k0, k1 : ndarray of int, shape (n_scenarios,)
+        First and last frame of the detection window (none: ``k0 > k1``),
+        as :func:`wcopt.contract.window_frames` gives them.
+    thresholds : ndarray, shape (n_scenarios, n_residuals)
+        J_th, in each residual's unit.
+
+    Returns
+    -------
+    dict
+        ``sup``, ``sup_k``, ``wmin`` (inf: no window), ``wmin_k``, ``wend``
+        (nan: no window), ``first_k``, each shape (n_scenarios,
+        n_residuals), frame indices -1 for never; ``diverged``, shape
+        (n_scenarios,), the arguments of :meth:`BatchOutput.from_frames`.
+
+    Examples
+    --------
+    >>> th = np.array([[[0.0, 2.0, 2.0, 1.0, 1.0]]])
+    >>> s = summarize(th, np.array([2]), np.array([4]), np.array([[1.5]]))
+    >>> s["sup_k"], s["wmin_k"], s["first_k"]
+    (array([[1]]), array([[3]]), array([[1]]))
+    """
+    n, _, nt = theta.shape
+    frames = np.arange(nt)
+    alive = np.logical_and.accumulate(np.isfinite(theta).all(axis=1), axis=1)[:, None, :]
+    live = np.where(alive, theta, -np.inf)
+    sup_k = np.argmax(live, axis=2)
+    inwin = alive & ((frames >= k0[:, None]) & (frames <= k1[:, None]))[:, None, :]
+    win = np.where(inwin, theta, np.inf)
+    wmin_k = np.argmin(win, axis=2)
+    wmin = np.take_along_axis(win, wmin_k[..., None], axis=2)[..., 0]
+    last = np.clip(k1, 0, nt - 1)
+    rows = np.arange(n)
+    at_end = (k1 >= 0) & inwin[rows, 0, last]
+    fired = alive & (theta >= thresholds[:, :, None])
+    return dict(sup=np.take_along_axis(live, sup_k[..., None], axis=2)[..., 0], sup_k=sup_k, wmin=wmin,
+                wmin_k=np.where(wmin < np.inf, wmin_k, -1),
+                wend=np.where(at_end[:, None], theta[rows, :, last], np.nan),
+                first_k=np.where(fired.any(axis=2), np.argmax(fired, axis=2), -1), diverged=~alive[:, 0, -1])
+
+
+def _bad_code(x: np.ndarray, n: int) -> np.ndarray:
+    """Entries of ``x`` that are not one of the integers 0..n-1."""
+    return (x < 0) | (x >= n) | (x != np.round(x))
+
+
+def _check_values(P: np.ndarray, col: Mapping[str, int], duration_s: float, n_faults: int,
+                  has_command: bool) -> None:
+    """Raise :class:`SpecError` naming the first scenario with an invalid value."""
+    c = {n: P[:, i] for n, i in col.items()}
+    code, fcode = c["command_code"], c["fault_code"]
+    on = fcode > 0
+    n_cmd = len(COMMAND_CODES) if has_command else 1
+    checks = (
+        ("command_code", _bad_code(code, n_cmd),
+         "unknown command code (0 none, 1 step, 2 doublet)" if has_command else
+         "unknown command code (the plant has no command input: 0 none)"),
+        ("fault_code", _bad_code(fcode, len(FAULT_CODES)),
+         "unknown fault code (0 none, 1 bias, 2 step, 3 ramp, 4 drift)"),
+        ("fault_input", on & _bad_code(c["fault_input"], n_faults),
+         f"no such fault input (the plant has {n_faults}: 0..{n_faults - 1})"),
+        ("command_width_s", (code == 2) & ~(c["command_width_s"] > 0), "doublet width must be > 0 s"),
+        ("fault_duration_s", ((fcode == 1) | (fcode == 2)) & ~(c["fault_duration_s"] > 0),
+         "fault duration must be > 0 s"),
+        ("fault_limit", (fcode == 3) & ~(c["fault_limit"] > 0), "ramp limit must be > 0"),
+        ("fault_time_constant_s", (fcode == 4) & ~(c["fault_time_constant_s"] > 0),
+         "drift time constant must be > 0 s"),
+        ("fault_onset_s", on & (c["fault_onset_s"] >= duration_s),
+         f"fault onset is at or after the horizon ({duration_s} s)"),
+        ("alpha", c["alpha"] < 0, "alpha must be >= 0"),
+        ("beta", c["beta"] < 0, "beta must be >= 0"),
+        ("gamma", ~(c["gamma"] > 0), "gamma must be > 0"),
+        ("noise_scale", c["noise_scale"] < 0, "noise_scale must be >= 0"),
+    )
+    for name, bad, msg in checks:
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            raise SpecError(f"scenario {b}: {name} = {P[b, col[name]]:g}: {msg}")
+
+
+class LinearBatchSimulator:
+    """Runs batches of scenarios of a :class:`LinearAdapter`.
+
+    Parameters
+    ----------
+    model : LinearAdapter
+        The model.
+    engine : {"numba", "numpy"}, optional
+        Engine of the discrete simulation (the same bits either way;
+        default: numba when installed).
+    chunk : int
+        Most scenarios simulated at once (bounds memory; smaller for long
+        horizons).
+    """
+
+    def __init__(self, model: LinearAdapter, engine: str | None = None, chunk: int = 256):
+        from wcopt.linear import simulate
+        if engine not in (None, "numba", "numpy"):
+            raise SpecError(f"unknown engine {engine!r}; use 'numba' or 'numpy'")
+        if engine == "numba" and simulate._lsim_kernel is None:
+            raise SpecError("engine 'numba' needs numba installed (pip install numba)")
+        self.model = model
+        self.engine = engine or ("numba" if simulate._lsim_kernel is not None else "numpy")
+        self.chunk = int(chunk)
+        self._sim = Simulator(model.linear, model.frame_s, self.engine)
+        plant, sys, _, _ = self._sim.system()
+        self._has_command = bool(plant.inputs["u"])
+        self._lanes = len(plant.input_names) + sys.C.shape[0] + 2 * len(model.residuals)
+        self._col = {n: i for i, n in enumerate(model.param_names)}
+
+    def run(self, P: np.ndarray, seeds, duration_s: float, window_s=None, thresholds=None,
+            traces: bool = False) -> BatchOutput:
+        """Simulate a batch: the arguments and results of :meth:`wcopt.nonlinear.BatchSimulator.run`.
+
+        ``stall_count`` is zero; ``diverged`` flags non-finite results. A
+        wrong shape, a non-finite value, an unknown code or an invalid value
+        is a :class:`SpecError` naming the scenario and the parameter.
+        """
+        m = self.model
+        batch = check_batch(m, P, seeds, duration_s, window_s, thresholds)
+        P, seeds, thr, k0, k1 = batch.P, batch.seeds, batch.thresholds, batch.k0, batch.k1
+        N, nr, dt = P.shape[0], len(m.residuals), m.frame_s
+        t = time_grid(duration_s, dt)
+        _check_values(P, self._col, duration_s, len(m.faults), self._has_command)
+        out = dict(sup=np.empty((N, nr)), sup_k=np.zeros((N, nr), dtype=np.int64), wmin=np.empty((N, nr)),
+                   wmin_k=np.zeros((N, nr), dtype=np.int64), wend=np.empty((N, nr)),
+                   first_k=np.zeros((N, nr), dtype=np.int64), diverged=np.zeros(N, dtype=np.bool_))
+        shape = (N, nr, t.size) if traces else (0, 0, 0)
+        tr_r, tr_th = np.zeros(shape), np.zeros(shape)
+        for idx in self._chunks(P, t.size):
+            r, theta = self._evaluate(P, idx, seeds, t)
+            for k, v in summarize(theta, k0[idx], k1[idx], thr[idx]).items():
+                out[k][idx] = v
+            if traces:
+                tr_r[idx], tr_th[idx] = r, theta
+        return BatchOutput.from_frames(out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"],
+                                       out["first_k"], np.zeros(N, dtype=np.int64), out["diverged"], tr_r, tr_th,
+                                       dt, t.size)
+
+    def _chunks(self, P: np.ndarray, n_frames: int):
+        """Index arrays of scenarios sharing plant parameters and (alpha, beta, gamma), in chunks."""
+        cols = [self._col[n] for n in self.model.plant_parameters + ("alpha", "beta", "gamma")]
+        keys = np.ascontiguousarray(P[:, cols] + 0.0)      # + 0.0: -0.0 and 0.0 are one key
+        groups: dict = {}
+        for b in range(P.shape[0]):
+            groups.setdefault(keys[b].tobytes(), []).append(b)
+        size = max(1, min(self.chunk, int(_CHUNK_BYTES // (8 * n_frames * self._lanes))))
+        for idx in groups.values():
+            for i in range(0, len(idx), size):
+                yield np.array(idx[i:i + size], dtype=np.int64)
+
+    def _evaluate(self, P: np.ndarray, idx: np.ndarray, seeds: np.ndarray, t: np.ndarray):
+        """r and theta, shape (n_chunk, n_residuals, n_frames), of scenarios sharing the plant."""
+        c, m = self._col, self.model
+        row = P[idx[0]] + 0.0
+        values = tuple(sorted((n, float(row[c[n]])) for n in m.plant_parameters))
+        try:
+            self._sim.system((), values)
+        except Exception as exc:   # a model's own refusal of these values, named by scenario
+            raise SpecError(f"scenario {int(idx[0])}: the plant cannot be built at "
+                            f"{', '.join(f'{k}={v:.6g}' for k, v in values)}: {type(exc).__name__}: {exc}") from None
+        scenarios = [self._scenario(P[b], int(seeds[b]), values) for b in idx]
+        with np.errstate(all="ignore"):     # a diverging scenario is flagged, not warned about
+            r = self._sim.outputs(scenarios, t)[:, :len(m.residuals)]
+            theta = narendra(r, row[c["alpha"]], row[c["beta"]], row[c["gamma"]], m.frame_s)
+        return r, theta
+
+    def _scenario(self, p: np.ndarray, seed: int, values: tuple) -> Scenario:
+        """The :class:`wcopt.simulate.Scenario` of one row of P."""
+        c = self._col
+        command = Command(COMMAND_CODES[int(p[c["command_code"]])], float(p[c["command_amplitude"]]),
+                          float(p[c["command_onset_s"]]), float(p[c["command_width_s"]]))
+        code = int(p[c["fault_code"]])
+        faults = () if code == 0 else (
+            Fault(self.model.faults[int(p[c["fault_input"]])], FAULT_CODES[code], float(p[c["fault_amplitude"]]),
+                  float(p[c["fault_onset_s"]]), float(p[c["fault_duration_s"]]),
+                  float(p[c["fault_time_constant_s"]]), float(p[c["fault_limit"]])),)
+        return Scenario(command=command, faults=faults, noise_seed=seed, noise_scale=float(p[c["noise_scale"]]),
+                        parameters=values)
+
+    def check(self, output: BatchOutput, describe=lambda b: f"scenario {b}") -> None:
+        """Raise :class:`SimulationError` naming the first diverged scenario."""
+        check_diverged(output, describe)

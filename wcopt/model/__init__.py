@@ -1,0 +1,21 @@
+"""The model layer: the contract every model meets, its evaluation, the fence around its code, the loader.
+
+=================  ==========================================================
+module             what it owns
+=================  ==========================================================
+contract           declarations, Scenario, BatchOutput, check_model
+evaluate           Narendra evaluation (eq. 16), decision (17), isolation (19)
+guard              the fence around a model's own code (output, time limit)
+loader             the one importer of model files: ``load_model``
+=================  ==========================================================
+
+``wcopt.model`` was a module before the package had layers; the names it
+had (``LinearModel``, ``load_model``, ``fence``, ...) are served from here.
+"""
+
+from __future__ import annotations
+
+from wcopt._package import forwarder
+
+#: Where each name that ``wcopt.model`` had lives now; looked up on first use.
+__getattr__ = forwarder("wcopt.model", ("wcopt.model.loader", "wcopt.model.guard", "wcopt.linear.model", "wcopt.model.contract"))
