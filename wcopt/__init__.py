@@ -21,6 +21,7 @@ files/ (untrusted input)   :mod:`~wcopt.files.untrusted` (bounded YAML/JSON/text
                            :mod:`~wcopt.files.codec` (exact float and point encoding)
 **model layer**            :mod:`wcopt.model`
 model.contract             declarations, Scenario, BatchOutput, check_model (what every model meets)
+model.base                 Model: the contract as a base class (fields, parameters, evaluate, prove)
 model.evaluate             Narendra theta (eq. 16), decision (eq. 17), isolation (eq. 19)
 model.guard                the fence around a model's own code (output, cwd, time limit, threads)
 **linear analysis**        :mod:`wcopt.linear`

@@ -197,9 +197,9 @@ _DETERMINISTIC = ("direct-l", "mlsl", "grid")
 def run_points(sim, duration_s: float, points, thresholds=None):
     """Simulate ``(family, x, seed)`` points in one batch; (BatchOutput, kernel parameters of each point)."""
     params = [fam.parameters(x) for fam, x, _ in points]
-    res = sim.run(sim.model.parameters(params), [seed for _, _, seed in points], duration_s,
-                  window_s=[fam.window(p) for (fam, _, _), p in zip(points, params)], thresholds=thresholds)
-    return res, params
+    scenarios = [Scenario(tuple(sorted(p.items())), int(seed), float(duration_s), tuple(map(float, fam.window(p))))
+                 for (fam, _, seed), p in zip(points, params)]
+    return sim.model.evaluate(scenarios, thresholds, simulator=sim), params
 
 
 def row_values(res, k: int) -> dict:

@@ -215,10 +215,7 @@ def kernel_identity(model) -> str:
     model's exact zero-order-hold simulation gives the same bits on either
     engine.
     """
-    if getattr(model, "linear", None) is not None:
-        return "linear-zoh"
-    from wcopt.kernel.nonlinear import kernel_identity as nonlinear_identity
-    return nonlinear_identity(model)
+    return model.kernel_identity()
 
 
 def _check_rows(records, setup: _Setup, path: Path) -> list:
@@ -500,7 +497,7 @@ def _proofs(setup: _Setup, campaign: Campaign, cfg) -> dict:
     Linear models: :func:`wcopt.l1bound.prove_bracket`, its noise terms at
     probability ``coverage.beta`` per scenario. Quick runs prove nothing.
     """
-    if getattr(setup.model, "linear", None) is None:
+    if setup.model.prove is None:     # no proof method for this kind of model (nonlinear ones)
         return {}
     if cfg.quick:
         return {(j, side): (None, "not proven: quick run") for j in range(len(setup.model.residuals))
@@ -519,7 +516,7 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
     wcopt's version: a resume, a rebuild or another output folder reuses it.
     """
     from wcopt.kernel.codegen import cache_root
-    from wcopt.linear.l1bound import ProvenBound, prove_bracket
+    from wcopt.linear.l1bound import ProvenBound
     key = hashlib.sha256(f"{campaign_hash(campaign)}:{setup.model_sha}:{__version__}:l1".encode()).hexdigest()
     path = cache_root() / "proofs" / f"{key[:32]}.json"
     try:       # a regular file only (a FIFO there would block the read); a bad one is proved again
@@ -527,7 +524,7 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
             return tuple(ProvenBound.from_dict(d) for d in json.loads(path.read_text()))
     except (OSError, ValueError, TypeError, KeyError, AttributeError, RecursionError):
         pass
-    bounds = prove_bracket(setup.model, campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
+    bounds = setup.model.prove(campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps([b.to_dict() for b in bounds]))    # never through a link

@@ -40,14 +40,15 @@ import hashlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable
 
 import casadi as ca
 import numpy as np
 
 from wcopt.kernel.codegen import SOURCE_HEADER, compile_function, generate_source, import_source
 from wcopt.errors import SimulationError, SpecError
-from wcopt.model.contract import BatchOutput, Declaration, Scenario, check_batch, check_diverged, parameter_matrix
+from wcopt.model.base import Model, positional
+from wcopt.model.contract import BatchOutput, Declaration, Scenario, check_batch, check_diverged  # noqa: F401
 from wcopt.kernel.rng import normal_array, normal_scalar
 
 __all__ = ["NonlinearModel", "BatchSimulator", "BatchOutput", "Scenario", "kernel_identity", "ENGINES"]
@@ -56,70 +57,50 @@ __all__ = ["NonlinearModel", "BatchSimulator", "BatchOutput", "Scenario", "kerne
 ENGINES = ("lanes", "numba", "numpy")
 
 
-@dataclass(frozen=True)
-class NonlinearModel:
+@positional("name", "init", "sample", "substep", "param_names", "param_defaults", "param_units", "noise_names",
+            "frame_s", "n_substeps", "residuals", "faults", "designed", "thresholds", "residual_units", "declaration",
+            "validate")
+@dataclass(frozen=True, kw_only=True)
+class NonlinearModel(Model):
     """A nonlinear closed-loop model for the batched simulator.
+
+    The fields of every model (``name``, ``param_names``, ``param_defaults``,
+    ``param_units``, ``frame_s``, ``residuals``, ``faults``, ``designed``,
+    ``thresholds``, ``residual_units``, ``declaration``) are
+    :class:`~wcopt.model.base.Model`'s; the constructor takes them, and
+    those below, by keyword or in the order ``name, init, sample, substep,
+    param_names, param_defaults, param_units, noise_names, frame_s,
+    n_substeps, residuals, faults, designed, thresholds, residual_units,
+    declaration, validate``.
 
     Attributes
     ----------
-    name : str
-        Label.
     init, sample, substep : casadi.Function
         The SX functions described in the module docstring.
-    param_names : tuple of str
-        Names of the entries of ``p`` (units in ``param_units``).
-    param_defaults : mapping of str to float
-        Default value of every parameter.
-    param_units : mapping of str to str
-        Unit of every parameter.
     noise_names : tuple of str
         Channels of ``e`` (standard normals).
-    frame_s : float
-        FDI frame [s].
     n_substeps : int
         Plant integration steps per frame.
-    residuals, faults : tuple of str
-        Names.
-    designed : tuple of tuple of int
-        S-bar.
-    thresholds : tuple of float
-        Reference thresholds J_th.
-    residual_units : tuple of str
-        Units of r and theta.
-    declaration : Declaration
-        What campaigns may name (:mod:`wcopt.contract`).
     validate : callable, optional
         ``validate(P, param_names, duration_s)`` raises
         :class:`~wcopt.errors.SpecError` naming the scenario for a
         scenario the model cannot run (e.g. a fault onset after the horizon).
     """
 
-    name: str
     init: ca.Function = field(repr=False)
     sample: ca.Function = field(repr=False)
     substep: ca.Function = field(repr=False)
-    param_names: tuple
-    param_defaults: Mapping[str, float]
-    param_units: Mapping[str, str]
     noise_names: tuple
-    frame_s: float
     n_substeps: int
-    residuals: tuple
-    faults: tuple
-    designed: tuple
-    thresholds: tuple
-    residual_units: tuple
-    declaration: Declaration = field(default_factory=Declaration)
     validate: Callable | None = field(default=None, repr=False, compare=False)
 
     def simulator(self, engine: str | None = None) -> "BatchSimulator":
         """The batched evaluation of the contract (:class:`BatchSimulator`)."""
         return BatchSimulator(self, engine)
 
-    def parameters(self, overrides: Sequence[Mapping[str, float]]) -> np.ndarray:
-        """Parameter matrix, shape (n_scenarios, n_params), from per-scenario overrides."""
-        return parameter_matrix(self, overrides)
-
+    def kernel_identity(self, engine: str | None = None) -> str:
+        """:func:`kernel_identity` of this model."""
+        return kernel_identity(self, engine)
 
 
 # The batched kernel, as module source: written next to the model's generated

@@ -29,13 +29,13 @@ batch it runs in.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 
-from wcopt.model.contract import (BatchOutput, Declaration, FaultInput, Kind, Parameter, check_batch, check_diverged,
-                       parameter_matrix)
+from wcopt.model.base import Model
+from wcopt.model.contract import BatchOutput, Declaration, FaultInput, Kind, Parameter, check_batch, check_diverged
 from wcopt.errors import ModelError, SpecError
 from wcopt.model.evaluate import narendra
 from wcopt.linear.model import LinearModel
@@ -122,9 +122,15 @@ def _declaration(linear: LinearModel, plant) -> Declaration:
     return Declaration(tuple(params), _maneuvers(unit, bool(commands)), _fault_kinds(), faults, None)
 
 
-@dataclass(frozen=True, slots=True)
-class LinearAdapter:
-    """A linear model through the model contract (:mod:`wcopt.contract`).
+@dataclass(frozen=True, slots=True, init=False)
+class LinearAdapter(Model):
+    """A linear model through the model contract (:class:`~wcopt.model.base.Model`).
+
+    The fields of every model are derived from the linear model: its name,
+    the filter bank's residuals and their units, the reference J_th, the
+    plant's fault inputs (S-bar columns) and S-bar, the sample time [s], the
+    kernel parameters of the module docstring (the columns of ``P``) with
+    their defaults and units, and the declaration.
 
     Parameters
     ----------
@@ -134,71 +140,44 @@ class LinearAdapter:
 
     Attributes
     ----------
-    name : str
-        The model's name.
-    residuals : tuple of str
-        The filter bank's residuals.
-    residual_units : tuple of str
-        Their units.
-    thresholds : tuple of float
-        Reference J_th, in each residual's unit.
-    faults : tuple of str
-        The plant's fault inputs (S-bar columns).
-    designed : tuple of tuple of int
-        S-bar, shape (n_residuals, n_faults).
-    frame_s : float
-        Sample time of the residuals [s].
-    param_names : tuple of str
-        Kernel parameters (module docstring), the columns of ``P``.
-    param_defaults : mapping of str to float
-        Their defaults.
-    param_units : mapping of str to str
-        Their units.
-    declaration : Declaration
-        What campaigns may name.
+    linear : LinearModel
+        The model.
     """
 
     linear: LinearModel
-    name: str = field(init=False)
-    residuals: tuple = field(init=False)
-    residual_units: tuple = field(init=False)
-    thresholds: tuple = field(init=False)
-    faults: tuple = field(init=False)
-    designed: tuple = field(init=False, repr=False)
-    frame_s: float = field(init=False)
-    param_names: tuple = field(init=False, repr=False)
-    param_defaults: Mapping[str, float] = field(init=False, repr=False)
-    param_units: Mapping[str, str] = field(init=False, repr=False)
-    declaration: Declaration = field(init=False, repr=False)
 
-    def __post_init__(self):
-        m = self.linear
+    def __init__(self, linear: LinearModel):
+        m = linear
         if not isinstance(m, LinearModel):
             raise ModelError(f"LinearAdapter needs a wcopt.model.LinearModel, got {type(m).__name__}")
         plant, bank = m.plant(), m.filter_bank()
         commands = plant.inputs["u"]
         rows = _kernel_parameters(m, plant.units.get(commands[0], "") if commands else "-")
-        values = dict(name=m.name, residuals=tuple(bank.residuals), residual_units=tuple(m.residual_units),
-                      thresholds=tuple(float(x) for x in m.thresholds), faults=tuple(plant.inputs["f"]),
-                      designed=tuple(tuple(int(x) for x in row) for row in m.designed),
-                      frame_s=float(m.sample_time_s), param_names=tuple(n for n, _, _ in rows),
-                      param_defaults={n: v for n, v, _ in rows}, param_units={n: u for n, _, u in rows},
-                      declaration=_declaration(m, plant))
-        for k, v in values.items():
-            object.__setattr__(self, k, v)
+        object.__setattr__(self, "linear", m)
+        Model.__init__(self, name=m.name, residuals=tuple(bank.residuals), residual_units=tuple(m.residual_units),
+                       thresholds=tuple(float(x) for x in m.thresholds), faults=tuple(plant.inputs["f"]),
+                       designed=tuple(tuple(int(x) for x in row) for row in m.designed),
+                       frame_s=float(m.sample_time_s), param_names=tuple(n for n, _, _ in rows),
+                       param_defaults={n: v for n, v, _ in rows}, param_units={n: u for n, _, u in rows},
+                       declaration=_declaration(m, plant))
 
     @property
     def plant_parameters(self) -> tuple:
         """Names of the linear model's parameters (the first kernel parameters)."""
         return tuple(self.linear.parameters)
 
-    def parameters(self, overrides: Sequence[Mapping[str, float]]) -> np.ndarray:
-        """Parameter matrix, shape (n_scenarios, n_params), from per-scenario overrides."""
-        return parameter_matrix(self, overrides)
-
     def simulator(self, engine: str | None = None) -> "LinearBatchSimulator":
         """The batched evaluation of the contract (:class:`LinearBatchSimulator`)."""
         return LinearBatchSimulator(self, engine)
+
+    def kernel_identity(self, engine: str | None = None) -> str:
+        """``"linear-zoh"``: the exact zero-order-hold simulation gives the same bits on either engine."""
+        return "linear-zoh"
+
+    def prove(self, campaign, families, S, **options) -> tuple:
+        """Proven brackets of the bounds: :func:`wcopt.linear.l1bound.prove_bracket` (``options``: its own)."""
+        from wcopt.linear.l1bound import prove_bracket
+        return prove_bracket(self, campaign, families, S, **options)
 
 
 def summarize(theta: np.ndarray, k0: np.ndarray, k1: np.ndarray, thresholds: np.ndarray) -> dict:

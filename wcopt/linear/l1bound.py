@@ -101,10 +101,10 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.stats import norm
 
-from wcopt.linear.adapter import FAULT_CODES
+from wcopt.model.base import Model
 from wcopt.model.contract import window_frames
 from wcopt.model.evaluate import narendra
-from wcopt.linear.signals import fault_signal
+from wcopt.linear.signals import FAULT_KINDS, fault_signal
 from wcopt.linear.simulate import Simulator, time_grid
 
 __all__ = ["ProvenBound", "GainCertificate", "prove_bracket", "certify_l1", "impulse_response", "theta_gain",
@@ -595,7 +595,7 @@ def _terms(model, family, t, signals: list, noise_std: np.ndarray) -> _Terms:
                 noise=R["noise_scale"][1] * noise_std)
     if family.column < 0 or R["fault_code"][0] == 0.0:
         return _Terms(**base, fault=0.0, amplitude=(0.0, 0.0), signal=-1, reason="")
-    kind = FAULT_CODES[int(R["fault_code"][0])]
+    kind = FAULT_KINDS[int(R["fault_code"][0]) - 1]    # fault_code c > 0: wcopt.linear.adapter.FAULT_CODES[c]
     fault = _fault_sup(kind, R, float(t[-1]))
     a0, a1 = R["fault_amplitude"]
     amplitude = (0.0 if a0 <= 0.0 <= a1 else min(abs(a0), abs(a1)), max(abs(a0), abs(a1)))
@@ -745,7 +745,7 @@ def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1
     >>> b[0].residual, b[0].j_false_upper is not None
     ('rA', True)
     """
-    if getattr(model, "linear", None) is None:
+    if not isinstance(model, Model) or model.prove is None:     # a model without this proof method
         raise TypeError("prove_bracket needs a wcopt.adapter.LinearAdapter (a linear model)")
     with np.errstate(all="ignore"):     # inf * 0 from a huge box gives nan: a bound "not proven", not a warning
         return _prove_bracket(model, campaign, families, S, p, rtol, max_boxes)

@@ -197,7 +197,7 @@ class Simulator:
     """
 
     def __init__(self, model: LinearModel, sample_time_s: float, engine: str = "auto"):
-        self.model = getattr(model, "linear", model)
+        self.model = model if isinstance(model, LinearModel) else model.linear     # a LinearAdapter: its model
         self.dt = float(sample_time_s)
         self.engine = engine
         self.bank = self.model.filter_bank()

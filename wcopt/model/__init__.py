@@ -4,6 +4,7 @@
 module             what it owns
 =================  ==========================================================
 contract           declarations, Scenario, BatchOutput, check_model
+base               Model: the contract as a base class (NonlinearModel, LinearAdapter)
 evaluate           Narendra evaluation (eq. 16), decision (17), isolation (19)
 guard              the fence around a model's own code (output, time limit)
 loader             the one importer of model files: ``load_model``

@@ -2,8 +2,10 @@
 
 Every model, linear or nonlinear, is seen by the engine through the same
 contract; the engine, the campaign schema and the CLI know nothing else
-of it. A model (:class:`wcopt.nonlinear.NonlinearModel`, or a
-:class:`wcopt.model.LinearModel` through :mod:`wcopt.adapter`) has
+of it. The contract is a type, :class:`wcopt.model.base.Model`; a model
+(:class:`wcopt.kernel.nonlinear.NonlinearModel`, or a
+:class:`wcopt.linear.model.LinearModel` through
+:class:`wcopt.linear.adapter.LinearAdapter`) derives from it and has
 
 * ``residuals``, ``residual_units``, ``thresholds`` (reference J_th),
   ``faults`` (names) and ``designed`` (S-bar, residuals x faults);
@@ -18,7 +20,10 @@ of it. A model (:class:`wcopt.nonlinear.NonlinearModel`, or a
   and admissible bounds) and how each maps onto kernel parameters;
 * ``simulator(engine=None)``: an object whose ``run(P, seeds, duration_s,
   window_s=None, thresholds=None, traces=False)`` returns a
-  :class:`BatchOutput`.
+  :class:`BatchOutput`;
+* ``evaluate(scenarios)``: scenarios (:class:`Scenario`) of one horizon ->
+  ``P`` -> ``simulator().run``, in one batch; ``kernel_identity()``: the code that
+  computes its results; ``prove``: its proof method, or None.
 
 A campaign value ``v`` of a declared parameter sets the kernel parameter
 ``kernel`` to ``factor * v`` (times the family's sign when ``signed``).
