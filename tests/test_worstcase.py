@@ -487,7 +487,8 @@ def test_a_proof_cache_file_that_is_not_a_proof_is_proved_again_not_waited_on(tm
     from wcopt import l1bound, worstcase
     monkeypatch.setenv("WCOPT_CACHE", str(tmp_path / "cache"))
     campaign = load_campaign(DATA / "tiny.yaml")
-    setup = types.SimpleNamespace(model_sha="m" * 64, model=None, families=None, S=None)
+    model = types.SimpleNamespace(prove=lambda *a, **k: l1bound.prove_bracket(*a, **k))     # the model's proof method
+    setup = types.SimpleNamespace(model_sha="m" * 64, model=model, families=None, S=None)
     proved = []
     monkeypatch.setattr(l1bound, "prove_bracket", lambda *a, **k: proved.append(1) or ())
     assert worstcase._proven(setup, campaign) == ()
