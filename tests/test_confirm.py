@@ -10,6 +10,7 @@ from scipy.stats import binom
 import wcopt
 from wcopt.confirm import candidates, confirmation_seeds
 from wcopt.scenarios import expand
+from wcopt.search import decoded
 from wcopt.spec import Coverage, Noise
 from wcopt.store import EvaluationStore
 
@@ -49,10 +50,10 @@ def test_the_points_that_define_the_bounds_are_confirmed(noisy_run):
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
         rows = st.evaluations()
     setup = type("Setup", (), {"families": fams, "S": S, "model": model})()
-    points = candidates(rows, setup, campaign.noise)
+    points = candidates(decoded(rows), setup, campaign.noise)
     fam_of = {f.id: i for i, f in enumerate(fams)}
     for f, x in points:      # every candidate has all 90 fresh realizations, and only those
-        got = {r.seed for r in rows if fam_of.get(r.subproblem_id) == f and tuple(r.x) == x} & seeds
+        got = {r.seed for r in rows if fam_of.get(r.family_id) == f and tuple(r.x) == x} & seeds
         assert got == seeds
     for r in ts.residuals:
         ev = r.evidence_false

@@ -1158,28 +1158,28 @@ def _attack(data, conn: sqlite3.Connection, kinds) -> str:
     """One hostile write into a store (through sqlite3, as a person editing the file would)."""
     what = data.draw(st.sampled_from(kinds), label="attack")
     ids = [r[0] for r in conn.execute("SELECT id FROM evaluations")]
-    families = sorted({r[0] for r in conn.execute("SELECT subproblem_id FROM evaluations")})
+    families = sorted({r[0] for r in conn.execute("SELECT family_id FROM evaluations")})
     done = sorted(r[0] for r in conn.execute("SELECT subproblem_id FROM done"))
     sid = data.draw(st.sampled_from(families * 3 + ODD_IDS), label="subproblem id")
     if what == "forge row":      # decodes, so only the engine's own checks stand between it and the results
         fam = data.draw(st.sampled_from(families), label="family")
-        points = sorted(r[0] for r in conn.execute("SELECT x_key FROM evaluations WHERE subproblem_id = ?", (fam,)))
+        points = sorted(r[0] for r in conn.execute("SELECT x_key FROM evaluations WHERE family_id = ?", (fam,)))
         row = (fam, data.draw(st.sampled_from(points), label="x_key"),        # a point of the family, in its box
                data.draw(st.one_of(_rows(FINITE_HEX, FINITE_HEX | st.just("nan")), _misshapen(FINITE_HEX)),
                          label="values_json"), "1", 0.0, "{}")
-        conn.execute("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
+        conn.execute("INSERT INTO evaluations (family_id, x_key, values_json, seed, wall_time_s, extra_json) "
                      "VALUES (?, ?, ?, ?, ?, ?)", row)
         return f"forge {row!r:.300}"
     if what == "insert row":
         row = (sid, data.draw(X_KEY, label="x_key"), data.draw(VALUES_JSON, label="values_json"),
                data.draw(SEEDS, label="seed"), data.draw(WALL, label="wall"), data.draw(EXTRA, label="extra"))
-        conn.execute("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
+        conn.execute("INSERT INTO evaluations (family_id, x_key, values_json, seed, wall_time_s, extra_json) "
                      "VALUES (?, ?, ?, ?, ?, ?)", row)
         return f"insert {row!r:.300}"
     if what == "update row":
-        col = data.draw(st.sampled_from(["subproblem_id", "x_key", "values_json", "seed", "wall_time_s",
+        col = data.draw(st.sampled_from(["family_id", "x_key", "values_json", "seed", "wall_time_s",
                                          "extra_json"]), label="column")
-        value = {"subproblem_id": st.just(sid), "x_key": X_KEY, "values_json": VALUES_JSON, "seed": SEEDS,
+        value = {"family_id": st.just(sid), "x_key": X_KEY, "values_json": VALUES_JSON, "seed": SEEDS,
                  "wall_time_s": WALL, "extra_json": EXTRA}[col]
         rid, v = data.draw(st.sampled_from(ids), label="row"), data.draw(value, label="value")
         conn.execute(f"UPDATE evaluations SET {col} = ? WHERE id = ?", (v, rid))
@@ -1311,7 +1311,7 @@ def _refusals(results) -> list:
     return [(res.rc, res.stderr_lines[0] if res.stderr_lines else "") for res in results]
 
 
-_ROW = ("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
+_ROW = ("INSERT INTO evaluations (family_id, x_key, values_json, seed, wall_time_s, extra_json) "
         "VALUES (?, ?, ?, ?, 0.0, '{}')")
 _ONE = ["0x1.0p+0"] * 7
 

@@ -20,6 +20,7 @@ import pytest
 
 from wcopt import __version__
 from wcopt.errors import SpecError
+from wcopt.search import Run, SubproblemResult
 from wcopt.store import (SCHEMA_VERSION, EvaluationRecord, EvaluationStore, decode_float,
                          encode_float, point_key)
 
@@ -153,20 +154,20 @@ def test_insertion_order_and_count(path):
             if i % 3:
                 store.record(sid, x, [float(i)], seed=i, wall_time_s=0.001 * i)
             else:
-                store.record_many([{"subproblem_id": sid, "x": x, "values": [float(i)], "seed": i,
+                store.record_many([{"family_id": sid, "x": x, "values": [float(i)], "seed": i,
                                     "wall_time_s": 0.001 * i}])
             expected.append((sid, tuple(x), i))
         store.record_many([("sp9", [1.0], [100.0], 100, 0.5), ("sp9", [2.0], [101.0], 101, 0.5, {"k": 1})])
         expected += [("sp9", (1.0,), 100), ("sp9", (2.0,), 101)]
         got = store.evaluations()
-        assert [(e.subproblem_id, e.x, e.seed) for e in got] == expected
+        assert [(e.family_id, e.x, e.seed) for e in got] == expected
         assert [e.row_id for e in got] == sorted(e.row_id for e in got)
         assert len({e.row_id for e in got}) == len(got)
         assert store.count() == len(expected)
         for sid in ("sp0", "sp1", "sp2", "sp3", "sp9", "none"):
             mine = [e for e in expected if e[0] == sid]
             assert store.count(sid) == len(mine)
-            assert [(e.subproblem_id, e.x, e.seed) for e in store.evaluations(sid)] == mine
+            assert [(e.family_id, e.x, e.seed) for e in store.evaluations(sid)] == mine
         # a bad row anywhere in a batch: nothing of the batch is written
         with pytest.raises(ValueError, match="row 1"):
             store.record_many([("sp9", [3.0], [1.0], 1, 0.1), ("sp9", [4.0], [1.0], 1, -1.0)])
@@ -176,8 +177,8 @@ def test_insertion_order_and_count(path):
 
 
 @pytest.mark.parametrize("kwargs, exc", [
-    (dict(subproblem_id=""), ValueError),
-    (dict(subproblem_id=3), ValueError),
+    (dict(family_id=""), ValueError),
+    (dict(family_id=3), ValueError),
     (dict(x=[[1.0]]), TypeError),
     (dict(x="ab"), TypeError),
     (dict(values="1.0"), TypeError),
@@ -192,7 +193,7 @@ def test_insertion_order_and_count(path):
     (dict(extra=[1]), TypeError),
 ])
 def test_bad_arguments_write_nothing(path, kwargs, exc):
-    args = dict(subproblem_id="sp", x=[1.0], values={"a": 1.0}, seed=1, wall_time_s=0.1)
+    args = dict(family_id="sp", x=[1.0], values={"a": 1.0}, seed=1, wall_time_s=0.1)
     args.update(kwargs)
     with EvaluationStore.open(path, HASH) as store:
         with pytest.raises(exc):
@@ -200,23 +201,42 @@ def test_bad_arguments_write_nothing(path, kwargs, exc):
         assert store.count() == 0
 
 
+def _result(fun: float = -1.25, x=(0.5, -0.0)) -> SubproblemResult:
+    runs = (Run(0, "direct-l", fun, 40, ((1, 0.0), (40, fun))), Run(1, "crs2", fun, 40))
+    return SubproblemResult(fun, tuple(x), 40, 0, "direct-l", ((1, 0.0), (40, fun)), runs, 1e-3)
+
+
 def test_mark_done_is_idempotent(path):
-    result = {"x": [0.5, -0.0], "fun": -1.25, "success": True, "nfev": 40, "message": "ok"}
+    result = _result()
     with EvaluationStore.open(path, HASH) as store:
         assert store.done() == {}
         store.mark_done("sp2", result)
-        store.mark_done("sp2", dict(result))  # again, equal: no-op
-        store.mark_done("sp1", {"fun": math.inf})
-        store.mark_done("sp2", {k: result[k] for k in reversed(result)})  # key order is irrelevant
+        store.mark_done("sp2", _result())  # again, equal: no-op
+        store.mark_done("sp1", _result(math.inf, ()))
         assert list(store.done()) == ["sp2", "sp1"]
         with pytest.raises(ValueError, match="already done"):
-            store.mark_done("sp2", {**result, "fun": -1.0})
-        with pytest.raises(ValueError, match="JSON"):
-            store.mark_done("sp3", {"f": object()})
+            store.mark_done("sp2", _result(-1.0))
+        with pytest.raises(TypeError, match="SubproblemResult"):
+            store.mark_done("sp3", result.to_dict())      # a dict is not a result
     with EvaluationStore.open(path, HASH, read_only=True) as store:
         done = store.done()
-        assert done["sp2"] == result and done["sp1"] == {"fun": math.inf}
-        assert bits(done["sp2"]["x"][1]) == bits(-0.0)
+        assert done["sp2"] == result and done["sp1"] == _result(math.inf, ())
+        assert isinstance(done["sp2"], SubproblemResult) and bits(done["sp2"].x[1]) == bits(-0.0)
+
+
+@pytest.mark.parametrize("text", ["{}", "[1, 2]", '{"fun": null}', '{"fun": 1.0, "x": "ab"}'])
+def test_a_done_result_of_the_wrong_shape_is_one_line(path, text):
+    """A hand-edited done table: ``done()`` decodes SubproblemResults or says which one is malformed."""
+    with EvaluationStore.open(path, HASH) as store:
+        store.mark_done("sp0", _result())
+    c = sqlite3.connect(path, isolation_level=None)
+    c.execute("UPDATE done SET result_json = ? WHERE subproblem_id = 'sp0'", (text,))
+    c.close()
+    with EvaluationStore.open(path, HASH, read_only=True) as store:
+        with pytest.raises(SpecError) as err:
+            store.done()
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: the result of finished subproblem 'sp0' is malformed"), msg
 
 
 # --------------------------------------------------------------------------- header and refusals
@@ -343,7 +363,7 @@ def test_read_only_and_closed_store(path):
         with pytest.raises(ValueError, match="read-only"):
             store.record("sp", [1.0], [1.0], 1, 0.1)
         with pytest.raises(ValueError, match="read-only"):
-            store.mark_done("sp", {})
+            store.mark_done("sp", _result())
     assert store.closed
     store.close()  # idempotent
     with pytest.raises(ValueError, match="closed"):
@@ -441,12 +461,12 @@ def _check_rows(store, n_min, start, batch):
     assert n >= n_min, f"{n_min} evaluations reported committed, {n} in the store"
     assert (n - start) % batch == 0, "a batch was partly committed"
     for k, e in enumerate(rows):  # every row whole, in order, exact
-        assert e.subproblem_id == f"sp{k % 3}" and e.seed == k and e.extra == {"k": k}
+        assert e.family_id == f"sp{k % 3}" and e.seed == k and e.extra == {"k": k}
         assert same_bits((k * 1e-3, -0.0, 5e-324), e.x)
         assert e.values["i"] == float(k) and e.values["sup"] == [k * 0.1] * 7
         assert math.isnan(e.values["nan"]) and e.wall_time_s == 1e-4 * k
     last = rows[-1]
-    assert same_bits(last.values, store.lookup(last.subproblem_id, last.x))
+    assert same_bits(last.values, store.lookup(last.family_id, last.x))
     return n
 
 
@@ -681,7 +701,7 @@ def test_json_nested_too_deep_for_the_parser_is_one_line_not_a_recursion_error(p
     """A hand-edited row whose JSON nests deeper than Python's parser goes: a corrupt store, in one line."""
     _filled_store(path, n=5)
     with EvaluationStore.open(path, HASH) as store:
-        store.mark_done("sp0", {"fun": 1.0})
+        store.mark_done("sp0", _result())
     c = sqlite3.connect(path, isolation_level=None)
     table = "done" if column == "result_json" else "evaluations"
     c.execute(f"UPDATE {table} SET {column} = ? WHERE rowid = 1", (value,))
@@ -726,7 +746,7 @@ def test_a_write_ahead_log_left_without_its_store_is_not_replayed_into_a_new_one
     _filled_store(path, n=3)
     c = sqlite3.connect(path, isolation_level=None)
     c.execute("PRAGMA wal_autocheckpoint=0")
-    c.execute("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json) "
+    c.execute("INSERT INTO evaluations (family_id, x_key, values_json, seed, wall_time_s, extra_json) "
               "VALUES ('planted', '[]', '[]', '1', 0, '{}')")
     shutil.copy(f"{path}-wal", tmp_path / "saved")
     c.close()
@@ -742,3 +762,86 @@ def test_a_write_ahead_log_left_without_its_store_is_not_replayed_into_a_new_one
     wal.write_bytes(b"")                  # an empty log (what a clean close leaves) holds nothing to replay
     with EvaluationStore.open(path, "cd" * 32, "another") as store:
         assert store.count() == 0
+
+
+# --------------------------------------------------------------------------- schema version 1 (before family_id)
+
+#: The tables of a version-1 store, as wcopt wrote them before the family column was named for what it holds.
+_SCHEMA_1 = """
+CREATE TABLE header (
+    key   TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE evaluations (
+    id            INTEGER PRIMARY KEY,
+    subproblem_id TEXT NOT NULL,
+    x_key         TEXT NOT NULL,
+    values_json   TEXT NOT NULL,
+    seed          TEXT NOT NULL,
+    wall_time_s   REAL NOT NULL,
+    extra_json    TEXT NOT NULL
+);
+CREATE INDEX evaluations_point ON evaluations (subproblem_id, x_key);
+CREATE TABLE done (
+    subproblem_id TEXT PRIMARY KEY,
+    result_json   TEXT NOT NULL
+);
+"""
+
+
+def _version_1_store(path, n=30):
+    """A store as wcopt wrote it with schema version 1: WAL, its application id, its header, n rows, one done."""
+    from wcopt.store import _encode_row
+    c = sqlite3.connect(path, isolation_level=None)
+    c.execute("PRAGMA journal_mode=WAL")
+    c.execute("PRAGMA application_id=2003005296")
+    c.executescript(_SCHEMA_1)
+    c.executemany("INSERT INTO header (key, value) VALUES (?, ?)", [
+        ("schema_version", "1"), ("campaign_hash", HASH), ("campaign_name", "old"), ("wcopt_version", "0.9"),
+        ("created_utc", "2024-01-01T00:00:00+00:00")])
+    rows = [_encode_row(f"fam{i % 3}", [i * 0.5, -0.0], {"sup": [float(i), math.nan]}, i, 0.01) for i in range(n)]
+    c.executemany("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json)"
+                  " VALUES (?, ?, ?, ?, ?, ?)", rows)
+    c.execute("INSERT INTO done (subproblem_id, result_json) VALUES (?, ?)",
+              ("fam0/r1:false", json.dumps(_result().to_dict(), sort_keys=True, separators=(",", ":"))))
+    c.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    c.close()
+
+
+def _contents(store) -> list:
+    return [(e.family_id, e.x, json.dumps(e.values), e.seed, e.row_id) for e in store.evaluations()]
+
+
+def test_a_version_1_store_is_read_as_it_is_and_upgraded_by_a_writer(path):
+    """Schema 2 renames the family column: a reader reads version 1 unchanged, a writer upgrades it in place."""
+    assert SCHEMA_VERSION == 2
+    _version_1_store(path)
+    before = digest(path)
+    with EvaluationStore.open(path, HASH, read_only=True) as store:
+        assert store.header.schema_version == 1 and store.upgrade_note == ""
+        old = _contents(store)
+        assert len(old) == 30 and store.count("fam1") == 10 and len(store.evaluations("fam2")) == 10
+        assert store.lookup("fam1", [0.5, -0.0]) is not None and list(store.done()) == ["fam0/r1:false"]
+    assert digest(path) == before, "a reader changed a version-1 store"
+    with EvaluationStore.open(path, HASH) as store:
+        note = store.upgrade_note
+        assert str(path) in note and "from version 1 to 2" in note and "\n" not in note, note
+        assert store.header.schema_version == 2 and _contents(store) == old
+        assert store.done()["fam0/r1:false"] == _result()
+        store.record("fam1", [99.0, 1.0], {"sup": [1.0, 2.0]}, 5, 0.0)
+        assert store.count("fam1") == 11
+    with EvaluationStore.open(path, HASH) as store:    # upgraded once
+        assert store.upgrade_note == "" and store.header.schema_version == 2
+    new = path.with_name("new.sqlite")
+    EvaluationStore.open(new, HASH).close()
+    schema = "SELECT type, name, tbl_name, sql FROM sqlite_master ORDER BY name"
+    with sqlite3.connect(path) as a, sqlite3.connect(new) as b:
+        assert a.execute(schema).fetchall() == b.execute(schema).fetchall()   # the same schema as a new store
+
+
+def test_a_version_1_store_of_another_campaign_is_refused_before_it_is_upgraded(path):
+    _version_1_store(path)
+    before = digest(path)
+    with pytest.raises(SpecError, match="belongs to another campaign"):
+        EvaluationStore.open(path, OTHER)
+    assert digest(path) == before

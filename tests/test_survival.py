@@ -285,7 +285,7 @@ def _check_html(folder: Path) -> list[str]:
 
 
 def _row_key(r) -> tuple:
-    return (r.subproblem_id, tuple(float(x).hex() for x in r.x), r.seed)
+    return (r.family_id, tuple(float(x).hex() for x in r.x), r.seed)
 
 
 @dataclass

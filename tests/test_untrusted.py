@@ -145,7 +145,7 @@ def test_out_that_is_a_file_and_a_store_row_of_the_wrong_shape(tmp_path):
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
         h, first = st.campaign_hash, st.evaluations()[0]
     with EvaluationStore.open(out / "store.sqlite", h) as st:      # a well-encoded row of the wrong shape
-        st.record(first.subproblem_id, [0.123], {"sup": [1.0]}, seed=5, wall_time_s=0.0)
+        st.record(first.family_id, [0.123], {"sup": [1.0]}, seed=5, wall_time_s=0.0)
     res = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(DATA / "tiny.yaml"), "--quick", "--out",
                           str(out)], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2 and "does not hold 7 residuals' sup, sup_t, wmin and wmin_t" in res.stderr

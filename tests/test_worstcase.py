@@ -169,12 +169,12 @@ def test_kill_and_resume_gives_the_same_thresholds(uninterrupted, tmp_path):
     assert 0 < n_before
     with EvaluationStore.open(store_path, None, read_only=True) as st:
         committed = st.count()
-        keys_before = {(r.subproblem_id, r.x, r.seed) for r in st.evaluations()}
+        keys_before = {(r.family_id, r.x, r.seed) for r in st.evaluations()}
         assert len(st.done()) < ts_ref.provenance["search"]["subproblems"], "the run finished before it was killed"
     ts = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, out)
     with EvaluationStore.open(store_path, None, read_only=True) as st:
         recs = st.evaluations()
-    keys = [(r.subproblem_id, r.x, r.seed) for r in recs]
+    keys = [(r.family_id, r.x, r.seed) for r in recs]
     assert len(keys) == len(set(keys))                       # no evaluation repeated
     assert keys_before <= set(keys)                          # nothing committed was lost
     assert ts.provenance["search"]["simulated_this_run"] == len(keys) - committed
@@ -266,7 +266,7 @@ def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp
         cluster.close()
     assert killed, "no worker was busy when a progress message came"
     with EvaluationStore.open(tmp_path / "dk" / "store.sqlite", None, read_only=True) as st:
-        keys = [(r.subproblem_id, r.x, r.seed) for r in st.evaluations()]
+        keys = [(r.family_id, r.x, r.seed) for r in st.evaluations()]
         n_done = len(st.done())
     assert len(keys) == len(set(keys)) == ts_ref.provenance["search"]["simulations"]
     assert ts.provenance["search"]["simulated_this_run"] == len(keys)   # every row reached the store once
@@ -434,11 +434,11 @@ def test_linear_kill_and_resume_gives_the_same_thresholds(linear_run, tmp_path):
     assert 0 < n_before
     with EvaluationStore.open(store_path, None, read_only=True) as st:
         committed = st.count()
-        keys_before = {(r.subproblem_id, r.x, r.seed) for r in st.evaluations()}
+        keys_before = {(r.family_id, r.x, r.seed) for r in st.evaluations()}
         assert len(st.done()) < 122, "the run finished before it was killed"
     ts = run_worstcase(load_campaign(camp), camp, out)
     with EvaluationStore.open(store_path, None, read_only=True) as st:
-        keys = [(r.subproblem_id, r.x, r.seed) for r in st.evaluations()]
+        keys = [(r.family_id, r.x, r.seed) for r in st.evaluations()]
     assert len(keys) == len(set(keys)) == ts_ref.provenance["search"]["simulations"]
     assert keys_before <= set(keys)
     assert ts.provenance["search"]["simulated_this_run"] == len(keys) - committed

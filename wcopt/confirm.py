@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from wcopt.runner import simulate_draws
-from wcopt.search import row_values, worst_of
+from wcopt.scenarios import Side
+from wcopt.search import decoded, row_values, worst_of
 
 __all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
 
@@ -63,26 +64,28 @@ def confirmation_seeds(noise) -> tuple[int, ...]:
 def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
     """The points to confirm: per residual and side, the ``coverage.candidates`` best (family index, x).
 
-    Ranked on every stored row except the confirmation's own, so a resumed
-    confirmation picks the same points.
+    Ranked on every stored row (:func:`wcopt.search.decoded`: values as
+    :class:`~wcopt.search.Evaluation`) except the confirmation's own, so a
+    resumed confirmation picks the same points. ``setup`` is the
+    :class:`~wcopt.worstcase.CampaignPlan`.
     """
     fam_of = {f.id: i for i, f in enumerate(setup.families)}
     skip = set(confirmation_seeds(noise))
     rows: dict = {}
     for r in records:
-        if r.subproblem_id in fam_of and r.seed not in skip:
-            rows.setdefault((fam_of[r.subproblem_id], tuple(r.x)), []).append(r.values)
+        if r.family_id in fam_of and r.seed not in skip:
+            rows.setdefault((fam_of[r.family_id], tuple(r.x)), []).append(r.values)
     worst = {k: worst_of(v) for k, v in rows.items()}
     keys = sorted(worst)                        # canonical order: ties resolve the same way every run
     chosen: list = []
     for j in range(len(setup.model.residuals)):
-        for side in (0, 1):
-            pool = [k for k in keys if setup.families[k[0]].entry(setup.S, j) == side]
-            if side == 0:
-                pool.sort(key=lambda k: -worst[k]["sup"][j])
+        for side in Side:
+            pool = [k for k in keys if setup.families[k[0]].entry(setup.S, j) == side.entry]
+            if side is Side.FALSE:
+                pool.sort(key=lambda k: -worst[k].sup[j])
             else:
-                pool = [k for k in pool if np.isfinite(worst[k]["wmin"][j])]
-                pool.sort(key=lambda k: worst[k]["wmin"][j])
+                pool = [k for k in pool if np.isfinite(worst[k].window_min[j])]
+                pool.sort(key=lambda k: worst[k].window_min[j])
             chosen += [k for k in pool[:noise.coverage.candidates] if k not in chosen]
     return chosen
 
@@ -93,7 +96,7 @@ def confirm(store, setup, campaign, runner, progress=lambda message: None, simul
     With ``simulate=False`` nothing runs: ``simulated`` counts what is missing.
     """
     noise = campaign.noise
-    points = candidates(store.evaluations(), setup, noise)
+    points = candidates(decoded(store.evaluations()), setup, noise)
     seeds = confirmation_seeds(noise)
     draws = [(f, list(x), s) for f, x in points for s in seeds
              if store.lookup(setup.families[f].id, list(x), s) is None]

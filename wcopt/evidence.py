@@ -23,6 +23,8 @@ import math
 from dataclasses import dataclass, replace
 from typing import Optional
 
+from wcopt.scenarios import Side
+
 __all__ = ["optional_float", "Convergence", "NoiseCoverage", "BoundEvidence", "convergence", "noise_coverage",
            "with_validation"]
 
@@ -170,17 +172,17 @@ class BoundEvidence:
                    dict(v) if v is not None else None)
 
 
-def convergence(results: dict, side: str) -> Convergence:
+def convergence(results: dict, side: Side) -> Convergence:
     """The convergence record of one bound from its subproblems' results.
 
     Parameters
     ----------
     results : dict of str to wcopt.search.SubproblemResult
         The subproblems that bound it (by id), all finished.
-    side : {"false", "detect"}
+    side : Side
         J^f (the largest value defines it) or J^d (the smallest).
     """
-    sign = 1.0 if side == "false" else -1.0
+    sign = 1.0 if side == Side.FALSE else -1.0
     ids = sorted(results, key=lambda s: (-sign * results[s].value, s))
     best = results[ids[0]]
     bound = best.value
@@ -204,13 +206,13 @@ def _why(sid: str, r) -> str:
     return f"{sid}: best two of {len(r.runs)} restarts differ by {100 * r.spread:.3g} % (> {100 * r.tolerance:g} %)"
 
 
-def noise_coverage(noise, points: int, search_value: float, side: str) -> NoiseCoverage:
+def noise_coverage(noise, points: int, search_value: float, side: Side) -> NoiseCoverage:
     """The noise record of one bound for a campaign's ``noise`` block."""
     cov = noise.coverage
     n = cov.realizations
     if noise.scale == 0:
         statement = "no random input (noise scale 0): every scenario is deterministic"
-    elif side == "false":
+    elif side == Side.FALSE:
         statement = (f"at each of the {points} confirmed points, with confidence 1 - {cov.beta:g}, a fresh noise "
                      f"realization exceeds J^f with probability at most {cov.p:g} ({n} fresh realizations, "
                      f"none above)")

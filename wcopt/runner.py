@@ -32,7 +32,7 @@ from wcopt.errors import SimulationError, SpecError, WcoptError
 from wcopt.model.guard import _Fence
 from wcopt.model.loader import bundle_sha, load_model
 from wcopt.scenarios import expand
-from wcopt.search import run_points, solve_family
+from wcopt.search import run_points, solve_family, stored_lookup
 
 __all__ = ["check_backend", "probe_scheduler", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner",
            "WORKER_TIMEOUT_S", "WorkerWatch", "quiet_machinery"]
@@ -64,7 +64,7 @@ class SerialRunner:
 
     def __call__(self, tasks, on_result):
         for fam_index, sub_ids, _ in tasks:
-            results, ev = solve_family(self.state, fam_index, sub_ids, self.spec["quick"], self.store.lookup,
+            results, ev = solve_family(self.state, fam_index, sub_ids, self.spec["quick"], stored_lookup(self.store),
                                        self.store.record_many, on_result)
             yield fam_index, [], results, ev.n_reused
 
@@ -138,7 +138,7 @@ def solve_family_task(spec: dict, task):
     ``spec`` describes the campaign and carries the model's source files, so
     a worker needs neither the driver's files nor a shared disk; ``task =
     (family_index, subproblem_ids, known)``, where ``known`` holds the family's
-    committed evaluations as ``[(x, seed, values), ...]`` so a worker never opens
+    committed evaluations as ``[(x, seed, Evaluation), ...]`` so a worker never opens
     the store (which only the driver writes) and never recomputes a committed
     point.
     """
@@ -163,7 +163,7 @@ def simulate_draws(runner, setup, campaign, batches, thresholds=None):
     ----------
     runner : SerialRunner, JoblibRunner or DaskRunner
         Where they run: here (serial) or in the runner's workers.
-    setup : wcopt.worstcase._Setup
+    setup : wcopt.worstcase.CampaignPlan
         The campaign expanded against its model.
     campaign : Campaign
         Its campaign.

@@ -18,6 +18,7 @@ does not declare, or a value outside its declared bounds, is a
 
 from __future__ import annotations
 
+import enum
 import itertools
 import math
 from dataclasses import dataclass
@@ -27,8 +28,53 @@ import numpy as np
 from wcopt.errors import ModelError, SpecError
 from wcopt.budget import check_families
 
-__all__ = ["Family", "Subproblem", "expand", "designed_matrix", "point_parameters", "onset_parameter",
+__all__ = ["Side", "Family", "Subproblem", "expand", "designed_matrix", "point_parameters", "onset_parameter",
            "distinct_numbers"]
+
+
+class Side(str, enum.Enum):
+    """The side of a bound a subproblem searches: J^f or J^d.
+
+    A ``str`` enum: a side compares equal to its value and is written as it
+    (in subproblem ids, ``subproblems.json``, messages), so files stay as
+    they were.
+
+    Attributes
+    ----------
+    FALSE
+        ``"false"``: J^f, the largest sup theta_j over scenarios that must
+        not fire r_j (S-bar entry 0, or fault-free).
+    DETECT
+        ``"detect"``: J^d, the smallest theta_j in the detection window over
+        scenarios whose fault r_j must detect (S-bar entry 1).
+    """
+
+    FALSE = "false"
+    DETECT = "detect"
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+    def __hash__(self) -> int:       # as its value's: a side and its text are the same dict key
+        return hash(self.value)
+
+    @property
+    def entry(self) -> int:
+        """The S-bar entry (0 or 1) of the families whose scenarios bound this side."""
+        return 0 if self is Side.FALSE else 1
+
+    @property
+    def symbol(self) -> str:
+        """``"J^f"`` or ``"J^d"``."""
+        return "J^f" if self is Side.FALSE else "J^d"
+
+    @classmethod
+    def of_entry(cls, entry: int) -> "Side | None":
+        """The side an S-bar entry bounds: 0 -> FALSE, 1 -> DETECT, -1 (don't care) -> None."""
+        return {0: cls.FALSE, 1: cls.DETECT}.get(int(entry))
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,12 +148,22 @@ class Family:
 
 @dataclass(frozen=True, slots=True)
 class Subproblem:
-    """One optimization: a family, a residual and a side ("false" or "detect")."""
+    """One optimization: a family, a residual and a side.
+
+    Attributes
+    ----------
+    id : str
+        Stable id, ``"<family id>/<residual>:<side>"``.
+    family, residual : int
+        Indices of the family and of the residual.
+    side : Side
+        J^f (maximize sup theta_j) or J^d (minimize the window minimum).
+    """
 
     id: str
     family: int
     residual: int
-    side: str
+    side: Side
 
 
 def distinct_numbers(*values: float) -> list[str]:
@@ -339,11 +395,9 @@ def expand(campaign, model) -> tuple[list[Family], list[Subproblem], np.ndarray]
     subs = []
     for i, fam in enumerate(families):
         for j, res in enumerate(model.residuals):
-            entry = fam.entry(S, j)
-            if entry == 0:
-                subs.append(Subproblem(f"{fam.id}/{res}:false", i, j, "false"))
-            elif entry == 1:
-                subs.append(Subproblem(f"{fam.id}/{res}:detect", i, j, "detect"))
+            side = Side.of_entry(fam.entry(S, j))
+            if side is not None:
+                subs.append(Subproblem(f"{fam.id}/{res}:{side.value}", i, j, side))
     return families, subs, S
 
 

@@ -12,6 +12,7 @@ the campaign's search noise seeds.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -20,12 +21,81 @@ import numpy as np
 
 from wcopt.model.contract import Scenario
 from wcopt.errors import SimulationError
-from wcopt.optimize import minimize
-from wcopt.scenarios import Family, Subproblem
+from wcopt.optimize import OptimizeResult, minimize
+from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
-__all__ = ["Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points", "row_values", "worst_of", "Evaluator", "solve",
-           "solve_family", "settings", "objective_value"]
+__all__ = ["Evaluation", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
+           "row_values", "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "settings",
+           "objective_value"]
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    """What the store keeps of one simulated scenario: one row, per residual.
+
+    The field names are those of :class:`~wcopt.model.contract.BatchOutput`
+    (one of its rows); the store's JSON keeps its own short keys
+    (:meth:`to_dict`), so stores written before read the same, bit for bit.
+
+    Attributes
+    ----------
+    sup : tuple of float, shape (n_residuals,)
+        sup over the run of theta_j [residual unit].
+    sup_time_s : tuple of float, shape (n_residuals,)
+        When it is attained [s].
+    window_min : tuple of float, shape (n_residuals,)
+        Smallest theta_j in the detection window (nan if none).
+    window_min_time_s : tuple of float, shape (n_residuals,)
+        When it is attained [s] (nan if no window).
+    stall_count : int
+        Substeps during which the actuator stalled (0 for linear models).
+    """
+
+    sup: tuple
+    sup_time_s: tuple
+    window_min: tuple
+    window_min_time_s: tuple
+    stall_count: int = 0
+
+    @classmethod
+    def of(cls, res, k: int) -> "Evaluation":
+        """Scenario ``k`` of a :class:`~wcopt.model.contract.BatchOutput`."""
+        return cls(tuple(res.sup[k].tolist()), tuple(res.sup_time_s[k].tolist()),
+                   tuple(res.window_min[k].tolist()), tuple(res.window_min_time_s[k].tolist()),
+                   int(res.stall_count[k]))
+
+    def to_dict(self) -> dict:
+        """The store's form: ``{"sup", "sup_t", "wmin", "wmin_t": list of float, "stall": int}``."""
+        return {"sup": list(self.sup), "sup_t": list(self.sup_time_s), "wmin": list(self.window_min),
+                "wmin_t": list(self.window_min_time_s), "stall": self.stall_count}
+
+    @classmethod
+    def from_dict(cls, d) -> "Evaluation":
+        """Inverse of :meth:`to_dict` (a row without ``stall`` has 0); rows are checked before (worstcase)."""
+        return cls(tuple(float(v) for v in d["sup"]), tuple(float(v) for v in d["sup_t"]),
+                   tuple(float(v) for v in d["wmin"]), tuple(float(v) for v in d["wmin_t"]),
+                   int(d.get("stall", 0)))
+
+
+@dataclass(frozen=True, slots=True)
+class Worst:
+    """The worst of a point's evaluations under several noise seeds, per residual.
+
+    Attributes
+    ----------
+    sup : tuple of float, shape (n_residuals,)
+        The largest sup theta_j.
+    window_min : tuple of float, shape (n_residuals,)
+        The smallest window minimum (nan propagates: no window).
+    """
+
+    sup: tuple
+    window_min: tuple
+
+    def value(self, side: Side, j: int) -> float:
+        """The bound candidate of residual ``j`` on ``side``: sup theta_j (J^f) or the window minimum (J^d)."""
+        return float(self.sup[j] if side == Side.FALSE else self.window_min[j])
 
 @dataclass(frozen=True, slots=True)
 class Run:
@@ -202,17 +272,29 @@ def run_points(sim, duration_s: float, points, thresholds=None):
     return res, params
 
 
-def row_values(res, k: int) -> dict:
-    """What the store keeps of scenario ``k`` of a :class:`~wcopt.contract.BatchOutput`."""
-    return {"sup": res.sup[k].tolist(), "sup_t": res.sup_time_s[k].tolist(), "wmin": res.window_min[k].tolist(),
-            "wmin_t": res.window_min_time_s[k].tolist(), "stall": int(res.stall_count[k])}
+def row_values(res, k: int) -> Evaluation:
+    """The :class:`Evaluation` of scenario ``k`` of a :class:`~wcopt.model.contract.BatchOutput`."""
+    return Evaluation.of(res, k)
 
 
-def worst_of(rows) -> dict:
-    """Per residual, the largest sup theta and the smallest window minimum over some stored values."""
+def worst_of(rows) -> Worst:
+    """Per residual, the largest sup theta and the smallest window minimum over some :class:`Evaluation` s."""
     rows = list(rows)
-    return {"sup": np.max([r["sup"] for r in rows], axis=0).tolist(),
-            "wmin": np.min([r["wmin"] for r in rows], axis=0).tolist()}
+    return Worst(tuple(np.max([r.sup for r in rows], axis=0).tolist()),
+                 tuple(np.min([r.window_min for r in rows], axis=0).tolist()))
+
+
+def decoded(records) -> list:
+    """Store records (:class:`~wcopt.store.EvaluationRecord`) with their values as :class:`Evaluation`."""
+    return [dataclasses.replace(r, values=Evaluation.from_dict(r.values)) for r in records]
+
+
+def stored_lookup(store):
+    """``lookup(family_id, x, seed) -> Evaluation | None`` answering from an evaluation store."""
+    def lookup(family_id: str, x, seed: int):
+        hit = store.lookup(family_id, x, seed)
+        return None if hit is None else Evaluation.from_dict(hit)
+    return lookup
 
 
 class Evaluator:
@@ -220,7 +302,7 @@ class Evaluator:
 
     A point's value is :func:`worst_of` its realizations under ``seeds``
     (common to every point: :attr:`Settings.seeds`). ``lookup(family_id, x, seed) ->
-    values | None`` and ``sink(rows)`` connect it to the store: the driver
+    Evaluation | None`` and ``sink(rows)`` connect it to the store: the driver
     commits every batch as it is made; a worker keeps its rows in memory
     and returns them to the driver, which commits them.
     """
@@ -232,7 +314,7 @@ class Evaluator:
         self.n_sim = 0
         self.n_reused = 0
 
-    def __call__(self, sub: Subproblem, X: np.ndarray) -> list[dict]:
+    def __call__(self, sub: Subproblem, X: np.ndarray) -> list[Worst]:
         # points are stored per family: one simulation serves every residual's subproblem
         fam = self.families[sub.family]
         found: dict = {}
@@ -278,14 +360,24 @@ def restart_plan(method: str, budget: int, k: int) -> tuple[str, int]:
     return m, budget * 2 ** max(0, k - 1)
 
 
-def _restart(sub: Subproblem, bounds, ev: Evaluator, cfg: Settings, method: str, budget: int, seed: int):
-    """One seeded search: (value, nfev, x, history)."""
+def _restart(sub: Subproblem, bounds, ev: Evaluator, cfg: Settings, method: str, budget: int,
+             seed: int) -> OptimizeResult:
+    """One seeded search; without variables, the one exact evaluation as a result of ``method``."""
     if not bounds:
-        return objective_value(ev(sub, np.zeros((1, 0)))[0], sub), 1, [], []
-    res = minimize(None, bounds, method=method, budget=budget, seed=seed, polish=cfg.polish,
-                   vectorized_fun=lambda X: np.array([objective_value(v, sub) for v in ev(sub, np.atleast_2d(X))]),
-                   subproblem_id=sub.id)
-    return float(res.fun), int(res.nfev), [float(v) for v in res.x], [[int(n), float(f)] for n, f in res.history]
+        fun = objective_value(ev(sub, np.zeros((1, 0)))[0], sub)
+        finite = math.isfinite(fun)
+        return OptimizeResult(x=(), fun=fun, success=finite, status=1 if finite else -1,
+                              message="no variables: one exact evaluation", nfev=1, nit=1, method=method,
+                              seed=seed, history=(), subproblem_id=sub.id)
+    return minimize(None, bounds, method=method, budget=budget, seed=seed, polish=cfg.polish,
+                    vectorized_fun=lambda X: np.array([objective_value(v, sub) for v in ev(sub, np.atleast_2d(X))]),
+                    subproblem_id=sub.id)
+
+
+def _run_of(res: OptimizeResult) -> Run:
+    """The :class:`Run` record of one restart's result."""
+    return Run(int(res.seed), res.method, float(res.fun), int(res.nfev),
+               tuple((int(n), float(f)) for n, f in res.history))
 
 
 def solve(sub: Subproblem, fam: Family, ev: Evaluator, opt, cfg: Settings) -> SubproblemResult:
@@ -300,21 +392,22 @@ def solve(sub: Subproblem, fam: Family, ev: Evaluator, opt, cfg: Settings) -> Su
         if seed >= cfg.restarts and spread([r.fun for r in runs]) <= cfg.tolerance:
             break
         method, budget = restart_plan(opt.method, cfg.budget, seed)
-        val, nfev, x, hist = _restart(sub, bounds, ev, cfg, method, budget, seed)
-        hist = tuple(tuple(h) for h in hist)
-        runs.append(Run(seed, method, val, nfev, hist))
-        if best is None or val < best[0]:
-            best = (val, tuple(x), nfev, seed, method, hist)
+        res = _restart(sub, bounds, ev, cfg, method, budget, seed)
+        runs.append(_run_of(res))
+        if best is None or runs[-1].fun < best[0].fun:
+            best = (runs[-1], res)
+    run, res = best
     if not bounds:
-        runs.append(Run(0, "exact", best[0], 1))     # nothing to search: exact, spread 0
-    return SubproblemResult(*best, runs=tuple(runs), tolerance=cfg.tolerance)
+        runs.append(Run(0, "exact", run.fun, 1))     # nothing to search: exact, spread 0
+    return SubproblemResult(run.fun, tuple(float(v) for v in res.x), run.nfev, run.seed, run.method, run.history,
+                            runs=tuple(runs), tolerance=cfg.tolerance)
 
 
-def objective_value(vals: dict, sub: Subproblem) -> float:
-    """The minimized value of an evaluation: -sup theta_j (J^f) or the window minimum (J^d)."""
-    if sub.side == "false":
-        return -float(vals["sup"][sub.residual])
-    v = float(vals["wmin"][sub.residual])
+def objective_value(worst: Worst, sub: Subproblem) -> float:
+    """The minimized value of a point: -sup theta_j (J^f) or the window minimum (J^d, inf without a window)."""
+    v = worst.value(sub.side, sub.residual)
+    if sub.side == Side.FALSE:
+        return -v
     return v if math.isfinite(v) else math.inf
 
 
@@ -332,7 +425,8 @@ def solve_family(state, family: int, sub_ids, quick: bool, lookup, sink, on_done
     quick : bool
         See :func:`settings`.
     lookup, sink : callable
-        ``lookup(family_id, x, seed) -> values | None`` and ``sink(rows)``, the
+        ``lookup(family_id, x, seed) -> Evaluation | None`` and ``sink(rows)``
+        (rows ``(family_id, x, Evaluation, seed, wall_time_s)``), the
         evaluation store or a worker's memory of it.
     on_done : callable
         ``on_done(subproblem_id, best, evaluator)`` after each subproblem.

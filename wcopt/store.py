@@ -1,8 +1,9 @@
 """Evaluation store of a campaign: SQLite, WAL, one row per evaluation.
 
 A campaign commits every simulation it makes as one row of its store: the
-subproblem id, the point ``x``, the per-residual values of that one
-simulation, the noise seed and the wall time. A killed campaign (kill -9,
+family id (one simulation serves every residual's subproblem of a family),
+the point ``x``, the per-residual values of that one simulation, the noise
+seed and the wall time. A killed campaign (kill -9,
 at any moment) resumes by skipping the subproblems marked done and rerunning
 the others with the same seeds; the objective answers every point it has
 already evaluated from the store (:meth:`EvaluationStore.lookup`), so a
@@ -24,6 +25,12 @@ File layout next to the store ``<path>``:
     Sidecar file of the single-writer lock (``fcntl.flock``); it holds the
     writer's pid. It is left in place when the store closes: the lock is
     the kernel's, not the file's existence, so a stale file blocks nobody.
+
+Schema version 2 names the family column ``family_id`` (version 1 called it
+``subproblem_id``, though it always held family ids). A writer upgrades a
+version-1 store in place when it opens it (one transaction; the rows are
+not touched) and says so in :attr:`EvaluationStore.upgrade_note`; a reader
+reads a version-1 store as it is.
 
 The store must live on a local file system (SQLite's WAL needs shared
 memory between processes, which network file systems do not provide).
@@ -49,12 +56,13 @@ from wcopt.files.codec import _decode_point, _decode_tree, _dumps, _encode_point
 from wcopt.errors import SpecError
 from wcopt.files.outdir import acquire_lock, check_output
 from wcopt.files.untrusted import printable
+from wcopt.search import SubproblemResult
 
 __all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
            "encode_float", "decode_float", "point_key"]   # the codec, re-exported
 
-#: Version of the table layout; a store with another version is refused.
-SCHEMA_VERSION = 1
+#: Version of the table layout; a store with another version is refused (version 1 is upgraded on opening).
+SCHEMA_VERSION = 2
 
 #: ``PRAGMA application_id`` of a wcopt store (ASCII "wcop").
 _APPLICATION_ID = 0x77636F70
@@ -70,23 +78,35 @@ CREATE TABLE header (
 ) WITHOUT ROWID;
 CREATE TABLE evaluations (
     id            INTEGER PRIMARY KEY,
-    subproblem_id TEXT NOT NULL,
+    family_id TEXT NOT NULL,
     x_key         TEXT NOT NULL,
     values_json   TEXT NOT NULL,
     seed          TEXT NOT NULL,
     wall_time_s   REAL NOT NULL,
     extra_json    TEXT NOT NULL
 );
-CREATE INDEX evaluations_point ON evaluations (subproblem_id, x_key);
+CREATE INDEX evaluations_point ON evaluations (family_id, x_key);
 CREATE TABLE done (
     subproblem_id TEXT PRIMARY KEY,
     result_json   TEXT NOT NULL
 );
 """
+# ``family_id TEXT`` has one space: it is what ALTER TABLE ... RENAME COLUMN makes of version 1's
+# ``subproblem_id TEXT``, so an upgraded store and a new one have the same schema, byte for byte.
+
+#: The family column of each schema version (the only difference between them).
+_FAMILY_COLUMN = {1: "subproblem_id", 2: "family_id"}
+
+#: The schema of each version this wcopt opens: version 1 is the current one before the rename.
+_SCHEMAS = {2: _SCHEMA, 1: _SCHEMA.replace("family_id TEXT", "subproblem_id TEXT")
+                              .replace("(family_id, x_key)", "(subproblem_id, x_key)")}
 _TABLES = {"header", "evaluations", "done"}
-_INSERT = ("INSERT INTO evaluations (subproblem_id, x_key, values_json, seed, wall_time_s, extra_json)"
+_INSERT = ("INSERT INTO evaluations (family_id, x_key, values_json, seed, wall_time_s, extra_json)"
            " VALUES (?, ?, ?, ?, ?, ?)")
-_SELECT = "SELECT id, subproblem_id, x_key, values_json, seed, wall_time_s, extra_json FROM evaluations"
+
+
+def _select(column: str) -> str:
+    return f"SELECT id, {column}, x_key, values_json, seed, wall_time_s, extra_json FROM evaluations"
 
 
 # --------------------------------------------------------------------------- exact floats
@@ -151,13 +171,15 @@ class StoreHeader:
 class EvaluationRecord:
     """One committed evaluation, as read back from the store.
 
-    Named ``EvaluationRecord`` (alias ``Evaluation``) so it is not confused
-    with :class:`wcopt.evaluate.Evaluation`, the decision on one trajectory.
+    The engine's rows hold a :class:`wcopt.search.Evaluation` as ``values``
+    (:func:`wcopt.search.decoded` turns what is read back into one).
 
     Attributes
     ----------
-    subproblem_id : str
-        Stable id of the subproblem (:mod:`wcopt.scenarios`).
+    family_id : str
+        Stable id of the family whose scenario was simulated
+        (:class:`wcopt.scenarios.Family`); one simulation serves every
+        residual's subproblem of the family.
     x : tuple of float, shape (n_variables,)
         The point, bit for bit as recorded.
     values : dict or list
@@ -176,7 +198,7 @@ class EvaluationRecord:
         Row number in the store: increasing in commit order.
     """
 
-    subproblem_id: str
+    family_id: str
     x: tuple
     values: Any
     seed: int
@@ -193,7 +215,7 @@ class EvaluationRecord:
             ``x`` and ``values`` hold :func:`encode_float` strings; the other
             fields are plain JSON types.
         """
-        return {"subproblem_id": self.subproblem_id, "x": _encode_point(self.x),
+        return {"family_id": self.family_id, "x": _encode_point(self.x),
                 "values": _encode_tree(self.values), "seed": self.seed,
                 "wall_time_s": self.wall_time_s, "extra": self.extra, "row_id": self.row_id}
 
@@ -211,13 +233,9 @@ class EvaluationRecord:
         EvaluationRecord
             The record, bit for bit.
         """
-        return cls(str(d["subproblem_id"]), tuple(decode_float(s) for s in d["x"]),
+        return cls(str(d["family_id"]), tuple(decode_float(s) for s in d["x"]),
                    _decode_tree(d["values"]), int(d["seed"]), float(d["wall_time_s"]),
                    dict(d.get("extra", {})), int(d.get("row_id", 0)))
-
-
-#: Alias of :class:`EvaluationRecord` (the name used in the design notes).
-Evaluation = EvaluationRecord
 
 
 # --------------------------------------------------------------------------- helpers
@@ -346,34 +364,38 @@ def _schema_rows(conn: sqlite3.Connection) -> set[tuple]:
     return set(conn.execute("SELECT type, name, tbl_name, sql FROM sqlite_master"))
 
 
-def _expected_schema() -> frozenset[tuple]:
-    """The schema objects :func:`_create` makes, read back from an in-memory store built the same way."""
-    global _EXPECTED
-    if _EXPECTED is None:
+def _expected_schema(version: int = SCHEMA_VERSION) -> frozenset[tuple]:
+    """The schema objects of a store of ``version`` (:func:`_create` makes the current one), read back from an
+    in-memory store built the same way."""
+    if version not in _EXPECTED:
         conn = sqlite3.connect(":memory:")
         try:
-            for stmt in filter(str.strip, _SCHEMA.split(";")):
+            for stmt in filter(str.strip, _SCHEMAS[version].split(";")):
                 conn.execute(stmt)
-            _EXPECTED = frozenset(_schema_rows(conn))
+            _EXPECTED[version] = frozenset(_schema_rows(conn))
         finally:
             conn.close()
-    return _EXPECTED
+    return _EXPECTED[version]
 
 
-_EXPECTED: frozenset | None = None
+_EXPECTED: dict = {}
 
 
-def _check_schema(conn: sqlite3.Connection, path: Path) -> None:
+def _check_schema(conn: sqlite3.Connection, path: Path) -> int:
     """Refuse a store whose schema is not exactly wcopt's: a trigger, view or extra index is code or a trap.
 
     A trigger planted in a store would run on every insert of a resumed
     campaign (rewriting rows as they are committed); a view or another
     table could shadow what wcopt reads. Only the three tables and the
-    index of :data:`_SCHEMA`, with their exact definitions, are accepted.
+    index of :data:`_SCHEMA` (or of an older version in :data:`_SCHEMAS`),
+    with their exact definitions, are accepted. Returns the version whose
+    schema it is.
     """
-    found, expected = _schema_rows(conn), _expected_schema()
-    if found == expected:
-        return
+    found = _schema_rows(conn)
+    for version in _SCHEMAS:
+        if found == _expected_schema(version):
+            return version
+    expected = _expected_schema()
     ours = {(r[0], r[1]) for r in expected}
     extra = sorted(found - expected, key=lambda r: ((r[0], r[1]) in ours, r[0], r[1]))
     if extra:
@@ -392,7 +414,7 @@ def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
         app_id = conn.execute("PRAGMA application_id").fetchone()[0]
         if app_id != _APPLICATION_ID:
             raise _invalid(path, "an SQLite database of another application")
-        _check_schema(conn, path)
+        layout = _check_schema(conn, path)
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if "header" not in tables:
             raise _invalid(path, "no header table")
@@ -404,7 +426,7 @@ def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
             version = int(raw["schema_version"])
         except ValueError:
             raise _invalid(path, f"schema version {raw['schema_version']!r}") from None
-        if version != SCHEMA_VERSION:
+        if version != layout:
             raise _invalid(path, f"schema version {version}; this wcopt {__version__} reads "
                                  f"version {SCHEMA_VERSION}")
         if not _TABLES <= tables:
@@ -415,6 +437,26 @@ def _read_header(conn: sqlite3.Connection, path: Path) -> StoreHeader:
         return StoreHeader.from_dict(raw)
     except sqlite3.DatabaseError as exc:
         raise _unusable(path, exc) from None
+
+
+def _upgrade(conn: sqlite3.Connection, path: Path) -> StoreHeader:
+    """Upgrade an older store to :data:`SCHEMA_VERSION` in one transaction (the rows are not touched).
+
+    Version 1 -> 2 renames the column ``subproblem_id`` of ``evaluations``
+    (it holds family ids) to ``family_id``; its index follows.
+    """
+    try:
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.execute("ALTER TABLE evaluations RENAME COLUMN subproblem_id TO family_id")
+            conn.execute("UPDATE header SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        conn.execute("COMMIT")
+    except sqlite3.DatabaseError as exc:
+        raise _unusable(path, exc) from None
+    return _read_header(conn, path)
 
 
 def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
@@ -553,7 +595,7 @@ class EvaluationStore:
       Returned objects are fresh copies: changing them does not change
       the store.
 
-    Replay rule: several rows may exist for one ``(subproblem_id, x)`` (a
+    Replay rule: several rows may exist for one ``(family_id, x)`` (a
     point evaluated twice); :meth:`lookup` answers with the first one.
     """
 
@@ -564,6 +606,8 @@ class EvaluationStore:
         self._header = header
         self._read_only = read_only
         self._lock_fd = lock_fd
+        self._family = _FAMILY_COLUMN[header.schema_version]     # an older store read as it is
+        self._upgraded_from = 0
         _OPEN_STORES.add(self)
 
     # ---------------------------------------------------------------- opening
@@ -670,12 +714,17 @@ class EvaluationStore:
                 conn.execute("PRAGMA journal_mode=WAL")  # persistent; a no-op on our stores
             except sqlite3.DatabaseError as exc:
                 raise SpecError(f"cannot open evaluation store {path} for writing: {exc}") from None
+            older = header.schema_version
+            if older != SCHEMA_VERSION:
+                header = _upgrade(conn, path)
         except BaseException:
             if conn is not None:
                 conn.close()
             os.close(lock_fd)
             raise
-        return cls(path, conn, header, False, lock_fd)
+        store = cls(path, conn, header, False, lock_fd)
+        store._upgraded_from = 0 if older == SCHEMA_VERSION else older
+        return store
 
     @classmethod
     def _check_read_only(cls, path: Path, campaign_hash: str) -> None:
@@ -734,6 +783,14 @@ class EvaluationStore:
         return self._header.campaign_hash
 
     @property
+    def upgrade_note(self) -> str:
+        """One line saying that this opening upgraded the store's schema (empty if it did not)."""
+        if not self._upgraded_from:
+            return ""
+        return (f"{self._path}: store schema upgraded from version {self._upgraded_from} to {SCHEMA_VERSION} "
+                "(column subproblem_id renamed family_id, rows unchanged); an older wcopt no longer opens it")
+
+    @property
     def read_only(self) -> bool:
         """Whether the store was opened for reading only."""
         return self._read_only
@@ -749,19 +806,20 @@ class EvaluationStore:
 
     # ---------------------------------------------------------------- writing
 
-    def record(self, subproblem_id: str, x: Sequence[float], values, seed: int, wall_time_s: float,
+    def record(self, family_id: str, x: Sequence[float], values, seed: int, wall_time_s: float,
                extra: Mapping | None = None) -> None:
         """Commit one evaluation (one transaction, fsynced on return).
 
         Parameters
         ----------
-        subproblem_id : str
-            Stable id of the subproblem.
+        family_id : str
+            Stable id of the family (or any other key of the points).
         x : sequence of float, shape (n_variables,)
             The point, stored bit for bit (may be empty).
-        values : mapping or sequence
-            Results of the one simulation at ``x`` (for example sup theta
-            and the window minima of every residual): floats and ints, or
+        values : mapping or sequence, or an object with ``to_dict()``
+            Results of the one simulation at ``x`` (for example a
+            :class:`wcopt.search.Evaluation`, stored as its ``to_dict()``):
+            floats and ints, or
             str-keyed mappings and sequences (or arrays) of them, nested.
             Stored bit for bit, NaN and infinities included; ints stay
             ints.
@@ -779,7 +837,7 @@ class EvaluationStore:
         SpecError
             SQLite failed (disk full, I/O error); nothing is written.
         """
-        self._write([_encode_row(subproblem_id, x, values, seed, wall_time_s, extra)])
+        self._write([_encode_row(family_id, x, values, seed, wall_time_s, extra)])
 
     def record_many(self, rows: Iterable) -> None:
         """Commit a batch of evaluations in one transaction: all or none.
@@ -803,7 +861,7 @@ class EvaluationStore:
         for i, row in enumerate(rows):
             try:
                 if isinstance(row, EvaluationRecord):
-                    encoded.append(_encode_row(row.subproblem_id, row.x, row.values, row.seed,
+                    encoded.append(_encode_row(row.family_id, row.x, row.values, row.seed,
                                                row.wall_time_s, row.extra))
                 elif isinstance(row, Mapping):
                     encoded.append(_encode_row(**row))
@@ -814,7 +872,7 @@ class EvaluationStore:
         if encoded:
             self._write(encoded)
 
-    def mark_done(self, subproblem_id: str, result: Mapping) -> None:
+    def mark_done(self, subproblem_id: str, result: SubproblemResult) -> None:
         """Mark a subproblem finished, with its result (committed on return).
 
         Idempotent: marking it again with an equal result does nothing.
@@ -823,24 +881,23 @@ class EvaluationStore:
         ----------
         subproblem_id : str
             Stable id of the subproblem.
-        result : mapping
-            JSON-serializable result, e.g. ``OptimizeResult.to_dict()``.
+        result : SubproblemResult
+            Its result, stored as its ``to_dict()`` (JSON).
 
         Raises
         ------
+        TypeError
+            ``result`` is not a :class:`~wcopt.search.SubproblemResult`.
         ValueError
             The subproblem is already done with a different result (the
-            first one is kept); or ``result`` is not JSON-serializable.
+            first one is kept).
         SpecError
             SQLite failed; nothing is written.
         """
-        _check_id(subproblem_id)
-        if not isinstance(result, Mapping):
-            raise TypeError(f"result must be a mapping, got {type(result).__name__}")
-        try:
-            text = json.dumps(result, sort_keys=True, separators=(",", ":"))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"result of {subproblem_id} is not JSON-serializable: {exc}") from None
+        _check_id(subproblem_id, "subproblem_id")
+        if not isinstance(result, SubproblemResult):
+            raise TypeError(f"result must be a SubproblemResult, got {type(result).__name__}")
+        text = json.dumps(result.to_dict(), sort_keys=True, separators=(",", ":"))
         conn = self._writable()
 
         def write() -> None:
@@ -882,13 +939,13 @@ class EvaluationStore:
 
     # ---------------------------------------------------------------- reading
 
-    def lookup(self, subproblem_id: str, x: Sequence[float], seed: int | None = None):
+    def lookup(self, family_id: str, x: Sequence[float], seed: int | None = None):
         """Committed values at exactly this point, or None.
 
         Parameters
         ----------
-        subproblem_id : str
-            Stable id of the subproblem.
+        family_id : str
+            Stable id of the family.
         x : sequence of float, shape (n_variables,)
             The point; it matches only a bit-identical recorded point.
         seed : int, optional
@@ -900,9 +957,9 @@ class EvaluationStore:
             The ``values`` of the first matching evaluation, exactly as
             recorded (see :class:`EvaluationRecord`), or None.
         """
-        _check_id(subproblem_id)
-        sql = "SELECT values_json FROM evaluations WHERE subproblem_id = ? AND x_key = ?"
-        args: tuple = (subproblem_id, point_key(x))
+        _check_id(family_id)
+        sql = f"SELECT values_json FROM evaluations WHERE {self._family} = ? AND x_key = ?"
+        args: tuple = (family_id, point_key(x))
         if seed is not None:
             sql += " AND seed = ?"
             args += (_seed_text(seed),)
@@ -912,62 +969,76 @@ class EvaluationStore:
         try:
             return _decode_tree(json.loads(row[0][0]))
         except (ValueError, TypeError, RecursionError) as exc:
-            raise SpecError(f"evaluation store {self._path} is corrupt (values of {subproblem_id}: "
+            raise SpecError(f"evaluation store {self._path} is corrupt (values of {family_id}: "
                             f"{exc})") from None
 
-    def evaluations(self, subproblem_id: str | None = None) -> list[EvaluationRecord]:
+    def evaluations(self, family_id: str | None = None) -> list[EvaluationRecord]:
         """Every committed evaluation, in commit order.
 
         Parameters
         ----------
-        subproblem_id : str, optional
-            Only those of this subproblem.
+        family_id : str, optional
+            Only those of this family.
 
         Returns
         -------
         list of EvaluationRecord
             One consistent snapshot (see the class contract).
         """
-        if subproblem_id is None:
-            rows = self._query(_SELECT + " ORDER BY id", ())
+        if family_id is None:
+            rows = self._query(_select(self._family) + " ORDER BY id", ())
         else:
-            _check_id(subproblem_id)
-            rows = self._query(_SELECT + " WHERE subproblem_id = ? ORDER BY id", (subproblem_id,))
+            _check_id(family_id)
+            rows = self._query(_select(self._family) + f" WHERE {self._family} = ? ORDER BY id", (family_id,))
         return [self._decode_row(r) for r in rows]
 
-    def count(self, subproblem_id: str | None = None) -> int:
+    def count(self, family_id: str | None = None) -> int:
         """Number of committed evaluations.
 
         Parameters
         ----------
-        subproblem_id : str, optional
-            Count only those of this subproblem.
+        family_id : str, optional
+            Count only those of this family.
 
         Returns
         -------
         int
             Number of rows.
         """
-        if subproblem_id is None:
+        if family_id is None:
             return self._query("SELECT count(*) FROM evaluations", ())[0][0]
-        _check_id(subproblem_id)
-        return self._query("SELECT count(*) FROM evaluations WHERE subproblem_id = ?",
-                           (subproblem_id,))[0][0]
+        _check_id(family_id)
+        return self._query(f"SELECT count(*) FROM evaluations WHERE {self._family} = ?", (family_id,))[0][0]
 
-    def done(self) -> dict[str, dict]:
+    def done(self) -> dict[str, SubproblemResult]:
         """Finished subproblems and their results, in the order marked.
 
         Returns
         -------
-        dict
+        dict of str to SubproblemResult
             ``{subproblem_id: result}``, results as given to
-            :meth:`mark_done` (through JSON).
+            :meth:`mark_done` (through JSON: finite floats exact).
+
+        Raises
+        ------
+        SpecError
+            The done table is corrupt, or holds a result that is not a
+            :class:`~wcopt.search.SubproblemResult`'s (a hand-edited store).
         """
         rows = self._query("SELECT subproblem_id, result_json FROM done ORDER BY rowid", ())
         try:
-            return {sid: json.loads(text) for sid, text in rows}
+            texts = {sid: json.loads(text) for sid, text in rows}
         except (ValueError, TypeError, RecursionError) as exc:   # a nesting too deep for the parser, a blob
             raise SpecError(f"evaluation store {self._path} is corrupt (done table: {exc})") from None
+        return {sid: self._result(sid, d) for sid, d in texts.items()}
+
+    def _result(self, sid: str, d) -> SubproblemResult:
+        """One decoded result of the done table, or one SpecError line saying it is malformed."""
+        try:
+            return SubproblemResult.from_dict(d)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError):
+            raise SpecError(f"{self._path}: the result of finished subproblem {sid!r} is malformed: the store "
+                            "was not written by a wcopt run") from None
 
     def _decode_row(self, r: tuple) -> EvaluationRecord:
         row_id, sid, x_key, values_json, seed, wall, extra_json = r
@@ -1030,9 +1101,9 @@ class EvaluationStore:
 
 # --------------------------------------------------------------------------- row encoding
 
-def _check_id(subproblem_id: str) -> None:
-    if not isinstance(subproblem_id, str) or not subproblem_id:
-        raise ValueError(f"subproblem_id must be a non-empty str, got {subproblem_id!r}")
+def _check_id(key: str, name: str = "family_id") -> None:
+    if not isinstance(key, str) or not key:
+        raise ValueError(f"{name} must be a non-empty str, got {key!r}")
 
 
 def _seed_text(seed: int) -> str:
@@ -1041,10 +1112,12 @@ def _seed_text(seed: int) -> str:
     return str(int(seed))
 
 
-def _encode_row(subproblem_id: str, x: Sequence[float], values, seed: int, wall_time_s: float,
+def _encode_row(family_id: str, x: Sequence[float], values, seed: int, wall_time_s: float,
                 extra: Mapping | None = None) -> tuple:
-    _check_id(subproblem_id)
+    _check_id(family_id)
     x_key = point_key(x)
+    if hasattr(values, "to_dict"):       # a typed row (wcopt.search.Evaluation): stored as its dict
+        values = values.to_dict()
     if isinstance(values, (str, bytes)):
         raise TypeError("values must be a mapping or a sequence of floats, got a string")
     values_json = _dumps(_encode_tree(values))
@@ -1061,4 +1134,4 @@ def _encode_row(subproblem_id: str, x: Sequence[float], values, seed: int, wall_
         extra_json = _dumps(dict(extra))
     except (TypeError, ValueError) as exc:
         raise TypeError(f"extra is not JSON-serializable: {exc}") from None
-    return (subproblem_id, x_key, values_json, _seed_text(seed), wall, extra_json)
+    return (family_id, x_key, values_json, _seed_text(seed), wall, extra_json)

@@ -50,12 +50,12 @@ from wcopt.errors import SpecError
 from wcopt.model.contract import Scenario
 from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
 from wcopt.runner import SerialRunner, open_runner
-from wcopt.scenarios import Subproblem, expand
+from wcopt.scenarios import Family, Side, Subproblem, expand
 from wcopt.budget import check_run, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
 from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
-from wcopt.search import SubproblemResult, settings
+from wcopt.search import Evaluation, SubproblemResult, decoded, settings
 from wcopt.spec import Campaign, campaign_hash, locate_error
 from wcopt.files.outdir import prepare
 from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
@@ -63,27 +63,27 @@ from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, rec
 from wcopt.store import EvaluationStore
 from wcopt.thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
-__all__ = ["rebuild_from_store", "run_worstcase", "RUN_FILE"]
+__all__ = ["CampaignPlan", "plan_campaign", "kernel_identity", "rebuild_from_store", "run_worstcase", "RUN_FILE"]
 
 def _report(progress, done: int, total: int, text: str, running: dict, residuals) -> None:
     """Progress after a step, with the current best bounds per residual."""
     def g(key):    # a bound not found yet is "–", not nan or inf
         return f"{running[key]:.3g}" if key in running and math.isfinite(running[key]) else "–"
-    bounds = " ".join(f"{r} {g((r, 'false'))}/{g((r, 'detect'))}" for r in residuals)
+    bounds = " ".join(f"{r} {g((r, Side.FALSE))}/{g((r, Side.DETECT))}" for r in residuals)
     if hasattr(progress, "update"):
         progress.update(done, total, text, "J^f/J^d " + bounds)
     else:
         progress(f"[{done}/{total}] {text} | J^f/J^d {bounds}")
 
 
-def _result_text(sub: Subproblem, best: dict) -> str:
+def _result_text(sub: Subproblem, best: SubproblemResult) -> str:
     """``"<subproblem id>: J^f 0.1234"``: a finished subproblem for the progress lines."""
-    return f"{sub.id}: {'J^f' if sub.side == 'false' else 'J^d'} {best.value:.4g}"
+    return f"{sub.id}: {Side(sub.side).symbol} {best.value:.4g}"
 
 
-def _note_bound(running: dict, residual: str, side: str, value: float) -> None:
+def _note_bound(running: dict, residual: str, side: Side, value: float) -> None:
     key = (residual, side)
-    if side == "false":
+    if side == Side.FALSE:
         running[key] = max(running.get(key, -math.inf), value)
     else:
         running[key] = min(running.get(key, math.inf), value)
@@ -176,9 +176,40 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
             runner.close()
 
 
-@dataclasses.dataclass(frozen=True)
-class _Setup:
-    """A campaign expanded against its model, and what ties a store to both."""
+@dataclasses.dataclass(frozen=True, slots=True)
+class CampaignPlan:
+    """A campaign expanded against its model, and what ties a store to both (:func:`plan_campaign`).
+
+    What every stage after the expansion works from: the search
+    (:func:`run_worstcase`), the confirmation (:func:`wcopt.confirm.confirm`),
+    the runners (:func:`wcopt.runner.simulate_draws`) and the validation
+    (:func:`wcopt.checks.validate.validate`).
+
+    Attributes
+    ----------
+    model : a model of the contract (:mod:`wcopt.model.contract`)
+        The loaded model.
+    model_path : Path
+        Its file.
+    model_func : str
+        The function of that file that builds it.
+    families : list of Family
+        The campaign's families (:func:`wcopt.scenarios.expand`).
+    subs : list of Subproblem
+        Their subproblems, in order.
+    S : ndarray of int, shape (n_residuals, n_faults)
+        The designed S-bar.
+    bundle : tuple of (str, str)
+        ``(file name, text)`` of the model file and the files it imports
+        (what a worker needs to load it).
+    model_sha : str
+        Hash of the bundle.
+    store_hash : str
+        The hash a store of this run must carry (campaign, model bundle,
+        ``--quick`` and the kernel).
+    kernel : str
+        The kernel identity (:func:`kernel_identity`).
+    """
 
     model: object
     model_path: Path
@@ -192,7 +223,28 @@ class _Setup:
     kernel: str = ""
 
 
-def _prepare(campaign: Campaign, campaign_path: Path, quick: bool) -> _Setup:
+def plan_campaign(campaign: Campaign, campaign_path: Path, quick: bool) -> CampaignPlan:
+    """Load a campaign's model, expand the campaign against it and hash what ties a store to both.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The validated campaign.
+    campaign_path : Path
+        Its file (the model path is relative to its folder).
+    quick : bool
+        A ``--quick`` run (its store is another one).
+
+    Returns
+    -------
+    CampaignPlan
+
+    Raises
+    ------
+    SpecError
+        The model does not load, or the campaign names what it does not
+        declare (``file:line: message``).
+    """
     model_path, model_func = parse_model_ref(campaign.model, campaign_path.parent)
     try:
         model = load_model(f"{model_path}:{model_func}")
@@ -204,7 +256,7 @@ def _prepare(campaign: Campaign, campaign_path: Path, quick: bool) -> _Setup:
     model_sha = bundle_sha(bundle)
     kernel = kernel_identity(model)
     chash = store_hash(campaign_hash(campaign), model_sha, quick, kernel)
-    return _Setup(model, model_path, model_func, families, subs, S, bundle, model_sha, chash, kernel)
+    return CampaignPlan(model, model_path, model_func, families, subs, S, bundle, model_sha, chash, kernel)
 
 
 def kernel_identity(model) -> str:
@@ -221,16 +273,20 @@ def kernel_identity(model) -> str:
     return nonlinear_identity(model)
 
 
-def _check_rows(records, setup: _Setup, path: Path) -> list:
-    """Store rows as the engine wrote them (per residual: sup, sup_t, wmin, wmin_t), or one SpecError line."""
+def _check_rows(records, setup: CampaignPlan, path: Path) -> list:
+    """Store rows as the engine wrote them, with their values as :class:`~wcopt.search.Evaluation`.
+
+    The store's JSON holds, per residual, sup, sup_t, wmin and wmin_t; a
+    row that does not is one SpecError line.
+    """
     n = len(setup.model.residuals)
     boxes = {f.id: [(lo, hi) for _, lo, hi, _ in f.variables] for f in setup.families}
     for r in records:
-        problem = _row_problem(r, n) or _point_problem(r.x, boxes.get(r.subproblem_id))
+        problem = _row_problem(r, n) or _point_problem(r.x, boxes.get(r.family_id))
         if problem:
-            raise SpecError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) {problem}: the store was not "
+            raise SpecError(f"{path}: evaluation {r.row_id} ({r.family_id}) {problem}: the store was not "
                             "written by this campaign's run")
-    return records
+    return decoded(records)
 
 
 def _row_problem(r, n: int) -> str:
@@ -241,6 +297,9 @@ def _row_problem(r, n: int) -> str:
         return f"does not hold {n} residuals' sup, sup_t, wmin and wmin_t"
     if not all(isinstance(a, (int, float)) and not isinstance(a, bool) for k in keys for a in v[k]):
         return "holds a value that is not a number"
+    stall = v.get("stall", 0)
+    if isinstance(stall, bool) or not isinstance(stall, int) or stall < 0:
+        return "holds a stall count that is not an integer >= 0"
     try:
         if not all(math.isfinite(a) and a >= 0 for a in v["sup"]) or not all(math.isfinite(a) for a in v["sup_t"]):
             return "holds a sup of theta that is not a finite number >= 0"
@@ -268,45 +327,41 @@ def _point_problem(x, box) -> str:
     return ""
 
 
-def _check_done(done: dict, setup: _Setup, path: Path) -> dict:
-    """The store's finished subproblems as :class:`SubproblemResult`, or one SpecError line."""
+def _check_done(done: dict, setup: CampaignPlan, path: Path) -> dict:
+    """The store's finished subproblems (``store.done()``) if finite and of their family's shape, else one line."""
     dims = {s.id: len(setup.families[s.family].variables) for s in setup.subs}
-    out = {}
-    for sid, res in done.items():
-        try:
-            r = SubproblemResult.from_dict(res)
-            ok = math.isfinite(r.fun) and all(math.isfinite(a) for a in r.x) and len(r.x) == dims.get(sid, len(r.x))
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError):
-            ok = False
+    for sid, r in done.items():
+        ok = math.isfinite(r.fun) and all(math.isfinite(a) for a in r.x) and len(r.x) == dims.get(sid, len(r.x))
         if not ok:
             raise SpecError(f"{path}: the result of finished subproblem {sid!r} is malformed: the store was not "
                             "written by this campaign's run")
-        out[sid] = r
-    return out
+    return done
 
 
-def _open_store(out_dir: Path, setup: _Setup, campaign: Campaign, campaign_path: Path, quick: bool):
+def _open_store(out_dir: Path, setup: CampaignPlan, campaign: Campaign, campaign_path: Path, quick: bool, progress):
     prepare(out_dir)
     store = EvaluationStore.open(out_dir / "store.sqlite", setup.store_hash, campaign.name)
+    if store.upgrade_note:
+        progress(store.upgrade_note)
     # what `wcopt report OUT` needs to rebuild everything from the store alone
     write_record(out_dir, campaign_path, quick, setup.store_hash)
     remember_campaign(campaign_path, setup.model_sha)     # this user ran it: its model may be replayed
     return store
 
 
-def _search(store, setup: _Setup, campaign: Campaign, quick: bool, progress, runner, pending) -> tuple[int, int]:
+def _search(store, setup: CampaignPlan, campaign: Campaign, quick: bool, progress, runner, pending) -> tuple[int, int]:
     """Run the pending subproblems family by family through ``runner``; (simulated, reused)."""
     model, families, subs = setup.model, setup.families, setup.subs
     sub_of = {s.id: s for s in subs}
     running: dict = {}
     for sid, res in store.done().items():   # resumed: start from the bounds already found
         if sid in sub_of:
-            _note_bound(running, model.residuals[sub_of[sid].residual], sub_of[sid].side, abs(float(res["fun"])))
+            _note_bound(running, model.residuals[sub_of[sid].residual], sub_of[sid].side, res.value)
     by_family: dict = {}
     for s in pending:
         by_family.setdefault(s.family, []).append(s.id)
     tasks = [(f, ids, [] if runner.name == "serial" else
-              [(list(r.x), r.seed, r.values) for r in store.evaluations(families[f].id)])
+              [(list(r.x), r.seed, r.values) for r in decoded(store.evaluations(families[f].id))])
              for f, ids in sorted(by_family.items())]
     runner.spec = {"store_hash": setup.store_hash, "campaign": campaign, "quick": quick,
                    "model_name": setup.model_path.name, "model_function": setup.model_func,
@@ -319,7 +374,7 @@ def _search(store, setup: _Setup, campaign: Campaign, quick: bool, progress, run
     finished: set = set()
 
     def finish(sid, best, ev=None):
-        store.mark_done(sid, best.to_dict())
+        store.mark_done(sid, best)
         finished.add(sid)
         s = sub_of[sid]
         _note_bound(running, model.residuals[s.residual], s.side, best.value)
@@ -343,16 +398,16 @@ def _search(store, setup: _Setup, campaign: Campaign, quick: bool, progress, run
     return counts["sim"], counts["reused"]
 
 
-def _write_subproblems(path: Path, store, setup: _Setup) -> None:
+def _write_subproblems(path: Path, store, setup: CampaignPlan) -> None:
     """Per-subproblem results: best value, evaluations, method, convergence history, witness point."""
     summary = []
     done = store.done()
     for sub in setup.subs:
-        res = SubproblemResult.from_dict(done[sub.id]) if sub.id in done else None
+        res = done.get(sub.id)
         fam = setup.families[sub.family]
         point = fam.parameters(res.x) if res else None
         summary.append({"id": sub.id, "family": fam.id, "residual": setup.model.residuals[sub.residual],
-                        "side": sub.side, "value": res.value if res else math.nan, "nfev": res and res.nfev,
+                        "side": Side(sub.side).value, "value": res.value if res else math.nan, "nfev": res and res.nfev,
                         "method": res and res.method, "seed": res and res.seed, "witness": point,
                         "window_s": list(fam.window(point)) if res else None,
                         "description": fam.describe(res.x) if res else None,
@@ -363,29 +418,29 @@ def _write_subproblems(path: Path, store, setup: _Setup) -> None:
     write_text_atomic(path, subproblems_text(setup.store_hash, summary))
 
 
-def _final_bounds(rows, setup: _Setup, campaign: Campaign) -> tuple[list, list]:
-    """J^f and J^d witnesses per residual over every stored evaluation of the eligible families."""
+def _final_bounds(rows, setup: CampaignPlan, campaign: Campaign) -> tuple[list, list]:
+    """J^f and J^d witnesses per residual over every stored evaluation (typed rows) of the eligible families."""
     families, S = setup.families, setup.S
     fam_of = {f.id: i for i, f in enumerate(families)}
     # canonical order (family, point), not commit order: ties between families (a fault that
     # leaves a residual untouched gives the same theta as the fault-free family) then resolve
     # the same way whatever the backend, the number of workers or a resume
-    records = sorted((r for r in rows if r.subproblem_id in fam_of), key=lambda r: (fam_of[r.subproblem_id], r.x))
+    records = sorted((r for r in rows if r.family_id in fam_of), key=lambda r: (fam_of[r.family_id], r.x))
     wf, wd = [], []
     for j in range(len(setup.model.residuals)):
         best_f, best_d = None, None
         for rec in records:
-            fam = families[fam_of[rec.subproblem_id]]
-            entry = fam.entry(S, j)
-            vals = rec.values
-            if entry == 0:
-                v = float(vals["sup"][j])
+            fam = families[fam_of[rec.family_id]]
+            side = Side.of_entry(fam.entry(S, j))
+            row: Evaluation = rec.values
+            if side is Side.FALSE:
+                v = row.sup[j]
                 if best_f is None or v > best_f[0]:
-                    best_f = (v, fam, rec.x, float(vals["sup_t"][j]), rec.seed)
-            elif entry == 1:
-                v = float(vals["wmin"][j])
+                    best_f = (v, fam, rec.x, row.sup_time_s[j], rec.seed)
+            elif side is Side.DETECT:
+                v = row.window_min[j]
                 if math.isfinite(v) and (best_d is None or v < best_d[0]):
-                    best_d = (v, fam, rec.x, float(vals["wmin_t"][j]), rec.seed)
+                    best_d = (v, fam, rec.x, row.window_min_time_s[j], rec.seed)
         wf.append(_witness(best_f, campaign))
         wd.append(_witness(best_d, campaign) if best_d else None)
     return wf, wd
@@ -396,19 +451,18 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
     """:func:`run_worstcase` once the runner is up; ``finished_only``: refuse to search (a rebuild)."""
     t_start = time.perf_counter()
     campaign_path, out_dir = Path(campaign_path), Path(out_dir)
-    setup = _prepare(campaign, campaign_path, quick)
+    setup = plan_campaign(campaign, campaign_path, quick)
     cfg = settings(campaign, quick)
     if not finished_only:     # refused before anything is written
         check_run(run_estimate(len(setup.subs), len(setup.model.residuals), cfg, campaign.noise.coverage),
                   max_simulations)
-    store = _open_store(out_dir, setup, campaign, campaign_path, quick)
+    store = _open_store(out_dir, setup, campaign, campaign_path, quick, progress)
     try:
         progress(f"{len(setup.families)} families, {len(setup.subs)} subproblems, budget {cfg.budget} x "
                  f"{cfg.restarts}-{cfg.max_restarts} restarts x {len(cfg.seeds)} noise realizations; "
                  f"loading the simulator (compiled once per machine, then cached)")
         _check_rows(store.evaluations(), setup, store.path)   # a hand-edited store fails here, in one line
-        done = store.done()
-        _check_done(done, setup, store.path)
+        done = _check_done(store.done(), setup, store.path)
         pending = [s for s in setup.subs if s.id not in done]
         if finished_only and pending:
             raise SpecError(f"{out_dir / 'store.sqlite'}: the run has not finished "
@@ -428,7 +482,7 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
             n_sim = store.count() - before
         with _store_kept(out_dir):
             _write_subproblems(out_dir / "subproblems.json", store, setup)
-        rows = store.evaluations()     # read once: the bounds and their evidence come from the same rows
+        rows = decoded(store.evaluations())     # read once: the bounds and their evidence come from the same rows
         wf, wd = _final_bounds(rows, setup, campaign)
         evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf)
         n_eval = store.count()
@@ -458,16 +512,15 @@ def _store_kept(out_dir: Path):
                         "the same `wcopt run` finishes it without simulating again") from None
 
 
-def _evidence(done: dict, rows, setup: _Setup, campaign: Campaign, cfg, conf: Confirmation) -> list:
+def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, conf: Confirmation) -> list:
     """(J^f evidence, J^d evidence or None) per residual: convergence, noise coverage, proof."""
-    done = {sid: SubproblemResult.from_dict(r) for sid, r in done.items()}
     seeds = set(cfg.seeds)
     search_rows = [r for r in rows if r.seed in seeds]
     proofs = _proofs(setup, campaign, cfg)
     out = []
     for j in range(len(setup.model.residuals)):
         pair = []
-        for side in ("false", "detect"):
+        for side in Side:
             results = {s.id: done[s.id] for s in setup.subs if s.residual == j and s.side == side}
             if not results:
                 pair.append(None)
@@ -484,17 +537,16 @@ def _evidence(done: dict, rows, setup: _Setup, campaign: Campaign, cfg, conf: Co
     return out
 
 
-def _search_value(rows, setup: _Setup, j: int, side: str) -> float:
-    """The bound of residual j over the search's own rows (before confirmation)."""
+def _search_value(rows, setup: CampaignPlan, j: int, side: Side) -> float:
+    """The bound of residual j over the search's own rows (typed, before confirmation)."""
     fam_of = {f.id: f for f in setup.families}
-    want = 0 if side == "false" else 1
-    vals = [float(r.values["sup" if side == "false" else "wmin"][j]) for r in rows
-            if r.subproblem_id in fam_of and fam_of[r.subproblem_id].entry(setup.S, j) == want]
+    vals = [r.values.sup[j] if side == Side.FALSE else r.values.window_min[j] for r in rows
+            if r.family_id in fam_of and fam_of[r.family_id].entry(setup.S, j) == side.entry]
     vals = [v for v in vals if math.isfinite(v)]
-    return (max(vals) if side == "false" else min(vals)) if vals else math.nan
+    return (max(vals) if side == Side.FALSE else min(vals)) if vals else math.nan
 
 
-def _proofs(setup: _Setup, campaign: Campaign, cfg) -> dict:
+def _proofs(setup: CampaignPlan, campaign: Campaign, cfg) -> dict:
     """``{(residual index, side): (proven value or None, statement)}`` where a proof method applies.
 
     Linear models: :func:`wcopt.l1bound.prove_bracket`, its noise terms at
@@ -504,15 +556,15 @@ def _proofs(setup: _Setup, campaign: Campaign, cfg) -> dict:
         return {}
     if cfg.quick:
         return {(j, side): (None, "not proven: quick run") for j in range(len(setup.model.residuals))
-                for side in ("false", "detect")}
+                for side in Side}
     out = {}
     for j, b in enumerate(_proven(setup, campaign)):
-        out[j, "false"] = (b.j_false_upper, b.statement + (f" ({b.j_false_reason})" if b.j_false_reason else ""))
-        out[j, "detect"] = (b.j_detect_lower, b.j_detect_reason or b.statement)
+        out[j, Side.FALSE] = (b.j_false_upper, b.statement + (f" ({b.j_false_reason})" if b.j_false_reason else ""))
+        out[j, Side.DETECT] = (b.j_detect_lower, b.j_detect_reason or b.statement)
     return out
 
 
-def _proven(setup: _Setup, campaign: Campaign) -> tuple:
+def _proven(setup: CampaignPlan, campaign: Campaign) -> tuple:
     """:func:`wcopt.l1bound.prove_bracket` of a linear campaign, cached by content in the kernel cache.
 
     The proof is a pure function of the campaign, the model's files and
@@ -536,7 +588,7 @@ def _proven(setup: _Setup, campaign: Campaign) -> tuple:
     return bounds
 
 
-def _provenance(campaign, campaign_path, setup: _Setup, quick: bool, search: dict, wall_s: float) -> Provenance:
+def _provenance(campaign, campaign_path, setup: CampaignPlan, quick: bool, search: dict, wall_s: float) -> Provenance:
     model = setup.model
     return Provenance(
         store_hash=setup.store_hash,

@@ -205,23 +205,29 @@ def _laws(families) -> str:
     return "uniform in their boxes" if not named else f"uniform in their boxes except {', '.join(named)}"
 
 
-def _open_run(out_dir: Path, named=None):
-    """(campaign, setup, thresholds, store) of a finished run in ``out_dir``, or one SpecError line."""
+def _open_run(out_dir: Path, named=None, progress=lambda message: None):
+    """(campaign, plan, thresholds, store) of a finished run in ``out_dir``, or one SpecError line.
+
+    The plan is :func:`wcopt.worstcase.plan_campaign`'s; an older store is
+    upgraded on opening, said in one ``progress`` line.
+    """
     from wcopt.files.export import read_thresholds
     from wcopt.files.runrecord import campaign_of, check_tied
     from wcopt.spec import load_campaign
     from wcopt.store import EvaluationStore
-    from wcopt.worstcase import _prepare
+    from wcopt.worstcase import plan_campaign
     if not (out_dir / "store.sqlite").is_file():
         raise SpecError(f"{out_dir}: no finished `wcopt run` here (no store.sqlite)")
     campaign_path, quick = campaign_of(out_dir, named)
     campaign = load_campaign(campaign_path)
-    setup = _prepare(campaign, campaign_path, quick)
+    setup = plan_campaign(campaign, campaign_path, quick)
     check_tied(out_dir, setup.store_hash)
     ts = read_thresholds(out_dir / "thresholds.yaml")
     if [r.residual for r in ts.residuals] != list(setup.model.residuals):
         raise SpecError(f"{out_dir / 'thresholds.yaml'}: its residuals are not those of {campaign_path}")
     store = EvaluationStore.open(out_dir / "store.sqlite", setup.store_hash, campaign.name, create=False)
+    if store.upgrade_note:
+        progress(store.upgrade_note)
     pending = len(setup.subs) - len(set(store.done()) & {s.id for s in setup.subs})
     if pending:
         store.close()
@@ -240,6 +246,7 @@ def _bound(k: int, n: int, beta: float) -> float:
 def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
     """Tally one simulated batch of draws; (scenarios crossing J_th, rows committed)."""
     from wcopt.errors import SimulationError
+    from wcopt.scenarios import Side
     from wcopt.search import row_values
     from wcopt.thresholds import Witness
     fams = setup.families
@@ -254,13 +261,13 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
             raise SimulationError(f"validation: simulation diverged at {scenario().describe()}")
         fam, crossed, exceeds = fams[f], False, False
         for j, tally in enumerate(tallies):
-            entry = fam.entry(setup.S, j)
-            if entry == 0:
+            side = Side.of_entry(fam.entry(setup.S, j))
+            if side is Side.FALSE:
                 v, t = float(res.sup[k, j]), float(res.sup_time_s[k, j])
                 tally.add_false(v, lambda: Witness(fam.id, scenario(), v, t).to_dict())
                 crossed |= bool(v >= th[j])
                 exceeds |= bool(v > tally.r.j_false)
-            elif entry == 1:
+            elif side is Side.DETECT:
                 v, t = float(res.window_min[k, j]), float(res.window_min_time_s[k, j])
                 tally.add_detect(v, lambda: Witness(fam.id, scenario(), v, t).to_dict())
                 crossed |= bool(v < th[j])
@@ -323,7 +330,7 @@ def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, pro
     from wcopt.runner import open_runner, simulate_draws
     runner = open_runner(workers, backend, scheduler)
     try:
-        campaign, setup, ts, store = _open_run(out_dir, named)
+        campaign, setup, ts, store = _open_run(out_dir, named, progress)
     except Exception:
         if hasattr(runner, "close"):
             runner.close()
