@@ -7,7 +7,7 @@ import pytest
 
 from wcopt.evidence import BoundEvidence, Convergence, NoiseCoverage, convergence
 from wcopt.scenarios import Family, Subproblem
-from wcopt.search import Run, Settings, SubproblemResult, restart_plan, solve, spread
+from wcopt.search import Run, Settings, SubproblemResult, Worst, restart_plan, solve, spread
 
 
 def _result(value: float, *runs: float, side: str = "false", tol: float = 0.02) -> SubproblemResult:
@@ -73,7 +73,7 @@ class _Evaluator:
 
     def __call__(self, sub, X):
         self.n += len(X)
-        return [{"sup": [float(self.f(x[0]))], "wmin": [0.0]} for x in np.atleast_2d(X)]
+        return [Worst((float(self.f(x[0])),), (0.0,)) for x in np.atleast_2d(X)]
 
 
 def test_solve_restarts_until_two_agree_or_the_cap():

@@ -26,7 +26,7 @@ from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
-           "row_values", "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "settings",
+           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "settings",
            "objective_value"]
 
 
@@ -272,11 +272,6 @@ def run_points(sim, duration_s: float, points, thresholds=None):
     return res, params
 
 
-def row_values(res, k: int) -> Evaluation:
-    """The :class:`Evaluation` of scenario ``k`` of a :class:`~wcopt.model.contract.BatchOutput`."""
-    return Evaluation.of(res, k)
-
-
 def worst_of(rows) -> Worst:
     """Per residual, the largest sup theta and the smallest window minimum over some :class:`Evaluation` s."""
     rows = list(rows)
@@ -341,7 +336,7 @@ class Evaluator:
                                   f"{Scenario(tuple(sorted(params[b].items())), todo[b][1], 0.0, ()).describe()}")
         rows = []
         for k, (i, seed) in enumerate(todo):
-            found[i, seed] = vals = row_values(res, k)
+            found[i, seed] = vals = Evaluation.of(res, k)
             rows.append((fam.id, [float(v) for v in X[i]], vals, seed, wall))
         self.sink(rows)
         self.n_sim += len(todo)

@@ -274,10 +274,11 @@ def kernel_identity(model) -> str:
 
 
 def _check_rows(records, setup: CampaignPlan, path: Path) -> list:
-    """Store rows as the engine wrote them, with their values as :class:`~wcopt.search.Evaluation`.
+    """Store rows as the engine wrote them, or one SpecError line.
 
-    The store's JSON holds, per residual, sup, sup_t, wmin and wmin_t; a
-    row that does not is one SpecError line.
+    The store's JSON of an :class:`~wcopt.search.Evaluation` holds, per
+    residual, sup, sup_t, wmin and wmin_t; checked here, a row decodes
+    (:func:`~wcopt.search.decoded`).
     """
     n = len(setup.model.residuals)
     boxes = {f.id: [(lo, hi) for _, lo, hi, _ in f.variables] for f in setup.families}
@@ -286,7 +287,7 @@ def _check_rows(records, setup: CampaignPlan, path: Path) -> list:
         if problem:
             raise SpecError(f"{path}: evaluation {r.row_id} ({r.family_id}) {problem}: the store was not "
                             "written by this campaign's run")
-    return decoded(records)
+    return records
 
 
 def _row_problem(r, n: int) -> str:

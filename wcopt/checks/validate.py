@@ -247,7 +247,7 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
     """Tally one simulated batch of draws; (scenarios crossing J_th, rows committed)."""
     from wcopt.errors import SimulationError
     from wcopt.scenarios import Side
-    from wcopt.search import row_values
+    from wcopt.search import Evaluation
     from wcopt.thresholds import Witness
     fams = setup.families
     crossings, rows = 0, []
@@ -274,7 +274,7 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
                 exceeds |= bool(v < tally.r.j_detect)
         crossings += int(crossed)
         if exceeds and store.lookup(fam.id, x, seed) is None:    # a following `wcopt run` takes it in
-            rows.append((fam.id, [float(v) for v in x], row_values(res, k), seed, 0.0))
+            rows.append((fam.id, [float(v) for v in x], Evaluation.of(res, k), seed, 0.0))
     store.record_many(rows)
     return crossings, len(rows)
 

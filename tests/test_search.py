@@ -1,0 +1,84 @@
+"""wcopt.search: the typed row of the store (Evaluation), the worst over seeds, restarts as typed results."""
+
+import math
+import types
+
+import numpy as np
+import pytest
+
+from wcopt.scenarios import Side, Subproblem
+from wcopt.search import (Evaluation, Settings, SubproblemResult, Worst, decoded, objective_value, solve,
+                          stored_lookup, worst_of)
+from wcopt.store import EvaluationStore
+
+
+def _batch(n=2):
+    """A BatchOutput-shaped object of n scenarios and 3 residuals."""
+    k = np.arange(n * 3, dtype=float).reshape(n, 3)
+    return types.SimpleNamespace(sup=k + 0.5, sup_time_s=k * 0.1, window_min=np.where(k > 2, k, np.nan),
+                                 window_min_time_s=np.where(k > 2, k * 0.2, np.nan),
+                                 stall_count=np.array([0, 7][:n]))
+
+
+def test_an_evaluation_has_batchoutputs_names_and_the_stores_keys():
+    e = Evaluation.of(_batch(), 1)
+    assert e.sup == (3.5, 4.5, 5.5) and e.sup_time_s[2] == 5 * 0.1 and e.window_min == (3.0, 4.0, 5.0)
+    assert e.stall_count == 7 and all(type(v) is float for v in e.sup + e.window_min_time_s)
+    d = e.to_dict()
+    assert list(d) == ["sup", "sup_t", "wmin", "wmin_t", "stall"]      # what stores have always held
+    assert Evaluation.from_dict(d) == e and Evaluation.from_dict({k: v for k, v in d.items() if k != "stall"}) \
+        == Evaluation(e.sup, e.sup_time_s, e.window_min, e.window_min_time_s, 0)
+    with pytest.raises(AttributeError):
+        e.sup = ()                                                        # frozen
+
+
+def test_the_store_keeps_an_evaluation_bit_for_bit(tmp_path):
+    e = Evaluation.of(_batch(), 0)         # nan window minima
+    with EvaluationStore.open(tmp_path / "store.sqlite", "ab" * 32) as store:
+        store.record("fam", [0.25], e, 3, 0.0)
+        store.record_many([("fam", [0.5], e, 4, 0.0)])
+        got = store.lookup("fam", [0.25], 3)
+        assert list(got) == list(e.to_dict()) and Evaluation.from_dict(got).sup == e.sup
+        (r1, r2) = decoded(store.evaluations("fam"))
+        assert r1.values.sup == e.sup and math.isnan(r1.values.window_min[0]) and r2.seed == 4
+        assert stored_lookup(store)("fam", [0.5], 4).sup_time_s == e.sup_time_s
+        assert stored_lookup(store)("fam", [0.5], 5) is None
+
+
+def test_worst_and_objective_by_side():
+    rows = [Evaluation((1.0, 2.0), (0.0, 0.0), (0.5, math.nan), (1.0, math.nan)),
+            Evaluation((3.0, 1.0), (0.0, 0.0), (0.25, math.nan), (1.0, math.nan))]
+    w = worst_of(rows)
+    assert w == Worst((3.0, 2.0), (0.25, w.window_min[1])) and math.isnan(w.window_min[1])
+    assert objective_value(w, Subproblem("f/r1:false", 0, 0, Side.FALSE)) == -3.0
+    assert objective_value(w, Subproblem("f/r1:detect", 0, 0, Side.DETECT)) == 0.25
+    assert objective_value(w, Subproblem("f/r2:detect", 0, 1, Side.DETECT)) == math.inf    # no window
+    assert objective_value(w, Subproblem("f/r1:false", 0, 0, "false")) == -3.0             # its text works too
+
+
+def test_side_is_its_text():
+    assert Side.FALSE == "false" and {"detect": 1}[Side.DETECT] == 1 and f"{Side.DETECT}" == "detect"
+    assert [Side.of_entry(e) for e in (0, 1, -1)] == [Side.FALSE, Side.DETECT, None]
+    assert (Side.FALSE.entry, Side.DETECT.entry, Side.FALSE.symbol) == (0, 1, "J^f")
+
+
+def test_a_subproblem_without_variables_is_one_exact_evaluation():
+    fam = types.SimpleNamespace(variables=())
+    cfg = Settings(budget=10, restarts=2, max_restarts=4, tolerance=1e-3, polish=False, seeds=(0,), confirm=False)
+    ev = lambda sub, X: [Worst((2.5,), (math.nan,))] * len(X)        # noqa: E731
+    res = solve(Subproblem("f/r1:false", 0, 0, Side.FALSE), fam, ev, types.SimpleNamespace(method="direct-l"), cfg)
+    assert isinstance(res, SubproblemResult)
+    assert (res.fun, res.x, res.nfev, res.seed, res.method, res.history) == (-2.5, (), 1, 0, "direct-l", ())
+    assert [(r.seed, r.method, r.fun, r.nfev) for r in res.runs] == [(0, "direct-l", -2.5, 1), (0, "exact", -2.5, 1)]
+    assert res.spread == 0.0 and res.converged
+    assert SubproblemResult.from_dict(res.to_dict()) == res
+
+
+def test_restarts_keep_the_best_optimize_result():
+    fam = types.SimpleNamespace(variables=(("a", 0.0, 1.0, 1.0),))
+    cfg = Settings(budget=20, restarts=2, max_restarts=2, tolerance=1e-3, polish=False, seeds=(0,), confirm=False)
+    ev = lambda sub, X: [Worst(((x[0] - 0.3) ** 2,), (0.0,)) for x in X]    # noqa: E731  J^f: maximize
+    res = solve(Subproblem("f/r1:false", 0, 0, Side.FALSE), fam, ev, types.SimpleNamespace(method="direct-l"), cfg)
+    best = min(res.runs, key=lambda r: r.fun)
+    assert res.fun == best.fun and res.seed == best.seed and res.method == best.method and res.nfev == best.nfev
+    assert res.history == best.history and len(res.x) == 1 and abs(res.fun + 0.49) < 1e-2
