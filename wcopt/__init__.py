@@ -31,7 +31,14 @@ linear.model               LinearModel (plant + filter bank + evaluation default
 linear.signals             commands and faults as functions of time
 linear.simulate            linear closed loop, batched, exact discretization
 linear.adapter             a LinearModel through the model contract
-linear.signatures          structure matrix, AFSM, isolation (``wcopt signatures``)
+linear.signatures          fault signatures (``wcopt signatures``), one module per phase:
+                           linear.signatures.structure (the structure matrix, exact and numeric),
+                           linear.signatures.achievable (the AFSM: rows with certified generators),
+                           linear.signatures.isolation (strong, unidirectional, weak isolation),
+                           linear.signatures.designed (the smallest isolating set of AFSM rows),
+                           linear.signatures.compare (reference rows against the AFSM),
+                           linear.signatures.analysis (``analyze``: SignatureReport and its text),
+                           linear.signatures.algebra (the exact rational helpers they share)
 linear.l1bound             proven L1 brackets of the bounds (linear models)
 linear.detectability       minimum detectable fault amplitudes (linear)
 **kernel (nonlinear)**     :mod:`wcopt.kernel`
