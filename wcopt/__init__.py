@@ -73,7 +73,9 @@ files.migrate              ``wcopt migrate`` (older campaign and thresholds file
 **after a run**            :mod:`wcopt.checks`, :mod:`wcopt.report`
 checks.validate            validation with fresh noise (``wcopt validate``)
 checks.gate                margin regressions, JUnit (``wcopt gate``)
-report.html                witness replay, figures, report.html
+report.replay              witness replay: theta_j(t) of the witnesses, isolation per family
+report.figures             witness theta_j(t) and convergence figures (PNG)
+report.html                report.html: the sections, the figures embedded
 **front ends**
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)
 cli.commands               :mod:`wcopt.cli`: the command line (``cli.__main__``: ``python -m wcopt.cli``)
