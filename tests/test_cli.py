@@ -338,12 +338,12 @@ def test_a_top_level_usage_error_says_wcopt_once(capsys, argv, rest):
 
 
 def test_an_error_message_that_already_says_wcopt_is_not_prefixed_twice(capsys, monkeypatch):
-    from wcopt import cli
+    from wcopt.cli import commands
     from wcopt.errors import SpecError
 
     def boom(args):
         raise SpecError("wcopt: error: wcopt: something the user can fix")
-    monkeypatch.setattr(cli, "_cmd_signatures", boom)
+    monkeypatch.setattr(commands, "_cmd_signatures", boom)     # the parser dispatches to commands' function
     code, _, err = run_cli(capsys, "signatures", PAPER_MODEL)
     assert code == 2 and err.splitlines() == ["wcopt: error: something the user can fix"], err
 
@@ -387,11 +387,12 @@ def test_a_model_that_prints_later_cannot_break_json(capsys, tmp_path):
 
 def test_an_exception_no_check_foresaw_is_one_line(capsys, monkeypatch):
     import wcopt.cli as cli
+    from wcopt.cli import commands
 
     def broken(args):            # wcopt's own code raises: an internal error, not the model's
         from wcopt.codec import decode_float
         return decode_float("not hex")
-    monkeypatch.setattr(cli, "_cmd_signatures", broken)
+    monkeypatch.setattr(commands, "_cmd_signatures", broken)
     code = cli.main(["signatures", str(VALVE)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
@@ -721,7 +722,7 @@ def test_a_ctrl_c_swallowed_on_its_way_still_ends_as_interrupted():
             except KeyboardInterrupt:
                 pass
             return 0
-        cli._cmd_gate = swallowing
+        cli.commands._cmd_gate = swallowing
         sys.exit(cli.main(["gate", "a.yaml", "--baseline", "b.yaml"]))
     """)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600)

@@ -78,7 +78,11 @@ report.figures             witness theta_j(t) and convergence figures (PNG)
 report.html                report.html: the sections, the figures embedded
 **front ends**
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)
-cli.commands               :mod:`wcopt.cli`: the command line (``cli.__main__``: ``python -m wcopt.cli``)
+cli.parser                 :mod:`wcopt.cli`: the command line's argparse parser (``build_parser``)
+cli.commands               the commands (``wcopt run``, ...), calling the Python API
+cli.process                ``main``: exit codes, one line per error, signals, lingering threads
+cli.output                 where the CLI's text goes (``--json`` output, the one error line)
+cli.__main__               ``python -m wcopt.cli``
 =========================  =======================================================================
 
 Glossary

@@ -9,13 +9,14 @@ True
 from __future__ import annotations
 
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 from wcopt.spec import Campaign, load_campaign
 from wcopt.thresholds import ThresholdSet
 
-__all__ = ["run", "write_outputs"]
+__all__ = ["run", "run_into", "RunOutputs", "write_outputs"]
 
 
 def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> list[Path]:
@@ -55,9 +56,27 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> 
     return written
 
 
+@dataclass(frozen=True, slots=True)
+class RunOutputs:
+    """A campaign run into its output folder.
+
+    Attributes
+    ----------
+    thresholds : ThresholdSet
+        The result.
+    files : tuple of Path
+        The files written (report.html first when written, then
+        thresholds.yaml, report.md, margins.png).
+    """
+
+    thresholds: ThresholdSet
+    files: tuple[Path, ...]
+
+
 def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers: int = 1,
         backend: str | None = None, scheduler: str | None = None, report: bool = True,
-        progress: Callable[[str], None] = lambda message: None) -> ThresholdSet:
+        progress: Callable[[str], None] = lambda message: None,
+        max_simulations: float | None = None) -> ThresholdSet:
     """Run (or resume) a campaign; files are written only when ``out`` is given.
 
     Parameters
@@ -83,25 +102,71 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     report : bool
         With ``out``: also write report.html.
     progress : callable
-        Receives one-line progress messages.
+        Receives one-line progress messages. If it has a ``close`` method
+        (a :class:`wcopt.progress.Progress`), that is called when the
+        search ends, before any file is written.
+    max_simulations : float, optional
+        Refuse a campaign that may need more simulations (default
+        :data:`wcopt.budget.MAX_SIMULATIONS` or ``WCOPT_MAX_SIMULATIONS``).
 
     Returns
     -------
     ThresholdSet
     """
-    from wcopt.files.outdir import writer
-    from wcopt.runner import check_backend
+    if out is not None:
+        return run_into(campaign, out, campaign_path=campaign_path, quick=quick, workers=workers, backend=backend,
+                        scheduler=scheduler, report=report, progress=progress,
+                        max_simulations=max_simulations).thresholds
     from wcopt.worstcase import run_worstcase
+    campaign, path, options = _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress,
+                                        max_simulations)
+    with tempfile.TemporaryDirectory(prefix="wcopt-") as tmp:
+        try:
+            return run_worstcase(campaign, path, tmp, **options)
+        finally:
+            _close(progress)
+
+
+def run_into(campaign, out, *, campaign_path=None, quick: bool = False, workers: int = 1,
+             backend: str | None = None, scheduler: str | None = None, report: bool = True,
+             progress: Callable[[str], None] = lambda message: None,
+             max_simulations: float | None = None) -> RunOutputs:
+    """Run (or resume) a campaign in the folder ``out`` and write its outputs (``wcopt run``).
+
+    Parameters are those of :func:`run`, ``out`` required.
+
+    Returns
+    -------
+    RunOutputs
+        Fields ``thresholds`` and ``files`` (the files written).
+    """
+    from wcopt.files.outdir import writer
+    from wcopt.worstcase import run_worstcase
+    campaign, path, options = _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress,
+                                        max_simulations)
+    with writer(out):    # one writer per output folder
+        try:
+            ts = run_worstcase(campaign, path, out, **options)
+        finally:
+            _close(progress)
+        written = write_outputs(ts, out, report, path if path.is_file() else None)
+    return RunOutputs(ts, tuple(written))
+
+
+def _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress, max_simulations):
+    """The campaign, its file and the options of :func:`wcopt.worstcase.run_worstcase`, the backend checked."""
+    from wcopt.runner import check_backend
     if isinstance(campaign, Campaign):
         path = Path(campaign_path) if campaign_path else Path.cwd() / f"{campaign.name}.yaml"
     else:
         path, campaign = Path(campaign), load_campaign(campaign)
-    check_backend(workers, backend, scheduler)
-    options = dict(quick=quick, progress=progress, workers=workers, backend=backend, scheduler=scheduler)
-    if out is None:
-        with tempfile.TemporaryDirectory(prefix="wcopt-") as tmp:
-            return run_worstcase(campaign, path, tmp, **options)
-    with writer(out):    # one writer per output folder
-        ts = run_worstcase(campaign, path, out, **options)
-        write_outputs(ts, out, report, path if path.is_file() else None)
-    return ts
+    check_backend(workers, backend, scheduler)    # before anything is written
+    return campaign, path, dict(quick=quick, progress=progress, workers=workers, backend=backend,
+                                scheduler=scheduler, max_simulations=max_simulations)
+
+
+def _close(progress) -> None:
+    """End a progress display that can be closed (the search is over)."""
+    close = getattr(progress, "close", None)
+    if callable(close):
+        close()

@@ -2,6 +2,6 @@
 
 import sys
 
-from wcopt.cli.commands import main
+from wcopt.cli.process import main
 
 sys.exit(main())
