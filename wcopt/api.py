@@ -131,9 +131,32 @@ def run_into(campaign, out, *, campaign_path=None, quick: bool = False, workers:
              backend: str | None = None, scheduler: str | None = None, report: bool = True,
              progress: Callable[[str], None] = lambda message: None,
              max_simulations: float | None = None) -> RunOutputs:
-    """Run (or resume) a campaign in the folder ``out`` and write its outputs (``wcopt run``).
+    """Run (or resume) a campaign in a folder and write its outputs (``wcopt run``).
 
-    Parameters are those of :func:`run`, ``out`` required.
+    Parameters
+    ----------
+    campaign : path or wcopt.spec.Campaign
+        A campaign file, or a validated campaign (see :func:`run`).
+    out : path
+        Output folder: the store (a run resumes from it), thresholds.yaml,
+        report.md, margins.png and report.html.
+    campaign_path : path, optional
+        The file a :class:`~wcopt.spec.Campaign`'s model path is relative to.
+    quick : bool
+        Budget capped at 12 per subproblem, one restart, no polish.
+    workers : int
+        Worker processes (joblib by default when > 1).
+    backend : {None, "serial", "joblib", "dask"}
+        Where families run; results do not depend on it.
+    scheduler : str, optional
+        A dask scheduler address (implies dask).
+    report : bool
+        Also write report.html.
+    progress : callable
+        Receives one-line progress messages; its ``close``, if it has one,
+        is called when the search ends, before any file is written.
+    max_simulations : float, optional
+        Refuse a campaign that may need more simulations.
 
     Returns
     -------

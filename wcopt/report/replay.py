@@ -363,6 +363,9 @@ def family_isolation(ts: ThresholdSet, subproblems: list, model: str | None = No
     subproblems : list of dict
         ``subproblems.json`` of the same run (id, family, residual, side,
         value, witness parameters).
+    model : str, optional
+        ``"path.py:function"`` of the run's model (:func:`run_model`);
+        default: the file ``ts``'s provenance names (:func:`_simulator`).
 
     Returns
     -------
