@@ -32,7 +32,14 @@ linear.model               LinearModel (plant + filter bank + evaluation default
 linear.signals             commands and faults as functions of time
 linear.simulate            linear closed loop, batched, exact discretization
 linear.adapter             a LinearModel through the model contract
-linear.signatures          structure matrix, AFSM, isolation (``wcopt signatures``)
+linear.signatures          fault signatures (``wcopt signatures``), one module per phase:
+                           linear.signatures.structure (the structure matrix, exact and numeric),
+                           linear.signatures.achievable (the AFSM: rows with certified generators),
+                           linear.signatures.isolation (strong, unidirectional, weak isolation),
+                           linear.signatures.designed (the smallest isolating set of AFSM rows),
+                           linear.signatures.compare (reference rows against the AFSM),
+                           linear.signatures.analysis (``analyze``: SignatureReport and its text),
+                           linear.signatures.algebra (the exact rational helpers they share)
 linear.l1bound             proven L1 brackets of the bounds (linear models)
 linear.detectability       minimum detectable fault amplitudes (linear)
 **kernel (nonlinear)**     :mod:`wcopt.kernel`
@@ -67,10 +74,16 @@ files.migrate              ``wcopt migrate`` (older campaign and thresholds file
 **after a run**            :mod:`wcopt.checks`, :mod:`wcopt.report`
 checks.validate            validation with fresh noise (``wcopt validate``)
 checks.gate                margin regressions, JUnit (``wcopt gate``)
-report.html                witness replay, figures, report.html
+report.replay              witness replay: theta_j(t) of the witnesses, isolation per family
+report.figures             witness theta_j(t) and convergence figures (PNG)
+report.html                report.html: the sections, the figures embedded
 **front ends**
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)
-cli.commands               :mod:`wcopt.cli`: the command line (``cli.__main__``: ``python -m wcopt.cli``)
+cli.parser                 :mod:`wcopt.cli`: the command line's argparse parser (``build_parser``)
+cli.commands               the commands (``wcopt run``, ...), calling the Python API
+cli.process                ``main``: exit codes, one line per error, signals, lingering threads
+cli.output                 where the CLI's text goes (``--json`` output, the one error line)
+cli.__main__               ``python -m wcopt.cli``
 =========================  =======================================================================
 
 Glossary
