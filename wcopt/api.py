@@ -50,7 +50,7 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> 
     except SpecError as exc:
         if not (out / "store.sqlite").is_file():
             raise
-        raise SpecError(f"{exc}; the store holds the finished run: once there is room, `wcopt report {out}` "
+        raise type(exc)(f"{exc}; the store holds the finished run: once there is room, `wcopt report {out}` "
                         "or the same `wcopt run` writes the outputs again, without simulating") from None
     return written
 

@@ -13,7 +13,7 @@ import math
 import os
 from dataclasses import dataclass
 
-from wcopt.errors import SpecError
+from wcopt.errors import CampaignError, SpecError
 
 __all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "MAX_FAMILIES", "check_families", "check_validation", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
            "check_workers", "max_local_workers"]
@@ -78,13 +78,13 @@ def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> No
     if isinstance(limit, bool) or not (isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0):
         raise SpecError(f"--max-simulations {limit!r}: must be a finite number > 0")   # nan would switch it off
     if estimate.simulations > limit:
-        raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations "
+        raise CampaignError(f"this campaign may run up to {estimate.simulations:,} simulations "
                         f"({estimate.subproblems} subproblems), more than the limit of {int(limit):,}; "
                         "lower optimizer.budget, max_restarts or noise.realizations, or raise the limit "
                         "(--max-simulations N or WCOPT_MAX_SIMULATIONS)")
     memory = env_limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
     if estimate.memory_bytes > memory * 2**30:
-        raise SpecError(f"this campaign may run up to {estimate.simulations:,} simulations, whose rows would "
+        raise CampaignError(f"this campaign may run up to {estimate.simulations:,} simulations, whose rows would "
                         f"need about {estimate.memory_bytes / 2**30:,.1f} GiB of memory when its bounds are "
                         f"computed, more than the limit of {memory:g} GiB; lower optimizer.budget, max_restarts "
                         "or noise.realizations, or raise the limit (WCOPT_MAX_MEMORY_GIB)")
@@ -131,7 +131,7 @@ def check_families(n: int) -> None:
     """Refuse a campaign whose discrete choices multiply into more than the family limit, before listing them."""
     limit = env_limit("WCOPT_MAX_FAMILIES", MAX_FAMILIES)
     if n > limit:
-        raise SpecError(f"this campaign expands into {n:,} families (its operating points, parameter sets, "
+        raise CampaignError(f"this campaign expands into {n:,} families (its operating points, parameter sets, "
                         f"manoeuvre and fault choices multiplied), more than the limit of {int(limit):,}; give "
                         "ranges ({min, max}) instead of long lists of values, or raise the limit (WCOPT_MAX_FAMILIES)")
 

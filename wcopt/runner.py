@@ -28,7 +28,7 @@ import threading
 import time
 import warnings
 
-from wcopt.errors import SimulationError, SpecError, WcoptError
+from wcopt.errors import SchedulerError, SimulationError, SpecError, WcoptError
 from wcopt.model.guard import _Fence
 from wcopt.model.loader import bundle_sha, load_model
 from wcopt.scenarios import expand
@@ -91,7 +91,7 @@ def _worker_state(spec: dict):
         model = load_model(f"{folder / spec['model_name']}:{spec['model_function']}")
         families, subs, _ = expand(campaign, model)
         if [f.id for f in families] != spec["family_ids"]:
-            raise SpecError("worker: the campaign expands to other families than on the driver "
+            raise SchedulerError("worker: the campaign expands to other families than on the driver "
                             "(different wcopt versions?)")
         _WORKER_CACHE.clear()
         _WORKER_CACHE[key] = (campaign, families, {s.id: s for s in subs}, model.simulator())
@@ -548,7 +548,7 @@ def _tcp_address(scheduler: str) -> tuple[str, int] | None:
         return None
     host, _, port = rest.rpartition(":")
     if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise SpecError(f"--scheduler {scheduler}: expected tcp://HOST:PORT")
+        raise SchedulerError(f"--scheduler {scheduler}: expected tcp://HOST:PORT")
     return host.strip("[]"), int(port)
 
 
@@ -595,15 +595,15 @@ def probe_scheduler(scheduler: str, timeout_s: float | None = None) -> int | Non
             head = _recv_exactly(sock, 8)
             (size,) = struct.unpack("<Q", head)
             if not 8 <= size <= 1 << 20:
-                raise SpecError(f"--scheduler {scheduler}: the service there is not a dask scheduler "
+                raise SchedulerError(f"--scheduler {scheduler}: the service there is not a dask scheduler "
                                 f"(it began with {head!r})")
             _recv_exactly(sock, size)
             return size
     except (socket.timeout, TimeoutError):
-        raise SpecError(f"--scheduler {scheduler}: no dask handshake within {timeout_s:g} s "
+        raise SchedulerError(f"--scheduler {scheduler}: no dask handshake within {timeout_s:g} s "
                         "(is it a dask scheduler?)") from None
     except OSError as exc:
-        raise SpecError(f"--scheduler {scheduler}: cannot connect to a dask scheduler: "
+        raise SchedulerError(f"--scheduler {scheduler}: cannot connect to a dask scheduler: "
                         f"{exc.strerror or exc}") from None
 
 
@@ -626,7 +626,7 @@ class DaskRunner:
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise SpecError("--backend dask needs dask.distributed: pip install 'wcopt[dask]' "
+            raise SchedulerError("--backend dask needs dask.distributed: pip install 'wcopt[dask]' "
                             "(or pip install 'dask[distributed]')") from None
         self.spec, self.cluster, self.workers = None, None, workers
         if scheduler:
@@ -634,7 +634,7 @@ class DaskRunner:
             try:
                 self.client = Client(scheduler, timeout="20s")
             except (OSError, ValueError, TypeError) as exc:   # TimeoutError is an OSError
-                raise SpecError(f"--scheduler {scheduler}: cannot connect to a dask scheduler: "
+                raise SchedulerError(f"--scheduler {scheduler}: cannot connect to a dask scheduler: "
                                 f"{type(exc).__name__}: {exc}") from None
         else:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -650,7 +650,7 @@ class DaskRunner:
         try:
             self.client.wait_for_workers(1, timeout=60)
         except (TimeoutError, OSError):
-            raise SpecError(f"dask scheduler {self.client.scheduler.address}: no worker joined within 60 s") from None
+            raise SchedulerError(f"dask scheduler {self.client.scheduler.address}: no worker joined within 60 s") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
         spec_f = self.client.scatter(self.spec, broadcast=True)
         # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);

@@ -24,7 +24,7 @@ from typing import Annotated, Literal, Optional, Union, get_args
 import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from wcopt.errors import SpecError
+from wcopt.errors import CampaignError
 
 __all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Coverage", "Distribution", "Noise",
            "ThresholdPolicy", "Optimizer", "Campaign", "load_campaign", "campaign_hash", "locate_error"]
@@ -412,23 +412,27 @@ def load_campaign(path) -> Campaign:
     Raises
     ------
     SpecError
-        ``file:line: field: message`` for a missing file, a file that is not
-        UTF-8 text, too large or too deep, a YAML syntax error, a repeated
-        key, an unknown key or an invalid value (:mod:`wcopt.untrusted`).
+        ``file:line: message`` for a missing file, a file that is not UTF-8
+        text, too large or too deep, a YAML syntax error or a repeated key
+        (:mod:`wcopt.untrusted`).
+    CampaignError
+        ``file:line: field: message`` (a SpecError too) for a file that is
+        not a mapping, a version-1 campaign, an unknown key or an invalid
+        value.
     """
     from wcopt.files.untrusted import load_yaml
     path = Path(path)
     data, text = load_yaml(path, "campaign")
     if not isinstance(data, dict):
-        raise SpecError(f"{path}: a campaign must be a YAML mapping")
+        raise CampaignError(f"{path}: a campaign must be a YAML mapping")
     old = _old_style(data)
     if old:
         key = "version" if "version" in data else next(k for k in _V1_KEYS if k in data)
-        raise SpecError(f"{path}:{_line_of(text, (key,)) or 1}: {key}: {old}")
+        raise CampaignError(f"{path}:{_line_of(text, (key,)) or 1}: {key}: {old}")
     try:
         return Campaign.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(_format_errors(path, text, exc)) from None
+        raise CampaignError(_format_errors(path, text, exc)) from None
 
 
 def campaign_hash(campaign: Campaign) -> str:

@@ -46,7 +46,7 @@ from urllib.parse import quote
 
 from wcopt._package import __version__
 from wcopt.files.codec import _decode_point, _decode_tree, _dumps, _encode_point, _encode_tree, decode_float, encode_float, point_key
-from wcopt.errors import SpecError
+from wcopt.errors import DiskError, SpecError, StoreError
 from wcopt.files.outdir import acquire_lock, check_output
 from wcopt.files.untrusted import printable
 
@@ -260,15 +260,15 @@ def _harden(conn: sqlite3.Connection) -> None:
 def _check_magic(path: Path) -> None:
     """Refuse a file that is not an SQLite database, without touching it."""
     if not path.is_file():
-        raise SpecError(f"{path} is not a wcopt evaluation store (not a regular file)")
+        raise StoreError(f"{path} is not a wcopt evaluation store (not a regular file)")
     try:
         with open(path, "rb") as f:
             head = f.read(_SQLITE_HEADER_BYTES)
     except OSError as exc:
-        raise SpecError(f"cannot read evaluation store {path}: {exc.strerror}") from None
+        raise DiskError(f"cannot read evaluation store {path}: {exc.strerror}") from None
     if len(head) < _SQLITE_HEADER_BYTES or not head.startswith(_SQLITE_MAGIC):
         what = "an empty file" if not head else "not an SQLite database"
-        raise SpecError(f"{path} is not a wcopt evaluation store ({what}); it was left unchanged: "
+        raise StoreError(f"{path} is not a wcopt evaluation store ({what}); it was left unchanged: "
                         "point the campaign at another output folder or move the file away")
 
 
@@ -288,9 +288,9 @@ def _check_no_journal(path: Path) -> None:
     except FileNotFoundError:
         return
     except OSError as exc:
-        raise SpecError(f"cannot read {journal}: {exc.strerror}") from None
+        raise DiskError(f"cannot read {journal}: {exc.strerror}") from None
     if size > 0:
-        raise SpecError(f"{journal}: a rollback journal next to evaluation store {path}, which wcopt never writes "
+        raise StoreError(f"{journal}: a rollback journal next to evaluation store {path}, which wcopt never writes "
                         "(its stores keep a write-ahead log); SQLite would copy its pages into the store, so both "
                         "were left unchanged: remove it if it does not belong there, or use another output folder")
 
@@ -308,9 +308,9 @@ def _check_no_orphan_log(path: Path) -> None:
     except FileNotFoundError:
         return
     except OSError as exc:
-        raise SpecError(f"cannot read {wal}: {exc.strerror}") from None
+        raise DiskError(f"cannot read {wal}: {exc.strerror}") from None
     if size > 0:
-        raise SpecError(f"{wal}: a write-ahead log without its store {path.name} (the store was deleted, or the log "
+        raise StoreError(f"{wal}: a write-ahead log without its store {path.name} (the store was deleted, or the log "
                         "put there); SQLite would replay it into the new store, so nothing was created: remove "
                         f"{wal.name} and {path.name}-shm to start the campaign over, or use another output folder")
 
@@ -331,13 +331,13 @@ def _environment_failure(exc: BaseException) -> bool:
 def _unusable(path: Path, exc: sqlite3.Error) -> SpecError:
     """The error for an SQLite failure while opening: the environment's, or a store that is not valid."""
     if _environment_failure(exc):
-        return SpecError(f"cannot open evaluation store {path} (sqlite: {exc}); the store was left unchanged "
+        return DiskError(f"cannot open evaluation store {path} (sqlite: {exc}); the store was left unchanged "
                          f"and is not known to be damaged: {RESUMABLE}")
     return _invalid(path, f"sqlite: {exc}")
 
 
-def _invalid(path: Path, why: str) -> SpecError:
-    return SpecError(f"{path} is not a valid wcopt evaluation store ({why}); it was left unchanged: "
+def _invalid(path: Path, why: str) -> StoreError:
+    return StoreError(f"{path} is not a valid wcopt evaluation store ({why}); it was left unchanged: "
                      "use another output folder, or delete the store to start the campaign over")
 
 
@@ -459,7 +459,7 @@ def _create(path: Path, campaign_hash: str, campaign_name: str) -> None:
                 os.rename(tmp, path)
         _fsync_dir(path.parent)
     except (OSError, sqlite3.Error) as exc:
-        raise SpecError(f"cannot create evaluation store {path}: {exc}") from None
+        raise DiskError(f"cannot create evaluation store {path}: {exc}") from None
     finally:
         for leftover in (tmp, tmp.with_name(tmp.name + "-wal"), tmp.with_name(tmp.name + "-shm")):
             try:
@@ -637,7 +637,7 @@ class EvaluationStore:
     @classmethod
     def _open_reader(cls, path: Path, campaign_hash: str | None) -> "EvaluationStore":
         if not path.exists():
-            raise SpecError(f"no evaluation store at {path}")
+            raise StoreError(f"no evaluation store at {path}")
         _check_magic(path)
         conn = cls._connect(path, "ro")
         try:
@@ -651,11 +651,11 @@ class EvaluationStore:
     def _open_writer(cls, path: Path, campaign_hash: str, campaign_name: str,
                      create: bool) -> "EvaluationStore":
         if not path.parent.is_dir():
-            raise SpecError(f"cannot open evaluation store {path}: folder {path.parent} does not exist")
+            raise StoreError(f"cannot open evaluation store {path}: folder {path.parent} does not exist")
         if path.exists():
             _check_magic(path)  # before creating a lock file next to a foreign file
         elif not create:
-            raise SpecError(f"no evaluation store at {path}")
+            raise StoreError(f"no evaluation store at {path}")
         lock_fd = acquire_lock(path.with_name(path.name + ".lock"), f"store {path}")
         conn = None
         try:
@@ -669,7 +669,7 @@ class EvaluationStore:
             try:
                 conn.execute("PRAGMA journal_mode=WAL")  # persistent; a no-op on our stores
             except sqlite3.DatabaseError as exc:
-                raise SpecError(f"cannot open evaluation store {path} for writing: {exc}") from None
+                raise (DiskError if _environment_failure(exc) else StoreError)(f"cannot open evaluation store {path} for writing: {exc}") from None
         except BaseException:
             if conn is not None:
                 conn.close()
@@ -708,7 +708,7 @@ class EvaluationStore:
     def _check(conn: sqlite3.Connection, path: Path, campaign_hash: str | None) -> StoreHeader:
         header = _read_header(conn, path)
         if campaign_hash is not None and header.campaign_hash != campaign_hash:
-            raise SpecError(
+            raise StoreError(
                 f"evaluation store {path} belongs to another campaign (store hash "
                 f"{header.campaign_hash[:12]}, this campaign {campaign_hash[:12]}; the hash covers the "
                 "campaign, the model file and the files it imports, --quick, and the kernel that computes "
@@ -877,7 +877,7 @@ class EvaluationStore:
                 except sqlite3.Error:  # pragma: no cover
                     pass
             tail = f"; {RESUMABLE}" if _environment_failure(exc) else ""
-            raise SpecError(f"evaluation store {self._path}: write failed, nothing committed "
+            raise (DiskError if tail else StoreError)(f"evaluation store {self._path}: write failed, nothing committed "
                             f"({exc}){tail}") from None
 
     # ---------------------------------------------------------------- reading
@@ -912,7 +912,7 @@ class EvaluationStore:
         try:
             return _decode_tree(json.loads(row[0][0]))
         except (ValueError, TypeError, RecursionError) as exc:
-            raise SpecError(f"evaluation store {self._path} is corrupt (values of {subproblem_id}: "
+            raise StoreError(f"evaluation store {self._path} is corrupt (values of {subproblem_id}: "
                             f"{exc})") from None
 
     def evaluations(self, subproblem_id: str | None = None) -> list[EvaluationRecord]:
@@ -967,7 +967,7 @@ class EvaluationStore:
         try:
             return {sid: json.loads(text) for sid, text in rows}
         except (ValueError, TypeError, RecursionError) as exc:   # a nesting too deep for the parser, a blob
-            raise SpecError(f"evaluation store {self._path} is corrupt (done table: {exc})") from None
+            raise StoreError(f"evaluation store {self._path} is corrupt (done table: {exc})") from None
 
     def _decode_row(self, r: tuple) -> EvaluationRecord:
         row_id, sid, x_key, values_json, seed, wall, extra_json = r
@@ -975,14 +975,14 @@ class EvaluationStore:
             return EvaluationRecord(sid, _decode_point(x_key), _decode_tree(json.loads(values_json)),
                                     int(seed), float(wall), json.loads(extra_json), int(row_id))
         except (ValueError, TypeError, OverflowError, RecursionError) as exc:   # RecursionError: nested too deep
-            raise SpecError(f"evaluation store {self._path} is corrupt (row {row_id}: {exc})") from None
+            raise StoreError(f"evaluation store {self._path} is corrupt (row {row_id}: {exc})") from None
 
     def _query(self, sql: str, args: tuple) -> list[tuple]:
         conn = self._open_conn()
         try:
             return conn.execute(sql, args).fetchall()
         except sqlite3.DatabaseError as exc:
-            raise SpecError(f"evaluation store {self._path}: read failed ({exc})") from None
+            raise (DiskError if _environment_failure(exc) else StoreError)(f"evaluation store {self._path}: read failed ({exc})") from None
 
     # ---------------------------------------------------------------- closing
 

@@ -46,7 +46,7 @@ from typing import Callable
 import numpy as np
 
 from wcopt._package import __version__
-from wcopt.errors import SpecError
+from wcopt.errors import CampaignError, SpecError, StoreError
 from wcopt.model.contract import Scenario
 from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
 from wcopt.runner import SerialRunner, open_runner
@@ -198,7 +198,7 @@ def _prepare(campaign: Campaign, campaign_path: Path, quick: bool) -> _Setup:
         model = load_model(f"{model_path}:{model_func}")
         families, subs, S = expand(campaign, model)
     except SpecError as exc:
-        raise SpecError(locate_error(campaign_path, str(exc))) from None
+        raise CampaignError(locate_error(campaign_path, str(exc))) from None
     # the store is tied to the campaign, the content of the model and its sibling files, and the quick flag
     bundle = model_bundle(model_path)
     model_sha = bundle_sha(bundle)
@@ -228,7 +228,7 @@ def _check_rows(records, setup: _Setup, path: Path) -> list:
     for r in records:
         problem = _row_problem(r, n) or _point_problem(r.x, boxes.get(r.subproblem_id))
         if problem:
-            raise SpecError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) {problem}: the store was not "
+            raise StoreError(f"{path}: evaluation {r.row_id} ({r.subproblem_id}) {problem}: the store was not "
                             "written by this campaign's run")
     return records
 
@@ -279,7 +279,7 @@ def _check_done(done: dict, setup: _Setup, path: Path) -> dict:
         except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError):
             ok = False
         if not ok:
-            raise SpecError(f"{path}: the result of finished subproblem {sid!r} is malformed: the store was not "
+            raise StoreError(f"{path}: the result of finished subproblem {sid!r} is malformed: the store was not "
                             "written by this campaign's run")
         out[sid] = r
     return out
@@ -454,7 +454,7 @@ def _store_kept(out_dir: Path):
     try:
         yield
     except SpecError as exc:
-        raise SpecError(f"{exc}; {out_dir / 'store.sqlite'} holds every simulation of the run: once there is room, "
+        raise type(exc)(f"{exc}; {out_dir / 'store.sqlite'} holds every simulation of the run: once there is room, "
                         "the same `wcopt run` finishes it without simulating again") from None
 
 

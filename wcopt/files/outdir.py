@@ -29,7 +29,7 @@ import stat
 import tempfile
 from pathlib import Path
 
-from wcopt.errors import SpecError
+from wcopt.errors import DiskError, SpecError, StoreError
 
 __all__ = ["LOCK_FILE", "NOFOLLOW", "write_text_atomic", "write_bytes_atomic", "acquire_lock", "check_output", "open_output", "refuse_link", "release_lock",
            "prepare", "writer"]
@@ -131,7 +131,7 @@ def check_output(path, what: str = "") -> None:
     except FileNotFoundError:
         return
     except OSError as exc:
-        raise SpecError(f"{_label(path, what)}: cannot examine it: {exc.strerror or exc}") from None
+        raise DiskError(f"{_label(path, what)}: cannot examine it: {exc.strerror or exc}") from None
     reason = _not_own_file(st)
     if reason is not None:
         raise _refuse(path, what, reason)
@@ -173,14 +173,14 @@ def open_output(path, flags: int, what: str, mode: int = 0o666) -> int:
         fd = os.open(path, flags | os.O_CLOEXEC | NOFOLLOW | os.O_NONBLOCK, mode)
     except OSError as exc:
         check_output(path, what)           # ELOOP, ENXIO, EISDIR...: say what is there
-        raise SpecError(f"{_label(path, what)}: cannot open it: {exc.strerror or exc}") from None
+        raise DiskError(f"{_label(path, what)}: cannot open it: {exc.strerror or exc}") from None
     try:
         reason = _not_own_file(os.fstat(fd))
         if reason is None:
             fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~os.O_NONBLOCK)
     except OSError as exc:
         os.close(fd)
-        raise SpecError(f"{_label(path, what)}: cannot open it: {exc.strerror or exc}") from None
+        raise DiskError(f"{_label(path, what)}: cannot open it: {exc.strerror or exc}") from None
     if reason is not None:
         os.close(fd)
         raise _refuse(path, what, reason)
@@ -220,14 +220,14 @@ def acquire_lock(lock_path: Path, subject: str) -> int:
             holder = _holder_pid(fd)
             os.close(fd)
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise SpecError(f"{subject} is in use by another wcopt process (pid {holder}); "
+                raise StoreError(f"{subject} is in use by another wcopt process (pid {holder}); "
                                 "wait for it to finish or stop it, or use another output folder") from None
-            raise SpecError(f"cannot lock {subject} ({lock_path}): {exc.strerror}") from None
+            raise DiskError(f"cannot lock {subject} ({lock_path}): {exc.strerror}") from None
         if _same_file(fd, lock_path):
             break
         os.close(fd)
     else:  # pragma: no cover - ten unlinks in a row
-        raise SpecError(f"cannot lock {subject} ({lock_path}): the lock file keeps being replaced")
+        raise StoreError(f"cannot lock {subject} ({lock_path}): the lock file keeps being replaced")
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
@@ -270,7 +270,7 @@ def prepare(out_dir: Path) -> None:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise SpecError(f"--out {out_dir}: cannot write there: {exc.strerror or exc}") from None
+        raise DiskError(f"--out {out_dir}: cannot write there: {exc.strerror or exc}") from None
 
 
 @contextlib.contextmanager
@@ -355,5 +355,5 @@ def write_bytes_atomic(path, data: bytes) -> Path:
             tmp.unlink()
         except OSError:
             pass
-        raise SpecError(f"{path}: cannot write: {exc.strerror or exc} (the previous file, if any, is intact)") from None
+        raise DiskError(f"{path}: cannot write: {exc.strerror or exc} (the previous file, if any, is intact)") from None
     return path

@@ -31,7 +31,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from wcopt.errors import SpecError
+from wcopt.errors import SpecError, StoreError
 
 __all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
            "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
@@ -282,7 +282,7 @@ def campaign_of(out_dir, named=None) -> tuple[Path, bool]:
     try:
         record = read_record(out_dir)
     except SpecError as exc:
-        raise SpecError(f"{exc}; give the campaign file (--campaign FILE)") from None
+        raise type(exc)(f"{exc}; give the campaign file (--campaign FILE)") from None
     if not ran_here(record.campaign_file):
         raise SpecError(f"{out_dir / RUN_FILE}: names {record.campaign_file}, which you have not run on this "
                         "machine as it is now: wcopt imports no model that an output folder names; give "
@@ -450,7 +450,7 @@ def _store_hash_of_thresholds(out_dir: Path) -> str | None:
     prov = prov if isinstance(prov, dict) else {}
     given, derived = prov.get("store_hash"), _derived_store_hash(prov)
     if isinstance(given, str) and given and derived is not None and given != derived:
-        raise SpecError(f"{path}: provenance.store_hash: {given[:12]} is not the hash of the campaign, model "
+        raise StoreError(f"{path}: provenance.store_hash: {given[:12]} is not the hash of the campaign, model "
                         f"and kernel it records ({derived[:12]}): the file was edited")
     value = given if isinstance(given, str) and given else derived
     if value is None:
@@ -541,13 +541,13 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     if untied:
         if len(untied) == len(found):    # no file names a hash (no store, files of an older wcopt): nothing to tie to
             return
-        raise SpecError(f"{out_dir / untied[0]}: {_UNTIED_WHY[untied[0]]}")
+        raise StoreError(f"{out_dir / untied[0]}: {_UNTIED_WHY[untied[0]]}")
     if len(set(found.values())) <= 1:
         return
     (ref_name, ref), = list(found.items())[:1]
     other, value = next((n, v) for n, v in found.items() if v != ref)
     where = ref_name if ref_name == "the campaign" else out_dir / ref_name
-    raise SpecError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
+    raise StoreError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
                     f"{ref[:12]}): the files of a run folder must come from one run; remove {other} and "
                     "`wcopt report` rebuilds it from the store (with --campaign FILE), or rerun the campaign")
 
