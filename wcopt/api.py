@@ -88,6 +88,8 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     Returns
     -------
     ThresholdSet
+        J^f, J^d, J_th and the margin of every residual, with the
+        provenance of the run.
     """
     from wcopt.files.outdir import writer
     from wcopt.runner import check_backend

@@ -319,6 +319,8 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
     Returns
     -------
     GateReport
+        One comparison per residual, the differences between the files,
+        and whether the gate passes.
 
     Raises
     ------

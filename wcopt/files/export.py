@@ -86,9 +86,22 @@ def write_thresholds(ts: ThresholdSet, path) -> Path:
 def read_thresholds(path) -> ThresholdSet:
     """Read a ``thresholds.yaml`` written by :func:`write_thresholds`.
 
-    Any bad input (unreadable, not UTF-8, invalid YAML, not a thresholds
-    file, wrong schema, wrong structure) is one :class:`SpecError` line
-    naming the file.
+    Parameters
+    ----------
+    path : path
+        The thresholds file (untrusted: read within size and depth limits).
+
+    Returns
+    -------
+    ThresholdSet
+        The thresholds, margins, witnesses and provenance it records.
+
+    Raises
+    ------
+    SpecError
+        Any bad input (unreadable, not UTF-8, invalid YAML, not a
+        thresholds file, wrong schema, wrong structure), in one line
+        naming the file.
     """
     from wcopt.files.untrusted import load_yaml
     path = Path(path)

@@ -153,6 +153,8 @@ def detectability(model: LinearModel, thresholds: Sequence[float] | None = None,
     Returns
     -------
     Detectability
+        The minimum detectable amplitude per (residual, fault) and the
+        isolation range per fault.
     """
     plant = model.plant()
     faults = plant.inputs["f"]

@@ -77,7 +77,25 @@ class LinearModel:
         check_parameters(self.parameters, known=self.parameters)
 
     def with_parameters(self, overrides: Mapping[str, float] | None) -> Mapping[str, float]:
-        """Nominal parameters updated with validated overrides."""
+        """Nominal parameters updated with validated overrides.
+
+        Parameters
+        ----------
+        overrides : mapping of str to float, or None
+            Values of declared parameters, in their units; None or empty:
+            the nominal ones.
+
+        Returns
+        -------
+        mapping of str to float
+            Every parameter of the model, by name.
+
+        Raises
+        ------
+        ModelError
+            A name the model does not declare, or a value that is not a
+            finite number.
+        """
         params = dict(self.parameters)
         if overrides:
             check_parameters(overrides, known=self.parameters)
@@ -85,13 +103,35 @@ class LinearModel:
         return params
 
     def plant(self, **overrides) -> Plant:
-        """The plant at the nominal parameters with some overridden."""
+        """The plant at the nominal parameters with some overridden.
+
+        Parameters
+        ----------
+        **overrides : float
+            Values of declared parameters (:meth:`with_parameters`).
+
+        Returns
+        -------
+        Plant
+            What the model's ``make_plant`` builds at those parameters.
+        """
         params = self.with_parameters(overrides)
         with fence():      # the model's own code
             return self.make_plant(**params)
 
     def filter_bank(self, **overrides) -> FilterBank:
-        """The filter bank designed at the nominal parameters (with overrides)."""
+        """The filter bank designed at the nominal parameters (with overrides).
+
+        Parameters
+        ----------
+        **overrides : float
+            Values of declared parameters (:meth:`with_parameters`).
+
+        Returns
+        -------
+        FilterBank
+            What the model's ``make_filter`` designs at those parameters.
+        """
         params = self.with_parameters(overrides)
         with fence():
             return self.make_filter(**params)
