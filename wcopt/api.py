@@ -99,7 +99,7 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     else:
         path, campaign = Path(campaign), load_campaign(campaign)
     check_backend(workers, backend, scheduler)
-    options = dict(quick=quick, progress=progress, workers=workers, backend=backend, scheduler=scheduler)
+    options: dict = dict(quick=quick, progress=progress, workers=workers, backend=backend, scheduler=scheduler)
     if out is None:
         with tempfile.TemporaryDirectory(prefix="wcopt-") as tmp:
             return run_worstcase(campaign, path, tmp, **options)

@@ -14,6 +14,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any, TextIO
 
 __all__ = ["Progress", "format_eta"]
 
@@ -70,9 +71,9 @@ class Progress:
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.t0 = time.monotonic()
         self._log_path = log_path   # opened at the first message: a run refused up front writes nothing
-        self._log = None
-        self._bar = None
-        self._first_done = None
+        self._log: TextIO | None = None
+        self._bar: Any = None               # a tqdm bar on a terminal
+        self._first_done: int | None = None
 
     def _to_log(self, text: str) -> None:
         if self._log is None and self._log_path is not None:

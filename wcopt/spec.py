@@ -77,9 +77,11 @@ class Distribution(_Strict):
         if self.kind == "uniform" or lo == hi:
             return lo + (hi - lo) * u
         if self.kind == "triangular":
+            assert self.mode is not None          # the validator requires it
             c = (self.mode - lo) / (hi - lo)
             return lo + (hi - lo) * (math.sqrt(u * c) if u < c else 1 - math.sqrt((1 - u) * (1 - c)))
         from scipy.stats import truncnorm
+        assert self.mean is not None and self.std is not None      # the validator requires them
         a, b = (lo - self.mean) / self.std, (hi - self.mean) / self.std
         return float(min(max(truncnorm.ppf(u, a, b, loc=self.mean, scale=self.std), lo), hi))
 
@@ -179,7 +181,10 @@ class Maneuver(_Strict):
     kind: str = Field(min_length=1, description="Manoeuvre kind, as the model declares it.")
     values: dict[str, Value] = Field(default_factory=dict, description="Its parameters (model units).")
 
-    _flat = model_validator(mode="before")(classmethod(lambda cls, d: _gather(d, ("kind",))))
+    @model_validator(mode="before")
+    @classmethod
+    def _flat(cls, d):
+        return _gather(d, ("kind",))
 
 
 class FaultFamily(_Strict):
@@ -193,7 +198,10 @@ class FaultFamily(_Strict):
     signs: tuple[Literal[-1, 1], ...] = Field((1,), min_length=1, description="Signs of the signed parameters.")
     values: dict[str, Value] = Field(default_factory=dict, description="Its parameters (model units).")
 
-    _flat = model_validator(mode="before")(classmethod(lambda cls, d: _gather(d, ("fault", "kind", "signs"))))
+    @model_validator(mode="before")
+    @classmethod
+    def _flat(cls, d):
+        return _gather(d, ("fault", "kind", "signs"))
 
 
 def _scalar(v):
@@ -216,7 +224,10 @@ class OperatingPointCell(_Strict):
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.+-]+$", description="Cell name.")
     values: dict[str, _Scalar] = Field(default_factory=dict, description="Fields (model units) or named options.")
 
-    _flat = model_validator(mode="before")(classmethod(lambda cls, d: _gather(d, ("name",))))
+    @model_validator(mode="before")
+    @classmethod
+    def _flat(cls, d):
+        return _gather(d, ("name",))
 
 
 class DetectionWindow(_Strict):

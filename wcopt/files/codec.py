@@ -20,7 +20,7 @@ _NAN = float("nan")
 _NAN_BITS = struct.unpack("<Q", struct.pack("<d", _NAN))[0]
 
 
-def encode_float(value: float) -> str:
+def encode_float(value: float | numbers.Real) -> str:
     """Exact text form of a float (``float.hex``; NaN keeps its bits).
 
     Parameters

@@ -208,7 +208,7 @@ def margins_figure(ts: ThresholdSet):
     ax.bar(x + 0.2, jd, 0.4, label="J^d (inf, must detect)", color="tab:green")
     for i, r in enumerate(ts.residuals):
         if math.isfinite(r.threshold):
-            ax.hlines(r.threshold, i - 0.45, i + 0.45, colors="tab:red", lw=2, label="J_th" if i == 0 else None)
+            ax.hlines(r.threshold, i - 0.45, i + 0.45, colors="tab:red", lw=2, label="J_th" if i == 0 else "")
         if not r.feasible:
             ax.annotate("infeasible", (i, max(jf[i], 1e-6)), ha="center", va="bottom", color="red")
     ax.set_xticks(x, [f"{n}\n[{r.unit}]" for n, r in zip(names, ts.residuals)])

@@ -111,9 +111,9 @@ def write_record(out_dir, campaign_path, quick: bool, store_hash: str) -> None:
     path = Path(out_dir) / RUN_FILE
     check_output(path)      # a FIFO there would hang the read; a link is refused by the write anyway
     earlier = _earlier_record(path)
-    earlier = earlier.get("provenance") if earlier.get("store_hash") == store_hash else None   # another run's: not ours
+    kept = earlier.get("provenance") if earlier.get("store_hash") == store_hash else None   # another run's: not ours
     write_text_atomic(path, json.dumps({"campaign_file": str(Path(campaign_path).resolve()), "quick": quick,
-                                        "store_hash": store_hash, "provenance": earlier}, indent=1))
+                                        "store_hash": store_hash, "provenance": kept}, indent=1))
 
 
 def record_provenance(out_dir, provenance: dict) -> None:
@@ -350,6 +350,8 @@ def read_subproblems(path) -> Subproblems:
     from wcopt.files.untrusted import load_json
     path = Path(path)
     data = load_json(path, SUBPROBLEMS_FILE)
+    hash_: object
+    entries: object
     if isinstance(data, list):
         hash_, entries = None, data
     elif isinstance(data, dict) and data.get("kind") == _SUBPROBLEMS_KIND:
@@ -427,10 +429,11 @@ def _derived_store_hash(prov: dict) -> str | None:
     campaign, model = prov.get("campaign"), prov.get("model")
     if not isinstance(campaign, dict) or not isinstance(model, dict):
         return None
-    parts = (campaign.get("sha256"), model.get("sha256"), campaign.get("quick"), model.get("kernel"))
-    if not all(isinstance(p, str) and p for p in parts[:2] + parts[3:]) or not isinstance(parts[2], bool):
+    campaign_sha, model_sha, quick, kernel = (campaign.get("sha256"), model.get("sha256"), campaign.get("quick"),
+                                              model.get("kernel"))
+    if not all(isinstance(p, str) and p for p in (campaign_sha, model_sha, kernel)) or not isinstance(quick, bool):
         return None
-    return store_hash(*parts)
+    return store_hash(str(campaign_sha), str(model_sha), quick, str(kernel))
 
 
 class _Untied(Exception):

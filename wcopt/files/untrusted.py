@@ -162,7 +162,7 @@ for _tag in _REFUSED_TAGS:
 
 def _check_plain(path: Path, tree, what: str) -> None:
     """Refuse the first :class:`_Refused` value (or key) of ``tree``, naming its line and field."""
-    todo = [(tree, ())]
+    todo: list[tuple[object, tuple]] = [(tree, ())]
     while todo:
         node, loc = todo.pop()
         if isinstance(node, dict):

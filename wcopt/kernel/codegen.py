@@ -234,8 +234,10 @@ def generate_lane_source(f: ca.Function, name: str, lanes: int, in_rows, out_row
         raise TypeError(f"{f.name()} is not an SX function; expand it first (f.expand())")
     _check_dense(f)
     L = int(lanes)
-    slot = {}                     # work slot -> (variable, hoistable)
-    frame, hoisted, rows = [], [], {}
+    slot: dict[int, tuple[str, bool]] = {}     # work slot -> (variable, hoistable)
+    frame: list[str] = []
+    hoisted: list[str] = []
+    rows: dict[str, int] = {}
     n_ops = n_hoisted = 0
 
     def use(j, hoist_ctx):
@@ -326,7 +328,7 @@ def cache_root() -> Path:
             return path
         except OSError as exc:
             if i == 0:                  # the folder the user named: say why it is not used
-                why = "it is not a folder" if isinstance(exc, FileExistsError) else exc.strerror or exc
+                why = "it is not a folder" if isinstance(exc, FileExistsError) else str(exc.strerror or exc)
                 _warn(f"cache {path} (WCOPT_CACHE) passed over: {why}")
             continue
     return _private_root()
@@ -505,8 +507,9 @@ def _numba_cache_issues(module, path: Path) -> None:
         from numba.core import config
         from numba.core.caching import NullCache
         where = Path(where)
+        cache_dir = config.CACHE_DIR  # type: ignore[attr-defined]    # set by numba.core.config at import
         try:
-            why = next(filter(None, (_write_issue(p, folder=True) for p in _chain(config.CACHE_DIR, where))), None) \
+            why = next(filter(None, (_write_issue(p, folder=True) for p in _chain(cache_dir, where))), None) \
                 or _files_issue(where, path.stem)
         except OSError as exc:
             why = f"{exc.filename or where}: {exc.strerror or exc}"
@@ -548,6 +551,7 @@ def import_source(text: str, stem: str):
     path = _trusted_folder(f"{stem}_{digest}") / f"{stem}_{digest}.py"
     _place(path, data)
     spec = importlib.util.spec_from_file_location(mod_name, path)
+    assert spec is not None                 # a .py path always has one
     module = importlib.util.module_from_spec(spec)
     sys.modules[mod_name] = module
     try:

@@ -177,6 +177,7 @@ def dryden_parameters(altitude_m: float, intensity: str) -> DrydenParameters:
         raise SpecError(f"altitude_m = {altitude_m} must be finite and >= 0")
     h_ft = max(h / FT_M, _MIN_H_FT)
     w20_ftps = W20_KT[intensity] * KT_MPS / FT_M
+    vals: tuple[float, ...]
     if h_ft <= _LOW_FT:
         vals = _low(h_ft, w20_ftps)
     elif h_ft >= _HIGH_FT:

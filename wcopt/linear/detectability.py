@@ -231,7 +231,7 @@ def _isolated_spans(a_min, S, faults, name) -> list:
     ``a_min`` values; each interval is judged by :func:`wcopt.evaluate.isolate`.
     """
     cuts = sorted({0.0, *(float(v) for v in a_min if math.isfinite(v))}) + [math.inf]
-    spans = []
+    spans: list[tuple[float, float]] = []
     for lo, hi in zip(cuts[:-1], cuts[1:]):
         if isolate(np.asarray(a_min) <= lo, S, faults) == name:
             if spans and spans[-1][1] == lo:
