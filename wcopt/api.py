@@ -51,7 +51,7 @@ def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> 
     except SpecError as exc:
         if not (out / "store.sqlite").is_file():
             raise
-        raise SpecError(f"{exc}; the store holds the finished run: once there is room, `wcopt report {out}` "
+        raise type(exc)(f"{exc}; the store holds the finished run: once there is room, `wcopt report {out}` "
                         "or the same `wcopt run` writes the outputs again, without simulating") from None
     return written
 
@@ -112,6 +112,8 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     Returns
     -------
     ThresholdSet
+        J^f, J^d, J_th and the margin of every residual, with the
+        provenance of the run.
     """
     if out is not None:
         return run_into(campaign, out, campaign_path=campaign_path, quick=quick, workers=workers, backend=backend,

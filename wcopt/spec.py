@@ -24,7 +24,7 @@ from typing import Annotated, Literal, Optional, Union, get_args
 import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from wcopt.errors import SpecError
+from wcopt.errors import CampaignError
 
 __all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Coverage", "Distribution", "Noise",
            "ThresholdPolicy", "Optimizer", "Campaign", "load_campaign", "campaign_hash", "locate_error"]
@@ -77,9 +77,11 @@ class Distribution(_Strict):
         if self.kind == "uniform" or lo == hi:
             return lo + (hi - lo) * u
         if self.kind == "triangular":
+            assert self.mode is not None          # the validator requires it
             c = (self.mode - lo) / (hi - lo)
             return lo + (hi - lo) * (math.sqrt(u * c) if u < c else 1 - math.sqrt((1 - u) * (1 - c)))
         from scipy.stats import truncnorm
+        assert self.mean is not None and self.std is not None      # the validator requires them
         a, b = (lo - self.mean) / self.std, (hi - self.mean) / self.std
         return float(min(max(truncnorm.ppf(u, a, b, loc=self.mean, scale=self.std), lo), hi))
 
@@ -179,7 +181,10 @@ class Maneuver(_Strict):
     kind: str = Field(min_length=1, description="Manoeuvre kind, as the model declares it.")
     values: dict[str, Value] = Field(default_factory=dict, description="Its parameters (model units).")
 
-    _flat = model_validator(mode="before")(classmethod(lambda cls, d: _gather(d, ("kind",))))
+    @model_validator(mode="before")
+    @classmethod
+    def _flat(cls, d):
+        return _gather(d, ("kind",))
 
 
 class FaultFamily(_Strict):
@@ -193,7 +198,10 @@ class FaultFamily(_Strict):
     signs: tuple[Literal[-1, 1], ...] = Field((1,), min_length=1, description="Signs of the signed parameters.")
     values: dict[str, Value] = Field(default_factory=dict, description="Its parameters (model units).")
 
-    _flat = model_validator(mode="before")(classmethod(lambda cls, d: _gather(d, ("fault", "kind", "signs"))))
+    @model_validator(mode="before")
+    @classmethod
+    def _flat(cls, d):
+        return _gather(d, ("fault", "kind", "signs"))
 
 
 def _scalar(v):
@@ -216,7 +224,10 @@ class OperatingPointCell(_Strict):
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.+-]+$", description="Cell name.")
     values: dict[str, _Scalar] = Field(default_factory=dict, description="Fields (model units) or named options.")
 
-    _flat = model_validator(mode="before")(classmethod(lambda cls, d: _gather(d, ("name",))))
+    @model_validator(mode="before")
+    @classmethod
+    def _flat(cls, d):
+        return _gather(d, ("name",))
 
 
 class DetectionWindow(_Strict):
@@ -412,23 +423,27 @@ def load_campaign(path) -> Campaign:
     Raises
     ------
     SpecError
-        ``file:line: field: message`` for a missing file, a file that is not
-        UTF-8 text, too large or too deep, a YAML syntax error, a repeated
-        key, an unknown key or an invalid value (:mod:`wcopt.untrusted`).
+        ``file:line: message`` for a missing file, a file that is not UTF-8
+        text, too large or too deep, a YAML syntax error or a repeated key
+        (:mod:`wcopt.untrusted`).
+    CampaignError
+        ``file:line: field: message`` (a SpecError too) for a file that is
+        not a mapping, a version-1 campaign, an unknown key or an invalid
+        value.
     """
     from wcopt.files.untrusted import load_yaml
     path = Path(path)
     data, text = load_yaml(path, "campaign")
     if not isinstance(data, dict):
-        raise SpecError(f"{path}: a campaign must be a YAML mapping")
+        raise CampaignError(f"{path}: a campaign must be a YAML mapping")
     old = _old_style(data)
     if old:
         key = "version" if "version" in data else next(k for k in _V1_KEYS if k in data)
-        raise SpecError(f"{path}:{_line_of(text, (key,)) or 1}: {key}: {old}")
+        raise CampaignError(f"{path}:{_line_of(text, (key,)) or 1}: {key}: {old}")
     try:
         return Campaign.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(_format_errors(path, text, exc)) from None
+        raise CampaignError(_format_errors(path, text, exc)) from None
 
 
 def campaign_hash(campaign: Campaign) -> str:

@@ -248,9 +248,7 @@ def _cmd_simulate(args) -> int:
     with _naming_witness(args.witness):
         check_trace_memory(scenario.duration_s, model.frame_s, 3 * len(model.residuals) + 8,
                            flag="duration_s" if witness is not None else "--duration")
-        out = model.simulator().run(model.parameters([dict(scenario.parameters)]), [scenario.seed],
-                                    scenario.duration_s, window_s=[list(scenario.window_s)], thresholds=th,
-                                    traces=True)
+        out = model.evaluate([scenario], thresholds=th, traces=True)
     res = _simulation_result(out, model, scenario, S, th)
     names = model.residuals
     if args.plot:

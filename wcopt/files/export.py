@@ -86,9 +86,22 @@ def write_thresholds(ts: ThresholdSet, path) -> Path:
 def read_thresholds(path) -> ThresholdSet:
     """Read a ``thresholds.yaml`` written by :func:`write_thresholds`.
 
-    Any bad input (unreadable, not UTF-8, invalid YAML, not a thresholds
-    file, wrong schema, wrong structure) is one :class:`SpecError` line
-    naming the file.
+    Parameters
+    ----------
+    path : path
+        The thresholds file (untrusted: read within size and depth limits).
+
+    Returns
+    -------
+    ThresholdSet
+        The thresholds, margins, witnesses and provenance it records.
+
+    Raises
+    ------
+    SpecError
+        Any bad input (unreadable, not UTF-8, invalid YAML, not a
+        thresholds file, wrong schema, wrong structure), in one line
+        naming the file.
     """
     from wcopt.files.untrusted import load_yaml
     path = Path(path)
@@ -195,7 +208,7 @@ def margins_figure(ts: ThresholdSet):
     ax.bar(x + 0.2, jd, 0.4, label="J^d (inf, must detect)", color="tab:green")
     for i, r in enumerate(ts.residuals):
         if math.isfinite(r.threshold):
-            ax.hlines(r.threshold, i - 0.45, i + 0.45, colors="tab:red", lw=2, label="J_th" if i == 0 else None)
+            ax.hlines(r.threshold, i - 0.45, i + 0.45, colors="tab:red", lw=2, label="J_th" if i == 0 else "")
         if not r.feasible:
             ax.annotate("infeasible", (i, max(jf[i], 1e-6)), ha="center", va="bottom", color="red")
     ax.set_xticks(x, [f"{n}\n[{r.unit}]" for n, r in zip(names, ts.residuals)])

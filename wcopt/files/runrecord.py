@@ -31,7 +31,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from wcopt.errors import SpecError
+from wcopt.errors import SpecError, StoreError
 
 __all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
            "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
@@ -111,9 +111,9 @@ def write_record(out_dir, campaign_path, quick: bool, store_hash: str) -> None:
     path = Path(out_dir) / RUN_FILE
     check_output(path)      # a FIFO there would hang the read; a link is refused by the write anyway
     earlier = _earlier_record(path)
-    earlier = earlier.get("provenance") if earlier.get("store_hash") == store_hash else None   # another run's: not ours
+    kept = earlier.get("provenance") if earlier.get("store_hash") == store_hash else None   # another run's: not ours
     write_text_atomic(path, json.dumps({"campaign_file": str(Path(campaign_path).resolve()), "quick": quick,
-                                        "store_hash": store_hash, "provenance": earlier}, indent=1))
+                                        "store_hash": store_hash, "provenance": kept}, indent=1))
 
 
 def record_provenance(out_dir, provenance: dict) -> None:
@@ -282,7 +282,7 @@ def campaign_of(out_dir, named=None) -> tuple[Path, bool]:
     try:
         record = read_record(out_dir)
     except SpecError as exc:
-        raise SpecError(f"{exc}; give the campaign file (--campaign FILE)") from None
+        raise type(exc)(f"{exc}; give the campaign file (--campaign FILE)") from None
     if not ran_here(record.campaign_file):
         raise SpecError(f"{out_dir / RUN_FILE}: names {record.campaign_file}, which you have not run on this "
                         "machine as it is now: wcopt imports no model that an output folder names; give "
@@ -350,6 +350,8 @@ def read_subproblems(path) -> Subproblems:
     from wcopt.files.untrusted import load_json
     path = Path(path)
     data = load_json(path, SUBPROBLEMS_FILE)
+    hash_: object
+    entries: object
     if isinstance(data, list):
         hash_, entries = None, data
     elif isinstance(data, dict) and data.get("kind") == _SUBPROBLEMS_KIND:
@@ -427,10 +429,11 @@ def _derived_store_hash(prov: dict) -> str | None:
     campaign, model = prov.get("campaign"), prov.get("model")
     if not isinstance(campaign, dict) or not isinstance(model, dict):
         return None
-    parts = (campaign.get("sha256"), model.get("sha256"), campaign.get("quick"), model.get("kernel"))
-    if not all(isinstance(p, str) and p for p in parts[:2] + parts[3:]) or not isinstance(parts[2], bool):
+    campaign_sha, model_sha, quick, kernel = (campaign.get("sha256"), model.get("sha256"), campaign.get("quick"),
+                                              model.get("kernel"))
+    if not all(isinstance(p, str) and p for p in (campaign_sha, model_sha, kernel)) or not isinstance(quick, bool):
         return None
-    return store_hash(*parts)
+    return store_hash(str(campaign_sha), str(model_sha), quick, str(kernel))
 
 
 class _Untied(Exception):
@@ -450,7 +453,7 @@ def _store_hash_of_thresholds(out_dir: Path) -> str | None:
     prov = prov if isinstance(prov, dict) else {}
     given, derived = prov.get("store_hash"), _derived_store_hash(prov)
     if isinstance(given, str) and given and derived is not None and given != derived:
-        raise SpecError(f"{path}: provenance.store_hash: {given[:12]} is not the hash of the campaign, model "
+        raise StoreError(f"{path}: provenance.store_hash: {given[:12]} is not the hash of the campaign, model "
                         f"and kernel it records ({derived[:12]}): the file was edited")
     value = given if isinstance(given, str) and given else derived
     if value is None:
@@ -541,13 +544,13 @@ def check_tied(out_dir, expected: str | None = None) -> None:
     if untied:
         if len(untied) == len(found):    # no file names a hash (no store, files of an older wcopt): nothing to tie to
             return
-        raise SpecError(f"{out_dir / untied[0]}: {_UNTIED_WHY[untied[0]]}")
+        raise StoreError(f"{out_dir / untied[0]}: {_UNTIED_WHY[untied[0]]}")
     if len(set(found.values())) <= 1:
         return
     (ref_name, ref), = list(found.items())[:1]
     other, value = next((n, v) for n, v in found.items() if v != ref)
     where = ref_name if ref_name == "the campaign" else out_dir / ref_name
-    raise SpecError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
+    raise StoreError(f"{out_dir / other}: belongs to another run (store hash {value[:12]}, {where} has "
                     f"{ref[:12]}): the files of a run folder must come from one run; remove {other} and "
                     "`wcopt report` rebuilds it from the store (with --campaign FILE), or rerun the campaign")
 

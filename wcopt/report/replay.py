@@ -145,33 +145,6 @@ def run_model(out_dir, ts: ThresholdSet, campaign=None) -> str:
     return f"{path}:{func}"
 
 
-def _replay_batch(sim, scenarios, thresholds, traces: bool = False):
-    """Replay scenarios of one horizon in a single batch.
-
-    Parameters
-    ----------
-    sim : simulator of the contract
-        The model's simulator (:func:`_simulator`).
-    scenarios : sequence of wcopt.contract.Scenario
-        Scenarios sharing ``duration_s`` [s].
-    thresholds : sequence of float or None
-        J_th per residual (model order) for the first-fire times; None: the
-        model's reference thresholds.
-    traces : bool
-        Keep theta(t).
-
-    Returns
-    -------
-    BatchOutput
-    """
-    durations = {float(sc.duration_s) for sc in scenarios}
-    if len(durations) != 1:
-        raise SpecError(f"one batch needs one horizon, got {sorted(durations)} s")
-    P = np.vstack([sim.model.parameters([dict(sc.parameters)]) for sc in scenarios])
-    return sim.run(P, [sc.seed for sc in scenarios], durations.pop(),
-                   window_s=[list(sc.window_s) for sc in scenarios], thresholds=thresholds, traces=traces)
-
-
 def _latched(first_fire_s, until_s: float = math.inf) -> np.ndarray:
     """Latched signature of eq. (17): which residuals reached J_th by ``until_s``.
 
@@ -212,7 +185,7 @@ def witness_traces(ts: ThresholdSet, model: str | None = None) -> list[WitnessTr
         by_duration.setdefault(float(w.scenario.duration_s), []).append(i)
     for idx in by_duration.values():
         scs = [items[i][2].scenario for i in idx]
-        res = _replay_batch(sim, scs, th, traces=True)
+        res = sim.model.evaluate(scs, th, traces=True, simulator=sim)
         for k, i in enumerate(idx):
             name, side, w = items[i]
             j = model.residuals.index(name)
@@ -388,7 +361,7 @@ def family_isolation(ts: ThresholdSet, subproblems: list, model: str | None = No
     if list(sim.model.residuals) != names:
         raise SpecError(f"model residuals {list(sim.model.residuals)} differ from thresholds.yaml's {names}")
     scenarios, families = _family_batch(ts, subproblems, names, S)
-    res = _replay_batch(sim, scenarios, th) if scenarios else None
+    res = sim.model.evaluate(scenarios, th, simulator=sim) if scenarios else None
     return [_hardest_point(fam, scenarios, res, th, S, ts.faults, names) for fam in families if fam.points]
 
 
