@@ -152,7 +152,8 @@ _LANE = dict({**{k: v[0] for k, v in _BINARY.items()}, **{k: v[0] for k, v in _U
              OR="1.0 if (({0} != 0.0) | ({1} != 0.0)) else 0.0")
 
 #: Imports a lane source needs (besides :data:`SOURCE_HEADER`).
-LANE_HEADER = "from wcopt.kernel import vecmath as _vm\n"
+#: The flat path of before the layers (wcopt._package serves it): the kernel text, and so its identity, stays.
+LANE_HEADER = "from wcopt import vecmath as _vm\n"
 
 
 @dataclass(frozen=True, slots=True)

@@ -266,8 +266,8 @@ def _sources(model, lay: LaneLayout, hs: int, hu: int):
 # bookkeeping is compiled strictly so that its times and counts match the scalar kernel's.
 _KERNEL = '''
 import numba
-from wcopt.kernel.rng import normal_lane as _rng, seed_key as _seed_key
-from wcopt.kernel.vecmath import as_float64 as _as_float64, as_int64 as _as_int64
+from wcopt.rng import normal_lane as _rng, seed_key as _seed_key
+from wcopt.vecmath import as_float64 as _as_float64, as_int64 as _as_int64
 
 _fast = numba.njit(cache=True, error_model="numpy", fastmath={"contract", "arcp", "nsz"})
 _jit = numba.njit(cache=True, error_model="numpy")

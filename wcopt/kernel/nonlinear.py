@@ -110,9 +110,11 @@ class NonlinearModel(Model):
 # in the straight-line code; fastmath contract/arcp/nsz only (fused
 # multiply-adds, reciprocals), never nnan/ninf, so a diverging state still
 # shows as non-finite.
+# Its text names wcopt.rng, the flat path of before the layers (served by wcopt._package): the text is
+# part of the kernel's identity and so of every store's hash, and nonlinear stores keep resuming.
 _KERNEL_SOURCE = """
 import numba
-from wcopt.kernel.rng import normal_scalar as _rng
+from wcopt.rng import normal_scalar as _rng
 
 _jit = numba.njit(cache=True, error_model="numpy", fastmath={"contract", "arcp", "nsz"})
 init_j = _jit(init_f)

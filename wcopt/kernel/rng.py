@@ -82,7 +82,7 @@ def _build_lane():
         import numba
     except ImportError:  # pragma: no cover
         return None, None, None
-    from wcopt.kernel import vecmath
+    from . import vecmath
     M1, M2, G = np.uint64(_M1), np.uint64(_M2), np.uint64(_GOLDEN)
     s30, s27, s31, s11, one = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11), np.uint64(1)
 
