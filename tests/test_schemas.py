@@ -17,7 +17,7 @@ GOLDEN = ROOT / "tests" / "regression" / "paper_thresholds.yaml"
 def test_shipped_schemas_are_generated_from_the_models():
     for name, schema in json_schemas().items():
         shipped = json.loads((ROOT / "schemas" / name).read_text())
-        assert shipped == schema, f"schemas/{name} is stale: python -m wcopt.schemas schemas"
+        assert shipped == schema, f"schemas/{name} is stale: python -m wcopt.files.schemas schemas"
 
 
 def test_shipped_files_fit_their_schemas():

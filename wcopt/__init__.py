@@ -52,6 +52,7 @@ kernel.nonlinear           NonlinearModel, BatchSimulator
 library.symbolic           numbers or casadi symbols, kind codes
 library.maneuvers          pitch-rate manoeuvre commands (casadi)
 library.turbulence         Dryden turbulence, MIL-F-8785C
+**loading a model**
 model.loader               the one importer of model files: ``load_model`` (linear or nonlinear)
 **engine**
 spec                       campaign YAML -> frozen pydantic models

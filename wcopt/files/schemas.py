@@ -10,7 +10,7 @@ reaches the gate, which fails it (:mod:`wcopt.gate`).
 :func:`json_schemas` gives the JSON Schemas of the campaign and thresholds
 files, generated from the pydantic models; the shipped copies in
 ``schemas/`` are checked to be current by ``tests/test_schemas.py``
-(``python -m wcopt.schemas schemas/`` rewrites them).
+(``python -m wcopt.files.schemas schemas/`` rewrites them).
 """
 
 from __future__ import annotations
