@@ -148,7 +148,9 @@ class OptimizeResult:
             return NotImplemented
         return self.to_dict() == other.to_dict()
 
-    __hash__ = None
+    # no ``__hash__ = None`` here: the frozen dataclass writes its own __hash__
+    # over the fields whatever the body says, and it raises TypeError (``x`` is
+    # an array), so a result is unhashable as it always was
 
     def to_dict(self) -> dict:
         """JSON-safe form; floats as ``float.hex`` strings, so exact.
@@ -218,7 +220,7 @@ class OptimizeResult:
 class _Objective:
     """Counts, caps and records every evaluation; maps ``u`` to ``x``."""
 
-    def __init__(self, fun, vectorized_fun, lo, hi, budget, history):
+    def __init__(self, fun, vectorized_fun, lo: np.ndarray, hi: np.ndarray, budget: int, history: bool) -> None:
         self.fun = fun
         self.vectorized_fun = vectorized_fun
         self.lo, self.hi = lo, hi

@@ -247,7 +247,7 @@ def _cells(cells, decl) -> list[_Option]:
     op = decl.operating_point
     if op is None:
         raise SpecError("operating_points: the model has no operating point")
-    out = []
+    out: list[_Option] = []
     for i, cell in enumerate(cells):
         where = f"operating_points.{i}"
         kw = {p.name: p.nominal for p in op.fields}
@@ -426,7 +426,8 @@ def point_parameters(model, parameters=None, maneuver=None, fault=None, operatin
     """
     decl = model.declaration
     out = dict(_cells((operating_point,) if operating_point else (), decl)[0][1])
-    groups = [(parameters or {}, decl.parameters, "parameters", False, {})]
+    #: (campaign values, declared parameters, field name, nominal, fixed kernel values)
+    groups: list[tuple[dict, tuple, str, bool, dict]] = [(parameters or {}, decl.parameters, "parameters", False, {})]
     if maneuver is not None:
         kind = _maneuver_kind(decl, maneuver, "maneuver")
         groups.append((maneuver.values, kind.parameters, "maneuver", True, dict(kind.fixed)))

@@ -676,6 +676,7 @@ class EvaluationStore:
         _check_no_journal(path)
         if read_only:
             return cls._open_reader(path, campaign_hash)
+        assert campaign_hash is not None                 # refused above when writing
         return cls._open_writer(path, campaign_hash, campaign_name, create)
 
     @classmethod

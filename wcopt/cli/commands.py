@@ -49,8 +49,8 @@ def _cmd_run(args) -> int:
     done = run_into(campaign, out, campaign_path=args.campaign, quick=args.quick, workers=args.workers,
                     backend=args.backend, scheduler=args.scheduler, report=not args.no_report, progress=prog,
                     max_simulations=args.max_simulations)
-    ts, written = done.thresholds, done.files
-    written = [shown / p.relative_to(out) if p.is_relative_to(out) else p for p in written]
+    ts = done.thresholds
+    written = [shown / p.relative_to(out) if p.is_relative_to(out) else p for p in done.files]
     out, yml = shown, shown / "thresholds.yaml"
     if args.json:
         from wcopt.files.export import strict_json
@@ -86,7 +86,7 @@ def _cmd_signatures(args) -> int:
 # ------------------------------------------------------------------ simulate
 def _pairs(text: str, flag: str) -> dict:
     """``"k=v,k2=v2"`` -> dict, numbers as float, the rest as strings."""
-    out = {}
+    out: dict[str, float | str] = {}
     items = [t.strip() for t in (text or "").split(",")]
     if text is not None and not any(items):
         raise SpecError(f"{flag} {text!r}: expected NAME=VALUE[,NAME=VALUE...]")
@@ -96,12 +96,14 @@ def _pairs(text: str, flag: str) -> dict:
             raise SpecError(f"{flag} {text!r}: expected NAME=VALUE[,NAME=VALUE...]")
         if key in out:
             raise SpecError(f"{flag} {text!r}: {key} is given twice")
+        value: float | str
         try:
-            out[key] = float(val) if "_" not in val else val      # float() would read 1_0 as 10
+            value = float(val) if "_" not in val else val      # float() would read 1_0 as 10
         except ValueError:
-            out[key] = val
-        if isinstance(out[key], float) and not math.isfinite(out[key]):
+            value = val
+        if isinstance(value, float) and not math.isfinite(value):
             raise SpecError(f"{flag} {key}={val}: must be finite")
+        out[key] = value
     return out
 
 
@@ -174,7 +176,7 @@ def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None
         if units is not None and [g[1] for g in got] != list(units):
             raise SpecError(f"--thresholds {p}: its residual units {[g[1] for g in got]} are not this model's "
                             f"{list(units)}")
-        ev = (ts.provenance or {}).get("evaluation") or {}
+        ev = ts.provenance.evaluation or {}
         if weights is not None and ev and tuple(float(ev.get(k, math.nan)) for k in ("alpha", "beta", "gamma")) \
                 != tuple(float(w) for w in weights):
             raise SpecError(f"--thresholds {p}: computed for alpha, beta, gamma = "
@@ -193,8 +195,9 @@ def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None
 def _witness_scenario(ref: str):
     """``FILE.yaml:RESIDUAL:false|detect`` -> (scenario, provenance)."""
     from wcopt.files.export import read_thresholds
+    from wcopt.scenarios import Side
     parts = ref.rsplit(":", 2)
-    if len(parts) != 3 or parts[2] not in ("false", "detect"):
+    if len(parts) != 3 or parts[2] not in {s.value for s in Side}:
         raise SpecError(f"--witness {ref!r}: expected FILE.yaml:RESIDUAL:false|detect")
     from wcopt.files.runrecord import check_in_folder
     check_in_folder(parts[0])          # a run folder's thresholds.yaml must be that run's
@@ -203,7 +206,7 @@ def _witness_scenario(ref: str):
         res = ts.residual(parts[1])
     except KeyError as exc:
         raise SpecError(f"--witness {ref!r}: {parts[0]}: {exc.args[0]}") from None
-    w = res.witness_false if parts[2] == "false" else res.witness_detect
+    w = res.witness_false if Side(parts[2]) is Side.FALSE else res.witness_detect
     if w is None:
         raise SpecError(f"--witness {ref!r}: {_witness_field(ref)}: none (no fault to detect)")
     return w, ts
@@ -231,7 +234,7 @@ def _naming_witness(ref: str | None):
 def _check_witness_model(ref: str, ts, thresholds: str = "") -> None:
     """Refuse to replay a witness on a model other than the run's (by the hash of its files)."""
     from wcopt.model.loader import bundle_sha, model_bundle, parse_model_ref
-    recorded = ts.provenance.get("model", {}).get("sha256")
+    recorded = ts.provenance.model.get("sha256")
     path, _ = parse_model_ref(ref)
     if recorded and path.is_file() and bundle_sha(model_bundle(path)) != recorded:
         raise SpecError(f"{path}: not the model of this witness (its files hash to another value than the "
@@ -241,6 +244,7 @@ def _check_witness_model(ref: str, ts, thresholds: str = "") -> None:
 
 def _cmd_simulate(args) -> int:
     from wcopt.model.loader import load_model
+    from wcopt.scenarios import Side
 
     model = load_model(args.model)
     witness, scenario, S, th = _simulation_inputs(args, model)
@@ -256,8 +260,9 @@ def _cmd_simulate(args) -> int:
     same, got = True, None
     if witness is not None:
         name, kind = args.witness.rsplit(":", 2)[1:]
+        side = Side(kind)              # checked by _witness_scenario
         j = names.index(name)
-        got = float(out.sup[0, j] if kind == "false" else out.window_min[0, j])
+        got = float(out.sup[0, j] if side is Side.FALSE else out.window_min[0, j])
         same = got == witness.value
         res["witness"] = {"family": witness.family, "value": witness.value, "time_s": witness.time_s,
                           "replayed": got, "identical": same}
@@ -271,7 +276,7 @@ def _cmd_simulate(args) -> int:
         return 0 if same else 1
     _print_simulation(res, out, names, th, scenario)
     if witness is not None:
-        print(f"{name}: replayed {'sup theta' if kind == 'false' else 'window minimum'} = {got:.10g}, witness "
+        print(f"{name}: replayed {'sup theta' if side is Side.FALSE else 'window minimum'} = {got:.10g}, witness "
               f"value = {witness.value:.10g} ({'identical' if same else 'DIFFERENT'}; {witness.family})")
     return 0 if same else 1
 

@@ -110,7 +110,8 @@ def _flush_std() -> None:
     """Flush Python's standard output and error, whatever became of them."""
     for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
         with contextlib.suppress(Exception):
-            stream.flush()
+            if stream is not None:          # no console: sys.__stdout__ is None
+                stream.flush()
 
 
 def _run_exit_handlers(code: int) -> None:
@@ -136,7 +137,8 @@ def _main(argv) -> int:
     """The command of ``argv``, and its exit code."""
     _reserve_std_fds()
     sys.stdout, sys.stderr = _writable(sys.stdout), _writable(sys.stderr)
-    stdout, interrupted, depth = sys.stdout, [], len(_JSON_OUT)
+    interrupted: list[int] = []         # the signals received (_watch_signals)
+    stdout, depth = sys.stdout, len(_JSON_OUT)
     for stream in (sys.stdout, sys.stderr):     # a terminal that cannot show theta gets \u03b8, not an error
         with contextlib.suppress(AttributeError, ValueError, OSError):
             stream.reconfigure(errors="backslashreplace")

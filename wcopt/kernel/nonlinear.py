@@ -315,7 +315,9 @@ def _kernel_is_cached(module) -> bool:
     """Whether numba's disk cache holds an index for the module's kernel."""
     path = getattr(getattr(module.kernel, "_cache", None), "cache_path", None)
     tag = f"py{sys.version_info.major}{sys.version_info.minor}"
-    return bool(path) and any(Path(path).glob(f"{Path(module.__file__).stem}.kernel-*.{tag}.nbi"))
+    if not path:
+        return False
+    return any(Path(path).glob(f"{Path(module.__file__).stem}.kernel-*.{tag}.nbi"))
 
 
 def _compile_in_child(path: str, stem: str, text: str, llvm_options=()) -> None:
@@ -391,6 +393,7 @@ class BatchSimulator:
         self.model = model
         self.engine = _engine(engine)
         self.dims = _dims(model)
+        self._fns: tuple | None              # the numpy engine's three functions
         if self.engine == "numpy":
             self._fns = tuple(compile_function(f, "numpy") for f in (model.init, model.sample, model.substep))
             self._kernel = None
@@ -398,7 +401,7 @@ class BatchSimulator:
             self._fns = None
             self._kernel = _load_kernel(model, self.engine)
         self._small = _load_kernel(model, "lanes", SMALL_LANES) if self.engine == "lanes" else None
-        self._identity = None
+        self._identity: str | None = None
 
     @property
     def identity(self) -> str:

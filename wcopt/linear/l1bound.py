@@ -634,7 +634,7 @@ def _affine_reason(prover: _Prover, fam: _Terms) -> str:
         rng = np.random.default_rng(0)
         for x in [np.full(lo.size, 0.5)] + list(rng.random((_AFFINE_POINTS, lo.size))):
             got = mats(lo + x * (hi - lo))
-            want = sum(Mv * np.prod(np.where(np.array(v), x, 1.0 - x)) for v, Mv in corners.items())
+            want = np.asarray(sum(Mv * np.prod(np.where(np.array(v), x, 1.0 - x)) for v, Mv in corners.items()))
             if got.shape != want.shape or np.abs(got - want).max() > _AFFINE_RTOL * (1.0 + np.abs(want).max()):
                 return (f"not proven: the plant's matrices are not multi-affine in {', '.join(fam.names)} "
                         f"over the box (the perturbation bound needs it)")

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm
@@ -362,6 +362,7 @@ def _lsim_loops(Ad, Bd, C, D, W, out):  # pragma: no cover - compiled by numba
             x[:] = xn
 
 
+_lsim_kernel: Callable[..., None] | None
 try:  # numba compiles the scenario loop; without it the numpy fallback runs
     import numba as _numba
     _lsim_kernel = _numba.njit(cache=True, fastmath=False)(_lsim_loops)

@@ -180,7 +180,7 @@ def positional(*names: str):
         params = [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
         params += [_parameter(n, inspect.Parameter.POSITIONAL_OR_KEYWORD) for n in names]
         params += [_parameter(n, inspect.Parameter.KEYWORD_ONLY) for n in given if n not in names]
-        __init__.__signature__ = inspect.Signature(params)      # type: ignore[attr-defined]
+        __init__.__signature__ = inspect.Signature(params)
         __init__.__qualname__ = f"{cls.__qualname__}.__init__"
         __init__.__doc__ = init.__doc__
         cls.__init__ = __init__

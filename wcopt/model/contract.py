@@ -153,7 +153,7 @@ class OperatingPoint:
 
     fields: tuple
     choices: tuple = ()
-    trim: Callable = field(default=None, repr=False, compare=False)
+    trim: Callable[..., Mapping[str, float]] | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True, slots=True)

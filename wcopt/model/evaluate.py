@@ -209,7 +209,7 @@ def evaluate(r, t, alpha: float, beta: float, gamma: float, thresholds, S,
     dt = float(t[1] - t[0])
     theta = narendra(r, alpha, beta, gamma, dt)
     sig_t = decide(theta, thresholds)
-    ever = sig_t.any(axis=1)
+    ever = np.asarray(sig_t.any(axis=1), dtype=bool)       # one per residual (numpy types .any as maybe-scalar)
     first = tuple(float(t[np.argmax(row)]) if row.any() else math.nan for row in sig_t)
     det = min((x for x in first if math.isfinite(x)), default=math.nan)
     return Evaluation(

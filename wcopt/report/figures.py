@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from wcopt.report.replay import WitnessTrace
+from wcopt.scenarios import Side
 from wcopt.thresholds import ThresholdSet
 
 # a glyph the font lacks (a name from a file) is drawn as a box, not warned about on stderr
@@ -84,7 +85,7 @@ def _witness_panel(ax, r, traces: list[WitnessTrace]) -> None:
         th = np.asarray(tr.theta, dtype=float)
         if th.size and np.isfinite(th).any():
             top = max(top, float(np.nanmax(th)))
-        if tr.side == "false":
+        if tr.side == Side.FALSE:
             _false_witness(ax, tr, th)
         else:
             _detect_witness(ax, tr, th)
@@ -144,11 +145,11 @@ def plot_witness_theta(ts: ThresholdSet, traces: list[WitnessTrace], path) -> Pa
 _PANEL_SUBPROBLEMS = 3
 
 
-def _defining(subproblems: list, residual: str, side: str) -> list:
+def _defining(subproblems: list, residual: str, side: Side) -> list:
     """The subproblems of one residual and bound, the one that defines it first (largest J^f, smallest J^d)."""
     subs = [s for s in subproblems if s.get("residual") == residual and s.get("side") == side
             and s.get("value") is not None and math.isfinite(abs(float(s["value"])))]
-    subs.sort(key=lambda s: (-float(s["value"]) if side == "false" else float(s["value"]), s.get("id", "")))
+    subs.sort(key=lambda s: (-float(s["value"]) if side == Side.FALSE else float(s["value"]), s.get("id", "")))
     return subs[:_PANEL_SUBPROBLEMS]
 
 
@@ -190,7 +191,7 @@ def convergence_figure(subproblems: list, residuals):
     cmap = matplotlib.colormaps["tab10"]
     for ax, name in zip(axes, residuals):
         drawn = 0
-        for side, style in (("false", "-"), ("detect", "--")):
+        for side, style in ((Side.FALSE, "-"), (Side.DETECT, "--")):
             for k, s in enumerate(_defining(subproblems, name, side)):
                 runs = _restarts(s)
                 for i, (_, hist) in enumerate(runs):
@@ -198,8 +199,8 @@ def convergence_figure(subproblems: list, residuals):
                     y = np.abs(h[:, 1])
                     ok = np.isfinite(y) & (y > 0)
                     if ok.any():     # one colour per subproblem, one legend entry for all its restarts
-                        label = f"{'J^f' if side == 'false' else 'J^d'} {k + 1} ({len(runs)} runs)" if i == 0 else None
-                        ax.plot(h[ok, 0], y[ok], style, lw=0.9, color=cmap(k + 3 * (side == "detect")), label=label)
+                        label = f"{side.symbol} {k + 1} ({len(runs)} runs)" if i == 0 else None
+                        ax.plot(h[ok, 0], y[ok], style, lw=0.9, color=cmap(k + 3 * side.entry), label=label)
                         drawn += 1
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("evaluations", fontsize=8)

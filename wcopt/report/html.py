@@ -28,11 +28,13 @@ import datetime
 import html
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 from wcopt.errors import SpecError
 from wcopt.report.figures import plot_convergence, plot_witness_theta
 from wcopt.report.replay import family_isolation, run_model, witness_traces
+from wcopt.scenarios import Side
 from wcopt.thresholds import ThresholdSet
 
 __all__ = ["write_report_html"]
@@ -204,12 +206,12 @@ def _witness_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]:
     parts.append(_img(plot_witness_theta(ts, traces, out / "witness_theta.png"),
                       "theta_j(t) of the J^f and J^d witnesses"))
     words = {(r.residual, side): w.words() for r in ts.residuals
-             for side, w in (("false", r.witness_false), ("detect", r.witness_detect)) if w is not None}
+             for side, w in ((Side.FALSE, r.witness_false), (Side.DETECT, r.witness_detect)) if w is not None}
     rows = []
     for tr in traces:
         same = ('<span class="ok">identical</span>' if tr.identical
                 else f'<span class="bad">DIFFERENT ({_g(tr.replayed)})</span>')
-        rows.append([_e(tr.residual), "J^f (sup)" if tr.side == "false" else "J^d (window min)",
+        rows.append([_e(tr.residual), "J^f (sup)" if tr.side == Side.FALSE else "J^d (window min)",
                      _e(words.get((tr.residual, tr.side), tr.family)), _g(tr.value), same,
                      _e(", ".join(tr.fired) or "(none)") if tr.isolated else "–", _e(tr.isolated or "–")])
     parts.append(_table(["residual", "bound", "witness scenario", "value", "replay", "fired at J_th", "isolated"],
@@ -364,13 +366,14 @@ def write_report_html(out_dir, campaign=None) -> Path:
         raise SpecError(f"{out}: no thresholds.yaml (is this a `wcopt run` output folder?)")
     check_tied(out)             # every file of the folder from one run, before any is shown
     ts = read_thresholds(yml)
-    prov = ts.provenance or {}
+    prov: Mapping = ts.provenance or {}
     notes: list[str] = []
     title = f"wcopt report: {prov.get('campaign', {}).get('name', out.name)}"
     subproblems, sp_error = _read_subproblems(out / "subproblems.json")
     parts = [f"<h1>{_e(title)}</h1>",
              f'<p class="note">Built {datetime.datetime.now().isoformat(timespec="seconds")} from '
              f"<code>{_e(out)}</code>. Model kind: {_e(prov.get('model_kind', 'unknown'))}.</p>"]
+    model: str | SpecError       # "path.py:function", or why there is none to replay with
     try:       # replays use the model of a trusted campaign, never a path from thresholds.yaml or run.json
         model = run_model(out, ts, campaign)
     except SpecError as exc:

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, Iterator
 
 import numpy as np
 
 from wcopt.errors import SpecError
-from wcopt.thresholds import ThresholdSet
+from wcopt.model.base import Model
+from wcopt.scenarios import Side
+from wcopt.thresholds import ThresholdSet, Witness
 
 __all__ = ["WitnessTrace", "witness_traces", "FamilyIsolation", "family_isolation", "run_model"]
 
@@ -28,9 +31,9 @@ class WitnessTrace:
     ----------
     residual : str
         The residual whose bound the witness attains.
-    side : str
-        ``"false"`` (J^f: sup of theta_j) or ``"detect"`` (J^d: minimum of
-        theta_j in the detection window).
+    side : Side
+        ``Side.FALSE`` (J^f: sup of theta_j) or ``Side.DETECT`` (J^d: minimum
+        of theta_j in the detection window); equal to ``"false"``/``"detect"``.
     family : str
         The witness's family.
     value : float
@@ -49,7 +52,7 @@ class WitnessTrace:
     """
 
     residual: str
-    side: str
+    side: Side
     family: str
     value: float
     replayed: float
@@ -65,9 +68,9 @@ class WitnessTrace:
         return self.replayed == self.value or (math.isinf(self.value) and self.replayed == self.value)
 
 
-def _witnesses(ts: ThresholdSet):
+def _witnesses(ts: ThresholdSet) -> Iterator[tuple[str, Side, Witness]]:
     for r in ts.residuals:
-        for side, w in (("false", r.witness_false), ("detect", r.witness_detect)):
+        for side, w in ((Side.FALSE, r.witness_false), (Side.DETECT, r.witness_detect)):
             if w is not None:
                 yield r.residual, side, w
 
@@ -77,10 +80,10 @@ def _finite_thresholds(ts: ThresholdSet):
     return th if all(math.isfinite(x) for x in th) else None
 
 
-_SIMULATORS: dict = {}
+_SIMULATORS: dict[tuple[str, str, tuple], tuple[Model, Any]] = {}
 
 
-def _simulator(ts: ThresholdSet, model: str | None = None):
+def _simulator(ts: ThresholdSet, model: str | None = None) -> tuple[Model, Any]:
     """(model, simulator) for replays, built once per process.
 
     ``model`` is ``"path.py[:function]"``: :func:`write_report_html` passes
@@ -178,8 +181,8 @@ def witness_traces(ts: ThresholdSet, model: str | None = None) -> list[WitnessTr
         return []
     S = np.array(ts.designed)
     th = _finite_thresholds(ts)
-    model, sim = _simulator(ts, model)
-    out: list[WitnessTrace | None] = [None] * len(items)
+    built, sim = _simulator(ts, model)
+    out: dict[int, WitnessTrace] = {}
     by_duration: dict[float, list[int]] = {}
     for i, (_, _, w) in enumerate(items):
         by_duration.setdefault(float(w.scenario.duration_s), []).append(i)
@@ -188,14 +191,14 @@ def witness_traces(ts: ThresholdSet, model: str | None = None) -> list[WitnessTr
         res = sim.model.evaluate(scs, th, traces=True, simulator=sim)
         for k, i in enumerate(idx):
             name, side, w = items[i]
-            j = model.residuals.index(name)
-            got = float(res.sup[k, j] if side == "false" else res.window_min[k, j])
+            j = built.residuals.index(name)
+            got = float(res.sup[k, j] if side == Side.FALSE else res.window_min[k, j])
             mask = _latched(res.first_fire_s[k])
-            fired = [n for n, f in zip(model.residuals, mask) if f] if th else []
+            fired = [n for n, f in zip(built.residuals, mask) if f] if th else []
             iso = isolate(mask, S, ts.faults) if th else ""
             out[i] = WitnessTrace(name, side, w.family, float(w.value), got, np.asarray(res.t),
                                   np.asarray(res.theta[k, j]), tuple(scs[k].window_s), fired, iso)
-    return out  # type: ignore[return-value]
+    return [out[i] for i in range(len(items))]
 
 
 FAULT_FREE = "fault-free"   # last component of a fault-free family's id (wcopt.scenarios.expand)
@@ -265,7 +268,7 @@ def _side_entries(subs: list, names) -> np.ndarray:
     """
     entries = np.full(len(names), -1, dtype=int)
     for s in subs:
-        entries[list(names).index(s["residual"])] = 1 if s["side"] == "detect" else 0
+        entries[list(names).index(s["residual"])] = 1 if s["side"] == Side.DETECT else 0
     return entries
 
 
@@ -437,7 +440,7 @@ def _hardest_point(fam: _FamilyPoints, scenarios: list, res, th, S, faults, name
     identical = True
     for (name, side, value, _), ks in fam.owners:   # a subproblem's value: the worst of its noise seeds
         j = names.index(name)
-        got = max(res.sup[k, j] for k in ks) if side == "false" else min(res.window_min[k, j] for k in ks)
+        got = max(res.sup[k, j] for k in ks) if side == Side.FALSE else min(res.window_min[k, j] for k in ks)
         identical &= float(got) == float(value)
     margin, mask, iso, labels = min(rows, key=lambda row: row[0])
     return FamilyIsolation(fam.family, expected, [n for n, f in zip(names, mask) if f], iso, labels, margin,
@@ -481,5 +484,5 @@ def _family_points(ts: ThresholdSet, family: str, subs: list, seeds: tuple) -> t
         if w.family == family:
             key = (tuple(sorted((k, float(v)) for k, v in w.scenario.parameters)), int(w.scenario.seed))
             points.setdefault(key, tuple(w.scenario.window_s))
-            owners.append((name, side, w.value, f"{'J^f' if side == 'false' else 'J^d'}({name})", [key]))
+            owners.append((name, side, w.value, f"{side.symbol}({name})", [key]))
     return points, owners

@@ -88,7 +88,7 @@ def select_designed(afsm: AFSM, max_combinations: int = MAX_COMBINATIONS) -> Des
         Fields ``found``, ``rows``, ``bank``, ``isolation``, ...
     """
     m = len(afsm.faults)
-    first = {}
+    first: dict[tuple[int, ...], int] = {}        # each distinct row -> its first index
     for idx, r in enumerate(afsm.rows):
         first.setdefault(r, idx)
     cand = sorted(first.values())
