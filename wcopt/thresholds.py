@@ -259,7 +259,23 @@ class ThresholdSet:
         return tuple(r.threshold for r in self.residuals)
 
     def residual(self, name: str) -> ResidualThreshold:
-        """The entry of one residual by name."""
+        """The entry of one residual by name.
+
+        Parameters
+        ----------
+        name : str
+            The residual's name, as the model declares it.
+
+        Returns
+        -------
+        ResidualThreshold
+            Its J^f, J^d, J_th, margin and witnesses.
+
+        Raises
+        ------
+        KeyError
+            No residual of that name.
+        """
         for r in self.residuals:
             if r.residual == name:
                 return r
@@ -286,7 +302,7 @@ class ThresholdSet:
 
         Returns
         -------
-        tree : dict
+        dict
             ``schema_version`` (:data:`SCHEMA_VERSION`), ``kind``
             (``"wcopt-thresholds"``), ``wcopt_version``, ``provenance`` (a
             copy), ``faults`` (list of str), ``designed_matrix`` (list of

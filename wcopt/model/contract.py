@@ -181,15 +181,48 @@ class Declaration:
     operating_point: OperatingPoint | None = None
 
     def maneuver(self, name: str) -> Kind | None:
-        """The manoeuvre kind called ``name`` (None if undeclared)."""
+        """The manoeuvre kind called ``name`` (None if undeclared).
+
+        Parameters
+        ----------
+        name : str
+            The name the model declares.
+
+        Returns
+        -------
+        Kind or None
+            Its declaration, or None when the model declares none so called.
+        """
         return next((k for k in self.maneuvers if k.name == name), None)
 
     def fault_kind(self, name: str) -> Kind | None:
-        """The fault kind called ``name`` (None if undeclared)."""
+        """The fault kind called ``name`` (None if undeclared).
+
+        Parameters
+        ----------
+        name : str
+            The name the model declares.
+
+        Returns
+        -------
+        Kind or None
+            Its declaration, or None when the model declares none so called.
+        """
         return next((k for k in self.fault_kinds if k.name == name), None)
 
     def fault(self, name: str) -> FaultInput | None:
-        """The fault input called ``name`` (None if undeclared)."""
+        """The fault input called ``name`` (None if undeclared).
+
+        Parameters
+        ----------
+        name : str
+            The name the model declares.
+
+        Returns
+        -------
+        FaultInput or None
+            Its declaration, or None when the model declares none so called.
+        """
         return next((f for f in self.faults if f.name == name), None)
 
 
@@ -215,7 +248,14 @@ class Scenario:
     window_s: tuple
 
     def to_dict(self) -> dict:
-        """JSON/YAML-safe form (floats at repr precision)."""
+        """JSON/YAML-safe form (floats at repr precision).
+
+        Returns
+        -------
+        dict
+            ``parameters`` (name to value), ``seed``, ``duration_s`` [s] and
+            ``window_s`` [s].
+        """
         return {"parameters": {k: float(v) for k, v in self.parameters}, "seed": int(self.seed),
                 "duration_s": float(self.duration_s), "window_s": [float(w) for w in self.window_s]}
 
@@ -230,7 +270,18 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Scenario":
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            What :meth:`to_dict` returns.
+
+        Returns
+        -------
+        Scenario
+            The same scenario.
+        """
         try:
             return cls(tuple(sorted((str(k), float(v)) for k, v in d["parameters"].items())), int(d["seed"]),
                        float(d["duration_s"]), tuple(float(w) for w in d["window_s"]))
@@ -238,7 +289,18 @@ class Scenario:
             raise SpecError(f"invalid scenario: {type(exc).__name__}: {exc}") from None
 
     def describe(self, names=None) -> str:
-        """One line for messages: the given kernel parameters (default: all) and the seed."""
+        """One line for messages: the given kernel parameters (default: all) and the seed.
+
+        Parameters
+        ----------
+        names : iterable of str, optional
+            The parameters to show (default: every one, by name).
+
+        Returns
+        -------
+        str
+            ``[name=value, ...; seed N]``.
+        """
         p = dict(self.parameters)
         keys = [k for k in (names if names is not None else sorted(p)) if k in p]
         return "[" + ", ".join(f"{k}={p[k]:.6g}" for k in keys) + f"; seed {self.seed}]"
