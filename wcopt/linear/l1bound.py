@@ -106,6 +106,7 @@ from wcopt.model.contract import window_frames
 from wcopt.model.evaluate import narendra
 from wcopt.linear.signals import FAULT_KINDS, fault_signal
 from wcopt.linear.simulate import Simulator, time_grid
+from wcopt.scenarios import Side
 
 __all__ = ["ProvenBound", "GainCertificate", "prove_bracket", "certify_l1", "impulse_response", "theta_gain",
            "noise_quantile", "ROUNDING_SLACK"]
@@ -667,9 +668,9 @@ def _detect_value(fam: _Terms, box: _Box, j: int, ucol: int, fcol: int, ncols: l
     return min(a * own for a in fam.amplitude) - rest
 
 
-def _group_bound(prover: _Prover, fams: list, j: int, cols: dict, z: float, side: str, rtol: float,
+def _group_bound(prover: _Prover, fams: list, j: int, cols: dict, z: float, side: Side, rtol: float,
                  max_boxes: int):
-    """Certified sup (false) or inf (detect) of one residual over families sharing a plant box.
+    """Certified sup (Side.FALSE) or inf (Side.DETECT) of one residual over families sharing a plant box.
 
     Returns (value, family id, parts, converged, n_boxes).
     """
@@ -681,7 +682,7 @@ def _group_bound(prover: _Prover, fams: list, j: int, cols: dict, z: float, side
         out = []
         for fam in fams:
             fcol = cols["f"][fam.column] if fam.column >= 0 else -1
-            if side == "false":
+            if side is Side.FALSE:
                 v, parts = _false_value(fam, box, j, ucol, fcol, ncols, z, bound)
             else:
                 v, parts = -_detect_value(fam, box, j, ucol, fcol, ncols, z, bound), ()
@@ -696,7 +697,7 @@ def _group_bound(prover: _Prover, fams: list, j: int, cols: dict, z: float, side
     upper, _, _, n, ok, (a, b) = _bisect(evaluate, lo, hi, rtol, max_boxes)
     leaf = prover.box(fixed, f0.names, tuple(map(float, a)), tuple(map(float, b)))
     _, fid, parts = per_family(leaf, True)
-    return (upper if side == "false" else -upper), fid, parts, ok, n
+    return (upper if side is Side.FALSE else -upper), fid, parts, ok, n
 
 
 def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1e-3,
@@ -780,11 +781,11 @@ def _groups(fams: list) -> dict:
     return out
 
 
-def _side(prover, fams, j, cols, z, side, affine, rtol, max_boxes):
+def _side(prover, fams, j, cols, z, side: Side, affine, rtol, max_boxes):
     """(value or None, reason, family, parts, n_boxes) of one residual's side over all its families."""
     if not fams:
         return None, "not proven: no family on this side", "", (), 0
-    bad = [f for f in fams if f.reason] if side == "detect" else []
+    bad = [f for f in fams if f.reason] if side is Side.DETECT else []
     if bad:
         return None, f"{bad[0].reason} (family {bad[0].id})", "", (), 0
     results, n_total = [], 0
@@ -794,13 +795,13 @@ def _side(prover, fams, j, cols, z, side, affine, rtol, max_boxes):
         value, fid, parts, ok, n = _group_bound(prover, group, j, cols, z, side, rtol, max_boxes)
         n_total += n
         results.append((value, fid, parts, ok))
-    pick = max(results, key=lambda r: r[0]) if side == "false" else min(results, key=lambda r: r[0])
+    pick = max(results, key=lambda r: r[0]) if side is Side.FALSE else min(results, key=lambda r: r[0])
     value, fid, parts, _ = pick
     if not math.isfinite(value) or any(not math.isfinite(r[0]) for r in results):
         return None, "not proven: the bound is not finite (a box or amplitude too large)", fid, (), n_total
     loose = [r for r in results if not r[3]]
     why = f"not converged within {max_boxes} sub-boxes: a looser, still sound, bound" if loose else ""
-    if side == "false":
+    if side is Side.FALSE:
         return value * (1.0 + ROUNDING_SLACK), why, fid, parts, n_total
     if not value > 0.0:
         return (None, f"not proven: the command and noise bounds exceed the fault's smallest theta "
@@ -813,8 +814,8 @@ def _residual(prover, model, terms, S, j, cols, z, p, affine, rtol, max_boxes, d
     n0 = len(prover.cache)
     false = [f for f in terms if f.column < 0 or S[j, f.column] == 0]
     detect = [f for f in terms if f.column >= 0 and S[j, f.column] == 1]
-    up, up_why, up_fam, parts, _ = _side(prover, false, j, cols, z, "false", affine, rtol, max_boxes)
-    lo, lo_why, lo_fam, _, _ = _side(prover, detect, j, cols, z, "detect", affine, rtol, max_boxes)
+    up, up_why, up_fam, parts, _ = _side(prover, false, j, cols, z, Side.FALSE, affine, rtol, max_boxes)
+    lo, lo_why, lo_fam, _, _ = _side(prover, detect, j, cols, z, Side.DETECT, affine, rtol, max_boxes)
     name, unit = model.residuals[j], model.residual_units[j]
     noise = (f"and the sensor noise with probability >= 1 - {p:g} per scenario" if p
              else "with no noise (deterministic)")
