@@ -463,7 +463,7 @@ def place_threshold(j_false: float, j_detect: float, policy: str = "midpoint",
 
 def synthesize_thresholds(residuals: Sequence[str], units: Sequence[str], false_bounds, detect_bounds,
                           faults, designed, policy: str = "midpoint", factor: float = 1.2,
-                          provenance: dict | None = None, evidence=None) -> ThresholdSet:
+                          provenance: Mapping | None = None, evidence=None) -> ThresholdSet:
     """Assemble a :class:`ThresholdSet` from bounds and their witnesses.
 
     Parameters
@@ -480,7 +480,7 @@ def synthesize_thresholds(residuals: Sequence[str], units: Sequence[str], false_
         S-bar.
     policy, factor
         See :func:`place_threshold`.
-    provenance : dict, optional
+    provenance : Provenance or mapping, optional
         Stored as is.
     evidence : sequence of (BoundEvidence, BoundEvidence or None), optional
         What stands behind J^f and J^d of each residual.

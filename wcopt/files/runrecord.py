@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,7 +117,7 @@ def write_record(out_dir, campaign_path, quick: bool, store_hash: str) -> None:
                                         "store_hash": store_hash, "provenance": kept}, indent=1))
 
 
-def record_provenance(out_dir, provenance: dict) -> None:
+def record_provenance(out_dir, provenance: Mapping) -> None:
     """Keep the search figures of the run that did the search in ``run.json``.
 
     A rebuild or a finished resume, which simulate nothing, leave them as
@@ -126,7 +127,7 @@ def record_provenance(out_dir, provenance: dict) -> None:
     ----------
     out_dir : path
         The run's output folder.
-    provenance : dict
+    provenance : wcopt.thresholds.Provenance or mapping
         The run's provenance (its ``search`` and ``wall_time_s`` are kept).
     """
     from wcopt.files.outdir import write_text_atomic
