@@ -189,3 +189,12 @@ def test_a_model_file_written_against_the_flat_package_loads(tmp_path):
 def test_python_dash_m_wcopt_cli_still_runs():
     res = subprocess.run([sys.executable, "-m", "wcopt.cli", "--version"], capture_output=True, text=True)
     assert res.returncode == 0 and res.stdout.strip(), res.stderr
+
+
+def test_an_api_function_named_like_an_old_module_stays_the_function():
+    """``wcopt.validate`` and ``wcopt.detectability`` are functions, even once ``wcopt.validate`` is imported as a module."""
+    code = ("import wcopt, wcopt.validate, wcopt.detectability\n"
+            "from wcopt.validate import validate as v\n"
+            "assert wcopt.validate is v and callable(wcopt.detectability), (wcopt.validate, wcopt.detectability)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr

@@ -302,7 +302,7 @@ def _store_state(out: Path) -> StoreState:
     keys = [_row_key(r) for r in recs]
     dups = [k for k, n in Counter(keys).items() if n > 1]
     rows = {k: json.dumps(_canon(r.values), sort_keys=True) for k, r in zip(keys, recs)}
-    return StoreState(rows, dups, {k: json.dumps(_canon(v), sort_keys=True) for k, v in done.items()})
+    return StoreState(rows, dups, {k: json.dumps(_canon(v.to_dict()), sort_keys=True) for k, v in done.items()})
 
 
 _VOLATILE = {("wall_time_s",), ("search", "simulated_this_run"), ("search", "reused_from_store")}

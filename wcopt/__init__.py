@@ -101,6 +101,9 @@ j_detect   J^d_j: inf of theta_j over the detection window, over scenarios
 margin     j_detect - j_false; a threshold exists iff margin > 0.
 """
 
+import sys
+import types
+
 from wcopt import _package
 from wcopt._package import __version__
 
@@ -128,6 +131,24 @@ def __getattr__(name: str):
 
 def __dir__():
     return sorted(list(globals()) + list(_EXPORTS))
+
+
+class _Package(types.ModuleType):
+    """The package ``wcopt``: an exported function keeps its name when a module of that name is imported.
+
+    ``wcopt.validate`` and ``wcopt.detectability`` are functions of the API and
+    also the old flat paths of their modules (:data:`wcopt._package.MOVED`);
+    importing ``wcopt.validate`` as a module binds the module to the
+    package's attribute, which would hide the function. The function stays.
+    """
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _EXPORTS and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 __all__ = ["__version__", "run", "write_outputs", "load_campaign", "load_model", "read_thresholds",
