@@ -198,3 +198,21 @@ def test_an_api_function_named_like_an_old_module_stays_the_function():
             "assert wcopt.validate is v and callable(wcopt.detectability), (wcopt.validate, wcopt.detectability)\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+#: ``__all__`` of the six modules that users' model files import, as they were before the layers (73d0d48).
+OLD_ALL = {
+    'model': ('LinearModel', 'load_model', 'load_linear_model', 'import_model_file', 'model_bundle', 'bundle_sha', 'parse_model_ref', 'split_model_ref', 'fence', 'lingering_threads', 'model_exit_handlers'),
+    'plant': ('INPUT_GROUPS', 'Plant'),
+    'filters': ('FilterBank', 'InternalForm', 'first_order_form', 'first_order_form_symbolic', 'internal_form', 'connect'),
+    'lti': ('s', 'StateSpace', 'rational', 'ss_to_tf', 'tf_to_ss', 'minimal_realization', 'dc_gain', 'markov_parameters', 'is_identically_zero'),
+    'nonlinear': ('NonlinearModel', 'BatchSimulator', 'BatchOutput', 'Scenario', 'kernel_identity', 'ENGINES'),
+    'contract': ('designed_problems', 'text_problems', 'Parameter', 'Kind', 'FaultInput', 'OperatingPoint', 'Declaration', 'Scenario', 'BatchOutput', 'CONTRACT_PARAMETERS', 'Batch', 'check_batch', 'check_diverged', 'window_frames', 'parameter_matrix', 'check_model'),
+}
+
+
+@pytest.mark.parametrize("module", sorted(OLD_ALL))
+def test_every_public_name_of_an_old_model_module_still_imports_from_its_old_path(module):
+    """A model file may import any name those modules exported: every one is there, by its old path."""
+    old = importlib.import_module(f"wcopt.{module}")
+    assert [n for n in OLD_ALL[module] if not hasattr(old, n)] == []
