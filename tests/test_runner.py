@@ -94,13 +94,13 @@ DRIVER = textwrap.dedent('''
     import os, sys, time
     from wcopt.runner import JoblibRunner
 
-    def slow(spec, item):
+    def slow(item):
         open(os.path.join(sys.argv[1], str(os.getpid())), "w").close()
         time.sleep(300)
         return item
 
     if __name__ == "__main__":
-        for _ in JoblibRunner(2).map(slow, [1, 2, 3, 4]):
+        for _ in JoblibRunner(2)(slow, [1, 2, 3, 4]):
             pass
 ''')
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wcopt.runner import simulate_draws
+from wcopt.errors import SimulationError
 from wcopt.scenarios import Side
-from wcopt.search import Evaluation, decoded, worst_of
+from wcopt.search import Evaluation, SearchJob, decoded, simulate_draws, worst_of
 
 __all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
 
@@ -90,12 +90,30 @@ def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
     return chosen
 
 
-def confirm(store, setup, campaign, runner, progress=lambda message: None, simulate: bool = True) -> Confirmation:
+def confirm(store, setup, job: SearchJob, runner, progress=lambda message: None,
+            simulate: bool = True) -> Confirmation:
     """Simulate the candidates' missing confirmation rows and commit them to ``store``.
 
-    With ``simulate=False`` nothing runs: ``simulated`` counts what is missing.
+    Parameters
+    ----------
+    store : EvaluationStore
+        The run's store.
+    setup : wcopt.worstcase.CampaignPlan
+        The campaign expanded against its model.
+    job : SearchJob
+        Its job (:meth:`SearchJob.of`), which simulates the draws.
+    runner : callable
+        Where they run (:mod:`wcopt.runner`).
+    progress : callable
+        One-line progress messages.
+    simulate : bool
+        With False nothing runs: ``simulated`` counts what is missing.
+
+    Returns
+    -------
+    Confirmation
     """
-    noise = campaign.noise
+    noise = job.campaign.noise
     points = candidates(decoded(store.evaluations()), setup, noise)
     seeds = confirmation_seeds(noise)
     draws = [(f, list(x), s) for f, x in points for s in seeds
@@ -106,10 +124,9 @@ def confirm(store, setup, campaign, runner, progress=lambda message: None, simul
     if draws:
         progress(f"confirming {len(points)} points under {len(seeds)} fresh noise realizations "
                  f"({len(draws)} simulations)")
-    for i, res in enumerate(simulate_draws(runner, setup, campaign, batches)):
+    for i, res in enumerate(simulate_draws(runner, job, batches)):
         batch = batches[i]
         if res.diverged.any():
-            from wcopt.errors import SimulationError
             f, x, s = batch[int(np.flatnonzero(res.diverged)[0])]
             raise SimulationError(f"confirmation: simulation diverged in family {setup.families[f].id} at "
                                   f"{dict(zip([v[0] for v in setup.families[f].variables], x))}, seed {s}")

@@ -1,19 +1,22 @@
-"""Where families run: serial, joblib (loky) or dask; the only place work is dispatched.
+"""Where work runs: serial, joblib (loky) or dask; the only place work is dispatched.
 
-A runner is called as ``runner(tasks, on_result)`` with ``tasks`` a list of
-``(family_index, subproblem_ids, known)`` and yields, per family as it
-completes, ``(family_index, rows, results, n_reused)``: the family's new
-store rows (to commit), its best result per subproblem and the points it
-answered from what was known. The orchestration (:mod:`wcopt.worstcase`)
-is the same for every runner.
+A runner is a callable in the pymoo/nevergrad style: ``runner(fn, items)``
+returns an iterator of ``fn(item)``, in item order, or as they complete
+with ``ordered=False``. It knows nothing of campaigns, models or stores:
+``fn`` and the items carry everything a worker needs, so for the parallel
+runners they must be picklable (a bound method of a picklable job, e.g.
+:class:`wcopt.search.SearchJob`, which builds its model once per process).
 
-* :class:`SerialRunner` solves in this process against the store itself:
-  each batch is committed as it is simulated (``rows`` is then empty) and
-  each subproblem is reported as it finishes;
-* :class:`JoblibRunner` and :class:`DaskRunner` send each family to a
-  worker with the campaign, the model's source files and the family's
-  committed evaluations (no shared disk); the worker builds the simulator
-  once per process and returns the new rows.
+* :class:`SerialRunner` calls ``fn`` here, one item after another, when
+  the iterator is advanced (nothing is pickled);
+* :class:`JoblibRunner` and :class:`DaskRunner` call it in worker
+  processes, one task of a process at a time, numba on one thread: the
+  workers are the one level of parallelism. A dask run sends ``fn`` (the
+  big part: campaign, model files) to every worker once.
+
+:attr:`parallel` says whether ``fn`` runs in other processes (the caller
+then gives each item what it must know and commits what comes back);
+``name`` and ``workers`` are for the progress lines and the provenance.
 """
 
 from __future__ import annotations
@@ -27,12 +30,10 @@ import tempfile
 import threading
 import time
 import warnings
+from typing import Callable, Iterable, Iterator
 
 from wcopt.errors import SchedulerError, SimulationError, SpecError, WcoptError
 from wcopt.model.guard import _Fence
-from wcopt.model.loader import bundle_sha, load_model
-from wcopt.scenarios import expand
-from wcopt.search import run_points, solve_family, stored_lookup
 
 __all__ = ["check_backend", "probe_scheduler", "SerialRunner", "JoblibRunner", "DaskRunner", "open_runner",
            "WORKER_TIMEOUT_S", "WorkerWatch", "quiet_machinery"]
@@ -54,56 +55,30 @@ def check_backend(workers: int, backend: str | None, scheduler: str | None) -> s
 
 
 class SerialRunner:
-    """Families one after another in this process, committing every batch to the store."""
+    """Items one after another in this process, each when the caller asks for its result."""
 
     name = "serial"
+    parallel = False
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.workers = 1
-        self.spec = self.state = self.store = None
 
-    def __call__(self, tasks, on_result):
-        for fam_index, sub_ids, _ in tasks:
-            results, ev = solve_family(self.state, fam_index, sub_ids, self.spec["quick"], stored_lookup(self.store),
-                                       self.store.record_many, on_result)
-            yield fam_index, [], results, ev.n_reused
+    def __call__(self, fn: Callable, items: Iterable, ordered: bool = True) -> Iterator:
+        """``fn(item)`` for every item, in order, lazily (``ordered`` changes nothing here)."""
+        return (fn(item) for item in items)
+
+    def close(self) -> None:
+        """Nothing to release."""
 
 
-_WORKER_CACHE: dict = {}
 _WORKER_LOCK = threading.Lock()
 
 
-def _worker_state(spec: dict):
-    """(campaign, families, subproblems by id, simulator) for a task spec, built once per worker."""
-    key = spec["store_hash"]
-    if key not in _WORKER_CACHE:
-        from wcopt.kernel.codegen import cache_root
-        # the driver's model files, written where this worker can import them (content-addressed)
-        folder = cache_root() / "models" / bundle_sha(spec["bundle"])[:20]
-        folder.mkdir(parents=True, exist_ok=True)
-        for name, text in spec["bundle"]:
-            target = folder / name
-            if not target.exists() or target.read_text(encoding="utf-8") != text:
-                tmp = target.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(text, encoding="utf-8")
-                os.replace(tmp, target)
-        campaign = spec["campaign"]
-        model = load_model(f"{folder / spec['model_name']}:{spec['model_function']}")
-        families, subs, _ = expand(campaign, model)
-        if [f.id for f in families] != spec["family_ids"]:
-            raise SchedulerError("worker: the campaign expands to other families than on the driver "
-                            "(different wcopt versions?)")
-        _WORKER_CACHE.clear()
-        _WORKER_CACHE[key] = (campaign, families, {s.id: s for s in subs}, model.simulator())
-    return _WORKER_CACHE[key]
+def _in_worker(fn: Callable, item):
+    """``fn(item)`` in a worker process: one task of the process at a time, numba on one thread.
 
-
-def in_worker(spec: dict, fn, *args):
-    """``fn(state, *args)`` in a worker, with the state of :func:`_worker_state` for ``spec``.
-
-    Tasks of one process run one at a time (a dask worker with several
-    threads would otherwise run the parallel kernel from two threads at
-    once), and numba runs one thread: the workers are the one level of
+    A dask worker with several threads would otherwise run the parallel
+    kernel from two threads at once; the workers are the one level of
     parallelism.
     """
     with _WORKER_LOCK:
@@ -112,74 +87,7 @@ def in_worker(spec: dict, fn, *args):
             numba.set_num_threads(1)
         except (ImportError, ValueError):
             pass
-        return fn(_worker_state(spec), *args)
-
-
-def _solve_family(state, spec: dict, task):
-    fam_index, sub_ids, known = task
-    fam_id = state[1][fam_index].id
-    mem = {(fam_id, tuple(float(v) for v in x), int(seed)): vals for x, seed, vals in known}
-    rows_out: list = []
-
-    def sink(rows):
-        for r in rows:
-            mem[(r[0], tuple(r[1]), int(r[3]))] = r[2]
-        rows_out.extend(rows)
-
-    results, ev = solve_family(state, fam_index, sub_ids, spec["quick"],
-                               lambda fid, x, seed: mem.get((fid, tuple(x), int(seed))), sink)
-    return fam_index, rows_out, results, ev.n_reused
-
-
-def solve_family_task(spec: dict, task):
-    """Worker: all pending subproblems of one family; returns its new rows and results.
-
-    Picklable plain data in and out, for joblib (loky) and dask workers alike.
-    ``spec`` describes the campaign and carries the model's source files, so
-    a worker needs neither the driver's files nor a shared disk; ``task =
-    (family_index, subproblem_ids, known)``, where ``known`` holds the family's
-    committed evaluations as ``[(x, seed, Evaluation), ...]`` so a worker never opens
-    the store (which only the driver writes) and never recomputes a committed
-    point.
-    """
-    return in_worker(spec, _solve_family, spec, task)
-
-
-def _simulate(state, duration_s: float, draws, thresholds):
-    """The batch output of ``(family index, x, seed)`` draws; ``state`` as :func:`in_worker` gives it."""
-    _, families, _, sim = state
-    return run_points(sim, duration_s, [(families[f], x, seed) for f, x, seed in draws], thresholds)[0]
-
-
-def _simulate_task(spec: dict, draws):
-    """Worker (joblib or dask): simulate draws with the simulator built once per process."""
-    return in_worker(spec, _simulate, spec["campaign"].duration_s, draws, spec["thresholds"])
-
-
-def simulate_draws(runner, setup, campaign, batches, thresholds=None):
-    """Batch outputs (:class:`~wcopt.contract.BatchOutput`) of batches of draws, in order.
-
-    Parameters
-    ----------
-    runner : SerialRunner, JoblibRunner or DaskRunner
-        Where they run: here (serial) or in the runner's workers.
-    setup : wcopt.worstcase.CampaignPlan
-        The campaign expanded against its model.
-    campaign : Campaign
-        Its campaign.
-    batches : sequence of list of (int, sequence of float, int)
-        ``(family index, point, noise seed)`` draws.
-    thresholds : array_like, optional
-        J_th per residual, for the first-crossing times.
-    """
-    if runner.name == "serial":
-        sim = runner.state[3] if runner.state else setup.model.simulator()
-        state = (campaign, setup.families, None, sim)
-        return (_simulate(state, campaign.duration_s, b, thresholds) for b in batches)
-    runner.spec = {"store_hash": setup.store_hash, "campaign": campaign, "model_name": setup.model_path.name,
-                   "model_function": setup.model_func, "bundle": setup.bundle, "thresholds": thresholds,
-                   "family_ids": [f.id for f in setup.families]}
-    return runner.map(_simulate_task, batches)
+        return fn(item)
 
 
 def _failures(backend: str, results):
@@ -239,18 +147,18 @@ def _exit_despite_model_leftovers() -> None:
         threading._register_atexit(leave)
 
 
-def _loky_task(fn, spec, item, driver_pid: int, busy_dir: str | None = None):
+def _loky_task(fn: Callable, item, driver_pid: int, busy_dir: str | None = None):
     if os.getpid() == driver_pid:     # joblib runs n_jobs=1 in the driver itself
-        return fn(spec, item)
+        return _in_worker(fn, item)
     _end_with_parent()
     try:
         if busy_dir is None:
-            return fn(spec, item)
+            return _in_worker(fn, item)
         marker = os.path.join(busy_dir, str(os.getpid()))
         _Fence.deadline_file = f"{marker}.deadline"     # a model's hard deadline leaves its line there
         open(marker, "w").close()     # the driver watches this worker while the marker is there
         try:
-            return fn(spec, item)
+            return _in_worker(fn, item)
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(marker)
@@ -490,23 +398,20 @@ class _LogLine(logging.Handler):
 
 
 class JoblibRunner:
-    """Families in ``workers`` local loky processes."""
+    """Items in ``workers`` local loky processes."""
 
     name = "joblib"
+    parallel = True
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int) -> None:
         self.workers = workers
-        self.spec = None
 
-    def __call__(self, tasks, on_result):
-        return self.map(solve_family_task, tasks, ordered=False)
+    def __call__(self, fn: Callable, items: Iterable, ordered: bool = True) -> Iterator:
+        """``fn(item)`` for every item in the workers; results in item order, or as they come.
 
-    def map(self, fn, items, ordered: bool = True):
-        """``fn(spec, item)`` for every item in the workers; results in item order, or as they come.
-
-        A worker that shows no sign of life for ``WCOPT_WORKER_TIMEOUT``
-        seconds while it holds a task ends the run in one line
-        (:class:`WorkerWatch`).
+        ``fn`` and the items are pickled for the workers. A worker that shows
+        no sign of life for ``WCOPT_WORKER_TIMEOUT`` seconds while it holds a
+        task ends the run in one line (:class:`WorkerWatch`).
         """
         import joblib
         watch = WorkerWatch(self.name)
@@ -514,8 +419,7 @@ class JoblibRunner:
             with quiet_machinery():
                 run = joblib.Parallel(n_jobs=self.workers, backend="loky",
                                       return_as="generator" if ordered else "generator_unordered")
-                results = run(joblib.delayed(_loky_task)(fn, self.spec, it, os.getpid(), watch.busy_dir)
-                              for it in items)
+                results = run(joblib.delayed(_loky_task)(fn, it, os.getpid(), watch.busy_dir) for it in items)
                 try:
                     yield from _failures(self.name, _watched(watch, results))
                 except SimulationError:
@@ -523,6 +427,9 @@ class JoblibRunner:
                     raise
         finally:
             watch.close()
+
+    def close(self) -> None:
+        """Nothing to release (loky's pool ends with its idle timeout, or with this process)."""
 
 
 def _raise_deadline(busy_dir: str) -> None:
@@ -621,6 +528,7 @@ class DaskRunner:
     """Families as dask.distributed tasks: a scheduler's workers, or a LocalCluster of ``workers``."""
 
     name = "dask"
+    parallel = True
 
     def __init__(self, workers: int, scheduler: str | None):
         try:
@@ -628,7 +536,7 @@ class DaskRunner:
         except ImportError:
             raise SchedulerError("--backend dask needs dask.distributed: pip install 'wcopt[dask]' "
                             "(or pip install 'dask[distributed]')") from None
-        self.spec, self.cluster, self.workers = None, None, workers
+        self.cluster, self.workers = None, workers
         if scheduler:
             probe_scheduler(scheduler)
             try:
@@ -641,21 +549,23 @@ class DaskRunner:
                                         dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
 
-    def __call__(self, tasks, on_result):
-        return self.map(solve_family_task, tasks, ordered=False)
+    def __call__(self, fn: Callable, items: Iterable, ordered: bool = True) -> Iterator:
+        """``fn(item)`` for every item as dask tasks; results in item order, or as they come.
 
-    def map(self, fn, items, ordered: bool = True):
-        """``fn(spec, item)`` for every item as dask tasks; results in item order, or as they come."""
+        ``fn`` (with what it is bound to: the campaign, the model's files) is
+        scattered to every worker once; each task carries only its item.
+        """
         from dask.distributed import as_completed
+        items = list(items)
         try:
             self.client.wait_for_workers(1, timeout=60)
         except (TimeoutError, OSError):
             raise SchedulerError(f"dask scheduler {self.client.scheduler.address}: no worker joined within 60 s") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
-        spec_f = self.client.scatter(self.spec, broadcast=True)
+        fn_f = self.client.scatter(fn, broadcast=True)
         # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
         # a task that raises is not retried: the error is deterministic, and reported once
-        futures = self.client.map(fn, [spec_f] * len(items), items, pure=False)
+        futures = self.client.map(_in_worker, [fn_f] * len(items), items, pure=False)
         with quiet_machinery():
             yield from _failures(self.name, (f.result() for f in (futures if ordered else as_completed(futures))))
 

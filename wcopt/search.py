@@ -8,12 +8,20 @@ subproblem is the best of seeded global searches
 (:func:`wcopt.optimize.minimize`), restarted until the best two agree
 within a tolerance or a cap is reached, and each point is evaluated under
 the campaign's search noise seeds.
+
+What a runner sends out is a :class:`SearchJob` (picklable: the campaign,
+the model's files, the families), whose :meth:`~SearchJob.solve` takes a
+:class:`FamilyTask` and gives a :class:`FamilyResult`, and whose
+:meth:`~SearchJob.simulate` runs a batch of draws (:func:`simulate_draws`);
+it builds the model and its simulator once per process.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -27,7 +35,7 @@ from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
            "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "settings",
-           "objective_value"]
+           "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -406,23 +414,22 @@ def objective_value(worst: Worst, sub: Subproblem) -> float:
     return v if math.isfinite(v) else math.inf
 
 
-def solve_family(state, family: int, sub_ids, quick: bool, lookup, sink, on_done=lambda sid, best, ev: None):
+def solve_family(job: "SearchJob", family: int, sub_ids, lookup, sink, on_done=lambda sid, best, ev: None):
     """Solve the listed subproblems of one family, in order.
 
     Parameters
     ----------
-    state : tuple
-        ``(campaign, families, subproblems by id, simulator)``.
+    job : SearchJob
+        The campaign's search (its simulator, families and subproblems).
     family : int
         Index of the family.
     sub_ids : sequence of str
         Its pending subproblems.
-    quick : bool
-        See :func:`settings`.
     lookup, sink : callable
         ``lookup(family_id, x, seed) -> Evaluation | None`` and ``sink(rows)``
-        (rows ``(family_id, x, Evaluation, seed, wall_time_s)``), the
-        evaluation store or a worker's memory of it.
+        (rows ``(family_id, x, Evaluation, seed, wall_time_s)``, the argument
+        order of :meth:`wcopt.store.EvaluationStore.record`), the evaluation
+        store or a worker's memory of it.
     on_done : callable
         ``on_done(subproblem_id, best, evaluator)`` after each subproblem.
 
@@ -433,11 +440,205 @@ def solve_family(state, family: int, sub_ids, quick: bool, lookup, sink, on_done
     evaluator : Evaluator
         Its counters (``n_sim``, ``n_reused``).
     """
-    campaign, families, sub_by_id, sim = state
-    cfg = settings(campaign, quick)
-    ev = Evaluator(sim, campaign, families, lookup, sink, cfg.seeds)
+    campaign = job.campaign
+    cfg = settings(campaign, job.quick)
+    ev = Evaluator(job.simulator(), campaign, job.families, lookup, sink, cfg.seeds)
+    sub_by_id = {s.id: s for s in job.subproblems}
     results = {}
     for sid in sub_ids:
-        results[sid] = solve(sub_by_id[sid], families[family], ev, campaign.optimizer, cfg)
+        results[sid] = solve(sub_by_id[sid], job.families[family], ev, campaign.optimizer, cfg)
         on_done(sid, results[sid], ev)
     return results, ev
+
+
+# ------------------------------------------------------------------------ the work a runner sends out
+
+@dataclass(frozen=True, slots=True)
+class FamilyTask:
+    """One family's pending subproblems: the item a runner gives :meth:`SearchJob.solve`.
+
+    Attributes
+    ----------
+    family : int
+        Index of the family.
+    subproblem_ids : tuple of str
+        Its pending subproblems, in order.
+    known : tuple of EvaluationRecord
+        The family's committed evaluations, values as :class:`Evaluation`
+        (:func:`decoded`): a worker answers them without the store (which
+        only the driver writes) and never recomputes a committed point.
+        Empty for a task solved against the store itself.
+    """
+
+    family: int
+    subproblem_ids: tuple
+    known: tuple = ()
+
+
+@dataclass(frozen=True, slots=True)
+class FamilyResult:
+    """What solving one :class:`FamilyTask` gave.
+
+    Attributes
+    ----------
+    family : int
+        Index of the family.
+    rows : tuple of tuple
+        New evaluations to commit, ``(family_id, x, Evaluation, seed,
+        wall_time_s)``; empty when they were committed as they were made.
+    results : dict of str to SubproblemResult
+        Best result per subproblem.
+    reused : int
+        Points answered from what was known.
+    simulated : int
+        Evaluations it added.
+    """
+
+    family: int
+    rows: tuple
+    results: dict
+    reused: int
+    simulated: int
+
+
+class _State:
+    """A job's model and its simulator (built on first use), once per process."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+        self._sim = None
+
+    def simulator(self):
+        if self._sim is None:
+            self._sim = self.model.simulator()
+        return self._sim
+
+
+#: The state of the job this worker process last ran, by its store hash (one at a time).
+_STATES: dict = {}
+
+
+def _worker_state(job: "SearchJob") -> _State:
+    """Load the job's model from the model files it carries, once per process."""
+    if job.store_hash not in _STATES:
+        from wcopt.kernel.codegen import cache_root
+        from wcopt.model.loader import bundle_sha, load_model
+        # the driver's model files, written where this worker can import them (content-addressed)
+        folder = cache_root() / "models" / bundle_sha(job.bundle)[:20]
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, text in job.bundle:
+            target = folder / name
+            if not target.exists() or target.read_text(encoding="utf-8") != text:
+                tmp = target.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(text, encoding="utf-8")
+                os.replace(tmp, target)
+        model = load_model(f"{folder / job.model_file}:{job.model_function}")
+        _STATES.clear()
+        _STATES[job.store_hash] = _State(model)
+    return _STATES[job.store_hash]
+
+
+_PICKLED = ("store_hash", "campaign", "quick", "model_file", "model_function", "bundle", "families", "subproblems")
+
+
+@dataclass(frozen=True, slots=True)
+class SearchJob:
+    """A campaign's work in picklable form: its families' searches and its draws' simulations.
+
+    What a runner's workers need, and nothing of the driver's files: the
+    campaign, the model's source files and the expansion (families and
+    subproblems, so a worker does not expand again). The driver's job holds
+    the live model (:meth:`of`); a pickled copy leaves it behind and loads
+    the model from :attr:`bundle`, once per process (keyed by the store hash).
+
+    Attributes
+    ----------
+    store_hash : str
+        The run's store hash (campaign, model files, ``--quick``, kernel).
+    campaign : Campaign
+        The campaign.
+    quick : bool
+        A ``--quick`` run (:func:`settings`).
+    model_file, model_function : str
+        The model file's name in :attr:`bundle` and its function.
+    bundle : tuple of (str, str)
+        ``(file name, text)`` of the model file and the files it imports.
+    families : tuple of Family
+        The campaign's families.
+    subproblems : tuple of Subproblem
+        Their subproblems.
+    live : object
+        This process's model state, or None (a worker's copy).
+    """
+
+    store_hash: str
+    campaign: Campaign
+    quick: bool
+    model_file: str
+    model_function: str
+    bundle: tuple
+    families: tuple
+    subproblems: tuple
+    live: object = dataclasses.field(default=None, compare=False, repr=False)
+
+    @classmethod
+    def of(cls, plan, campaign: Campaign, quick: bool) -> "SearchJob":
+        """The job of a :class:`~wcopt.worstcase.CampaignPlan`, holding its live model."""
+        return cls(plan.store_hash, campaign, quick, plan.model_path.name, plan.model_func, tuple(plan.bundle),
+                   tuple(plan.families), tuple(plan.subs), _State(plan.model))
+
+    def __reduce__(self):
+        return type(self), tuple(getattr(self, name) for name in _PICKLED)    # without the live model
+
+    def simulator(self):
+        """The model's simulator, built once per process (a worker loads the model first)."""
+        return (self.live if self.live is not None else _worker_state(self)).simulator()
+
+    def solve(self, task: FamilyTask) -> FamilyResult:
+        """A family's pending subproblems answered from ``task.known``; returns the new rows.
+
+        For a worker: it never opens the store, and returns the rows for the
+        driver to commit.
+        """
+        fam_id = self.families[task.family].id
+        mem = {(fam_id, tuple(float(v) for v in r.x), int(r.seed)): r.values for r in task.known}
+        rows: list = []
+
+        def sink(new) -> None:
+            for r in new:
+                mem[(r[0], tuple(r[1]), int(r[3]))] = r[2]
+            rows.extend(new)
+
+        results, ev = solve_family(self, task.family, task.subproblem_ids,
+                                   lambda fid, x, seed: mem.get((fid, tuple(x), int(seed))), sink)
+        return FamilyResult(task.family, tuple(rows), results, ev.n_reused, len(rows))
+
+    def simulate(self, draws, thresholds=None):
+        """The :class:`~wcopt.model.contract.BatchOutput` of ``(family index, x, seed)`` draws.
+
+        ``thresholds``: J_th per residual, for the first-crossing times.
+        """
+        points = [(self.families[f], x, seed) for f, x, seed in draws]
+        return run_points(self.simulator(), self.campaign.duration_s, points, thresholds)[0]
+
+
+def simulate_draws(runner, job: SearchJob, batches, thresholds=None):
+    """Batch outputs of batches of draws, in order, through ``runner``.
+
+    Parameters
+    ----------
+    runner : callable
+        A runner (:mod:`wcopt.runner`): here, or in its workers.
+    job : SearchJob
+        The campaign's job.
+    batches : sequence of list of (int, sequence of float, int)
+        ``(family index, point, noise seed)`` draws.
+    thresholds : array_like, optional
+        J_th per residual, for the first-crossing times.
+
+    Returns
+    -------
+    iterator of BatchOutput
+        One per batch, in order.
+    """
+    return runner(functools.partial(job.simulate, thresholds=thresholds), batches)

@@ -55,7 +55,8 @@ from wcopt.budget import check_run, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
 from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
-from wcopt.search import Evaluation, SubproblemResult, decoded, settings
+from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, decoded, settings,
+                          solve_family, stored_lookup)
 from wcopt.spec import Campaign, campaign_hash, locate_error
 from wcopt.files.outdir import prepare
 from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
@@ -172,8 +173,7 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
         return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                               max_simulations=max_simulations)
     finally:
-        if hasattr(runner, "close"):
-            runner.close()
+        runner.close()
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -182,7 +182,7 @@ class CampaignPlan:
 
     What every stage after the expansion works from: the search
     (:func:`run_worstcase`), the confirmation (:func:`wcopt.confirm.confirm`),
-    the runners (:func:`wcopt.runner.simulate_draws`) and the validation
+    the job the runners run (:meth:`wcopt.search.SearchJob.of`) and the validation
     (:func:`wcopt.checks.validate.validate`).
 
     Attributes
@@ -347,7 +347,7 @@ def _open_store(out_dir: Path, setup: CampaignPlan, campaign: Campaign, campaign
     return store
 
 
-def _search(store, setup: CampaignPlan, campaign: Campaign, quick: bool, progress, runner, pending) -> tuple[int, int]:
+def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pending) -> tuple[int, int]:
     """Run the pending subproblems family by family through ``runner``; (simulated, reused)."""
     model, families, subs = setup.model, setup.families, setup.subs
     sub_of = {s.id: s for s in subs}
@@ -358,16 +358,6 @@ def _search(store, setup: CampaignPlan, campaign: Campaign, quick: bool, progres
     by_family: dict = {}
     for s in pending:
         by_family.setdefault(s.family, []).append(s.id)
-    tasks = [(f, ids, [] if runner.name == "serial" else
-              [(list(r.x), r.seed, r.values) for r in decoded(store.evaluations(families[f].id))])
-             for f, ids in sorted(by_family.items())]
-    runner.spec = {"store_hash": setup.store_hash, "campaign": campaign, "quick": quick,
-                   "model_name": setup.model_path.name, "model_function": setup.model_func,
-                   "bundle": setup.bundle, "family_ids": [f.id for f in families]}
-    if runner.name == "serial":   # before the clock starts: a first compile is not search work
-        runner.state, runner.store = (campaign, families, sub_of, model.simulator()), store
-    if hasattr(progress, "start"):
-        progress.start(len(subs) - len(pending), len(subs))
     counts = {"done": len(subs) - len(pending), "sim": 0, "reused": 0}
     finished: set = set()
 
@@ -380,20 +370,42 @@ def _search(store, setup: CampaignPlan, campaign: Campaign, quick: bool, progres
         extra = f"{ev.n_sim} simulated, {ev.n_reused} reused" if ev else f"{best.nfev} evaluations"
         _report(progress, counts["done"], len(subs), f"{_result_text(s, best)} ({extra})", running, model.residuals)
 
-    if tasks and runner.name != "serial":
+    if runner.parallel:     # a worker gets the family's committed rows with its task and returns its new ones
+        tasks = [FamilyTask(f, tuple(ids), tuple(decoded(store.evaluations(families[f].id))))
+                 for f, ids in sorted(by_family.items())]
+        solve = job.solve
+    else:                   # here, against the store itself: every batch committed as it is simulated
+        tasks = [FamilyTask(f, tuple(ids)) for f, ids in sorted(by_family.items())]
+        solve = _solve_here(job, store, finish)
+        if tasks:
+            job.simulator()     # before the clock starts: a first compile is not search work
+    if hasattr(progress, "start"):
+        progress.start(len(subs) - len(pending), len(subs))
+    if tasks and runner.parallel:
         progress(f"{len(tasks)} families to run on {runner.workers} {runner.name} worker(s)")
-    for fam_index, rows, results, reused in (runner(tasks, finish) if tasks else ()):
-        store.record_many(rows)   # a worker's rows, committed as soon as its family returns
-        for sid, best in results.items():
+    for res in (runner(solve, tasks, ordered=False) if tasks else ()):
+        store.record_many(res.rows)   # a worker's rows, committed as soon as its family returns
+        for sid, best in res.results.items():
             if sid not in finished:
                 finish(sid, best)
-        counts["sim"] += len(rows) if rows else 0
-        counts["reused"] += reused
-        if runner.name != "serial":
-            _report(progress, counts["done"], len(subs), f"family {families[fam_index].id} done ({counts['sim']} "
+        counts["sim"] += res.simulated
+        counts["reused"] += res.reused
+        if runner.parallel:
+            _report(progress, counts["done"], len(subs), f"family {families[res.family].id} done ({counts['sim']} "
                     f"simulated, {counts['reused']} reused, {runner.name} x {runner.workers})", running,
                     model.residuals)
     return counts["sim"], counts["reused"]
+
+
+def _solve_here(job: SearchJob, store, on_done) -> Callable[[FamilyTask], FamilyResult]:
+    """Solve a task in this process against ``store``: each batch committed, each subproblem reported, as made."""
+    lookup = stored_lookup(store)
+
+    def solve(task: FamilyTask) -> FamilyResult:
+        before = store.count()
+        results, ev = solve_family(job, task.family, task.subproblem_ids, lookup, store.record_many, on_done)
+        return FamilyResult(task.family, (), results, ev.n_reused, store.count() - before)
+    return solve
 
 
 def _write_subproblems(path: Path, store, setup: CampaignPlan) -> None:
@@ -466,18 +478,16 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
             raise SpecError(f"{out_dir / 'store.sqlite'}: the run has not finished "
                             f"({len(setup.subs) - len(pending)} of {len(setup.subs)} subproblems); "
                             f"`wcopt run {campaign_path} --out {out_dir}` resumes it")
-        before = store.count()
-        n_sim, n_reused = _search(store, setup, campaign, quick, progress, runner, pending)
+        job = SearchJob.of(setup, campaign, quick)
+        n_sim, n_reused = _search(store, setup, job, progress, runner, pending)
         conf = Confirmation(0, 0, 0)
         if cfg.confirm:
-            conf = confirm(store, setup, campaign, runner, progress, simulate=not finished_only)
+            conf = confirm(store, setup, job, runner, progress, simulate=not finished_only)
             if finished_only and conf.simulated:
                 raise SpecError(f"{out_dir / 'store.sqlite'}: the run has not finished (its confirmation "
                                 f"lacks {conf.simulated} simulations); `wcopt run {campaign_path} --out "
                                 f"{out_dir}` resumes it")
             n_sim += conf.simulated
-        if runner.name == "serial":
-            n_sim = store.count() - before
         with _store_kept(out_dir):
             _write_subproblems(out_dir / "subproblems.json", store, setup)
         rows = decoded(store.evaluations())     # read once: the bounds and their evidence come from the same rows

@@ -206,13 +206,15 @@ def _laws(families) -> str:
 
 
 def _open_run(out_dir: Path, named=None, progress=lambda message: None):
-    """(campaign, plan, thresholds, store) of a finished run in ``out_dir``, or one SpecError line.
+    """(plan, job, thresholds, store) of a finished run in ``out_dir``, or one SpecError line.
 
-    The plan is :func:`wcopt.worstcase.plan_campaign`'s; an older store is
+    The plan is :func:`wcopt.worstcase.plan_campaign`'s, the job its
+    :class:`wcopt.search.SearchJob` (with the campaign); an older store is
     upgraded on opening, said in one ``progress`` line.
     """
     from wcopt.files.export import read_thresholds
     from wcopt.files.runrecord import campaign_of, check_tied
+    from wcopt.search import SearchJob
     from wcopt.spec import load_campaign
     from wcopt.store import EvaluationStore
     from wcopt.worstcase import plan_campaign
@@ -232,7 +234,7 @@ def _open_run(out_dir: Path, named=None, progress=lambda message: None):
     if pending:
         store.close()
         raise SpecError(f"{out_dir}: the run has not finished ({pending} subproblems left); `wcopt run` resumes it")
-    return campaign, setup, ts, store
+    return setup, SearchJob.of(setup, campaign, quick), ts, store
 
 
 def _bound(k: int, n: int, beta: float) -> float:
@@ -327,20 +329,19 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
 def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, progress,
               workers: int, backend, scheduler, named) -> Validation:
     from wcopt.files.export import strict_json, write_text_atomic
-    from wcopt.runner import open_runner, simulate_draws
+    from wcopt.runner import open_runner
+    from wcopt.search import simulate_draws
     runner = open_runner(workers, backend, scheduler)
     try:
-        campaign, setup, ts, store = _open_run(out_dir, named, progress)
+        setup, job, ts, store = _open_run(out_dir, named, progress)
     except Exception:
-        if hasattr(runner, "close"):
-            runner.close()
+        runner.close()
         raise
     try:
         _check_every_family_drawn(n, len(setup.families), epsilon, beta)
     except SpecError:
         store.close()
-        if hasattr(runner, "close"):
-            runner.close()
+        runner.close()
         raise
     th = np.array([r.threshold for r in ts.residuals], dtype=float)
     tallies = [_Tally(r) for r in ts.residuals]
@@ -348,14 +349,13 @@ def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, pro
     try:
         draws = list(_draws(setup.families, n, seed))
         batches = [draws[i:i + _BATCH] for i in range(0, n, _BATCH)]
-        for i, res in enumerate(simulate_draws(runner, setup, campaign, batches, th)):
-            c, k = _batch(res, setup, campaign, batches[i], th, tallies, store)
+        for i, res in enumerate(simulate_draws(runner, job, batches, th)):
+            c, k = _batch(res, setup, job.campaign, batches[i], th, tallies, store)
             crossings, committed = crossings + c, committed + k
             progress(f"validated {min((i + 1) * _BATCH, n)}/{n} scenarios: {crossings} cross J_th")
     finally:
         store.close()
-        if hasattr(runner, "close"):
-            runner.close()
+        runner.close()
     p_u = _bound(crossings, n, beta)
     statement = (f"with confidence 1 - {beta:g}, a scenario drawn from this campaign (families in equal shares, "
                  f"variables {_laws(setup.families)}, fresh noise) crosses J_th with probability at most {p_u:.3g}"
