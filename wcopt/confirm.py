@@ -53,7 +53,7 @@ def confirmation_seeds(noise) -> tuple[int, ...]:
     """The n fresh noise seeds of a campaign's ``noise`` block, disjoint from its search seeds."""
     n = noise.coverage.realizations
     rng = np.random.default_rng([noise.seed, 0x636F6E66])     # "conf": a stream of its own
-    search, out = set(noise.search_seeds), []
+    search, out = set(noise.search_seeds), list[int]()
     while len(out) < n:
         s = int(rng.integers(2**32, 2**62))
         if s not in search and s not in out:

@@ -144,7 +144,7 @@ def _exit_despite_model_leftovers() -> None:
                 stream.flush()
         os._exit(0)
     with contextlib.suppress(Exception):    # run before Python joins the threads (concurrent.futures' hook)
-        threading._register_atexit(leave)
+        getattr(threading, "_register_atexit")(leave)
 
 
 def _loky_task(fn: Callable, item, driver_pid: int, busy_dir: str | None = None):
@@ -341,7 +341,7 @@ def _quiet_tracker() -> None:
             args[i] = _QUIET_TRACKER + args[i]
         return spawn(path, args, passfds)
 
-    quiet_spawn._wcopt = True
+    setattr(quiet_spawn, "_wcopt", True)
     rt.spawnv_passfds = quiet_spawn
 
 

@@ -369,7 +369,7 @@ def _restart(sub: Subproblem, bounds, ev: Evaluator, cfg: Settings, method: str,
     if not bounds:
         fun = objective_value(ev(sub, np.zeros((1, 0)))[0], sub)
         finite = math.isfinite(fun)
-        return OptimizeResult(x=(), fun=fun, success=finite, status=1 if finite else -1,
+        return OptimizeResult(x=np.zeros(0), fun=fun, success=finite, status=1 if finite else -1,
                               message="no variables: one exact evaluation", nfev=1, nit=1, method=method,
                               seed=seed, history=(), subproblem_id=sub.id)
     return minimize(None, bounds, method=method, budget=budget, seed=seed, polish=cfg.polish,
@@ -390,7 +390,8 @@ def solve(sub: Subproblem, fam: Family, ev: Evaluator, opt, cfg: Settings) -> Su
     subproblem without variables is one exact evaluation (spread 0).
     """
     bounds = [(lo, hi) for _, lo, hi, _ in fam.variables]
-    best, runs = None, []
+    best: tuple[Run, OptimizeResult] | None = None
+    runs: list[Run] = []
     for seed in range(cfg.max_restarts if bounds else 1):
         if seed >= cfg.restarts and spread([r.fun for r in runs]) <= cfg.tolerance:
             break
@@ -399,6 +400,7 @@ def solve(sub: Subproblem, fam: Family, ev: Evaluator, opt, cfg: Settings) -> Su
         runs.append(_run_of(res))
         if best is None or runs[-1].fun < best[0].fun:
             best = (runs[-1], res)
+    assert best is not None      # at least one restart ran
     run, res = best
     if not bounds:
         runs.append(Run(0, "exact", run.fun, 1))     # nothing to search: exact, spread 0

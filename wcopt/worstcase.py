@@ -47,6 +47,7 @@ import numpy as np
 
 from wcopt._package import __version__
 from wcopt.errors import CampaignError, SpecError, StoreError
+from wcopt.model.base import Model
 from wcopt.model.contract import Scenario
 from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
 from wcopt.runner import SerialRunner, open_runner
@@ -187,7 +188,8 @@ class CampaignPlan:
 
     Attributes
     ----------
-    model : a model of the contract (:mod:`wcopt.model.contract`)
+    model : Model
+        A model of the contract (:class:`wcopt.model.base.Model`):
         The loaded model.
     model_path : Path
         Its file.
@@ -211,7 +213,7 @@ class CampaignPlan:
         The kernel identity (:func:`kernel_identity`).
     """
 
-    model: object
+    model: Model
     model_path: Path
     model_func: str
     families: list
@@ -373,7 +375,7 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
     if runner.parallel:     # a worker gets the family's committed rows with its task and returns its new ones
         tasks = [FamilyTask(f, tuple(ids), tuple(decoded(store.evaluations(families[f].id))))
                  for f, ids in sorted(by_family.items())]
-        solve = job.solve
+        solve: Callable[[FamilyTask], FamilyResult] = job.solve
     else:                   # here, against the store itself: every batch committed as it is simulated
         tasks = [FamilyTask(f, tuple(ids)) for f, ids in sorted(by_family.items())]
         solve = _solve_here(job, store, finish)
@@ -525,9 +527,9 @@ def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, co
     seeds = set(cfg.seeds)
     search_rows = [r for r in rows if r.seed in seeds]
     proofs = _proofs(setup, campaign, cfg)
-    out = []
+    out: list[tuple] = []
     for j in range(len(setup.model.residuals)):
-        pair = []
+        pair: list[BoundEvidence | None] = []
         for side in Side:
             results = {s.id: done[s.id] for s in setup.subs if s.residual == j and s.side == side}
             if not results:
@@ -587,7 +589,9 @@ def _proven(setup: CampaignPlan, campaign: Campaign) -> tuple:
             return tuple(ProvenBound.from_dict(d) for d in json.loads(path.read_text()))
     except (OSError, ValueError, TypeError, KeyError, AttributeError, RecursionError):
         pass
-    bounds = setup.model.prove(campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
+    prove = setup.model.prove
+    assert prove is not None     # asked only of a model that has a proof method (_proofs)
+    bounds = prove(campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps([b.to_dict() for b in bounds]))    # never through a link

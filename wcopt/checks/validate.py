@@ -178,7 +178,8 @@ class _Tally:
     def result(self) -> ResidualValidation:
         r = self.r
         return ResidualValidation(r.residual, r.unit, r.j_false, r.j_detect, r.threshold, self.n[0], self.n[1],
-                                  self.best[0][0], self.best[1][0], *self.counts,
+                                  self.best[0][0], self.best[1][0], self.counts[0], self.counts[1],
+                                  self.counts[2], self.counts[3],
                                   self.best[0][1], self.best[1][1])
 
 
