@@ -325,3 +325,27 @@ def test_a_model_that_catches_the_time_limit_in_a_worker_is_one_line(tmp_path):
     assert p.returncode == 2 and p.stdout == "" and len(lines) == 1, p.stderr
     assert "valve.py:build: failed: TimeoutError: took more than 3 s (WCOPT_MODEL_TIMEOUT) and did not stop" in lines[0]
     assert "(in joblib worker pid " in lines[0]
+
+
+# ------------------------------------------------------------------ a runner is runner(fn, items)
+
+def _negate(v):
+    return -v
+
+
+def test_a_runner_calls_fn_on_every_item_and_knows_nothing_of_campaigns():
+    """``runner(fn, items)`` in item order (or as they come); runner.py imports no model loader,
+    scenarios, search, store or orchestrator."""
+    import ast
+    from pathlib import Path
+
+    from wcopt.runner import JoblibRunner, SerialRunner
+    serial, loky = SerialRunner(), JoblibRunner(2)
+    assert not serial.parallel and loky.parallel
+    assert list(serial(_negate, [1, 2, 3])) == [-1, -2, -3]
+    assert list(loky(_negate, range(6))) == [0, -1, -2, -3, -4, -5]
+    assert sorted(loky(_negate, range(6), ordered=False)) == [-5, -4, -3, -2, -1, 0]
+    tree = ast.parse((Path(__file__).parents[1] / "wcopt" / "runner.py").read_text())
+    names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
+        {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not names & {"wcopt.model.loader", "wcopt.scenarios", "wcopt.search", "wcopt.store", "wcopt.worstcase"}

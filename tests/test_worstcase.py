@@ -504,3 +504,34 @@ def test_a_proof_cache_file_that_is_not_a_proof_is_proved_again_not_waited_on(tm
         path.write_text('["x", 1]')
     assert worstcase._proven(setup, campaign) == ()
     assert len(proved) == 2
+
+
+# ------------------------------------------------------------------ the job a runner sends to its workers
+
+def test_a_pickled_job_loads_its_model_once_and_solves_a_family_to_the_same_bits(monkeypatch):
+    """A worker's copy of the job leaves the driver's live model behind, loads it from the files it
+    carries (never expanding the campaign again), and gives the in-process result; given the rows the
+    first solve made, it simulates nothing and still gives the same result."""
+    import pickle
+
+    from wcopt import scenarios, search
+    from wcopt.search import FamilyTask, SearchJob
+    from wcopt.store import EvaluationRecord
+    from wcopt.worstcase import plan_campaign
+    tiny = DATA / "tiny.yaml"
+    campaign = load_campaign(tiny)
+    job = SearchJob.of(plan_campaign(campaign, tiny, True), campaign, True)
+    task = FamilyTask(1, tuple(s.id for s in job.subproblems if s.family == 1))
+    here = job.solve(task)
+    assert here.simulated == len(here.rows) > 0
+
+    monkeypatch.setattr(scenarios, "expand", lambda *a: pytest.fail("a worker expanded the campaign"))
+    monkeypatch.setattr(search, "_STATES", {})
+    worker = pickle.loads(pickle.dumps(job))
+    assert worker.live is None and worker == job
+    there = worker.solve(task)
+    assert there.results == here.results and [r[:4] for r in there.rows] == [r[:4] for r in here.rows]
+    assert list(search._STATES) == [job.store_hash]     # built once, kept for the next task
+    known = tuple(EvaluationRecord(fid, tuple(x), vals, seed, wall) for fid, x, vals, seed, wall in here.rows)
+    again = worker.solve(FamilyTask(1, task.subproblem_ids, known))
+    assert again.results == here.results and again.rows == () and again.simulated == 0 and again.reused > 0

@@ -189,8 +189,7 @@ class CampaignPlan:
     Attributes
     ----------
     model : Model
-        A model of the contract (:class:`wcopt.model.base.Model`):
-        The loaded model.
+        The loaded model (the contract: :class:`wcopt.model.base.Model`).
     model_path : Path
         Its file.
     model_func : str
