@@ -106,6 +106,7 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
     Returns
     -------
     ThresholdSet
+        The thresholds of the finished run, as ``wcopt run`` synthesized them.
 
     Raises
     ------

@@ -299,7 +299,7 @@ def validate(out_dir, epsilon: float = 1e-3, beta: float = 1e-6, seed: int = 1,
         Seed of the draws (points and noise seeds), >= 0.
     progress : callable
         One-line progress messages.
-    workers, backend, scheduler
+    workers, backend, scheduler : int, str or None, str or None
         Where batches run, as for ``wcopt run`` (:func:`wcopt.runner.open_runner`);
         the result does not depend on them.
     campaign : path, optional
