@@ -530,8 +530,9 @@ def test_a_pickled_job_loads_its_model_once_and_solves_a_family_to_the_same_bits
     worker = pickle.loads(pickle.dumps(job))
     assert worker.live is None and worker == job
     there = worker.solve(task)
-    assert there.results == here.results and [r[:4] for r in there.rows] == [r[:4] for r in here.rows]
+    strip = lambda rows: [(r.family_id, r.x, r.values, r.seed) for r in rows]     # all but the wall time
+    assert there.results == here.results and strip(there.rows) == strip(here.rows)
     assert list(search._STATES) == [job.store_hash]     # built once, kept for the next task
-    known = tuple(EvaluationRecord(fid, tuple(x), vals, seed, wall) for fid, x, vals, seed, wall in here.rows)
+    known = tuple(EvaluationRecord(r.family_id, r.x, r.values, r.seed, r.wall_time_s) for r in here.rows)
     again = worker.solve(FamilyTask(1, task.subproblem_ids, known))
     assert again.results == here.results and again.rows == () and again.simulated == 0 and again.reused > 0

@@ -22,7 +22,7 @@ import numpy as np
 
 from wcopt.errors import SimulationError
 from wcopt.scenarios import Side
-from wcopt.search import Evaluation, SearchJob, decoded, simulate_draws, worst_of
+from wcopt.search import NewRow, SearchJob, decoded, simulate_draws, worst_of
 
 __all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
 
@@ -130,7 +130,6 @@ def confirm(store, setup, job: SearchJob, runner, progress=lambda message: None,
             f, x, s = batch[int(np.flatnonzero(res.diverged)[0])]
             raise SimulationError(f"confirmation: simulation diverged in family {setup.families[f].id} at "
                                   f"{dict(zip([v[0] for v in setup.families[f].variables], x))}, seed {s}")
-        store.record_many([(setup.families[f].id, [float(v) for v in x], Evaluation.of(res, k), s, 0.0)
-                           for k, (f, x, s) in enumerate(batch)])
+        store.record_many([NewRow.of(setup.families[f].id, x, res, k, s) for k, (f, x, s) in enumerate(batch)])
         progress(f"confirmed {min((i + 1) * _BATCH, len(draws))}/{len(draws)}")
     return Confirmation(len(points), len(seeds), len(draws))

@@ -33,7 +33,7 @@ from wcopt.optimize import OptimizeResult, minimize
 from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
-__all__ = ["Evaluation", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
+__all__ = ["Evaluation", "NewRow", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
            "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "settings",
            "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
 
@@ -84,6 +84,40 @@ class Evaluation:
         return cls(tuple(float(v) for v in d["sup"]), tuple(float(v) for v in d["sup_t"]),
                    tuple(float(v) for v in d["wmin"]), tuple(float(v) for v in d["wmin_t"]),
                    int(d.get("stall", 0)))
+
+
+@dataclass(frozen=True, slots=True)
+class NewRow:
+    """One new evaluation for the store: the row a search, a confirmation or a validation adds.
+
+    :meth:`wcopt.store.EvaluationStore.record_many` takes these (its
+    :class:`~wcopt.store.EvaluationRecord` is the same row read back, with
+    its ``row_id``).
+
+    Attributes
+    ----------
+    family_id : str
+        The family the point belongs to.
+    x : tuple of float
+        The point, in the family's variables (their units).
+    values : Evaluation
+        What the simulation gave.
+    seed : int
+        The noise seed of the simulation.
+    wall_time_s : float
+        Wall time of its simulation [s] (0 where not measured).
+    """
+
+    family_id: str
+    x: tuple
+    values: Evaluation
+    seed: int
+    wall_time_s: float = 0.0
+
+    @classmethod
+    def of(cls, family_id: str, x, res, k: int, seed: int, wall_time_s: float = 0.0) -> "NewRow":
+        """Scenario ``k`` of a :class:`~wcopt.model.contract.BatchOutput`, simulated at ``x`` under ``seed``."""
+        return cls(family_id, tuple(float(v) for v in x), Evaluation.of(res, k), int(seed), wall_time_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -342,10 +376,9 @@ class Evaluator:
             b = int(np.flatnonzero(res.diverged)[0])
             raise SimulationError(f"subproblem {sub.id}: simulation diverged at "
                                   f"{Scenario(tuple(sorted(params[b].items())), todo[b][1], 0.0, ()).describe()}")
-        rows = []
-        for k, (i, seed) in enumerate(todo):
-            found[i, seed] = vals = Evaluation.of(res, k)
-            rows.append((fam.id, [float(v) for v in X[i]], vals, seed, wall))
+        rows = [NewRow.of(fam.id, X[i], res, k, seed, wall) for k, (i, seed) in enumerate(todo)]
+        for row, (i, seed) in zip(rows, todo):
+            found[i, seed] = row.values
         self.sink(rows)
         self.n_sim += len(todo)
 
@@ -608,7 +641,7 @@ class SearchJob:
 
         def sink(new) -> None:
             for r in new:
-                mem[(r[0], tuple(r[1]), int(r[3]))] = r[2]
+                mem[(r.family_id, r.x, r.seed)] = r.values
             rows.extend(new)
 
         results, ev = solve_family(self, task.family, task.subproblem_ids,

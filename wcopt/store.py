@@ -56,7 +56,7 @@ from wcopt.files.codec import _decode_point, _decode_tree, _dumps, _encode_point
 from wcopt.errors import DiskError, SpecError, StoreError
 from wcopt.files.outdir import acquire_lock, check_output
 from wcopt.files.untrusted import printable
-from wcopt.search import SubproblemResult
+from wcopt.search import NewRow, SubproblemResult
 
 __all__ = ["SCHEMA_VERSION", "StoreHeader", "EvaluationRecord", "EvaluationStore",
            "encode_float", "decode_float", "point_key"]   # the codec, re-exported
@@ -847,10 +847,10 @@ class EvaluationStore:
         Parameters
         ----------
         rows : iterable
-            Each row is a mapping with the parameter names of
-            :meth:`record` (``extra`` optional), a tuple in its argument
-            order, or an :class:`EvaluationRecord` (its ``row_id`` is
-            ignored).
+            Each row is a :class:`wcopt.search.NewRow`, an
+            :class:`EvaluationRecord` (its ``row_id`` is ignored), a mapping
+            with the parameter names of :meth:`record` (``extra`` optional)
+            or a tuple in its argument order.
 
         Raises
         ------
@@ -862,9 +862,9 @@ class EvaluationStore:
         encoded = []
         for i, row in enumerate(rows):
             try:
-                if isinstance(row, EvaluationRecord):
+                if isinstance(row, (EvaluationRecord, NewRow)):
                     encoded.append(_encode_row(row.family_id, row.x, row.values, row.seed,
-                                               row.wall_time_s, row.extra))
+                                               row.wall_time_s, getattr(row, "extra", None)))
                 elif isinstance(row, Mapping):
                     encoded.append(_encode_row(**row))
                 else:

@@ -250,7 +250,7 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
     """Tally one simulated batch of draws; (scenarios crossing J_th, rows committed)."""
     from wcopt.errors import SimulationError
     from wcopt.scenarios import Side
-    from wcopt.search import Evaluation
+    from wcopt.search import NewRow
     from wcopt.thresholds import Witness
     fams = setup.families
     crossings, rows = 0, []
@@ -277,7 +277,7 @@ def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
                 exceeds |= bool(v < tally.r.j_detect)
         crossings += int(crossed)
         if exceeds and store.lookup(fam.id, x, seed) is None:    # a following `wcopt run` takes it in
-            rows.append((fam.id, [float(v) for v in x], Evaluation.of(res, k), seed, 0.0))
+            rows.append(NewRow.of(fam.id, x, res, k, seed))
     store.record_many(rows)
     return crossings, len(rows)
 
