@@ -161,11 +161,11 @@ def test_run_worstcase_equals_the_api_and_writes_a_store(tiny_result, tiny_store
     assert search["subproblems"] == 28 and search["families"] == 4 and search["backend"] == "serial"
     assert search["simulated_this_run"] == search["simulations"] > 0
     subs = read_subproblems(out / "subproblems.json").entries
-    assert len(subs) == 28 and all(s["nfev"] <= 45 for s in subs)
+    assert len(subs) == 28 and all(s.nfev <= 45 for s in subs)
     # J^f and J^d are the extremes over every subproblem of their side
     for r in ts.residuals:
-        false = [s["value"] for s in subs if s["residual"] == r.residual and s["side"] == "false"]
-        detect = [s["value"] for s in subs if s["residual"] == r.residual and s["side"] == "detect"]
+        false = [s.value for s in subs if s.residual == r.residual and s.side == "false"]
+        detect = [s.value for s in subs if s.residual == r.residual and s.side == "detect"]
         assert r.j_false >= max(false)
         assert r.j_detect <= min(detect, default=math.inf)
 

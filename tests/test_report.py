@@ -172,7 +172,7 @@ def test_family_isolation_table(which, nl_out, lin_out):
     html = (out / "report.html").read_text(encoding="utf-8")
     rows = _family_rows(html)
     sp = read_subproblems(out / "subproblems.json").entries
-    families = list(dict.fromkeys(s["family"] for s in sp))
+    families = list(dict.fromkeys(s.family for s in sp))
     expected = _expected_faults(DATA / campaign)
     assert list(rows) == families and set(families) == set(expected)
     assert sum("fault-free" in f for f in families) == 1 and len(families) == n_families
@@ -377,7 +377,7 @@ def test_an_untied_subproblems_list_of_an_older_wcopt_is_not_shown(lin_out, tmp_
     out = tmp_path / "run"
     shutil.copytree(lin_out, out)
     entries = read_subproblems(out / "subproblems.json").entries
-    (out / "subproblems.json").write_text(json.dumps(entries))
+    (out / "subproblems.json").write_text(json.dumps([e.to_dict() for e in entries]))
     html = write_report_html(out, DATA / "tiny.yaml").read_text(encoding="utf-8")
     assert "without the run&#x27;s store hash" in html or "without the run's store hash" in html
 

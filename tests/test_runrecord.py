@@ -153,7 +153,7 @@ def _tied_folder(tmp_path, hashes: dict):
     if "run.json" in hashes:
         write_record(out, DATA / "tiny.yaml", False, hashes["run.json"])
     if "subproblems.json" in hashes:
-        (out / "subproblems.json").write_text(subproblems_text(hashes["subproblems.json"], [{"id": "a"}]))
+        (out / "subproblems.json").write_text(subproblems_text(hashes["subproblems.json"], [{"id": "a/r1:false", "family": "a", "residual": "r1", "side": "false"}]))
     if "thresholds.yaml" in hashes:
         (out / "thresholds.yaml").write_text(yaml.safe_dump({"provenance": {"store_hash": hashes["thresholds.yaml"]}}))
     return out
@@ -188,9 +188,35 @@ def test_a_malformed_subproblems_file_is_one_line_naming_the_field(tmp_path, tex
 
 def test_an_older_untied_list_reads_without_a_hash(tmp_path):
     from wcopt.runrecord import read_subproblems
-    (tmp_path / "subproblems.json").write_text('[{"id": "a"}]')
+    (tmp_path / "subproblems.json").write_text('[{"id": "a/r1:false", "family": "a", "residual": "r1", "side": "false"}]')
     sub = read_subproblems(tmp_path / "subproblems.json")
-    assert sub.store_hash is None and sub.entries == [{"id": "a"}]
+    assert sub.store_hash is None and [(e.id, e.side) for e in sub.entries] == [("a/r1:false", "false")]
+
+
+@pytest.mark.parametrize("entry, field", [('{"side": "sideways"}', "side"), ('{"side": "false", "runs": 3}', "runs"),
+                                          ('{"side": "detect", "history": [1, 2]}', "history")])
+def test_a_malformed_subproblem_entry_is_one_line_naming_it_and_its_field(tmp_path, entry, field):
+    from wcopt.runrecord import read_subproblems
+    (tmp_path / "subproblems.json").write_text(f"[{entry}]")
+    with pytest.raises(SpecError, match=rf"subproblems.json: subproblems\[0\]: {field}:"):
+        read_subproblems(tmp_path / "subproblems.json")
+
+
+def test_a_subproblem_entry_round_trips_to_the_json_wcopt_has_always_written():
+    """Key for key and in order: subproblems.json does not change with the typed entry."""
+    import math
+    from wcopt.files.runrecord import RestartEntry, SubproblemEntry
+    from wcopt.scenarios import Side
+    keys = ["id", "family", "residual", "side", "value", "nfev", "method", "seed", "witness", "window_s",
+            "description", "history", "converged", "spread", "runs"]
+    unfinished = SubproblemEntry("f/r1:false", "f", "r1", Side.FALSE, value=math.nan).to_dict()
+    assert list(unfinished) == keys and unfinished["history"] == [] and unfinished["runs"] == []
+    done = SubproblemEntry("f/r1:detect", "f", "r1", Side.DETECT, 0.5, 12, "direct-l", 3, {"ka": 1.0}, (1.0, 2.0),
+                           "ka = 1", ((1, 0.7), (12, 0.5)), True, 0.0, (RestartEntry(3, "direct-l", 0.5, 12, ((12, 0.5),)),))
+    d = done.to_dict()
+    assert d["side"] == "detect" and d["window_s"] == [1.0, 2.0] and d["history"] == [[1, 0.7], [12, 0.5]]
+    assert list(d["runs"][0]) == ["seed", "method", "value", "nfev", "history"]
+    assert SubproblemEntry.from_dict(d) == done
 
 
 def test_a_thresholds_file_is_tied_by_the_hashes_its_provenance_records(tmp_path):

@@ -350,7 +350,7 @@ def _make_reference(tmp_path_factory, campaign: Path, args) -> Reference:
     st = _store_state(out)
     assert st.rows and not st.duplicates, "the reference store itself is wrong"
     return Reference(campaign, tuple(args), out, _thresholds_view(_load_yaml((out / "thresholds.yaml").read_text())),
-                     st, _canon(read_subproblems(out / "subproblems.json").entries),
+                     st, _canon([e.to_dict() for e in read_subproblems(out / "subproblems.json").entries]),
                      _report_view((out / "report.md").read_text()))
 
 
@@ -378,7 +378,7 @@ def _assert_matches_reference(out: Path, ref: Reference, committed: dict | None 
             assert g is not None and g.get(key) == r[key], (f"thresholds.yaml {name}.{key}: {g and g.get(key)!r} "
                                                             f"!= reference {r[key]!r}")
     assert got == ref.thresholds, "thresholds.yaml differs from the reference outside the residuals"
-    assert _canon(read_subproblems(out / "subproblems.json").entries) == ref.subproblems
+    assert _canon([e.to_dict() for e in read_subproblems(out / "subproblems.json").entries]) == ref.subproblems
     assert _report_view((out / "report.md").read_text()) == ref.report
 
 

@@ -144,11 +144,11 @@ def test_provenance_and_subproblems_json(uninterrupted):
     subs = read_subproblems(out / "subproblems.json").entries
     assert len(subs) == ts.provenance["search"]["subproblems"]
     for s in subs:
-        assert s["witness"] is not None and len(s["window_s"]) == 2, s["id"]
-        if s["family"].endswith("/fault-free"):
-            assert all(np.isnan(s["window_s"])), s["id"]
+        assert s.witness is not None and len(s.window_s) == 2, s.id
+        if s.family.endswith("/fault-free"):
+            assert all(np.isnan(s.window_s)), s.id
         else:
-            assert s["window_s"] == [s["witness"]["fault_onset_s"] + 0.5, s["witness"]["fault_onset_s"] + 3.5]
+            assert list(s.window_s) == [s.witness["fault_onset_s"] + 0.5, s.witness["fault_onset_s"] + 3.5]
 
 
 def test_global_search_beats_its_own_first_point(uninterrupted):
@@ -352,7 +352,7 @@ def test_report_rebuilds_thresholds_from_the_store_alone(uninterrupted, tmp_path
     assert "rebuilt_from_store" in ts.provenance                      # marked, and the search figures are
     assert ts.provenance["search"] == ts_ref.provenance["search"]     # those of the run that made the store
     new_subs = read_subproblems(out / "subproblems.json").entries
-    assert [(s["id"], s["value"]) for s in new_subs] == [(s["id"], s["value"]) for s in ref_subs]
+    assert [(s.id, s.value) for s in new_subs] == [(s.id, s.value) for s in ref_subs]
     assert (out / "report.html").is_file()
     n_rows = EvaluationStore.open(out / "store.sqlite", None, read_only=True).count()
     assert n_rows == ts_ref.provenance["search"]["simulations"]     # nothing was simulated
@@ -416,7 +416,7 @@ def test_linear_campaign_runs_through_the_engine(linear_run):
     with EvaluationStore.open(out / "store.sqlite", None, read_only=True) as st:
         assert len(st.done()) == 122 and st.count() == search["simulations"] > 0
     subs = read_subproblems(out / "subproblems.json").entries
-    assert len(subs) == 122 and all(s["witness"] is not None for s in subs)
+    assert len(subs) == 122 and all(s.witness is not None for s in subs)
     assert all(r.j_false < r.threshold <= r.j_detect for r in ts.residuals)
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "identical" in html and "DIFFERENT" not in html and "isolation wrong" not in html

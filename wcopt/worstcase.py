@@ -51,7 +51,7 @@ from wcopt.model.base import Model
 from wcopt.model.contract import Scenario
 from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
 from wcopt.runner import SerialRunner, open_runner
-from wcopt.scenarios import Family, Side, Subproblem, expand
+from wcopt.scenarios import Side, Subproblem, expand
 from wcopt.budget import check_run, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
@@ -61,7 +61,7 @@ from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, Subpr
 from wcopt.spec import Campaign, campaign_hash, locate_error
 from wcopt.files.outdir import prepare
 from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
-                        store_hash, subproblems_text, write_record)
+                        store_hash, RestartEntry, SubproblemEntry, subproblems_text, write_record)
 from wcopt.store import EvaluationStore
 from wcopt.thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
@@ -412,22 +412,24 @@ def _solve_here(job: SearchJob, store, on_done) -> Callable[[FamilyTask], Family
 
 def _write_subproblems(path: Path, store, setup: CampaignPlan) -> None:
     """Per-subproblem results: best value, evaluations, method, convergence history, witness point."""
-    summary = []
     done = store.done()
-    for sub in setup.subs:
-        res = done.get(sub.id)
-        fam = setup.families[sub.family]
-        point = fam.parameters(res.x) if res else None
-        summary.append({"id": sub.id, "family": fam.id, "residual": setup.model.residuals[sub.residual],
-                        "side": Side(sub.side).value, "value": res.value if res else math.nan, "nfev": res and res.nfev,
-                        "method": res and res.method, "seed": res and res.seed, "witness": point,
-                        "window_s": list(fam.window(point)) if res else None,
-                        "description": fam.describe(res.x) if res else None,
-                        "history": [list(h) for h in res.history] if res else [],
-                        "converged": res.converged if res else None, "spread": res.spread if res else None,
-                        "runs": [{"seed": r.seed, "method": r.method, "value": abs(r.fun), "nfev": r.nfev,
-                                  "history": [list(h) for h in r.history]} for r in res.runs] if res else []})
-    write_text_atomic(path, subproblems_text(setup.store_hash, summary))
+    write_text_atomic(path, subproblems_text(setup.store_hash, [_entry(sub, done.get(sub.id), setup)
+                                                                for sub in setup.subs]))
+
+
+def _entry(sub: Subproblem, res: SubproblemResult | None, setup: CampaignPlan) -> SubproblemEntry:
+    """What subproblems.json keeps of one subproblem (``res`` None: not finished)."""
+    fam = setup.families[sub.family]
+    head = (sub.id, fam.id, setup.model.residuals[sub.residual], Side(sub.side))
+    if res is None:
+        return SubproblemEntry(*head, value=math.nan)
+    point = fam.parameters(res.x)
+    runs = tuple(RestartEntry(r.seed, r.method, abs(r.fun), r.nfev, tuple(tuple(h) for h in r.history))
+                 for r in res.runs)
+    return SubproblemEntry(*head, value=res.value, nfev=res.nfev, method=res.method, seed=res.seed, witness=point,
+                           window_s=tuple(fam.window(point)), description=fam.describe(res.x),
+                           history=tuple(tuple(h) for h in res.history), converged=res.converged,
+                           spread=res.spread, runs=runs)
 
 
 def _final_bounds(rows, setup: CampaignPlan, campaign: Campaign) -> tuple[list, list]:

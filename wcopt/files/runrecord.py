@@ -33,10 +33,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wcopt.errors import SpecError, StoreError
+from wcopt.scenarios import Side
 
 __all__ = ["RUN_FILE", "SUBPROBLEMS_FILE", "RunRecord", "Subproblems", "read_record", "write_record",
            "record_provenance", "recorded_search", "remember_campaign", "ran_here", "campaign_of",
-           "store_hash", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied", "check_in_folder"]
+           "store_hash", "SubproblemEntry", "RestartEntry", "entries_of", "subproblems_text", "read_subproblems", "tied_hashes", "check_tied", "check_in_folder"]
 
 #: In a run's output folder: the campaign file and the quick flag of the run (JSON).
 RUN_FILE = "run.json"
@@ -294,6 +295,134 @@ def campaign_of(out_dir, named=None) -> tuple[Path, bool]:
 # --------------------------------------------------------------------------- files tied by the store hash
 
 @dataclass(frozen=True, slots=True)
+class RestartEntry:
+    """One seeded restart of a subproblem, as ``subproblems.json`` keeps it.
+
+    Attributes
+    ----------
+    seed : int or None
+        The restart's seed.
+    method : str or None
+        Its optimizer.
+    value : float or None
+        Its best |objective| (the bound candidate, residual unit).
+    nfev : int or None
+        Its evaluations.
+    history : tuple of (int, float)
+        ``(nfev, best so far)``.
+    """
+
+    seed: int | None = None
+    method: str | None = None
+    value: float | None = None
+    nfev: int | None = None
+    history: tuple = ()
+
+    def to_dict(self) -> dict:
+        """The JSON form (the keys ``subproblems.json`` has always had)."""
+        return {"seed": self.seed, "method": self.method, "value": self.value, "nfev": self.nfev,
+                "history": [list(h) for h in self.history]}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "RestartEntry":
+        """Read a restart back (keys that an older file lacks are None)."""
+        return cls(d.get("seed"), d.get("method"), d.get("value"), d.get("nfev"), _history(d.get("history")))
+
+
+@dataclass(frozen=True, slots=True)
+class SubproblemEntry:
+    """One subproblem's result, as ``subproblems.json`` keeps it (unfinished: its fields None).
+
+    Attributes
+    ----------
+    id : str
+        The subproblem (``family/residual:side``).
+    family : str
+        Its family.
+    residual : str
+        Its residual.
+    side : Side
+        J^f (``false``) or J^d (``detect``).
+    value : float or None
+        Its bound candidate (residual unit; nan while unfinished).
+    nfev, method, seed : int, str, int or None
+        Of its best restart.
+    witness : mapping of str to float or None
+        The kernel parameters of its best point.
+    window_s : tuple of float or None
+        Its detection window [s] (older files: None).
+    description : str or None
+        The best point in words.
+    history : tuple of (int, float)
+        ``(nfev, best so far)`` of the best restart.
+    converged : bool or None
+        Whether its restarts agree.
+    spread : float or None
+        Their relative spread.
+    runs : tuple of RestartEntry
+        Every restart.
+    """
+
+    id: str
+    family: str
+    residual: str
+    side: Side
+    value: float | None = None
+    nfev: int | None = None
+    method: str | None = None
+    seed: int | None = None
+    witness: Mapping | None = None
+    window_s: tuple | None = None
+    description: str | None = None
+    history: tuple = ()
+    converged: bool | None = None
+    spread: float | None = None
+    runs: tuple = ()
+
+    def to_dict(self) -> dict:
+        """The JSON form, key for key what ``subproblems.json`` has always held."""
+        return {"id": self.id, "family": self.family, "residual": self.residual, "side": self.side.value,
+                "value": self.value, "nfev": self.nfev, "method": self.method, "seed": self.seed,
+                "witness": self.witness, "window_s": None if self.window_s is None else list(self.window_s),
+                "description": self.description, "history": [list(h) for h in self.history],
+                "converged": self.converged, "spread": self.spread, "runs": [r.to_dict() for r in self.runs]}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "SubproblemEntry":
+        """Read an entry back: SpecError naming the field if its side is not one (older files lack some keys)."""
+        try:
+            side = Side(d.get("side"))
+        except ValueError:
+            raise SpecError(f"side: {d.get('side')!r} is not false or detect") from None
+        window = d.get("window_s")
+        runs = d.get("runs") or ()
+        if not isinstance(runs, (list, tuple)) or not all(isinstance(r, Mapping) for r in runs):
+            raise SpecError("runs: not a list of restarts")
+        return cls(str(d.get("id", "")), str(d.get("family", "")), str(d.get("residual", "")), side, d.get("value"),
+                   d.get("nfev"), d.get("method"), d.get("seed"), d.get("witness"),
+                   None if window is None else tuple(window), d.get("description"), _history(d.get("history")),
+                   d.get("converged"), d.get("spread"), tuple(RestartEntry.from_dict(r) for r in runs))
+
+    def restarts(self) -> tuple:
+        """Every restart (an older file: the best one only, from the entry's own fields)."""
+        return self.runs or (RestartEntry(self.seed, self.method, self.value, self.nfev, self.history),)
+
+
+def _history(h) -> tuple:
+    """A convergence history as ``((nfev, best), ...)``; SpecError if it is not a list of pairs."""
+    if h is None:
+        return ()
+    if not isinstance(h, (list, tuple)) or not all(isinstance(p, (list, tuple)) and len(p) == 2 for p in h):
+        raise SpecError("history: not a list of (nfev, value) pairs")
+    return tuple(tuple(p) for p in h)
+
+
+def entries_of(subproblems) -> list:
+    """:class:`SubproblemEntry` objects from entries or their JSON dicts (as ``subproblems.json`` holds them)."""
+    return [s if isinstance(s, SubproblemEntry) else SubproblemEntry.from_dict(s) for s in subproblems]
+
+
+@dataclass(frozen=True, slots=True)
 class Subproblems:
     """What ``subproblems.json`` holds.
 
@@ -302,9 +431,8 @@ class Subproblems:
     store_hash : str or None
         The store hash of the run that wrote it (None: a list written by a
         wcopt before the files were tied, which cannot be checked).
-    entries : list of dict
-        One entry per subproblem (``id``, ``family``, ``residual``,
-        ``side``, ``value``, ``witness``, ``history``, ...).
+    entries : list of SubproblemEntry
+        One entry per subproblem.
     """
 
     store_hash: str | None
@@ -318,7 +446,7 @@ def subproblems_text(store_hash: str, entries: list) -> str:
     ----------
     store_hash : str
         The run's store hash.
-    entries : list of dict
+    entries : list of SubproblemEntry
         One entry per subproblem.
 
     Returns
@@ -326,7 +454,8 @@ def subproblems_text(store_hash: str, entries: list) -> str:
     str
         JSON (NaN allowed, as the values of unfinished subproblems are).
     """
-    return json.dumps({"kind": _SUBPROBLEMS_KIND, "store_hash": store_hash, "subproblems": entries},
+    return json.dumps({"kind": _SUBPROBLEMS_KIND, "store_hash": store_hash,
+                       "subproblems": [e.to_dict() for e in entries_of(entries)]},
                       indent=1, allow_nan=True)
 
 
@@ -363,7 +492,13 @@ def read_subproblems(path) -> Subproblems:
         raise SpecError(f"{path}: kind: not a {SUBPROBLEMS_FILE} of wcopt")
     if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
         raise SpecError(f"{path}: subproblems: not a list of subproblem entries")
-    return Subproblems(hash_, entries)
+    typed = []
+    for i, e in enumerate(entries):
+        try:
+            typed.append(SubproblemEntry.from_dict(e))
+        except (SpecError, TypeError, ValueError) as exc:
+            raise SpecError(f"{path}: subproblems[{i}]: {exc}") from None
+    return Subproblems(hash_, typed)
 
 
 def _store_hash_of_store(out_dir: Path) -> str | None:

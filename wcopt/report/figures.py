@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from wcopt.report.replay import WitnessTrace
+from wcopt.files.runrecord import SubproblemEntry, entries_of
 from wcopt.scenarios import Side
 from wcopt.thresholds import ThresholdSet
 
@@ -147,16 +148,15 @@ _PANEL_SUBPROBLEMS = 3
 
 def _defining(subproblems: list, residual: str, side: Side) -> list:
     """The subproblems of one residual and bound, the one that defines it first (largest J^f, smallest J^d)."""
-    subs = [s for s in subproblems if s.get("residual") == residual and s.get("side") == side
-            and s.get("value") is not None and math.isfinite(abs(float(s["value"])))]
-    subs.sort(key=lambda s: (-float(s["value"]) if side == Side.FALSE else float(s["value"]), s.get("id", "")))
+    subs = [s for s in entries_of(subproblems) if s.residual == residual and s.side == side
+            and s.value is not None and math.isfinite(abs(float(s.value)))]
+    subs.sort(key=lambda s: (-float(s.value) if side == Side.FALSE else float(s.value), s.id))
     return subs[:_PANEL_SUBPROBLEMS]
 
 
-def _restarts(s: dict) -> list:
+def _restarts(s: SubproblemEntry) -> list:
     """(label, history) of each restart of a subproblem entry (older files: the best restart only)."""
-    runs = s.get("runs") or [{"seed": s.get("seed"), "method": s.get("method"), "history": s.get("history") or []}]
-    return [(f"{r.get('method')} #{r.get('seed')}", r.get("history") or []) for r in runs]
+    return [(f"{r.method} #{r.seed}", list(r.history)) for r in s.restarts()]
 
 
 def convergence_figure(subproblems: list, residuals):

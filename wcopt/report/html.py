@@ -106,7 +106,7 @@ def _read_subproblems(path: Path) -> tuple[list | None, str | None]:
 
     Returns
     -------
-    subproblems : list of dict or None
+    subproblems : list of SubproblemEntry or None
         None when the file is missing, unreadable, or an untied list of an
         older wcopt (which cannot be shown to be this run's).
     error : str or None
@@ -246,8 +246,8 @@ def _convergence_html(ts: ThresholdSet, out: Path, subproblems, sp_error, notes:
         notes.append("no subproblems.json: convergence skipped")
         return parts + ['<p class="note">No <code>subproblems.json</code> in this folder: no convergence plot.</p>']
     names = [r.residual for r in ts.residuals]
-    nfev = sum(sum(int(r.get("nfev") or 0) for r in (s.get("runs") or [s])) for s in subproblems)
-    methods = sorted({str(r.get("method")) for s in subproblems for r in (s.get("runs") or [s])})
+    nfev = sum(int(r.nfev or 0) for s in subproblems for r in s.restarts())
+    methods = sorted({str(r.method) for s in subproblems for r in s.restarts()})
     return parts + [_img(plot_convergence(subproblems, names, out / "convergence.png"),
                          "per residual: the subproblems that define its bounds, and their restarts"),
                     f"<p>{len(subproblems)} subproblems, {nfev} evaluations over all restarts, "

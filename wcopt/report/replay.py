@@ -17,6 +17,7 @@ import numpy as np
 
 from wcopt.errors import SpecError
 from wcopt.model.base import Model
+from wcopt.files.runrecord import entries_of
 from wcopt.scenarios import Side
 from wcopt.thresholds import ThresholdSet, Witness
 
@@ -257,7 +258,7 @@ def _side_entries(subs: list, names) -> np.ndarray:
 
     Parameters
     ----------
-    subs : list of dict
+    subs : list of SubproblemEntry
         The family's entries of ``subproblems.json``.
     names : sequence of str
         Residuals in bank order.
@@ -268,7 +269,7 @@ def _side_entries(subs: list, names) -> np.ndarray:
     """
     entries = np.full(len(names), -1, dtype=int)
     for s in subs:
-        entries[list(names).index(s["residual"])] = 1 if s["side"] == Side.DETECT else 0
+        entries[list(names).index(s.residual)] = 1 if s.side is Side.DETECT else 0
     return entries
 
 
@@ -409,8 +410,8 @@ def _family_batch(ts: ThresholdSet, subproblems: list, names: list, S: np.ndarra
     ref = ts.residuals[0].witness_false.scenario    # one horizon per campaign
     seeds = tuple(ts.provenance.get("search", {}).get("noise_seeds") or (ref.seed,))
     by_family: dict[str, list] = {}
-    for s in subproblems:
-        by_family.setdefault(s["family"], []).append(s)
+    for s in entries_of(subproblems):
+        by_family.setdefault(s.family, []).append(s)
     scenarios: list = []
     families = []
     for fid, subs in by_family.items():
@@ -458,7 +459,7 @@ def _family_points(ts: ThresholdSet, family: str, subs: list, seeds: tuple) -> t
         so they may be none of the subproblems' optima).
     family : str
         Family id.
-    subs : list of dict
+    subs : list of SubproblemEntry
         The family's entries of ``subproblems.json``.
     seeds : tuple of int
         The search's noise seeds: a subproblem's value is the worst over them.
@@ -474,12 +475,12 @@ def _family_points(ts: ThresholdSet, family: str, subs: list, seeds: tuple) -> t
     points: dict[tuple, tuple] = {}
     owners: list = []
     for s in subs:
-        if s.get("witness") is not None and s.get("window_s") is not None:   # older files lack window_s
-            params = tuple(sorted((k, float(v)) for k, v in s["witness"].items()))
+        if s.witness is not None and s.window_s is not None:   # older files lack window_s
+            params = tuple(sorted((k, float(v)) for k, v in s.witness.items()))
             keys = [(params, int(seed)) for seed in seeds]
             for key in keys:
-                points.setdefault(key, tuple(float(w) for w in s["window_s"]))
-            owners.append((s["residual"], s["side"], s["value"], f"{s['residual']}:{s['side']}", keys))
+                points.setdefault(key, tuple(float(w) for w in s.window_s))
+            owners.append((s.residual, s.side, s.value, f"{s.residual}:{s.side.value}", keys))
     for name, side, w in _witnesses(ts):
         if w.family == family:
             key = (tuple(sorted((k, float(v)) for k, v in w.scenario.parameters)), int(w.scenario.seed))
