@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from wcopt.evidence import BoundEvidence, Convergence, NoiseCoverage, convergence
+from wcopt.evidence import BoundEvidence, BoundValidation, Convergence, NoiseCoverage, convergence
 from wcopt.scenarios import Family, Subproblem
 from wcopt.search import Run, Settings, SubproblemResult, Worst, restart_plan, solve, spread
 
@@ -50,8 +50,11 @@ def test_detect_side_is_the_mirror_image():
 
 def test_evidence_round_trips_and_keeps_strict_booleans():
     ev = BoundEvidence(Convergence(3, 100, "a", 2, None, 0.02, True, ""),
-                       NoiseCoverage(2, 0.01, 1e-3, 688, 5, 0.5, "words"), 0.7, "proof", {"scenarios": 3})
+                       NoiseCoverage(2, 0.01, 1e-3, 688, 5, 0.5, "words"), 0.7, "proof",
+                       BoundValidation(0.01, 0.99, 7, 3, 0.25, 0, 1))
     assert BoundEvidence.from_dict(ev.to_dict()) == ev
+    assert list(ev.to_dict()["validation"]) == ["epsilon", "beta", "seed", "scenarios", "worst", "beyond_bound",
+                                                "beyond_threshold"]       # the keys thresholds.yaml has held
     assert ev.bracket(0.5) == (0.5, 0.7, pytest.approx(0.2 / 0.7))
     d = ev.to_dict()
     d["convergence"]["converged"] = "false"

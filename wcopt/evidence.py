@@ -26,7 +26,7 @@ from typing import Optional
 from wcopt.scenarios import Side
 
 __all__ = ["optional_float", "Convergence", "NoiseCoverage", "BoundEvidence", "convergence", "noise_coverage",
-           "with_validation"]
+           "with_validation", "BoundValidation"]
 
 
 def optional_float(x) -> float | None:
@@ -140,16 +140,15 @@ class BoundEvidence:
         A bound proven for the whole campaign (J^f: from above; J^d: from below), or None.
     proof : str
         What the proof covers and how it was made, or why there is none.
-    validation : dict or None
-        ``wcopt validate``'s figures for this bound: ``scenarios``, ``worst``, ``beyond_bound``,
-        ``beyond_threshold``, ``epsilon``, ``beta``, ``statement``.
+    validation : BoundValidation or None
+        ``wcopt validate``'s figures for this bound, once it has run.
     """
 
     convergence: Convergence
     noise: NoiseCoverage
     proven: Optional[float] = None
     proof: str = "not proven: no proof for this model"
-    validation: Optional[dict] = None
+    validation: Optional["BoundValidation"] = None
 
     def bracket(self, found: float) -> tuple[float, float, float] | None:
         """``(found, proven, relative width)``, or None without a proof."""
@@ -161,7 +160,8 @@ class BoundEvidence:
     def to_dict(self) -> dict:
         """YAML-safe form."""
         return {"convergence": self.convergence.to_dict(), "noise": self.noise.to_dict(),
-                "proven": optional_float(self.proven), "proof": self.proof, "validation": self.validation}
+                "proven": optional_float(self.proven), "proof": self.proof,
+                "validation": None if self.validation is None else self.validation.to_dict()}
 
     @classmethod
     def from_dict(cls, d) -> "BoundEvidence":
@@ -169,7 +169,7 @@ class BoundEvidence:
         v = d.get("validation")
         return cls(Convergence.from_dict(d["convergence"]), NoiseCoverage.from_dict(d["noise"]),
                    None if d.get("proven") is None else float(d["proven"]), str(d.get("proof", "")),
-                   dict(v) if v is not None else None)
+                   BoundValidation.from_dict(v) if v is not None else None)
 
 
 def convergence(results: dict, side: Side) -> Convergence:
@@ -223,6 +223,48 @@ def noise_coverage(noise, points: int, search_value: float, side: Side) -> Noise
     return NoiseCoverage(noise.realizations, cov.p, cov.beta, n, points, optional_float(search_value), statement)
 
 
-def with_validation(ev: BoundEvidence | None, figures: dict) -> BoundEvidence | None:
+@dataclass(frozen=True, slots=True)
+class BoundValidation:
+    """What ``wcopt validate`` found for one bound, with fresh noise.
+
+    Attributes
+    ----------
+    epsilon, beta : float
+        The statement's miss probability and confidence level.
+    seed : int
+        The validation's seed.
+    scenarios : int
+        Scenarios drawn for this bound.
+    worst : float or None
+        The largest theta_j (J^f) or smallest window minimum (J^d) they gave [residual unit].
+    beyond_bound : int
+        Scenarios beyond the bound (above J^f, below J^d).
+    beyond_threshold : int
+        Scenarios beyond the threshold (false alarms, missed detections).
+    """
+
+    epsilon: float
+    beta: float
+    seed: int
+    scenarios: int
+    worst: Optional[float]
+    beyond_bound: int
+    beyond_threshold: int
+
+    def to_dict(self) -> dict:
+        """YAML-safe form (the keys thresholds.yaml has held since validation was recorded)."""
+        return {"epsilon": self.epsilon, "beta": self.beta, "seed": self.seed, "scenarios": self.scenarios,
+                "worst": self.worst, "beyond_bound": self.beyond_bound,
+                "beyond_threshold": self.beyond_threshold}
+
+    @classmethod
+    def from_dict(cls, d) -> "BoundValidation":
+        """Inverse of :meth:`to_dict`."""
+        worst = d.get("worst")
+        return cls(float(d["epsilon"]), float(d["beta"]), int(d["seed"]), int(d["scenarios"]),
+                   None if worst is None else float(worst), int(d["beyond_bound"]), int(d["beyond_threshold"]))
+
+
+def with_validation(ev: BoundEvidence | None, figures: BoundValidation) -> BoundEvidence | None:
     """``ev`` with ``wcopt validate``'s figures for it."""
-    return None if ev is None else replace(ev, validation=dict(figures))
+    return None if ev is None else replace(ev, validation=figures)

@@ -373,17 +373,15 @@ def _record_in_thresholds(path: Path, ts, v: Validation) -> None:
     """Write each bound's validation figures into the evidence of ``thresholds.yaml`` (schema 2)."""
     import dataclasses
 
-    from wcopt.evidence import with_validation
+    from wcopt.evidence import BoundValidation, with_validation
     from wcopt.files.export import write_thresholds
     by_name = {r.residual: r for r in v.residuals}
     out = []
     for r in ts.residuals:
         rv = by_name[r.residual]
-        common = {"epsilon": v.epsilon, "beta": v.beta, "seed": v.seed}
-        ef = with_validation(r.evidence_false, {**common, "scenarios": rv.n_false, "worst": rv.max_false,
-                                                "beyond_bound": rv.above_j_false,
-                                                "beyond_threshold": rv.false_alarms})
-        ed = with_validation(r.evidence_detect, {**common, "scenarios": rv.n_detect, "worst": rv.min_detect,
-                                                 "beyond_bound": rv.below_j_detect, "beyond_threshold": rv.missed})
+        ef = with_validation(r.evidence_false, BoundValidation(v.epsilon, v.beta, v.seed, rv.n_false, rv.max_false,
+                                                               rv.above_j_false, rv.false_alarms))
+        ed = with_validation(r.evidence_detect, BoundValidation(v.epsilon, v.beta, v.seed, rv.n_detect,
+                                                                rv.min_detect, rv.below_j_detect, rv.missed))
         out.append(dataclasses.replace(r, evidence_false=ef, evidence_detect=ed))
     write_thresholds(dataclasses.replace(ts, residuals=tuple(out)), path)

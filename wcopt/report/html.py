@@ -267,8 +267,7 @@ def _evidence_rows(ts: ThresholdSet) -> list:
             br = ev.bracket(value)
             proof = (f"{_g(ev.proven)} (width {100 * br[2]:.3g} %)" if br else "–") + f"<br><small>{_e(ev.proof)}</small>"
             val = ev.validation
-            vtxt = "–" if not val else (f"{val.get('beyond_bound')} of {val.get('scenarios')} beyond "
-                                        f"(worst {_g(val.get('worst'))})")
+            vtxt = "–" if val is None else f"{val.beyond_bound} of {val.scenarios} beyond (worst {_g(val.worst)})"
             rows.append([_e(r.residual), label, _g(value), _g(n.search_value), _e(n.statement), proof,
                          f"{c.evaluations} evals, {c.restarts} restarts, spread "
                          f"{'–' if c.spread is None else _g(100 * c.spread) + ' %'}", conv,
