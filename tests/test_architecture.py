@@ -216,3 +216,10 @@ def test_every_public_name_of_an_old_model_module_still_imports_from_its_old_pat
     """A model file may import any name those modules exported: every one is there, by its old path."""
     old = importlib.import_module(f"wcopt.{module}")
     assert [n for n in OLD_ALL[module] if not hasattr(old, n)] == []
+
+
+def test_python_dash_m_on_an_old_flat_path_runs_the_module(tmp_path):
+    """``python -m wcopt.schemas DIR`` (the README's command before the layers) still writes the schemas."""
+    res = subprocess.run([sys.executable, "-m", "wcopt.schemas", str(tmp_path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["campaign.schema.json", "thresholds.schema.json"]

@@ -47,6 +47,17 @@ class _Alias(importlib.abc.Loader):
     def exec_module(self, module) -> None:
         """Nothing to run: the target module ran when it was imported."""
 
+    def get_code(self, fullname: str):
+        """The target's code, for ``python -m wcopt.<old name>`` (runpy runs it as ``__main__``)."""
+        import importlib.util
+        spec = importlib.util.find_spec(self.target)
+        loader = spec.loader if spec is not None else None
+        return loader.get_code(self.target) if isinstance(loader, importlib.abc.InspectLoader) else None
+
+    def is_package(self, fullname: str) -> bool:
+        """An old flat name is a module, never a package."""
+        return False
+
 
 class MovedFinder(importlib.abc.MetaPathFinder):
     """Finds ``wcopt.<old name>`` for every entry of :data:`MOVED`."""
