@@ -111,7 +111,7 @@ _package.install()
 
 #: Where each public name lives: imported on first use (PEP 562), so that ``wcopt --help`` and a
 #: Ctrl-C at start-up do not wait for numpy, casadi and sympy.
-_EXPORTS = {"run": "api", "write_outputs": "api", "Declaration": "model.contract", "FaultInput": "model.contract",
+_EXPORTS = {"run": "api", "run_into": "api", "write_outputs": "api", "Declaration": "model.contract", "FaultInput": "model.contract",
             "Kind": "model.contract", "OperatingPoint": "model.contract", "Parameter": "model.contract",
             "Scenario": "model.contract", "read_thresholds": "files.export", "LinearModel": "linear.model",
             "load_model": "model.loader", "Campaign": "spec", "load_campaign": "spec", "ThresholdSet": "thresholds",
@@ -151,7 +151,7 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 
-__all__ = ["__version__", "run", "write_outputs", "load_campaign", "load_model", "read_thresholds",
+__all__ = ["__version__", "run", "run_into", "write_outputs", "load_campaign", "load_model", "read_thresholds",
            "ThresholdSet", "Campaign", "LinearModel", "Declaration", "Parameter", "Kind", "FaultInput",
            "OperatingPoint", "Scenario", "validate", "write_report_html", "rebuild_from_store", "compare_thresholds",
            "detectability", "migrate_campaign"]
