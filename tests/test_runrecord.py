@@ -217,6 +217,7 @@ def test_a_subproblem_entry_round_trips_to_the_json_wcopt_has_always_written():
     assert d["side"] == "detect" and d["window_s"] == [1.0, 2.0] and d["history"] == [[1, 0.7], [12, 0.5]]
     assert list(d["runs"][0]) == ["seed", "method", "value", "nfev", "history"]
     assert SubproblemEntry.from_dict(d) == done
+    assert done["history"] == d["history"] and done["side"] == "detect" and done.get("nope", 1) == 1   # as a dict
 
 
 def test_a_thresholds_file_is_tied_by_the_hashes_its_provenance_records(tmp_path):

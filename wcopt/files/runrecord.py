@@ -403,6 +403,14 @@ class SubproblemEntry:
                    None if window is None else tuple(window), d.get("description"), _history(d.get("history")),
                    d.get("converged"), d.get("spread"), tuple(RestartEntry.from_dict(r) for r in runs))
 
+    def __getitem__(self, key: str):
+        """The JSON form's field ``key`` (``entry["history"]``): scripts that read the entries as dicts still work."""
+        return self.to_dict()[key]
+
+    def get(self, key: str, default=None):
+        """The JSON form's field ``key``, or ``default``, as for a dict."""
+        return self.to_dict().get(key, default)
+
     def restarts(self) -> tuple:
         """Every restart (an older file: the best one only, from the entry's own fields)."""
         return self.runs or (RestartEntry(self.seed, self.method, self.value, self.nfev, self.history),)
