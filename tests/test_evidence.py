@@ -55,6 +55,7 @@ def test_evidence_round_trips_and_keeps_strict_booleans():
     assert BoundEvidence.from_dict(ev.to_dict()) == ev
     assert list(ev.to_dict()["validation"]) == ["epsilon", "beta", "seed", "scenarios", "worst", "beyond_bound",
                                                 "beyond_threshold"]       # the keys thresholds.yaml has held
+    assert ev.validation["worst"] == 0.25 and ev.validation.get("statement") is None      # read as a dict, as before
     assert ev.bracket(0.5) == (0.5, 0.7, pytest.approx(0.2 / 0.7))
     d = ev.to_dict()
     d["convergence"]["converged"] = "false"

@@ -257,6 +257,14 @@ class BoundValidation:
                 "worst": self.worst, "beyond_bound": self.beyond_bound,
                 "beyond_threshold": self.beyond_threshold}
 
+    def __getitem__(self, key: str):
+        """The YAML form's field ``key`` (``validation["worst"]``): scripts that read it as a dict still work."""
+        return self.to_dict()[key]
+
+    def get(self, key: str, default=None):
+        """The YAML form's field ``key``, or ``default``, as for a dict."""
+        return self.to_dict().get(key, default)
+
     @classmethod
     def from_dict(cls, d) -> "BoundValidation":
         """Inverse of :meth:`to_dict`."""
