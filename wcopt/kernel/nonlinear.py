@@ -48,7 +48,8 @@ import numpy as np
 from wcopt.kernel.codegen import SOURCE_HEADER, compile_function, generate_source, import_source
 from wcopt.errors import SimulationError, SpecError
 from wcopt.model.base import Model, positional
-from wcopt.model.contract import BatchOutput, Declaration, Scenario, check_batch, check_diverged  # noqa: F401
+from wcopt.model.contract import (BatchOutput, Declaration, Scenario, check_batch, check_diverged,  # noqa: F401
+                                  parameter_matrix)  # Declaration, parameter_matrix: importable here as before
 from wcopt.kernel.rng import normal_array, normal_scalar
 
 __all__ = ["NonlinearModel", "BatchSimulator", "BatchOutput", "Scenario", "kernel_identity", "ENGINES"]

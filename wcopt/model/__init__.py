@@ -18,5 +18,10 @@ from __future__ import annotations
 
 from wcopt._package import forwarder
 
+#: The names ``wcopt.model`` had as a module (served from their homes), and the contract's base class.
+__all__ = ["LinearModel", "load_model", "load_linear_model", "import_model_file", "model_bundle", "bundle_sha",
+           "parse_model_ref", "split_model_ref", "fence", "lingering_threads", "model_exit_handlers", "Model"]
+
 #: Where each name that ``wcopt.model`` had lives now; looked up on first use.
-__getattr__ = forwarder("wcopt.model", ("wcopt.model.loader", "wcopt.model.guard", "wcopt.linear.model", "wcopt.model.contract"))
+__getattr__ = forwarder("wcopt.model", ("wcopt.model.loader", "wcopt.model.guard", "wcopt.linear.model", "wcopt.model.contract",
+                                       "wcopt.model.base"))
