@@ -113,7 +113,7 @@ _package.install()
 #: Ctrl-C at start-up do not wait for numpy, casadi and sympy.
 _EXPORTS = {"run": "api", "run_into": "api", "write_outputs": "api", "Declaration": "model.contract", "FaultInput": "model.contract",
             "Kind": "model.contract", "OperatingPoint": "model.contract", "Parameter": "model.contract",
-            "Scenario": "model.contract", "read_thresholds": "files.export", "LinearModel": "linear.model",
+            "Scenario": "model.contract", "read_thresholds": "files.export", "LinearModel": "linear.model", "Model": "model.base",
             "load_model": "model.loader", "Campaign": "spec", "load_campaign": "spec", "ThresholdSet": "thresholds",
             "validate": "checks.validate", "write_report_html": "report.html", "rebuild_from_store": "worstcase",
             "compare_thresholds": "checks.gate", "detectability": "linear.detectability",
@@ -152,6 +152,6 @@ sys.modules[__name__].__class__ = _Package
 
 
 __all__ = ["__version__", "run", "run_into", "write_outputs", "load_campaign", "load_model", "read_thresholds",
-           "ThresholdSet", "Campaign", "LinearModel", "Declaration", "Parameter", "Kind", "FaultInput",
+           "ThresholdSet", "Campaign", "LinearModel", "Model", "Declaration", "Parameter", "Kind", "FaultInput",
            "OperatingPoint", "Scenario", "validate", "write_report_html", "rebuild_from_store", "compare_thresholds",
            "detectability", "migrate_campaign"]

@@ -83,14 +83,37 @@ class Model(abc.ABC):
 
     @abc.abstractmethod
     def simulator(self, engine: str | None = None) -> Any:
-        """The batched evaluation: an object whose ``run(P, seeds, duration_s, window_s=None,
-        thresholds=None, traces=False)`` returns a :class:`BatchOutput` and whose ``model`` is this model."""
+        """The batched evaluation of this model's scenarios.
+
+        Parameters
+        ----------
+        engine : str, optional
+            The kernel to use where a model has several (a nonlinear model:
+            ``lanes``, ``numba`` or ``numpy``); None: the model's default.
+
+        Returns
+        -------
+        simulator
+            An object whose ``run(P, seeds, duration_s, window_s=None,
+            thresholds=None, traces=False)`` returns a :class:`BatchOutput`
+            and whose ``model`` is this model.
+        """
 
     @abc.abstractmethod
     def kernel_identity(self, engine: str | None = None) -> str:
         """Short name of the code that computes this model's results, for a store's hash.
 
         Two results computed under the same identity are bit-identical.
+
+        Parameters
+        ----------
+        engine : str, optional
+            The kernel it names (as for :meth:`simulator`); None: the default.
+
+        Returns
+        -------
+        str
+            E.g. ``"linear-zoh"`` or ``"lanes L64+8 vecmath-1 <cpu> <digest>"``.
         """
 
     def parameters(self, overrides: Sequence[Mapping[str, float]]) -> np.ndarray:
