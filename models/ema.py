@@ -332,11 +332,13 @@ def filter_bank(**parameters) -> FilterBank:
 
     Built with the :class:`FilterBank` constructor, not ``from_transfer``: the
     realizations it offers are ``first_order`` (one common pole; here the
-    poles are -a and those of T) and ``minimal``, whose numerical reduction
-    (``wcopt.lti.minimal_realization``: unscaled Krylov blocks B, AB, ...,
-    A^13 B) drops real states of this bank and returns a wrong H(s). The
-    blocks here are minimal by construction; ``tests/test_ema.py`` checks
-    them against Q(s).
+    poles are -a and those of T) and ``minimal``. Until issue 20 the
+    ``minimal`` reduction (unscaled Krylov blocks B, AB, ..., A^13 B) dropped
+    real states of this bank; ``wcopt.lti.minimal_realization`` now balances,
+    decouples the poles by magnitude and reduces each part by orthogonal
+    staircases, and keeps them. The block realization stays: its blocks are
+    minimal by construction, one per residual, and ``tests/test_ema.py``
+    checks them against Q(s).
     """
     Q = filter_transfer(**parameters).applyfunc(lambda e: sp.cancel(sp.together(e)))
     return FilterBank(Q, RESIDUALS, FILTER_INPUTS, _bank_realization(Q), "block (one minimal block per residual)")

@@ -97,6 +97,19 @@ def test_bank_realization_is_q(linear):
         assert np.abs(num - exact).max() <= 1e-12 * max(1.0, np.abs(exact).max())
 
 
+
+def test_minimal_realization_of_the_bank_is_q(linear):
+    """tf_to_ss(Q) (the 14-state stacked forms, reduced) keeps every pole: 6 states, equal to Q(s)."""
+    from wcopt.lti import tf_to_ss
+    bank = linear.filter_bank()
+    ss = tf_to_ss(bank.Q)
+    assert ss.n_states == 6 and ss.is_stable()   # one fewer than the block form: a pole shared by residuals
+    rng = np.random.default_rng(334)
+    for w in np.concatenate([[0.0], 10 ** rng.uniform(-2, 4, 20)]):
+        exact = np.array(bank.Q.subs(s, sp.I * sp.Float(w, 30)).evalf(30), dtype=complex)
+        num = ss.C @ np.linalg.solve(1j * w * np.eye(ss.n_states) - ss.A, ss.B) + ss.D
+        assert np.linalg.norm(num - exact, 2) <= 1e-8 * np.linalg.norm(exact, 2)
+
 def test_linear_structure_and_dc_gains_are_derived_ones(linear):
     plant, bank = linear.plant(), linear.filter_bank()
     form = internal_form(plant, bank)

@@ -11,10 +11,12 @@ Two representations live side by side:
 
 Conversions: :func:`ss_to_tf` (exact, from the rationalized matrices),
 :func:`tf_to_ss` (a realization, entry by entry, then made minimal),
-:func:`minimal_realization` (numerical, via orthonormal Krylov bases).
+:func:`minimal_realization` (numerical: balancing, a split of the poles by
+magnitude, then orthogonal staircases).
 
-Numerical tolerances are stated where they are used: rank decisions use
-``rtol * max(1, norm)`` with ``rtol = 1e-9`` unless given.
+Numerical tolerances are stated where they are used: the rank decisions of
+:func:`minimal_realization` use ``rtol * norm([A_k B_k])`` of each part of
+the balanced system, with ``rtol = 1e-9`` unless given.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import sympy as sp
 
 from wcopt.errors import ModelError
@@ -262,49 +265,201 @@ def tf_to_ss(G: sp.Matrix, minimal: bool = True) -> StateSpace:
     return minimal_realization(sys) if minimal else sys
 
 
-def _orth_range(M: np.ndarray, rtol: float) -> np.ndarray:
-    """Orthonormal basis of the column range of M (SVD, relative tolerance)."""
-    if M.size == 0:
-        return np.zeros((M.shape[0], 0))
-    U, sv, _ = np.linalg.svd(M, full_matrices=False)
-    tol = rtol * max(1.0, sv[0] if sv.size else 0.0)
-    return U[:, sv > tol]
+def _pow2(x: float) -> float:
+    """The power of two nearest to a positive finite x (scaling by it is exact)."""
+    return float(2.0 ** round(np.log2(x)))
+
+
+def _scale_ports(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Power-of-two scale factors for the inputs (columns of B) and outputs (rows of C).
+
+    Each nonzero column of B and row of C is brought near ``norm(A)`` (near 1
+    when A is zero), so that a rank decision does not depend on the units of
+    an input or an output. The scaling is undone on the reduced system.
+    """
+    ref = np.linalg.norm(A) if A.size and np.any(A) else 1.0
+    cb = np.linalg.norm(B, axis=0)
+    rc = np.linalg.norm(C, axis=1)
+    su = np.array([_pow2(ref / v) if v > 0 else 1.0 for v in cb])
+    sy = np.array([_pow2(ref / v) if v > 0 else 1.0 for v in rc])
+    return su, sy
+
+
+def _balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, sweeps: int = 100) -> np.ndarray:
+    """Diagonal power-of-two state scaling d balancing the system matrix [[A, B], [C, 0]].
+
+    For each state i, the 2-norm of row i of ``[A B]`` (off the diagonal) is
+    balanced against that of column i of ``[A; C]`` (LAPACK ``gebal``'s
+    iteration, applied to the whole system as SLICOT ``TB01ID`` does). The
+    scaled system is ``(D^-1 A D, D^-1 B, C D)`` with ``D = diag(d)``.
+    """
+    n = A.shape[0]
+    d = np.ones(n)
+    A, B, C = A.copy(), B.copy(), C.copy()
+    for _ in range(sweeps):
+        changed = False
+        for i in range(n):
+            off = np.arange(n) != i
+            c = np.hypot(np.linalg.norm(A[off, i]), np.linalg.norm(C[:, i]))
+            r = np.hypot(np.linalg.norm(A[i, off]), np.linalg.norm(B[i, :]))
+            if c == 0.0 or r == 0.0:
+                continue
+            f = _pow2(np.sqrt(r / c))
+            if f == 1.0 or (c * f) ** 2 + (r / f) ** 2 >= 0.95 * (c * c + r * r):
+                continue
+            A[:, i] *= f
+            A[i, :] /= f
+            C[:, i] *= f
+            B[i, :] /= f
+            d[i] *= f
+            changed = True
+        if not changed:
+            break
+    return d
+
+
+def _controllable_staircase(A: np.ndarray, B: np.ndarray, C: np.ndarray,
+                            tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Controllable part of (A, B, C) by the orthogonal staircase (Varga; SLICOT ``TB01UD``).
+
+    Step j takes the SVD of the block that the previous step's states drive
+    (B itself at the first step, then the sub-diagonal block of A), keeps the
+    directions whose singular values exceed ``tol`` and rotates them to the
+    top of the states not yet reached; it stops when a block has rank 0. The
+    discarded couplings are below ``tol``, so the result is the controllable
+    part of a system within ``tol`` (2-norm, per block) of the given one.
+    """
+    n = A.shape[0]
+    A, B, C = A.copy(), B.copy(), C.copy()
+    k_prev, k = 0, 0
+    while k < n:
+        Z = B[k:, :] if k == 0 else A[k:, k_prev:k]
+        if Z.shape[1] == 0:
+            break
+        U, sv, _ = np.linalg.svd(Z, full_matrices=True)
+        r = int(np.count_nonzero(sv > tol))
+        if r == 0:
+            break
+        A[k:, :] = U.T @ A[k:, :]
+        A[:, k:] = A[:, k:] @ U
+        B[k:, :] = U.T @ B[k:, :]
+        C[:, k:] = C[:, k:] @ U
+        k_prev, k = k, k + r
+    return A[:k, :k], B[:k, :], C[:, :k]
+
+
+#: Eigenvalue groups whose magnitudes are separated by this ratio are decoupled and reduced apart.
+_GAP = 4.0
+#: ... and a group spanning more than this ratio is split at its widest gap if that gap is at least 1.5.
+_SPREAD = 10.0
+
+
+def _modal_groups(A: np.ndarray, B: np.ndarray, C: np.ndarray, kappa: float, out: list) -> None:
+    """Split (A, B, C) into subsystems with eigenvalues of separated magnitudes (block diagonalization).
+
+    The real Schur form is reordered so that the eigenvalues below a gap in
+    ``|lambda|`` come first, and the coupling block is removed by a Sylvester
+    equation; each part is split again while it has a gap. Appends
+    ``(A_k, B_k, C_k, kappa_k)`` to ``out``, where the transfer matrix is the
+    sum of the parts' and ``kappa_k`` bounds the growth of rounding errors.
+    """
+    n = A.shape[0]
+    if n > 1:
+        lam = np.linalg.eigvals(A)
+        mag = np.maximum(np.abs(lam), np.finfo(float).tiny)
+        floor = np.finfo(float).eps * max(np.linalg.norm(A), np.finfo(float).tiny)
+        logm = np.sort(np.log(np.maximum(mag, floor)))
+        gaps = np.diff(logm)
+        i = int(np.argmax(gaps))
+        ratio = np.exp(gaps[i])
+        if ratio >= _GAP or (np.exp(logm[-1] - logm[0]) > _SPREAD and ratio >= 1.5):
+            thr = float(np.exp(0.5 * (logm[i] + logm[i + 1])))
+            T, Z, sdim = scipy.linalg.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) <= thr)
+            if 0 < sdim < n:
+                T11, T12, T22 = T[:sdim, :sdim], T[:sdim, sdim:], T[sdim:, sdim:]
+                X = scipy.linalg.solve_sylvester(T11, -T22, -T12)
+                Bz, Cz = Z.T @ B, C @ Z
+                k = kappa * (1.0 + np.linalg.norm(X, 2))
+                _modal_groups(T11, Bz[:sdim] - X @ Bz[sdim:], Cz[:, :sdim], k, out)
+                _modal_groups(T22, Bz[sdim:], Cz[:, :sdim] @ X + Cz[:, sdim:], k, out)
+                return
+    out.append((A, B, C, kappa))
 
 
 def minimal_realization(sys: StateSpace, rtol: float = _RANK_RTOL) -> StateSpace:
     """Remove uncontrollable and unobservable states (Kalman decomposition).
 
-    The controllable subspace is spanned by the Krylov sequence
-    ``[B, AB, ..., A^(n-1) B]``, orthonormalized by SVD with singular values
-    below ``rtol * max(1, s_max)`` dropped; the observable part is found the
-    same way on the dual system.
+    The method keeps every mode that is controllable and observable beyond
+    the tolerance, however slow or fast it is and however its state is
+    scaled:
+
+    1. inputs and outputs are scaled by powers of two to the norm of A, and
+       the states by a diagonal power-of-two similarity that balances the
+       system matrix ``[[A, B], [C, 0]]`` (both undone exactly on the result);
+    2. the system is split, by an ordered real Schur form and Sylvester
+       equations, into decoupled parts whose eigenvalues have separated
+       magnitudes (a gap of 4 in ``|lambda|``), so that slow modes are not
+       judged against fast ones;
+    3. in each part the controllable part is extracted by the orthogonal
+       controllability staircase (SVD of B, then of each sub-diagonal block
+       of A in turn), then the observable part of that by the same staircase
+       on the dual; ranks are decided against ``rtol * norm([A_k B_k])``
+       (``rtol * norm([A_k; C_k])``) of the part, and never below the
+       rounding level of the decomposition.
+
+    The parts have disjoint spectra, so the order of the result, the sum of
+    the parts' orders, is the McMillan degree of the transfer matrix.
 
     Parameters
     ----------
     sys : StateSpace
-        The system to reduce.
+        The system to reduce, continuous time; ``A`` [1/s] of shape
+        ``(n_states, n_states)``, ``B`` of shape ``(n_states, n_inputs)``,
+        ``C`` of shape ``(n_outputs, n_states)``, ``D`` of shape
+        ``(n_outputs, n_inputs)``.
     rtol : float
-        Relative rank tolerance.
+        Relative rank tolerance of the staircase steps (default ``1e-9``).
 
     Returns
     -------
     StateSpace
-        A realization of the same transfer matrix with the fewest states
-        (up to the tolerance).
+        A realization of the same transfer matrix ``C (sI - A)^-1 B + D``
+        (same inputs, outputs and units, ``D`` unchanged) with the fewest
+        states up to the tolerance: its order is the McMillan degree, and its
+        eigenvalues are the poles of the transfer matrix. ``A`` is block
+        diagonal, one block per part.
     """
-    def controllable_part(A, B, C):
-        n = A.shape[0]
-        if n == 0:
-            return A, B, C
-        blocks = [B]
-        for _ in range(n - 1):
-            blocks.append(A @ blocks[-1])
-        T = _orth_range(np.hstack(blocks), rtol)
-        return T.T @ A @ T, T.T @ B, C @ T
-
-    A, B, C = controllable_part(sys.A, sys.B, sys.C)
-    At, Ct, Bt = controllable_part(A.T, C.T, B.T)
-    return StateSpace(At.T, Bt.T, Ct.T, sys.D)
+    if sys.n_states == 0:
+        return sys
+    A, B, C = sys.A, sys.B, sys.C
+    su, sy = np.ones(sys.n_inputs), np.ones(sys.n_outputs)
+    for _ in range(4):  # the port scales follow norm(A), which the state balancing changes
+        fu, fy = _scale_ports(A, B, C)
+        B, C, su, sy = B * fu, C * fy[:, None], su * fu, sy * fy
+        d = _balance_states(A, B, C)
+        A, B, C = A * d / d[:, None], B / d[:, None], C * d
+        if np.all(d == 1.0) and np.all(fu == 1.0) and np.all(fy == 1.0):
+            break
+    eps = np.finfo(float).eps
+    n = sys.n_states
+    noise_c = 100 * n * eps * np.linalg.norm(np.hstack([A, B]))
+    noise_o = 100 * n * eps * np.linalg.norm(np.vstack([A, C]))
+    parts = []
+    _modal_groups(A, B, C, 1.0, parts)
+    reduced = []
+    for Ak, Bk, Ck, kappa in parts:
+        tol = max(rtol * np.linalg.norm(np.hstack([Ak, Bk])), kappa * noise_c)
+        Ak, Bk, Ck = _controllable_staircase(Ak, Bk, Ck, tol)
+        tol = max(rtol * np.linalg.norm(np.vstack([Ak, Ck])), kappa * noise_o)
+        At, Ct, Bt = _controllable_staircase(Ak.T, Ck.T, Bk.T, tol)
+        if At.shape[0]:
+            reduced.append((At.T, Bt.T, Ct.T))
+    if not reduced:
+        return StateSpace(np.zeros((0, 0)), np.zeros((0, sys.n_inputs)), np.zeros((sys.n_outputs, 0)), sys.D)
+    A = scipy.linalg.block_diag(*[r[0] for r in reduced])
+    B = np.vstack([r[1] for r in reduced])
+    C = np.hstack([r[2] for r in reduced])
+    return StateSpace(A, B / su, C / sy[:, None], sys.D)
 
 
 def dc_gain(sys: StateSpace) -> np.ndarray:
