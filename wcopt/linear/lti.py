@@ -444,7 +444,7 @@ def minimal_realization(sys: StateSpace, rtol: float = _RANK_RTOL) -> StateSpace
     n = sys.n_states
     noise_c = 100 * n * eps * np.linalg.norm(np.hstack([A, B]))
     noise_o = 100 * n * eps * np.linalg.norm(np.vstack([A, C]))
-    parts = []
+    parts: list[tuple] = []      # (A, B, C, conditioning) of each decoupled part
     _modal_groups(A, B, C, 1.0, parts)
     reduced = []
     for Ak, Bk, Ck, kappa in parts:
