@@ -151,10 +151,21 @@ def test_the_stage_table_names_every_module():
     assert missing == []
 
 
-def test_every_module_imports():
+def test_every_module_imports_and_declares_what_it_exports():
+    """Every file of the package imports, under its own name, and its ``__all__`` names only what it has."""
+    imported, problems = set(), {}
     for info in pkgutil.walk_packages(wcopt.__path__, "wcopt."):
-        if not info.name.endswith("__main__"):
-            importlib.import_module(info.name)
+        if info.name.endswith("__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        imported.add(module.__name__)
+        exported = getattr(module, "__all__", None)
+        if exported is None:
+            problems[info.name] = "no __all__"
+        elif [n for n in exported if not hasattr(module, n)]:
+            problems[info.name] = [n for n in exported if not hasattr(module, n)]
+    assert problems == {}
+    assert imported == set(_modules()) - {"wcopt", "wcopt.cli.__main__"}
 
 
 @pytest.mark.parametrize("old, new", [("wcopt.plant", "wcopt.linear.plant"), ("wcopt.filters", "wcopt.linear.filters"),

@@ -17,6 +17,8 @@ import sys
 
 __version__ = "0.1.0"
 
+__all__ = ["__version__", "MOVED", "MovedFinder", "install", "forwarder"]
+
 #: Old flat module -> its module now.
 MOVED = {
     "contract": "wcopt.model.contract", "evaluate": "wcopt.model.evaluate",
