@@ -518,9 +518,9 @@ class FamilyResult:
     ----------
     family : int
         Index of the family.
-    rows : tuple of tuple
-        New evaluations to commit, ``(family_id, x, Evaluation, seed,
-        wall_time_s)``; empty when they were committed as they were made.
+    rows : tuple of NewRow
+        New evaluations to commit; empty when they were committed as they
+        were made.
     results : dict of str to SubproblemResult
         Best result per subproblem.
     reused : int
@@ -573,9 +573,6 @@ def _worker_state(job: "SearchJob") -> _State:
     return _STATES[job.store_hash]
 
 
-_PICKLED = ("store_hash", "campaign", "quick", "model_file", "model_function", "bundle", "families", "subproblems")
-
-
 @dataclass(frozen=True, slots=True)
 class SearchJob:
     """A campaign's work in picklable form: its families' searches and its draws' simulations.
@@ -623,7 +620,8 @@ class SearchJob:
                    tuple(plan.families), tuple(plan.subs), _State(plan.model))
 
     def __reduce__(self):
-        return type(self), tuple(getattr(self, name) for name in _PICKLED)    # without the live model
+        fields = (f.name for f in dataclasses.fields(self) if f.name != "live")     # without the live model
+        return type(self), tuple(getattr(self, name) for name in fields)
 
     def simulator(self):
         """The model's simulator, built once per process (a worker loads the model first)."""

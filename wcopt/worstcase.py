@@ -404,9 +404,8 @@ def _solve_here(job: SearchJob, store, on_done) -> Callable[[FamilyTask], Family
     lookup = stored_lookup(store)
 
     def solve(task: FamilyTask) -> FamilyResult:
-        before = store.count()
         results, ev = solve_family(job, task.family, task.subproblem_ids, lookup, store.record_many, on_done)
-        return FamilyResult(task.family, (), results, ev.n_reused, store.count() - before)
+        return FamilyResult(task.family, (), results, ev.n_reused, ev.n_sim)
     return solve
 
 
