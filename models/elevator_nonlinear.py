@@ -39,7 +39,7 @@ Flight computer, every frame (10 ms):
   scheduled (``schedule = 1``) on the measured hydraulic pressure,
   ka(dP) = ka sqrt(dP / dP_ref): B(ka), D(ka) are exact expressions in ka
   derived from Q(s) (this is the realization that is scheduled);
-* Narendra evaluation (eq. 16), exact discretization;
+* the residuals r; wcopt applies the Narendra evaluation (eq. 16) itself;
 * pitch-rate PI law turning the manoeuvre's q_c into the rod command u,
   applied one frame later (``delay_frames = 1``); a direct rod command
   ``u_step_mm`` can be added (used for the linear comparison).
@@ -223,12 +223,12 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     p = ca.SX.sym("p", len(PARAM_NAMES))
     P = _params(p)
     xc = ca.SX.sym("xc", 1)         # rod position [mm]
-    xd = ca.SX.sym("xd", 23)        # aircraft (4), gusts (3), filter (7), Narendra z (7), PI integrator, last command
+    xd = ca.SX.sym("xd", 16)        # aircraft (4), gusts (3), filter (7), PI integrator, last command
     e = ca.SX.sym("e", len(NOISE_NAMES))
     t = ca.SX.sym("t", 1)
     hold = ca.SX.sym("hold", 4)     # u applied [mm], y1 noise [mm], stabilizer alpha [rad], qbar [Pa]
 
-    xd0 = ca.vertcat(P["u0_mps"], P["w0_mps"], 0.0, P["theta0_rad"], ca.SX.zeros(19))
+    xd0 = ca.vertcat(P["u0_mps"], P["w0_mps"], 0.0, P["theta0_rad"], ca.SX.zeros(12))
     init = ca.Function("init", [p], [ca.SX.zeros(1), xd0])
 
     # ---- flight computer at t
@@ -247,11 +247,11 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
                         P["mv_f0_hz"], P["mv_f1_hz"], P["mv_n_z"], V0, P["mv_ramp_s"])
     q_c = pitch_rate_command(P["maneuver_code"], t[0], mv)
     gains = rcam.PitchRateGains(P["Kq_s"], P["Ki"], P["tau_e"])
-    integ_next, de_cmd = rcam.pitch_law_step(xd[21], q_meas, q_c, T, gains)
+    integ_next, de_cmd = rcam.pitch_law_step(xd[14], q_meas, q_c, T, gains)
     u_cmd = P["law_on"] * (de_cmd * 180.0 / math.pi) / P["kf_filter"] \
         + ca.if_else(t[0] >= P["u_step_onset_s"], P["u_step_mm"], 0.0)
     u_cmd = _sat(u_cmd, P["rod_min_mm"], P["rod_max_mm"])
-    u_applied = P["delay_frames"] * xd[22] + (1 - P["delay_frames"]) * u_cmd
+    u_applied = P["delay_frames"] * xd[15] + (1 - P["delay_frames"]) * u_cmd
     # residual filter, first-order form, scheduled ka
     ka_f = ca.if_else(P["schedule"] > 0, P["ka_filter"] * ca.sqrt(P["dP_Pa"] / P["dP_ref_Pa"]), P["ka_filter"])
     Bf, Df = _filter_matrices()(P["a_filter"], P["kp_filter"], ka_f, P["kf_filter"])
@@ -267,20 +267,15 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     xf = xd[7:14]
     r = xf + ca.mtimes(B1 + Df, v_in)
     xf_next = wf * xf + ca.mtimes(m0 * Bf + (wf - 1) * B1, v_in)
-    # Narendra evaluation, exact for held |r|
-    z = xd[14:21]
-    wn = ca.exp(-P["gamma"] * T)
-    theta = P["alpha"] * ca.fabs(r) + P["beta"] * z
-    z_next = wn * z + (1 - wn) / P["gamma"] * ca.fabs(r)
     # aircraft and gusts: one RK4 step of the frame, elevator held at its sampled deflection
     white = ca.vertcat(e[4], e[5]) / math.sqrt(T)
     delta_e = P["kf_deg_per_mm"] * x_rod * (math.pi / 180.0)
     _, ad = _aircraft_rhs(xs, white, delta_e, P)
     xs_next = _rk4(lambda x: _aircraft_rhs(x, white, delta_e, P)[0], xs, T)
     alpha_s = rcam.stabilizer_alpha_rad(ad.alpha_t_rad, delta_e)
-    xd_next = ca.vertcat(xs_next, xf_next, z_next, integ_next, u_cmd)
+    xd_next = ca.vertcat(xs_next, xf_next, integ_next, u_cmd)
     hold_out = ca.vertcat(u_applied, noise[0] * eff.sensor_noise_gain[0], alpha_s, ad.qbar_Pa)
-    sample = ca.Function("sample", [xc, xd, e, p, t], [xd_next, hold_out, r, theta])
+    sample = ca.Function("sample", [xc, xd, e, p, t], [xd_next, hold_out, r])
 
     # ---- actuator substep: RK4 at h with the holds
     h = frame_s / n_substeps

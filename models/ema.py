@@ -89,8 +89,8 @@ their loops at kHz rates, and the replica r2 needs the motor speed from the
 differentiated resolver angle, which a 100 Hz frame gets wrong by amperes during
 accelerations): rate-limit the command, sample the sensors and the applied
 command, run the bank, exactly discretized for inputs linear between samples
-(made causal with xi = x - G1 v, see ``_discrete_bank``), and the Narendra evaluation
-(eq. 16, exact for a held |r|). The plant is integrated with RK4 at 1 ms
+(made causal with xi = x - G1 v, see ``_discrete_bank``), and return the residuals
+(wcopt applies the Narendra evaluation, eq. 16). The plant is integrated with RK4 at 1 ms
 (``FRAME_S / N_SUBSTEPS``).
 """
 
@@ -468,7 +468,7 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     p = ca.SX.sym("p", len(PARAM_NAMES))
     P = _params(p)
     xc = ca.SX.sym("xc", 2)                 # theta [rad], omega [rad/s]
-    xd = ca.SX.sym("xd", 1 + nf + 4)        # rate-limited command [mm], filter xi, Narendra z
+    xd = ca.SX.sym("xd", 1 + nf)            # rate-limited command [mm], filter xi
     e = ca.SX.sym("e", len(NOISE_NAMES))
     t = ca.SX.sym("t", 1)
     hold = ca.SX.sym("hold", 4)             # command u[k-1], u[k] [mm], rod-sensor noise [mm], frame start [s]
@@ -483,13 +483,12 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     def residuals(xi, v):
         return ca.mtimes(_dm(Cf), xi) + ca.mtimes(_dm(Dr), v)
 
-    # ---- init: at rest at the trim, the filter and the evaluation in their steady state
+    # ---- init: at rest at the trim, the filter in its steady state
     u0 = ca.fmin(ca.fmax(P["trim_mm"], P["rod_min_mm"]), P["rod_max_mm"])
     theta0 = equilibrium(P, u0)
     v0 = ca.vertcat(measure(theta0, 0.0, u0, ca.SX.zeros(3), ca.SX.zeros(3)), u0)
     xi0 = ca.mtimes(_dm(M_ss), v0)
-    z0 = ca.fabs(residuals(xi0, v0)) / P["gamma"]
-    init = ca.Function("init", [p], [ca.densify(ca.vertcat(theta0, 0.0)), ca.densify(ca.vertcat(u0, xi0, z0))],
+    init = ca.Function("init", [p], [ca.densify(ca.vertcat(theta0, 0.0)), ca.densify(ca.vertcat(u0, xi0))],
                        ["p"], ["xc0", "xd0"])
 
     # ---- flight computer at t
@@ -504,13 +503,9 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     xi = xd[1:1 + nf]
     r = residuals(xi, v)
     xi_next = ca.mtimes(_dm(Phi), xi) + ca.mtimes(_dm(Gxi), v)
-    z = xd[1 + nf:]
-    wn = ca.exp(-P["gamma"] * T)
-    theta_eval = P["alpha"] * ca.fabs(r) + P["beta"] * z
-    z_next = wn * z + (1 - wn) / P["gamma"] * ca.fabs(r)
-    outputs = [ca.vertcat(u, xi_next, z_next), ca.vertcat(u_prev, u, noise[2], t[0]), r, theta_eval]
+    outputs = [ca.vertcat(u, xi_next), ca.vertcat(u_prev, u, noise[2], t[0]), r]
     sample = ca.Function("sample", [xc, xd, e, p, t], [ca.densify(o) for o in outputs],
-                         ["xc", "xd", "e", "p", "t"], ["xd_next", "hold", "r", "theta"])
+                         ["xc", "xd", "e", "p", "t"], ["xd_next", "hold", "r"])
 
     # ---- plant substep: RK4, fault signals held over the substep
     h = frame_s / n_substeps

@@ -46,14 +46,15 @@ def test_a_nonlinear_model_is_built_positionally_or_by_keyword_as_before(toy):
     params = list(inspect.signature(NonlinearModel).parameters)
     assert params == ["name", "init", "sample", "substep", "param_names", "param_defaults", "param_units",
                       "noise_names", "frame_s", "n_substeps", "residuals", "faults", "designed", "thresholds",
-                      "residual_units", "declaration", "validate"]
+                      "residual_units", "declaration", "validate", "measured", "measured_units", "rest_note",
+                      "rest_tolerance"]
     values = {f.name: getattr(toy, f.name) for f in dataclasses.fields(toy)}
     assert NonlinearModel(**values) == toy == dataclasses.replace(toy)
-    assert NonlinearModel(*(values[n] for n in params)) == toy
+    assert NonlinearModel(*(values[n] for n in params[:17])) == toy
     with pytest.raises(TypeError, match="multiple values for argument 'name'"):
         NonlinearModel("a", name="b")
     with pytest.raises(TypeError, match="positional arguments"):
-        NonlinearModel(*(values[n] for n in params), 1)
+        NonlinearModel(*(values[n] for n in params[:17]), 1)
 
 
 def test_evaluate_is_scenario_to_parameters_to_run(paper_adapter):

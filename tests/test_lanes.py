@@ -24,10 +24,9 @@ def transcendental_model(frame_s=0.01, n_sub=4):
     k, w, sig = p[0], p[1], p[2]
     gain = ca.exp(-k * frame_s) * ca.log(1 + k) / ca.expm1(k * frame_s)   # parameter-only: hoisted
     u = ca.sin(w * t[0]) + ca.floor(2 * ca.cos(w * t[0]))
-    r = xc[0] + sig * e[0]
-    theta = ca.fabs(r) + 0.01 * ca.atan2(xc[1], 1 + xc[0])
+    r = xc[0] + sig * e[0] + 0.01 * ca.atan2(xc[1], 1 + xc[0])
     init = ca.Function("init", [p], [ca.SX.zeros(2), ca.SX.zeros(1)])
-    sample = ca.Function("sample", [xc, xd, e, p, t], [xd + gain, ca.vertcat(u), r, theta])
+    sample = ca.Function("sample", [xc, xd, e, p, t], [xd + gain, ca.vertcat(u), r])
     h = frame_s / n_sub
     f = lambda x: ca.vertcat(x[1], -k * k * x[0] - 0.5 * k * x[1] + k * k * hold[0] * ca.sin(x[0] + 1))
     k1 = f(xc)

@@ -23,7 +23,7 @@ def rk4(f, x, u, h):
 
 
 def toy_model(frame_s=0.01, n_sub=10):
-    """x' = -k x + k u with u a step held per frame; r = x; theta = |r| + noise_gain * e."""
+    """x' = -k x + k u with u a step held per frame; r = x + sigma e; theta = |r| (alpha 1, beta 0)."""
     xc, xd = ca.SX.sym("xc", 1), ca.SX.sym("xd", 1)
     e, p, t = ca.SX.sym("e", 1), ca.SX.sym("p", 4), ca.SX.sym("t", 1)
     k, U, t0, sig = p[0], p[1], p[2], p[3]
@@ -31,12 +31,13 @@ def toy_model(frame_s=0.01, n_sub=10):
     u = ca.if_else(t >= t0, U, 0.0)
     r = xc[0] + sig * e[0]
     init = ca.Function("init", [p], [ca.SX.zeros(1), ca.SX.zeros(1)])
-    sample = ca.Function("sample", [xc, xd, e, p, t], [xd + 1, ca.vertcat(u), r, ca.fabs(r)])
+    sample = ca.Function("sample", [xc, xd, e, p, t], [xd + 1, ca.vertcat(u), r])
     f = lambda x, uu: -k * x + k * uu
     h = frame_s / n_sub
     sub = ca.Function("substep", [xc, hold, p, t], [rk4(f, xc, hold[0], h), ca.if_else(ca.fabs(xc[0]) > 100, 1.0, 0.0)])
-    return NonlinearModel("toy", init, sample, sub, ("k", "U", "t0", "sigma"),
-                          {"k": 15.0, "U": 1.0, "t0": 0.5, "sigma": 0.0}, {"k": "1/s", "U": "mm", "t0": "s", "sigma": "mm"},
+    return NonlinearModel("toy", init, sample, sub, ("k", "U", "t0", "sigma", "alpha", "beta"),
+                          {"k": 15.0, "U": 1.0, "t0": 0.5, "sigma": 0.0, "alpha": 1.0, "beta": 0.0},
+                          {"k": "1/s", "U": "mm", "t0": "s", "sigma": "mm", "alpha": "-", "beta": "1/s"},
                           ("e",), frame_s, n_sub, ("r",), ("f",), ((1,),), (0.5,), ("mm",))
 
 
@@ -233,7 +234,8 @@ def test_kernel_identity_survives_the_cache_checks(monkeypatch):
     """The compiled kernels' identity (part of every store's hash) is what it was before the kernel cache
     was verified by content (issue 18): stores resume. Pinned on this CPU-free text for casadi 3.8.2 (another
     casadi may order the operations otherwise); a change of wcopt.rng, wcopt.vecmath or the lane kernel changes
-    it, and stored nonlinear values with it."""
+    it, and stored nonlinear values with it. Re-pinned on purpose in issue 20: the kernels now apply eq. (16)
+    themselves (wcopt.kernel.evaluation), so every nonlinear kernel's text changed."""
     import numba
     from wcopt import nonlinear
     if ca.__version__ != "3.8.2":
@@ -241,5 +243,5 @@ def test_kernel_identity_survives_the_cache_checks(monkeypatch):
     monkeypatch.setattr(nonlinear, "_host_cpu", lambda: "testcpu 000000000000")
     monkeypatch.setattr(numba, "__version__", "0.0.0")
     m = toy_model()
-    assert nonlinear.kernel_identity(m, "lanes") == "lanes L64+8 vecmath-1 testcpu a630a6ec5bb3d538"
-    assert nonlinear.kernel_identity(m, "numba") == "numba scalar libm testcpu d174b709be3141be"
+    assert nonlinear.kernel_identity(m, "lanes") == "lanes L64+8 vecmath-1 testcpu 39086a592fb8f910"
+    assert nonlinear.kernel_identity(m, "numba") == "numba scalar libm testcpu b1a782fbd9be4633"

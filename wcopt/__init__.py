@@ -48,6 +48,8 @@ kernel.vecmath             vector libm for the lane kernel
 kernel.rng                 counter-based normals, keyed (seed, step, channel)
 kernel.lanes               the SIMD lane kernel (L scenarios per instruction)
 kernel.nonlinear           NonlinearModel, BatchSimulator
+kernel.evaluation          wcopt's eq. (16) around a model's functions; their structure checks
+kernel.rest                the at-rest check: left alone, the residuals stay at zero
 **signal library**         :mod:`wcopt.library` (used by model files only)
 library.symbolic           numbers or casadi symbols, kind codes
 library.maneuvers          pitch-rate manoeuvre commands (casadi)

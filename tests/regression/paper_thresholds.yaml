@@ -2,18 +2,19 @@ schema_version: 2
 kind: wcopt-thresholds
 wcopt_version: 0.1.0
 provenance:
+  store_hash: 33439e01e41711243da356075f80e512f04dfd53a99ab97b58deb3e220caff6a
   campaign: {name: paper, file: campaigns/paper.yaml, sha256: 6d3fa060ae868d5aaa2bc28578e0edd2895aeee09be62985f173146e6d651733,
     quick: false}
   model:
     file: /work/main/models/elevator_nonlinear.py
     function: build
-    sha256: 6ddeff2c42757d7e54cb4ac2b0910d5b20dbd386836d2acf11ff0b970a3eab7a
+    sha256: 1e922de5d09a7c2d807f366241101f54ee3af51ff2a6e69e3979fc9b976ef460
     reference_thresholds: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 5.0]
-    kernel: lanes L64+8 vecmath-1 rocketlake e6661dffa2b35c58
+    kernel: lanes L64+8 vecmath-1 znver5 96ebf6bdf1bdb47e
   wcopt_version: 0.1.0
   python: 3.11.7
-  dependencies: {numpy: 2.4.6, scipy: 1.17.1, casadi: 3.8.2, nlopt: 2.11.0, numba: 0.68.1, pydantic: 2.13.4,
-    yaml: 6.0.3}
+  dependencies: {numpy: 2.4.6, scipy: 1.17.1, casadi: 3.8.2, nlopt: 2.11.0, numba: 0.68.1, pydantic: 2.14.4,
+    yaml: 6.0.5}
   evaluation: {alpha: 0.2, beta: 0.2, gamma: 0.2}
   horizon: {duration_s: 20.0, sample_time_s: 0.01}
   detection_window: {delay_s: 1.0, length_s: 10.0}
@@ -27,14 +28,14 @@ provenance:
     noise_seeds: [1, 2]
     subproblems: 216
     families: 32
-    simulations: 47508
-    simulated_this_run: 47508
-    reused_from_store: 31758
+    simulations: 47474
+    simulated_this_run: 47474
+    reused_from_store: 31774
     confirmed_points: 27
     confirmation_realizations: 688
     workers: 2
     backend: joblib
-  wall_time_s: 122.324
+  wall_time_s: 227.346
   model_kind: NonlinearModel
 faults: [fs1, fs2, fs3, fa]
 designed_matrix:
@@ -48,15 +49,15 @@ designed_matrix:
 residuals:
   r1:
     unit: mm
-    j_false: 0.13847196482303561
-    j_detect: 0.7569026088480256
-    threshold: 0.4476872868355306
-    margin: 0.61843064402499
+    j_false: 0.13847196482303578
+    j_detect: 0.7569026088480276
+    threshold: 0.4476872868355317
+    margin: 0.6184306440249918
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m0:doublet/fault-free
-      value: 0.13847196482303561
+      value: 0.13847196482303578
       time_s: 2.13
       description: 'approach, doublet, fault-free: ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
         0.03 rad/s, doublet.width_s 1 s; noise seed 3013160140445685277'
@@ -70,7 +71,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m1:pullup/f1:fs2:bias:-
-      value: 0.7569026088480256
+      value: 0.7569026088480276
       time_s: 6.0
       description: 'approach, pullup, fs2 bias (-): ka_scale 1.25, dP_scale 1, pullup.n_z 1.5 g; noise
         seed 3175877872834149627'
@@ -87,7 +88,7 @@ residuals:
       j_false:
         convergence: {subproblems: 12, evaluations: 1800, defining: 'approach/m0:doublet/f2:fs3:bias:+/r1:false',
           restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.13173812509167715,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.13173812509167732,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -95,8 +96,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 20, evaluations: 3232, defining: 'approach/m1:pullup/f1:fs2:bias:-/r1:detect',
-          restarts: 2, spread: 0.004589820597845536, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.762669813260585,
+          restarts: 2, spread: 0.004589820597845379, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.7626698132605871,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -105,15 +106,15 @@ residuals:
         validation: null
   r2:
     unit: mm
-    j_false: 0.13627744708793688
-    j_detect: 1.6396266924455902
-    threshold: 0.8879520697667636
-    margin: 1.5033492453576534
+    j_false: 0.13627744708793707
+    j_detect: 1.6396266924455942
+    threshold: 0.8879520697667657
+    margin: 1.5033492453576571
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m0:doublet/fault-free
-      value: 0.13627744708793688
+      value: 0.13627744708793707
       time_s: 2.16
       description: 'approach, doublet, fault-free: ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
         0.03 rad/s, doublet.width_s 1 s; noise seed 878181434869832294'
@@ -127,7 +128,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m1:pullup/f0:fs1:bias:+
-      value: 1.6396266924455902
+      value: 1.6396266924455942
       time_s: 6.0
       description: 'approach, pullup, fs1 bias (+): ka_scale 1.25, dP_scale 0.9, pullup.n_z 1.5 g; noise
         seed 1596821348159702823'
@@ -144,16 +145,16 @@ residuals:
       j_false:
         convergence: {subproblems: 12, evaluations: 2139, defining: 'approach/m0:doublet/f1:fs2:bias:+/r2:false',
           restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.12915850718665772,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.1291585071866579,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
         proof: 'not proven: no proof method for this model'
         validation: null
       j_detect:
-        convergence: {subproblems: 20, evaluations: 3353, defining: 'approach/m1:pullup/f0:fs1:bias:+/r2:detect',
-          restarts: 2, spread: 0.004585481133613756, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.6448573026512308,
+        convergence: {subproblems: 20, evaluations: 3349, defining: 'approach/m1:pullup/f0:fs1:bias:+/r2:detect',
+          restarts: 2, spread: 0.00458548113361388, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.6448573026512345,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -162,15 +163,15 @@ residuals:
         validation: null
   r3:
     unit: deg
-    j_false: 0.011006136600316303
-    j_detect: 0.9833209515851914
-    threshold: 0.4971635440927539
-    margin: 0.972314814984875
+    j_false: 0.011006136600316341
+    j_detect: 0.9833209515851942
+    threshold: 0.49716354409275526
+    margin: 0.9723148149848778
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/fault-free
-      value: 0.011006136600316303
+      value: 0.011006136600316341
       time_s: 19.36
       description: 'approach, pullup, fault-free: ka_scale 1.065, dP_scale 0.9632, pullup.n_z 1.433 g;
         noise seed 1110319505835403101'
@@ -184,7 +185,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m0:doublet/f1:fs2:bias:+
-      value: 0.9833209515851914
+      value: 0.9833209515851942
       time_s: 6.0
       description: 'approach, doublet, fs2 bias (+): ka_scale 1, dP_scale 0.9265, doublet.amplitude_rad_s
         0.02 rad/s, doublet.width_s 1.5 s; noise seed 1133208302618104904'
@@ -200,8 +201,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 16, evaluations: 1908, defining: 'cruise/m0:doublet/f2:fs3:bias:+/r3:false',
-          restarts: 2, spread: 0.002669527465138325, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008301945192461408,
+          restarts: 2, spread: 0.002669527465138526, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.008301945192461434,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -209,8 +210,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 16, evaluations: 1900, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r3:detect',
-          restarts: 2, spread: 1.564465546076401e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9871713863681902,
+          restarts: 2, spread: 1.5644655460651502e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.987171386368193,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -219,15 +220,15 @@ residuals:
         validation: null
   r4:
     unit: mm
-    j_false: 0.006633028105142349
-    j_detect: 1.7289445694796208
-    threshold: 0.8677887987923816
-    margin: 1.7223115413744785
+    j_false: 0.006633028105142371
+    j_detect: 1.728944569479625
+    threshold: 0.8677887987923837
+    margin: 1.7223115413744827
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/fault-free
-      value: 0.006633028105142349
+      value: 0.006633028105142371
       time_s: 10.17
       description: 'approach, pullup, fault-free: ka_scale 1.065, dP_scale 0.9632, pullup.n_z 1.433 g;
         noise seed 724224480172473638'
@@ -241,7 +242,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m0:doublet/f2:fs3:bias:+
-      value: 1.7289445694796208
+      value: 1.728944569479625
       time_s: 6.0
       description: 'approach, doublet, fs3 bias (+): ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
         0.03 rad/s, doublet.width_s 1 s; noise seed 3573067741212546256'
@@ -257,8 +258,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 16, evaluations: 1920, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r4:false',
-          restarts: 2, spread: 0.012734022723304662, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.004458734765229561,
+          restarts: 2, spread: 0.012734022723304038, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.004458734765229576,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -266,8 +267,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 16, evaluations: 1910, defining: 'approach/m1:pullup/f2:fs3:bias:-/r4:detect',
-          restarts: 2, spread: 6.392418793462264e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.731068285721267,
+          restarts: 2, spread: 6.3924187934879e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.7310682857212711,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -276,15 +277,15 @@ residuals:
         validation: null
   r5:
     unit: mm
-    j_false: 0.01503834771282164
-    j_detect: 1.5130496871747763
-    threshold: 0.7640440174437989
-    margin: 1.4980113394619547
+    j_false: 0.015038347712821696
+    j_detect: 1.5130496871747803
+    threshold: 0.764044017443801
+    margin: 1.4980113394619585
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/fault-free
-      value: 0.01503834771282164
+      value: 0.015038347712821696
       time_s: 14.370000000000001
       description: 'approach, pullup, fault-free: ka_scale 0.75, dP_scale 0.9334, pullup.n_z 1.405 g;
         noise seed 323460577851783217'
@@ -298,7 +299,7 @@ residuals:
         window_s: [.nan, .nan]
     witness_detect:
       family: approach/m1:pullup/f1:fs2:bias:+
-      value: 1.5130496871747763
+      value: 1.5130496871747803
       time_s: 6.0
       description: 'approach, pullup, fs2 bias (+): ka_scale 1, dP_scale 0.9607, pullup.n_z 1.3 g; noise
         seed 1330097878937569307'
@@ -314,8 +315,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 8, evaluations: 952, defining: 'approach/m0:doublet/fault-free/r5:false',
-          restarts: 2, spread: 0.013848659356834436, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.012263391368882076,
+          restarts: 2, spread: 0.01384865935683439, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.01226339136888212,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -323,8 +324,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 24, evaluations: 2848, defining: 'cruise/m1:pullup/f1:fs2:bias:+/r5:detect',
-          restarts: 2, spread: 8.981168424293022e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.5185547395571783,
+          restarts: 2, spread: 8.981168424249139e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 1.5185547395571826,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -333,15 +334,15 @@ residuals:
         validation: null
   r6:
     unit: deg
-    j_false: 0.010416942988693424
-    j_detect: 0.9826992198809763
-    threshold: 0.4965580814348349
-    margin: 0.9722822768922829
+    j_false: 0.010416942988693457
+    j_detect: 0.982699219880979
+    threshold: 0.4965580814348362
+    margin: 0.9722822768922855
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: approach/m1:pullup/f0:fs1:bias:+
-      value: 0.010416942988693424
+      value: 0.010416942988693457
       time_s: 10.38
       description: 'approach, pullup, fs1 bias (+): ka_scale 1.25, dP_scale 0.9919, pullup.n_z 1.304 g;
         noise seed 3655010378544861189'
@@ -356,7 +357,7 @@ residuals:
         window_s: [6.0, 16.0]
     witness_detect:
       family: approach/m1:pullup/f1:fs2:bias:+
-      value: 0.9826992198809763
+      value: 0.982699219880979
       time_s: 6.0
       description: 'approach, pullup, fs2 bias (+): ka_scale 1, dP_scale 0.9607, pullup.n_z 1.3 g; noise
         seed 1330097878937569307'
@@ -372,8 +373,8 @@ residuals:
     evidence:
       j_false:
         convergence: {subproblems: 16, evaluations: 1909, defining: 'cruise/m0:doublet/f0:fs1:bias:+/r6:false',
-          restarts: 2, spread: 0.004283227282587618, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.00893711475473189,
+          restarts: 2, spread: 0.00428322728258741, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.00893711475473192,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
@@ -381,8 +382,8 @@ residuals:
         validation: null
       j_detect:
         convergence: {subproblems: 16, evaluations: 1920, defining: 'approach/m0:doublet/f1:fs2:bias:+/r6:detect',
-          restarts: 2, spread: 8.106342282119825e-05, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9868330828362989,
+          restarts: 2, spread: 8.1063422821648e-05, tolerance: 0.02, converged: true, reason: ''}
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 0.9868330828363013,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}
@@ -391,15 +392,15 @@ residuals:
         validation: null
   r7:
     unit: mm/s
-    j_false: 7.023440214066688
-    j_detect: 44.61657978138796
-    threshold: 25.820009997727325
-    margin: 37.59313956732127
+    j_false: 7.023440214066696
+    j_detect: 44.61657978138805
+    threshold: 25.82000999772737
+    margin: 37.59313956732135
     feasible: true
     note: midpoint of (J^f, J^d]
     witness_false:
       family: cruise/m0:doublet/f0:fs1:bias:+
-      value: 7.023440214066688
+      value: 7.023440214066696
       time_s: 5.17
       description: 'cruise, doublet, fs1 bias (+): ka_scale 0.75, dP_scale 0.9, doublet.amplitude_rad_s
         0.03 rad/s, doublet.width_s 1.998 s; noise seed 682797822292203238'
@@ -414,7 +415,7 @@ residuals:
         window_s: [6.0, 16.0]
     witness_detect:
       family: approach/m1:pullup/f3:fa:runaway:+
-      value: 44.61657978138796
+      value: 44.61657978138805
       time_s: 6.0
       description: 'approach, pullup, fa runaway (+): ka_scale 0.75, dP_scale 0.9, pullup.n_z 1.5 g, fa.i_runaway_mA
         1.8 mA; noise seed 554373844060806594'
@@ -431,16 +432,16 @@ residuals:
       j_false:
         convergence: {subproblems: 20, evaluations: 3354, defining: 'cruise/m0:doublet/f0:fs1:bias:+/r7:false',
           restarts: 3, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 6.871700640276048,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 6.871700640276055,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             exceeds J^f with probability at most 0.01 (688 fresh realizations, none above)'}
         proven: null
         proof: 'not proven: no proof method for this model'
         validation: null
       j_detect:
-        convergence: {subproblems: 4, evaluations: 1200, defining: 'approach/m1:pullup/f3:fa:runaway:+/r7:detect',
+        convergence: {subproblems: 4, evaluations: 1195, defining: 'approach/m1:pullup/f3:fa:runaway:+/r7:detect',
           restarts: 2, spread: 0.0, tolerance: 0.02, converged: true, reason: ''}
-        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 45.065314850668,
+        noise: {realizations: 2, p: 0.01, beta: 0.001, confirmations: 688, points: 27, search_value: 45.065314850668095,
           statement: 'at each of the 27 confirmed points, with confidence 1 - 0.001, a fresh noise realization
             stays below J^d in the window with probability at most 0.01 (688 fresh realizations, none
             below)'}

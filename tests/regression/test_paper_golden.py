@@ -5,9 +5,12 @@ on this platform (x86_64, Python 3.11, numba 0.68), re-baselined when the
 search began to evaluate every point under two noise realizations, restart
 until its runs agree, and confirm the bounds with 688 fresh realizations
 (issue 10), and again when the SIMD lane kernel became the default engine
-(issue 11: values moved by at most 5.2e-13 relative). Re-baseline it only on purpose, in a commit that
-says why the stored values change. It is bit-exact on the CPU it was baselined on (the kernel's
-CPU name in its provenance, rocketlake); another CPU (an AVX2 AMD EPYC, znver3) moves the last bits
+(issue 11: values moved by at most 5.2e-13 relative), and again when wcopt, not the model, began to
+apply eq. (16) (issue 20: the integral weight is -expm1(-gamma T)/gamma instead of the model's
+(1 - exp(-gamma T))/gamma; bounds moved by at most 3.7e-15 relative, 34 fewer evaluations). Re-baseline
+it only on purpose, in a commit that says why the stored values change. It is bit-exact on the CPU it
+was baselined on (the kernel's CPU name in its provenance, now znver5); another CPU (rocketlake, or an
+AVX2 AMD EPYC, znver3) moves the last bits
 through its vector width, so there the bounds must agree to 1e-9 relative and the gate must pass. The run uses two joblib workers: the
 thresholds do not depend on the backend (tests/test_worstcase.py), and it
 halves the wall time.

@@ -252,11 +252,11 @@ def inspect_machine_code(path: str, stem: str = "lanes", llvm_options=LLVM_OPTIO
 
 
 def _sources(model, lay: LaneLayout, hs: int, hu: int):
-    r = lay.row
-    init = generate_lane_source(model.init, "init_l", lay.lanes, (r("P"),), (r("XC"), r("XD")))
-    sample = generate_lane_source(model.sample, "sample_l", lay.lanes, (r("XC"), r("XD"), r("E"), r("P"), r("T")),
+    r, fns = lay.row, model.kernel_functions
+    init = generate_lane_source(fns.init, "init_l", lay.lanes, (r("P"),), (r("XC"), r("XD")))
+    sample = generate_lane_source(fns.sample, "sample_l", lay.lanes, (r("XC"), r("XD"), r("E"), r("P"), r("T")),
                                   (r("XD2"), r("HOLD"), r("R"), r("TH")), hoist_input=3, hoist_row=hs)
-    substep = generate_lane_source(model.substep, "substep_l", lay.lanes, (r("XC"), r("HOLD"), r("P"), r("T")),
+    substep = generate_lane_source(fns.substep, "substep_l", lay.lanes, (r("XC"), r("HOLD"), r("P"), r("T")),
                                    (r("XC2"), r("ST")), hoist_input=2, hoist_row=hu)
     return init, sample, substep
 

@@ -2,16 +2,25 @@
 
 A :class:`NonlinearModel` is written once in casadi as three SX functions:
 
-* ``init(p) -> (xc0, xd0)``: initial continuous and discrete states;
-* ``sample(xc, xd, e, p, t) -> (xd_next, hold, r, theta)``: what the flight
+* ``init(p) -> (xc0, xd0)``: initial continuous and discrete states, a
+  steady state (trim) of the nominal, fault-free, command-free loop;
+* ``sample(xc, xd, e, p, t) -> (xd_next, hold, r)``: what the flight
   computer does every FDI frame at time ``t``: sample the sensors (with
-  the standard normals ``e``), run the residual filter and the Narendra
-  evaluation, run the control law; ``hold`` are the inputs held on the
-  plant until the next frame;
+  the standard normals ``e``, scaled by the model by ``noise_scale``), run
+  the residual filter and the control law; ``hold`` are the inputs held on
+  the plant until the next frame. A model that declares ``measured``
+  signals returns them as a fourth output ``m``;
 * ``substep(xc, hold, p, t) -> (xc_next, stall)``: one fixed integration step
   (RK4) of the continuous plant; ``stall`` counts stalled evaluations.
 
-:class:`BatchSimulator` generates Python from those SX graphs
+The evaluation of eq. (16) is wcopt's, not the model's: the kernels run
+:func:`wcopt.kernel.evaluation.kernel_functions` of these, which append one
+integral state per residual and compute theta from ``r`` with the
+campaign's ``alpha``, ``beta``, ``gamma`` (added to the parameters when the
+model does not name them). A model's ``p`` is the first
+``sample.size1_in(3)`` kernel parameters.
+
+:class:`BatchSimulator` generates Python from the SX graphs
 (:mod:`wcopt.codegen`) and runs N scenarios through one time loop:
 ``n_frames`` frames of ``n_substeps`` substeps each. Three engines run the
 same generated operations:
@@ -45,8 +54,10 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from wcopt.kernel.evaluation import (EVALUATION_PARAMETERS, KernelFunctions, check_weights, kernel_functions,
+                                    structure_problems)
 from wcopt.kernel.codegen import SOURCE_HEADER, compile_function, generate_source, import_source
-from wcopt.errors import SimulationError, SpecError
+from wcopt.errors import ModelError, SimulationError, SpecError
 from wcopt.model.base import Model, positional
 from wcopt.model.contract import (BatchOutput, Declaration, Scenario, check_batch, check_diverged,  # noqa: F401
                                   parameter_matrix)  # Declaration, parameter_matrix: importable here as before
@@ -86,6 +97,25 @@ class NonlinearModel(Model):
         ``validate(P, param_names, duration_s)`` raises
         :class:`~wcopt.errors.SpecError` naming the scenario for a
         scenario the model cannot run (e.g. a fault onset after the horizon).
+    measured : tuple of str
+        Signals the flight software measures, returned by ``sample`` as its
+        fourth output (e.g. the command), for adaptive thresholds.
+    measured_units : tuple of str
+        Their units.
+    rest_note : str
+        Why a nominal, noise-free, fault-free, command-free run does not
+        leave every residual at zero (empty: it must, checked at load).
+    rest_tolerance : tuple of float, optional
+        Largest ``|r_j|`` of that run that counts as zero, per residual, in
+        its unit (default: :data:`wcopt.kernel.rest.REST_RELATIVE` of the
+        reference threshold).
+
+    Raises
+    ------
+    ModelError
+        The functions disagree with each other or with the names (sizes of
+        states, holds, noise, residuals; a residual that depends on no
+        measurement; a ``sample`` that still returns theta).
     """
 
     init: ca.Function = field(repr=False)
@@ -94,6 +124,36 @@ class NonlinearModel(Model):
     noise_names: tuple
     n_substeps: int
     validate: Callable | None = field(default=None, repr=False, compare=False)
+    measured: tuple = ()
+    measured_units: tuple = ()
+    rest_note: str = ""
+    rest_tolerance: tuple | None = None
+
+    def __post_init__(self):
+        names, defaults, units = list(self.param_names), dict(self.param_defaults), dict(self.param_units)
+        for name, default, unit in EVALUATION_PARAMETERS:
+            if name not in names:
+                names.append(name)
+                defaults.setdefault(name, default)
+                units.setdefault(name, unit)
+        object.__setattr__(self, "param_names", tuple(names))
+        object.__setattr__(self, "param_defaults", defaults)
+        object.__setattr__(self, "param_units", units)
+        problems = structure_problems(self.init, self.sample, self.substep, names, self.noise_names,
+                                      self.residuals, self.measured)
+        if len(self.measured_units) != len(self.measured):
+            problems.append(f"{len(self.measured_units)} measured_units for {len(self.measured)} measured signals")
+        if problems:
+            raise ModelError("; ".join(problems))
+
+    @property
+    def kernel_functions(self) -> KernelFunctions:
+        """The functions the kernels run: the model's, with wcopt's evaluation (eq. 16) added."""
+        fns = self.__dict__.get("_kernel_functions")
+        if fns is None:
+            fns = kernel_functions(self.init, self.sample, self.substep, self.param_names, self.frame_s)
+            self.__dict__["_kernel_functions"] = fns
+        return fns
 
     def simulator(self, engine: str | None = None) -> "BatchSimulator":
         """The batched evaluation of the contract (:class:`BatchSimulator`)."""
@@ -189,9 +249,9 @@ def kernel(P, seeds, n_frames, n_sub, dt, h, k_win0, k_win1, thr, traces,
 
 def _dims(model: NonlinearModel) -> tuple:
     """(n_xc, n_xd, n_hold, n_noise, n_residuals)."""
-    m = model
-    return (m.init.size1_out(0), m.init.size1_out(1), m.sample.size1_out(1), m.sample.size1_in(2),
-            m.sample.size1_out(2))
+    k = model.kernel_functions
+    return (k.init.size1_out(0), k.init.size1_out(1), k.sample.size1_out(1), k.sample.size1_in(2),
+            k.sample.size1_out(2))
 
 
 def _file_digest(module) -> str:
@@ -221,6 +281,7 @@ def _kernel_text(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     from wcopt.kernel import rng
     from wcopt.kernel import vecmath
     dims = _dims(model)
+    fns = model.kernel_functions
     # numba does not see edits to functions a cached one calls: the sources of the noise generator
     # and the elementary functions and the numba version are part of the file's hash; one file per
     # kind of CPU, so that a kernel cache shared by a cluster's nodes never serves a node code
@@ -236,7 +297,7 @@ def _kernel_text(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     text = (head + SOURCE_HEADER + "NC, ND, NH, NE, NR = {}, {}, {}, {}, {}\n".format(*dims)
             + f"NP = {len(model.param_names)}\n\n"
             + "\n".join(generate_source(f, "scalar", name=n) for f, n in
-                        ((model.init, "init_f"), (model.sample, "sample_f"), (model.substep, "substep_f")))
+                        ((fns.init, "init_f"), (fns.sample, "sample_f"), (fns.substep, "substep_f")))
             + _KERNEL_SOURCE)
     return text, "batch", ()
 
@@ -264,7 +325,8 @@ def kernel_identity(model: NonlinearModel, engine: str | None = None) -> str:
     engine = _engine(engine)
     if engine == "numpy":
         from wcopt.kernel import rng
-        src = "".join(generate_source(f, "numpy") for f in (model.init, model.sample, model.substep))
+        k = model.kernel_functions
+        src = "".join(generate_source(f, "numpy") for f in (k.init, k.sample, k.substep))
         digest = hashlib.sha256((src + _file_digest(rng) + np.__version__).encode()).hexdigest()[:16]
         return f"numpy libm numpy-{np.__version__} {_host_cpu().split()[0]} {digest}"
     from wcopt.kernel import lanes
@@ -396,7 +458,8 @@ class BatchSimulator:
         self.dims = _dims(model)
         self._fns: tuple | None              # the numpy engine's three functions
         if self.engine == "numpy":
-            self._fns = tuple(compile_function(f, "numpy") for f in (model.init, model.sample, model.substep))
+            k = model.kernel_functions
+            self._fns = tuple(compile_function(f, "numpy") for f in (k.init, k.sample, k.substep))
             self._kernel = None
         else:
             self._fns = None
@@ -437,6 +500,7 @@ class BatchSimulator:
         m = self.model
         batch = check_batch(m, P, seeds, duration_s, window_s, thresholds)
         P, seeds, thr, k0, k1, n_frames = batch.P, batch.seeds, batch.thresholds, batch.k0, batch.k1, batch.n_frames
+        check_weights(P, m.param_names)
         if m.validate is not None:
             m.validate(P, m.param_names, duration_s)
         N, nr, dt = P.shape[0], self.dims[4], float(m.frame_s)

@@ -514,7 +514,7 @@ def check_model(model, where: str) -> None:
     for p in list(decl.parameters) + [p for k in kinds for p in k.parameters]:
         if p.target not in names:
             problems.append(f"parameter {p.name!r} sets kernel parameter {p.target!r}, which does not exist")
-        if not p.lower <= p.nominal <= p.upper:
+        if not (math.isnan(p.nominal) or p.lower <= p.nominal <= p.upper):     # nan: required
             problems.append(f"parameter {p.name!r}: nominal {p.nominal} outside [{p.lower}, {p.upper}]")
     problems += [f"fault kind {k.name!r} has no parameter 'onset_s'" for k in decl.fault_kinds
                  if "onset_s" not in [p.name for p in k.parameters]]

@@ -30,7 +30,7 @@ from scipy.signal import lfilter
 
 from wcopt.errors import SpecError
 
-__all__ = ["narendra", "decide", "match_columns", "isolate", "Evaluation", "evaluate"]
+__all__ = ["narendra", "narendra_step", "narendra_weights", "decide", "match_columns", "isolate", "Evaluation", "evaluate"]
 
 
 def _check_weights(alpha: float, beta: float, gamma: float, sample_time_s: float) -> None:
@@ -40,6 +40,62 @@ def _check_weights(alpha: float, beta: float, gamma: float, sample_time_s: float
         raise SpecError(f"gamma must be finite and > 0 (got {gamma})")
     if not (sample_time_s > 0 and math.isfinite(sample_time_s)):
         raise SpecError(f"sample_time_s must be > 0 (got {sample_time_s})")
+
+
+def narendra_weights(gamma, sample_time_s: float, lib=math):
+    """Coefficients ``(w, c)`` of the exact discretization: ``w = exp(-gamma T)``, ``c = (1 - w)/gamma``.
+
+    ``c`` is computed as ``-expm1(-gamma T)/gamma``, accurate for small ``gamma T``.
+
+    Parameters
+    ----------
+    gamma : float or casadi.SX
+        Forgetting factor [1/s].
+    sample_time_s : float
+        Sample time T [s].
+    lib : module
+        Where ``exp`` and ``expm1`` come from: :mod:`math` (default),
+        :mod:`numpy` or :mod:`casadi` (a symbolic graph for the kernels).
+
+    Returns
+    -------
+    w : same type as ``gamma``
+        Decay of the integral state per sample (-).
+    c : same type as ``gamma``
+        Weight of ``|r|`` in the integral state [s].
+    """
+    return lib.exp(-gamma * sample_time_s), -lib.expm1(-gamma * sample_time_s) / gamma
+
+
+def narendra_step(abs_r, z, alpha, beta, gamma, sample_time_s: float, lib=math):
+    """One sample of eq. (16): ``theta[k]`` and the next integral state ``z[k+1]``.
+
+    The same arithmetic as :func:`narendra` (which filters a whole record);
+    the nonlinear kernels are generated from this step, applied by wcopt to
+    the residuals a model returns.
+
+    Parameters
+    ----------
+    abs_r : float, ndarray or casadi.SX
+        ``|r[k]|``, in the residual's unit.
+    z : same type as ``abs_r``
+        Integral state ``z[k]`` (0 at t = 0) [unit s].
+    alpha, beta, gamma : float or casadi.SX
+        Weights (alpha [-], beta and gamma [1/s]).
+    sample_time_s : float
+        Sample time T [s].
+    lib : module
+        :mod:`math`, :mod:`numpy` or :mod:`casadi` (see :func:`narendra_weights`).
+
+    Returns
+    -------
+    theta : same type as ``abs_r``
+        ``alpha |r[k]| + beta z[k]``, in the residual's unit.
+    z_next : same type as ``abs_r``
+        ``w z[k] + c |r[k]|``.
+    """
+    w, c = narendra_weights(gamma, sample_time_s, lib)
+    return alpha * abs_r + beta * z, w * z + c * abs_r
 
 
 def narendra(r, alpha: float, beta: float, gamma: float, sample_time_s: float) -> np.ndarray:
@@ -72,8 +128,7 @@ def narendra(r, alpha: float, beta: float, gamma: float, sample_time_s: float) -
     """
     _check_weights(alpha, beta, gamma, sample_time_s)
     ar = np.abs(np.asarray(r, dtype=float))
-    w = math.exp(-gamma * sample_time_s)
-    c = -math.expm1(-gamma * sample_time_s) / gamma      # (1 - w)/gamma, accurate for small gamma T
+    w, c = narendra_weights(gamma, sample_time_s)         # c = (1 - w)/gamma, accurate for small gamma T
     z = lfilter([0.0, c], [1.0, -w], ar, axis=-1)         # z[k] = w z[k-1] + c |r[k-1]|, z[0] = 0
     return alpha * ar + beta * z
 

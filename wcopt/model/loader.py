@@ -23,6 +23,7 @@ from wcopt.kernel.nonlinear import NonlinearModel
 from wcopt.linear.adapter import LinearAdapter
 from wcopt.linear.model import LinearModel
 from wcopt.model.contract import check_model, designed_problems, text_problems
+from wcopt.kernel.rest import rest_problems
 from wcopt.model.guard import _guarded
 
 __all__ = ["load_model", "load_linear_model", "import_model_file", "model_bundle", "bundle_sha",
@@ -233,4 +234,9 @@ def load_model(ref: str, base: Path | None = None):
         raise ModelError(f"{where} returned {type(model).__name__}, expected a wcopt.model.LinearModel or "
                          f"wcopt.nonlinear.NonlinearModel")
     check_model(model, where)
+    if isinstance(model, NonlinearModel):
+        with _guarded(where):
+            problems = rest_problems(model)
+        if problems:
+            raise ModelError(f"{where}: " + "; ".join(problems))
     return model
