@@ -31,6 +31,7 @@ linear.filters             residual filter bank Q(s), realizations, internal for
 linear.model               LinearModel (plant + filter bank + evaluation defaults)
 linear.signals             commands and faults as functions of time
 linear.simulate            linear closed loop, batched, exact discretization
+linear.checks              load checks of a linear model: names, stability, Q(s), command decoupling
 linear.adapter             a LinearModel through the model contract
 linear.signatures          fault signatures (``wcopt signatures``), one module per phase:
                            linear.signatures.structure (the structure matrix, exact and numeric),

@@ -23,20 +23,22 @@ import numpy as np
 import sympy as sp
 
 from wcopt.errors import ModelError
-from wcopt.linear.lti import StateSpace, minimal_realization, s, tf_to_ss
-from wcopt.linear.plant import INPUT_GROUPS, Plant
+from wcopt.linear.lti import StateSpace, minimal_realization, s, ss_to_tf, tf_to_ss
+from wcopt.linear.plant import INPUT_GROUPS, Plant, _control_transfer
 
 __all__ = [
     "FilterBank",
     "InternalForm",
     "first_order_form",
     "first_order_form_symbolic",
+    "unstable_entries",
     "internal_form",
     "connect",
 ]
 
 
-def first_order_form(Q: sp.Matrix) -> StateSpace:
+def first_order_form(Q: sp.Matrix, residuals: Sequence[str] | None = None,
+                     inputs: Sequence[str] | None = None) -> StateSpace:
     """Realize ``Q(s) = D + B/(s+a)`` with ``A = -a I`` and ``C = I``.
 
     Parameters
@@ -44,6 +46,8 @@ def first_order_form(Q: sp.Matrix) -> StateSpace:
     Q : sympy.Matrix, shape (n_residuals, n_filter_inputs)
         Every entry must be a constant or a proper first-order rational
         function with the same pole ``-a`` (``a > 0``).
+    residuals, inputs : sequence of str, optional
+        Row and column names, for the messages (default: indices).
 
     Returns
     -------
@@ -57,17 +61,23 @@ def first_order_form(Q: sp.Matrix) -> StateSpace:
         If the entries do not share a single real pole.
     """
     Q = sp.Matrix(Q)
+    rows = list(residuals) if residuals is not None else [str(j) for j in range(Q.shape[0])]
+    cols = list(inputs) if inputs is not None else [str(k) for k in range(Q.shape[1])]
     poles = set()
-    for e in Q:
-        den = sp.fraction(sp.cancel(sp.together(e)))[1]
-        dp = sp.Poly(den, s)
-        if dp.degree() > 1:
-            raise ModelError(f"entry {e} of Q has more than one pole; use realization='minimal'")
-        if dp.degree() == 1:
-            c0, c1 = dp.all_coeffs()[1], dp.all_coeffs()[0]
-            poles.add(sp.nsimplify(c0 / c1))
+    for j in range(Q.shape[0]):
+        for k in range(Q.shape[1]):
+            den = sp.fraction(sp.cancel(sp.together(Q[j, k])))[1]
+            dp = sp.Poly(den, s)
+            if dp.degree() > 1:
+                raise ModelError(f"Q[{rows[j]}, {cols[k]}] = {Q[j, k]} has {dp.degree()} poles, and "
+                                 "realization='first_order' needs one pole shared by every entry: use "
+                                 "realization='minimal' (it keeps every pole)")
+            if dp.degree() == 1:
+                c0, c1 = dp.all_coeffs()[1], dp.all_coeffs()[0]
+                poles.add(sp.nsimplify(c0 / c1))
     if len(poles) > 1:
-        raise ModelError(f"entries of Q have different poles {sorted(map(str, poles))}; use realization='minimal'")
+        raise ModelError(f"entries of Q have different poles {sorted(map(str, (-p for p in poles)))} [1/s], and "
+                         "realization='first_order' needs one shared pole: use realization='minimal'")
     a = poles.pop() if poles else sp.Integer(1)
     q, m = Q.shape
     Dm = np.zeros((q, m))
@@ -77,10 +87,10 @@ def first_order_form(Q: sp.Matrix) -> StateSpace:
             e = sp.cancel(sp.together(Q[j, k]))
             d = sp.limit(e, s, sp.oo)
             if not d.is_finite:
-                raise ModelError(f"entry Q[{j},{k}] = {e} is improper")
+                raise ModelError(f"Q[{rows[j]}, {cols[k]}] = {e} is improper")
             b = sp.cancel((e - d) * (s + a))
             if b.free_symbols:
-                raise ModelError(f"entry Q[{j},{k}] = {e} is not of the form d + b/(s+a)")
+                raise ModelError(f"Q[{rows[j]}, {cols[k]}] = {e} is not of the form d + b/(s+a)")
             Dm[j, k] = float(d)
             Bm[j, k] = float(b)
     return StateSpace(-float(a) * np.eye(q), Bm, np.eye(q), Dm)
@@ -118,6 +128,73 @@ def first_order_form_symbolic(Q: sp.Matrix, a) -> tuple[sp.Matrix, sp.Matrix]:
                 raise ModelError(f"entry Q[{j},{k}] = {e} is not of the form d + b/(s+a)")
             B[j, k], D[j, k] = sp.simplify(b), sp.simplify(d)
     return B, D
+
+
+def unstable_entries(Q: sp.Matrix, residuals: Sequence[str], inputs: Sequence[str]) -> list[str]:
+    """The entries of an exact Q with a pole of real part >= 0, one text each.
+
+    Parameters
+    ----------
+    Q : sympy.Matrix, shape (n_residuals, n_filter_inputs)
+        Rational functions of :data:`wcopt.linear.lti.s` with numeric coefficients.
+    residuals, inputs : sequence of str
+        Row and column names.
+
+    Returns
+    -------
+    list of str
+        ``"residual r3 has the pole 1 1/s (from input y1)"`` for each
+        residual with such poles (the inputs that bring them named); empty
+        when every pole has a negative real part.
+    """
+    out = []
+    for j, name in enumerate(residuals):
+        found: dict = {}
+        for k, col in enumerate(inputs):
+            den = sp.fraction(sp.cancel(sp.together(Q[j, k])))[1]
+            if s not in den.free_symbols or den.free_symbols - {s}:
+                continue
+            coeffs = [complex(c) for c in sp.Poly(den, s).all_coeffs()]
+            for p in np.roots(coeffs):
+                if p.real >= 0:
+                    found.setdefault(_pole_text(p), []).append(col)
+        for pole, cols in found.items():
+            out.append(f"residual {name} has the pole {pole} 1/s (from input{'s' if len(cols) > 1 else ''} "
+                       f"{', '.join(dict.fromkeys(cols))})")
+    return out
+
+
+def _pole_text(p: complex) -> str:
+    """A pole [1/s] as short text: ``1``, ``-0.5+2j``."""
+    p = complex(p)
+    scale = max(abs(p), 1e-300)
+    re = p.real if abs(p.real) > 1e-12 * scale else 0.0
+    im = p.imag if abs(p.imag) > 1e-12 * scale else 0.0
+    return f"{re:.6g}" if im == 0 else f"{re:.6g}{im:+.6g}j"
+
+
+def _control_labels(sys, kind: str, names: Sequence[str] | None, prefix: str | None) -> tuple[str, ...]:
+    """Residual (``kind="output"``) or filter input names of a python-control bank.
+
+    Given names must be one per signal; otherwise the system's labels, when
+    they were set (python-control's generic ``y[i]``/``u[i]`` are not valid
+    names): replaced by ``prefix1 ..`` when ``prefix`` is given, refused when not.
+    """
+    count = sys.noutputs if kind == "output" else sys.ninputs
+    what = "residual" if kind == "output" else "filter input"
+    if names is not None:
+        names = tuple(names)
+        if len(names) != count:
+            raise ModelError(f"the bank has {count} {kind}s but {len(names)} {what} names are given")
+        return names
+    labels = list(getattr(sys, f"{kind}_labels", None) or [])
+    letter = "y" if kind == "output" else "u"
+    if len(labels) == count and labels != [f"{letter}[{i}]" for i in range(count)]:
+        return tuple(labels)
+    if prefix is None:
+        raise ModelError(f"the bank's {kind}s have no names: give {kind}s=[...] (the plant's outputs, then its "
+                         "commands)" if kind == "input" else f"the bank's {kind}s have no names")
+    return tuple(f"{prefix}{i + 1}" for i in range(count))
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,15 +247,71 @@ class FilterBank:
             raise ModelError(f"Q has shape {Q.shape}, expected ({len(residuals)}, {len(inputs)}) from the names")
         if len(set(residuals)) != len(residuals):
             raise ModelError("duplicate residual names")
+        unstable = unstable_entries(Q, residuals, inputs)
+        if unstable:
+            raise ModelError(f"the filter bank is not stable: {'; '.join(unstable)} (every pole of Q must have "
+                             "a negative real part)")
         if realization == "first_order":
-            ss = first_order_form(Q)
+            ss = first_order_form(Q, residuals, inputs)
         elif realization == "minimal":
             ss = tf_to_ss(Q, minimal=True)
         else:
             raise ModelError(f"unknown realization {realization!r}; use 'first_order' or 'minimal'")
         if not ss.is_stable():
-            raise ModelError("the filter bank is not stable")
+            raise ModelError("the filter bank's realization is not stable although Q(s) is")
         return cls(Q, residuals, inputs, ss, realization)
+
+    @classmethod
+    def from_control(cls, sys, residuals: Sequence[str] | None = None, inputs: Sequence[str] | None = None,
+                     realization: str = "minimal") -> "FilterBank":
+        """Build a bank from a continuous-time python-control system.
+
+        Parameters
+        ----------
+        sys : control.StateSpace or control.TransferFunction
+            The bank ``r = Q(s) [y; u]``, time in s, one output per residual
+            and one input per filter input. Must be continuous time
+            (``sys.dt == 0``).
+        residuals : sequence of str, optional
+            Residual names. Default: ``sys.output_labels`` when they were
+            set, else ``r1 .. rq``.
+        inputs : sequence of str, optional
+            Filter input names: the plant's outputs, then its commands.
+            Default: ``sys.input_labels`` when they were set (python-control's
+            generic ``u[i]`` are refused: name them).
+        realization : {"minimal", "first_order"}
+            As in :meth:`from_transfer`.
+
+        Returns
+        -------
+        FilterBank
+            Via :meth:`from_transfer`, with ``Q`` exact: for a
+            TransferFunction its coefficients read as decimals
+            (``1.3 -> 13/10``), for a StateSpace the transfer matrix of its
+            rationalized ``A, B, C, D`` (:func:`wcopt.linear.lti.ss_to_tf`).
+
+        Raises
+        ------
+        ModelError
+            If python-control is not installed, ``sys`` is of another type or
+            discrete time, a name list has the wrong length, or the bank is
+            not stable.
+        """
+        try:
+            import control
+        except ImportError:
+            raise ModelError("python-control is not installed: pip install 'wcopt[control]'") from None
+        if not isinstance(sys, (control.StateSpace, control.TransferFunction)):
+            raise ModelError(f"expected a control.StateSpace or control.TransferFunction, got {type(sys).__name__}")
+        if sys.dt != 0:
+            raise ModelError(f"only continuous-time banks (dt=0) are supported, got dt={sys.dt!r}")
+        residuals = _control_labels(sys, "output", residuals, "r")
+        inputs = _control_labels(sys, "input", inputs, None)
+        if isinstance(sys, control.StateSpace):
+            Q = ss_to_tf(StateSpace(sys.A, sys.B, sys.C, sys.D))
+        else:
+            Q = _control_transfer(sys)
+        return cls.from_transfer(Q, residuals, inputs, realization)
 
     @property
     def n_residuals(self) -> int:

@@ -55,6 +55,12 @@ class LinearModel:
     references : mapping of str to tuple of tuple of int
         Signature matrices to compare with the AFSM in ``wcopt signatures``
         (e.g. a paper's), by label; columns the plant's faults.
+    rest_note : str
+        Why the residuals do not decouple the commands at nominal parameters
+        (a fault-free, noise-free run with a command moves them), when they
+        do not; empty (the default): they do, and loading the model checks
+        it (:func:`wcopt.linear.checks.rest_problems`). A non-empty note
+        skips that check and is shown with the model.
     """
 
     name: str
@@ -72,6 +78,7 @@ class LinearModel:
     parameter_bounds: Mapping[str, tuple] = field(default_factory=dict)
     sample_time_s: float = 0.01
     references: Mapping[str, tuple] = field(default_factory=dict)
+    rest_note: str = ""
 
     def __post_init__(self):
         check_parameters(self.parameters, known=self.parameters)

@@ -21,6 +21,7 @@ import numpy as np
 from wcopt.errors import ModelError
 from wcopt.kernel.nonlinear import NonlinearModel
 from wcopt.linear.adapter import LinearAdapter
+from wcopt.linear.checks import linear_problems
 from wcopt.linear.model import LinearModel
 from wcopt.model.contract import check_model, designed_problems, text_problems
 from wcopt.model.guard import _guarded
@@ -174,14 +175,15 @@ def load_linear_model(ref: str, base: Path | None = None, command: str = "this c
 
 
 def _checked_linear(model: LinearModel, where: str) -> LinearModel:
-    """``model`` built once at nominal, so that a broken one fails here, by name."""
-    with _guarded(where):      # the model's own code: its plant and its filters
-        plant = model.plant()
-        bank = model.filter_bank()
+    """``model`` built once at nominal and checked (:mod:`wcopt.linear.checks`), so that a broken one fails here, by name."""
     try:
+        with _guarded(where):      # the model's own code: its plant and its filters
+            plant = model.plant()
+            bank = model.filter_bank()
         bank.check_against(plant)
     except ModelError as exc:
-        raise ModelError(f"{where}: {exc}") from None
+        text = str(exc)
+        raise ModelError(text if text.startswith(where) else f"{where}: {text}") from None
     designed = np.asarray(model.designed, dtype=object)
     if designed_problems(designed):
         raise ModelError(f"{where}: {designed_problems(designed)[0]}")
@@ -201,6 +203,10 @@ def _checked_linear(model: LinearModel, where: str) -> LinearModel:
                              + [("unit", u) for u in model.residual_units])
     if problems:
         raise ModelError(f"{where}: " + "; ".join(problems))
+    problems = linear_problems(model, plant, bank)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise ModelError(f"{where}: {problems[0]}{more}")
     return model
 
 
