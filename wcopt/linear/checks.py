@@ -38,7 +38,7 @@ from wcopt.linear.simulate import discretize
 from wcopt.model.contract import designed_problems
 
 __all__ = ["STABILITY_MARGIN", "RESPONSE_RTOL", "REST_RTOL", "linear_problems", "name_problems",
-           "stability_problems", "response_problems", "rest_problems", "frequency_grid", "frequency_response",
+           "stability_problems", "response_problems", "decoupling_problems", "frequency_grid", "frequency_response",
            "exact_response"]
 
 #: A discrete eigenvalue of the bank must have ``|z| < 1 - STABILITY_MARGIN`` [-].
@@ -71,7 +71,7 @@ def linear_problems(model: LinearModel, plant: Plant, bank: FilterBank) -> list[
     for problems in (lambda: name_problems(model, plant, bank),
                      lambda: stability_problems(bank, float(model.sample_time_s)),
                      lambda: response_problems(bank),
-                     lambda: rest_problems(model, plant, bank)):
+                     lambda: decoupling_problems(model, plant, bank)):
         found = problems()
         if found:
             return found
@@ -167,10 +167,11 @@ def stability_problems(bank: FilterBank, sample_time_s: float) -> list[str]:
     Ad, _ = discretize(ss, sample_time_s)
     z = np.linalg.eigvals(Ad)
     lam = np.linalg.eigvals(ss.A)
-    out, seen = [], []
+    out: list[str] = []
+    seen: list[complex] = []
     for zi in z[np.abs(z) >= 1.0 - STABILITY_MARGIN]:
         pole = complex(lam[np.argmin(np.abs(np.exp(lam * sample_time_s) - zi))])
-        if pole.imag < 0 or any(abs(pole - p) <= 1e-6 * max(1.0, abs(p)) for p in seen):
+        if pole.imag < -1e-12 * max(1.0, abs(pole)) or any(abs(pole - p) <= 1e-6 * max(1.0, abs(p)) for p in seen):
             continue                                 # a conjugate, or a repeated pole: named once
         seen.append(pole)
         names = _reaching(ss, pole, bank.residuals)
@@ -290,7 +291,7 @@ def _complex_text(v: complex) -> str:
 
 
 # ------------------------------------------------------------------ rest: the command decoupled at nominal
-def rest_problems(model: LinearModel, plant: Plant, bank: FilterBank) -> list[str]:
+def decoupling_problems(model: LinearModel, plant: Plant, bank: FilterBank) -> list[str]:
     """Residuals that a command moves at nominal parameters (skipped when ``model.rest_note`` says why).
 
     The frequency-domain form of "a nominal, noise-free, fault-free run with a

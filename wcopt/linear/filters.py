@@ -193,7 +193,7 @@ def _control_labels(sys, kind: str, names: Sequence[str] | None, prefix: str | N
         return tuple(labels)
     if prefix is None:
         raise ModelError(f"the bank's {kind}s have no names: give {kind}s=[...] (the plant's outputs, then its "
-                         "commands)" if kind == "input" else f"the bank's {kind}s have no names")
+                         "commands) or set the system's labels")
     return tuple(f"{prefix}{i + 1}" for i in range(count))
 
 

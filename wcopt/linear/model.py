@@ -59,7 +59,7 @@ class LinearModel:
         Why the residuals do not decouple the commands at nominal parameters
         (a fault-free, noise-free run with a command moves them), when they
         do not; empty (the default): they do, and loading the model checks
-        it (:func:`wcopt.linear.checks.rest_problems`). A non-empty note
+        it (:func:`wcopt.linear.checks.decoupling_problems`). A non-empty note
         skips that check and is shown with the model.
     """
 
