@@ -66,6 +66,7 @@ def test_evaluation_parameters_are_added_when_a_model_does_not_name_them(servo):
     ("state_too_large", "xd0 from init has 1 entries but xd of sample has 2"),
     ("dead_residual", "residual 'r' depends on no state and no measurement"),
     ("not_at_rest", "leaves residual 'r' at |r| = 1 mm"),
+    ("unstable_filter", "has a mode growing as exp(2 1/s * t)"),
 ])
 def test_each_mistake_is_one_line_naming_the_file_exit_2(capsys, function, words):
     with pytest.raises(ModelError, match=f"nl_mistakes.py:{function}: .*{re.escape(words)}"):

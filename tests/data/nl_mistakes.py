@@ -29,12 +29,12 @@ def _declaration():
                        faults=(FaultInput("fy", "mm", "sensor y", ("bias",)),))
 
 
-def _functions(n_xd=1, init_x=0.0, theta=False, dead=False):
+def _functions(n_xd=1, init_x=0.0, theta=False, dead=False, replica_pole=None):
     p = ca.SX.sym("p", len(NAMES))
     P = dict(zip(NAMES, ca.vertsplit(p)))
     xc, xd, e, t = ca.SX.sym("xc", 1), ca.SX.sym("xd", n_xd), ca.SX.sym("e", 1), ca.SX.sym("t", 1)
     hold = ca.SX.sym("hold", 1)
-    w = ca.exp(-P["k"] * FRAME_S)
+    w = ca.exp(-P["k"] * FRAME_S) if replica_pole is None else math.exp(replica_pole * FRAME_S)
     y = xc[0] + ca.if_else(t[0] >= P["fault_onset_s"], P["fault_mm"], 0.0) + P["noise_scale"] * P["sigma_mm"] * e[0]
     r = ca.SX(0.25) if dead else y - xd[0]
     u = P["u_mm"]
@@ -84,3 +84,8 @@ def dead_residual():
 def not_at_rest():
     """``init`` starts the plant at 1 mm with a zero command: not a steady state."""
     return _model(init_x=1.0)
+
+
+def unstable_filter():
+    """The replica's pole is +2 1/s, not -k: at rest it stays at 0, but it is unstable."""
+    return _model(replica_pole=2.0)

@@ -1,4 +1,4 @@
-"""The at-rest check of a nonlinear model: left alone, its residuals stay at zero.
+"""The at-rest checks of a nonlinear model: left alone, its residuals stay at zero, and nothing grows.
 
 A nominal, noise-free, fault-free, command-free run from ``init`` must
 leave every residual at zero: ``init`` is a steady state of the loop and the
@@ -12,6 +12,16 @@ and first choices, ``noise_scale = 0`` and zero noise, for
 :data:`REST_DURATION_S` (at least :data:`REST_MIN_FRAMES` frames). A
 residual counts as zero when ``|r_j| <= rest_tolerance[j]`` (the model's),
 by default :data:`REST_RELATIVE` times its reference threshold.
+
+At the same point, the frame map (``sample`` then ``n_substeps`` of
+``substep``) is linearized exactly (casadi Jacobians, chained frame by
+substep): a mode that grows, ``|lambda| > 1 +`` :data:`GROWTH_MARGIN` per
+frame, and reaches a residual (its share of the residual's sensitivity above
+:data:`REACH_MIN`) is an unstable residual filter or an unstable loop, and is
+refused. Marginal modes (an integrator, an attitude the law holds) pass: a
+nonlinear model's filter states are not told apart from its plant's, and a
+quantizer's zero derivative can make a plant mode look as if it reached a
+residual.
 """
 
 from __future__ import annotations
@@ -19,10 +29,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
-__all__ = ["REST_DURATION_S", "REST_MIN_FRAMES", "REST_RELATIVE", "REST_ABSOLUTE", "RestRun", "rest_run",
-           "rest_problems"]
+__all__ = ["REST_DURATION_S", "REST_MIN_FRAMES", "REST_RELATIVE", "REST_ABSOLUTE", "GROWTH_MARGIN", "REACH_MIN",
+           "RestRun", "rest_run", "frame_jacobian", "growth_problems", "rest_problems"]
 
 #: Horizon of the at-rest run [s].
 REST_DURATION_S = 2.0
@@ -32,6 +43,10 @@ REST_MIN_FRAMES = 50
 REST_RELATIVE = 1e-6
 #: Default tolerance when the reference threshold is not a positive number [residual unit].
 REST_ABSOLUTE = 1e-9
+#: A mode grows when its eigenvalue of the frame map exceeds 1 by this much (per frame).
+GROWTH_MARGIN = 1e-6
+#: A mode reaches a residual when |R v| exceeds this share of |R_j| |v|.
+REACH_MIN = 1e-6
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,21 +128,95 @@ def rest_run(model) -> RestRun:
     return RestRun(peak, peak_t, _tolerance(model), (n_frames - 1) * dt, diverged)
 
 
-def rest_problems(model) -> list[str]:
-    """Why ``model`` is not at rest when left alone (empty list: it is, or it says why not).
+def frame_jacobian(model) -> tuple[np.ndarray, np.ndarray]:
+    """The frame map linearized at rest, and the residuals' sensitivity to the state.
 
     Parameters
     ----------
     model : wcopt.kernel.nonlinear.NonlinearModel
-        The model; a non-empty ``rest_note`` skips the check.
+        The model (its own functions, at :func:`rest_run`'s point).
+
+    Returns
+    -------
+    J : ndarray, shape (n_xc + n_xd, n_xc + n_xd)
+        d[xc, xd](k+1) / d[xc, xd](k) at t = 0.
+    R : ndarray, shape (n_residuals, n_xc + n_xd)
+        dr(k) / d[xc, xd](k).
+    """
+    p = _nominal_parameters(model)[:model.sample.size1_in(3)]
+    xc0, xd0 = (np.asarray(x, dtype=float).ravel() for x in model.init(p))
+    nc, nd = xc0.size, xd0.size
+    sym = [ca.SX.sym(n, model.sample.size1_in(i)) for i, n in enumerate(("xc", "xd", "e", "p", "t"))]
+    out = model.sample(*sym)
+    x = ca.vertcat(sym[0], sym[1])
+    jac_s = ca.Function("jac_sample", sym, [ca.jacobian(out[0], x), ca.jacobian(out[1], x), ca.jacobian(out[2], x),
+                                            out[1]])
+    hold = ca.SX.sym("hold", model.substep.size1_in(1))
+    nxt = model.substep(sym[0], hold, sym[3], sym[4])[0]
+    jac_u = ca.Function("jac_substep", [sym[0], hold, sym[3], sym[4]],
+                        [ca.jacobian(nxt, sym[0]), ca.jacobian(nxt, hold), nxt])
+    Jxd, Jh, R, h = (np.asarray(a, dtype=float) for a in jac_s(xc0, xd0, np.zeros(sym[2].numel()), p, 0.0))
+    M, xc = np.hstack([np.eye(nc), np.zeros((nc, nd))]), xc0
+    step = float(model.frame_s) / int(model.n_substeps)
+    for i in range(int(model.n_substeps)):
+        A, B, xn = (np.asarray(a, dtype=float) for a in jac_u(xc, h.ravel(), p, i * step))
+        M, xc = A @ M + B @ Jh, xn.ravel()
+    return np.vstack([M, Jxd]), R
+
+
+def growth_problems(model) -> list[str]:
+    """Modes of the loop linearized at rest that grow and reach a residual (empty list: none).
+
+    Parameters
+    ----------
+    model : wcopt.kernel.nonlinear.NonlinearModel
+        The model.
+
+    Returns
+    -------
+    list of str
+        One phrase per growing mode (at most three).
+    """
+    J, R = frame_jacobian(model)
+    if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
+        return ["the loop linearized at rest is not finite (a derivative of sample or substep is inf or nan)"]
+    lam, V = np.linalg.eig(J)
+    norms = np.linalg.norm(R, axis=1)
+    problems = []
+    for i in np.argsort(-np.abs(lam)):
+        if not abs(lam[i]) > 1 + GROWTH_MARGIN:
+            break
+        v = V[:, i]
+        reach = np.abs(R @ v) / np.maximum(norms * np.linalg.norm(v), 1e-300)
+        hit = [model.residuals[j] for j in np.flatnonzero(reach > REACH_MIN)]
+        rate = math.log(abs(lam[i])) / float(model.frame_s)
+        if hit and not any(f"{rate:.3g} 1/s" in q for q in problems):      # a complex pair once
+            problems.append(f"the loop linearized at rest has a mode growing as exp({rate:.3g} 1/s * t) "
+                            f"(|lambda| = {abs(lam[i]):.6g} per frame) that reaches residual(s) {', '.join(hit)}: "
+                            f"an unstable residual filter?")
+    return problems[:3]
+
+
+def rest_problems(model) -> list[str]:
+    """Why ``model`` is not at rest when left alone (empty list: it is, or it says why not).
+
+    Checks that no mode grows (:func:`growth_problems`), then that the
+    at-rest run leaves the residuals at zero (:func:`rest_run`).
+
+    Parameters
+    ----------
+    model : wcopt.kernel.nonlinear.NonlinearModel
+        The model; a non-empty ``rest_note`` skips the at-rest run (not the
+        growth check).
 
     Returns
     -------
     list of str
         One phrase per problem.
     """
-    if model.rest_note:
-        return []
+    growing = growth_problems(model)
+    if growing or model.rest_note:
+        return growing
     tol = _tolerance(model)
     if tol.shape != (len(model.residuals),) or not np.all(tol >= 0):
         return [f"rest_tolerance must give one number >= 0 per residual ({len(model.residuals)}), "
