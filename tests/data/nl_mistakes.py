@@ -89,3 +89,11 @@ def not_at_rest():
 def unstable_filter():
     """The replica's pole is +2 1/s, not -k: at rest it stays at 0, but it is unstable."""
     return _model(replica_pole=2.0)
+
+
+def misspelled_default():
+    """``param_defaults`` names ``sigma`` for the kernel parameter ``sigma_mm``."""
+    m = _model()
+    defaults = {("sigma" if k == "sigma_mm" else k): v for k, v in m.param_defaults.items()}
+    import dataclasses
+    return dataclasses.replace(m, param_defaults=defaults)

@@ -33,6 +33,7 @@ starts from it.
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
@@ -519,12 +520,29 @@ def check_model(model, where: str) -> None:
     problems += [f"fault kind {k.name!r} has no parameter 'onset_s'" for k in decl.fault_kinds
                  if "onset_s" not in [p.name for p in k.parameters]]
     problems += designed_problems(model.designed)
+    problems += _key_problems(model)
     problems += _name_problems(model)
     dt = getattr(model, "frame_s", None)
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < math.inf:
         problems.append(f"frame_s must be a finite number > 0 [s], got {dt!r}")
     if problems:
         raise ModelError(f"{where}: " + "; ".join(problems))
+
+
+def _key_problems(model) -> list:
+    """Keys of param_defaults and param_units that name no kernel parameter, and parameters without them."""
+    names, problems = list(model.param_names), []
+    if len(set(names)) != len(names):
+        problems.append(f"param_names has duplicates: {sorted({n for n in names if names.count(n) > 1})}")
+    for what, mapping in (("param_defaults", model.param_defaults), ("param_units", model.param_units)):
+        for key in [k for k in mapping if k not in names][:3]:
+            near = difflib.get_close_matches(str(key), names, n=1)
+            problems.append(f"{what} key {key!r} is not a kernel parameter" + (f" (did you mean {near[0]!r}?)" if near
+                                                                                 else ""))
+        missing = [n for n in names if n not in mapping]
+        if missing:
+            problems.append(f"{what} has no entry for {', '.join(map(repr, missing[:5]))}")
+    return problems
 
 
 def _name_problems(model) -> list:
