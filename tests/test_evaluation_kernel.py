@@ -67,6 +67,7 @@ def test_evaluation_parameters_are_added_when_a_model_does_not_name_them(servo):
     ("dead_residual", "residual 'r' depends on no state and no measurement"),
     ("not_at_rest", "leaves residual 'r' at |r| = 1 mm"),
     ("unstable_filter", "has a mode growing as exp(2 1/s * t)"),
+    ("unscaled_noise", "with noise_scale = 0 the noise still reaches the model's outputs"),
     ("misspelled_default", "param_defaults key 'sigma' is not a kernel parameter (did you mean 'sigma_mm'?)"),
 ])
 def test_each_mistake_is_one_line_naming_the_file_exit_2(capsys, function, words):

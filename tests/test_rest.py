@@ -19,7 +19,9 @@ def test_the_frame_map_is_rk4_and_the_replica_in_closed_form():
     """Servo x' = k (u - x), RK4 with n substeps of h: d x+/d x = R(-k h)^n, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24;
     the replica x_hat+ = w x_hat + (1 - w) u: d/d x_hat = exp(-k T); r = y - x_hat: R = [1, -1]."""
     m = NL.build()
-    J, R = frame_jacobian(m)
+    lin = frame_jacobian(m)
+    J, R = lin.J, lin.R
+    assert lin.noise_gain == 0.0
     k, h = m.param_defaults["k"], NL.FRAME_S / NL.N_SUB
     z = -k * h
     rk4 = (1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) ** NL.N_SUB
@@ -49,5 +51,5 @@ def test_the_example_models_are_at_rest_and_nothing_grows(ref):
     m = load_model(str(ROOT / ref))          # load_model runs the checks; here the figures behind them
     run = rest_run(m)
     assert np.all(run.peak <= run.tolerance) and math.isnan(run.diverged_at_s)
-    J, _ = frame_jacobian(m)
+    J = frame_jacobian(m).J
     assert np.max(np.abs(np.linalg.eigvals(J))) <= 1 + 1e-9

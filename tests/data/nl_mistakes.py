@@ -29,13 +29,13 @@ def _declaration():
                        faults=(FaultInput("fy", "mm", "sensor y", ("bias",)),))
 
 
-def _functions(n_xd=1, init_x=0.0, theta=False, dead=False, replica_pole=None):
+def _functions(n_xd=1, init_x=0.0, theta=False, dead=False, replica_pole=None, scaled=True):
     p = ca.SX.sym("p", len(NAMES))
     P = dict(zip(NAMES, ca.vertsplit(p)))
     xc, xd, e, t = ca.SX.sym("xc", 1), ca.SX.sym("xd", n_xd), ca.SX.sym("e", 1), ca.SX.sym("t", 1)
     hold = ca.SX.sym("hold", 1)
     w = ca.exp(-P["k"] * FRAME_S) if replica_pole is None else math.exp(replica_pole * FRAME_S)
-    y = xc[0] + ca.if_else(t[0] >= P["fault_onset_s"], P["fault_mm"], 0.0) + P["noise_scale"] * P["sigma_mm"] * e[0]
+    y = xc[0] + ca.if_else(t[0] >= P["fault_onset_s"], P["fault_mm"], 0.0) + (P["noise_scale"] if scaled else 1.0) * P["sigma_mm"] * e[0]
     r = ca.SX(0.25) if dead else y - xd[0]
     u = P["u_mm"]
     outs = [ca.vertcat(w * xd[0] + (1 - w) * u, *([0.0] * (n_xd - 1))), ca.vertcat(u), r]
@@ -97,3 +97,8 @@ def misspelled_default():
     defaults = {("sigma" if k == "sigma_mm" else k): v for k, v in m.param_defaults.items()}
     import dataclasses
     return dataclasses.replace(m, param_defaults=defaults)
+
+
+def unscaled_noise():
+    """The sensor noise ignores ``noise_scale`` (a campaign's noise scale would do nothing)."""
+    return _model(scaled=False)

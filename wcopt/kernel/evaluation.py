@@ -31,7 +31,8 @@ import numpy as np
 from wcopt.errors import SpecError
 from wcopt.model.evaluate import narendra_step
 
-__all__ = ["EVALUATION_PARAMETERS", "KernelFunctions", "kernel_functions", "structure_problems", "check_weights"]
+__all__ = ["EVALUATION_PARAMETERS", "KernelFunctions", "kernel_functions", "structure_problems", "check_weights",
+           "sx_form"]
 
 #: The contract's evaluation parameters (eq. 16): name, default, unit. A model that does not
 #: declare them gets them, appended to its parameters.
@@ -60,7 +61,7 @@ class KernelFunctions:
     n_model_states: int
 
 
-def _sx(fn: ca.Function) -> ca.Function:
+def sx_form(fn: ca.Function) -> ca.Function:
     """An SX form of ``fn`` (the code generators read SX graphs)."""
     return fn if fn.is_a("SXFunction") else fn.expand()
 
@@ -83,7 +84,7 @@ def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Functio
     -------
     KernelFunctions
     """
-    init, sample, substep = _sx(init), _sx(sample), _sx(substep)
+    init, sample, substep = sx_form(init), sx_form(sample), sx_form(substep)
     names = list(param_names)
     nc, nd, ne, nr = sample.size1_in(0), sample.size1_in(1), sample.size1_in(2), sample.size1_out(2)
     p = ca.SX.sym("p", len(names))
@@ -97,10 +98,12 @@ def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Functio
     a, b, g = (p[names.index(n)] for n, _, _ in EVALUATION_PARAMETERS)
     theta, z_next = narendra_step(ca.fabs(r), xd[nd:], a, b, g, float(frame_s), ca)
     xc_next, stall = substep(xc, hold, pm, t)
+    dense = ca.densify       # a structural zero is written as 0.0 (the kernels fill every entry)
     return KernelFunctions(
-        init=ca.Function("init", [p], [xc0, ca.vertcat(xd0, ca.SX.zeros(nr))]),
-        sample=ca.Function("sample", [xc, xd, e, p, t], [ca.vertcat(xd_next, z_next), hold_out, r, theta]),
-        substep=ca.Function("substep", [xc, hold, p, t], [xc_next, stall]),
+        init=ca.Function("init", [p], [dense(xc0), dense(ca.vertcat(xd0, ca.SX.zeros(nr)))]),
+        sample=ca.Function("sample", [xc, xd, e, p, t], [dense(ca.vertcat(xd_next, z_next)), dense(hold_out),
+                                                        dense(r), dense(theta)]),
+        substep=ca.Function("substep", [xc, hold, p, t], [dense(xc_next), dense(stall)]),
         n_model_states=nd)
 
 
@@ -160,7 +163,7 @@ def _size_problems(init, sample, substep, param_names, n_noise: int, n_residuals
 
 def _dead_residuals(sample: ca.Function, residuals) -> list[str]:
     """Residuals that depend on no state and no noise (so on no measurement)."""
-    sample = _sx(sample)
+    sample = sx_form(sample)
     args = [ca.SX.sym(f"a{i}", sample.size1_in(i)) for i in range(sample.n_in())]
     r = sample(*args)[2]
     seen = ca.vertcat(args[0], args[1], args[2])

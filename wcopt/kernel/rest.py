@@ -32,8 +32,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from wcopt.kernel.evaluation import sx_form
+
 __all__ = ["REST_DURATION_S", "REST_MIN_FRAMES", "REST_RELATIVE", "REST_ABSOLUTE", "GROWTH_MARGIN", "REACH_MIN",
-           "RestRun", "rest_run", "frame_jacobian", "growth_problems", "rest_problems"]
+           "RestRun", "rest_run", "Linearization", "frame_jacobian", "growth_problems", "rest_problems"]
 
 #: Horizon of the at-rest run [s].
 REST_DURATION_S = 2.0
@@ -128,8 +130,28 @@ def rest_run(model) -> RestRun:
     return RestRun(peak, peak_t, _tolerance(model), (n_frames - 1) * dt, diverged)
 
 
-def frame_jacobian(model) -> tuple[np.ndarray, np.ndarray]:
-    """The frame map linearized at rest, and the residuals' sensitivity to the state.
+@dataclass(frozen=True, slots=True)
+class Linearization:
+    """A nonlinear model's frame map linearized at rest (:func:`frame_jacobian`).
+
+    Attributes
+    ----------
+    J : ndarray, shape (n_xc + n_xd, n_xc + n_xd)
+        d[xc, xd](k+1) / d[xc, xd](k) at t = 0.
+    R : ndarray, shape (n_residuals, n_xc + n_xd)
+        dr(k) / d[xc, xd](k).
+    noise_gain : float
+        Largest |d(xd_next, hold, r) / de| with ``noise_scale = 0`` (0 when the
+        model scales its noise by ``noise_scale``, as the contract asks).
+    """
+
+    J: np.ndarray
+    R: np.ndarray
+    noise_gain: float
+
+
+def frame_jacobian(model) -> Linearization:
+    """The frame map linearized at rest, the residuals' sensitivity to the state, and the noise left at scale 0.
 
     Parameters
     ----------
@@ -138,34 +160,32 @@ def frame_jacobian(model) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    J : ndarray, shape (n_xc + n_xd, n_xc + n_xd)
-        d[xc, xd](k+1) / d[xc, xd](k) at t = 0.
-    R : ndarray, shape (n_residuals, n_xc + n_xd)
-        dr(k) / d[xc, xd](k).
+    Linearization
     """
     p = _nominal_parameters(model)[:model.sample.size1_in(3)]
     xc0, xd0 = (np.asarray(x, dtype=float).ravel() for x in model.init(p))
     nc, nd = xc0.size, xd0.size
-    sym = [ca.SX.sym(n, model.sample.size1_in(i)) for i, n in enumerate(("xc", "xd", "e", "p", "t"))]
-    out = model.sample(*sym)
+    sample, substep = sx_form(model.sample), sx_form(model.substep)
+    sym = [ca.SX.sym(n, sample.size1_in(i)) for i, n in enumerate(("xc", "xd", "e", "p", "t"))]
+    out = sample(*sym)
     x = ca.vertcat(sym[0], sym[1])
     jac_s = ca.Function("jac_sample", sym, [ca.jacobian(out[0], x), ca.jacobian(out[1], x), ca.jacobian(out[2], x),
-                                            out[1]])
-    hold = ca.SX.sym("hold", model.substep.size1_in(1))
-    nxt = model.substep(sym[0], hold, sym[3], sym[4])[0]
+                                            out[1], ca.jacobian(ca.vertcat(out[0], out[1], out[2]), sym[2])])
+    hold = ca.SX.sym("hold", substep.size1_in(1))
+    nxt = substep(sym[0], hold, sym[3], sym[4])[0]
     jac_u = ca.Function("jac_substep", [sym[0], hold, sym[3], sym[4]],
                         [ca.jacobian(nxt, sym[0]), ca.jacobian(nxt, hold), nxt])
-    Jxd, Jh, R, h = (np.asarray(a, dtype=float) for a in jac_s(xc0, xd0, np.zeros(sym[2].numel()), p, 0.0))
+    Jxd, Jh, R, h, E = (np.asarray(a, dtype=float) for a in jac_s(xc0, xd0, np.zeros(sym[2].numel()), p, 0.0))
     M, xc = np.hstack([np.eye(nc), np.zeros((nc, nd))]), xc0
     step = float(model.frame_s) / int(model.n_substeps)
     for i in range(int(model.n_substeps)):
         A, B, xn = (np.asarray(a, dtype=float) for a in jac_u(xc, h.ravel(), p, i * step))
         M, xc = A @ M + B @ Jh, xn.ravel()
-    return np.vstack([M, Jxd]), R
+    return Linearization(np.vstack([M, Jxd]), R, float(np.max(np.abs(E), initial=0.0)))
 
 
 def growth_problems(model) -> list[str]:
-    """Modes of the loop linearized at rest that grow and reach a residual (empty list: none).
+    """Modes of the loop linearized at rest that grow and reach a residual, and noise that ignores noise_scale.
 
     Parameters
     ----------
@@ -177,12 +197,15 @@ def growth_problems(model) -> list[str]:
     list of str
         One phrase per growing mode (at most three).
     """
-    J, R = frame_jacobian(model)
+    lin = frame_jacobian(model)
+    J, R = lin.J, lin.R
     if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
         return ["the loop linearized at rest is not finite (a derivative of sample or substep is inf or nan)"]
+    problems = [] if lin.noise_gain == 0 else [
+        f"with noise_scale = 0 the noise still reaches the model's outputs (gain {lin.noise_gain:.3g}): scale every "
+        f"noise channel by the kernel parameter noise_scale, as the contract asks"]
     lam, V = np.linalg.eig(J)
     norms = np.linalg.norm(R, axis=1)
-    problems = []
     for i in np.argsort(-np.abs(lam)):
         if not abs(lam[i]) > 1 + GROWTH_MARGIN:
             break
