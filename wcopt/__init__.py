@@ -24,6 +24,7 @@ model.contract             declarations, Scenario, BatchOutput, check_model (wha
 model.base                 Model: the contract as a base class (fields, parameters, evaluate, prove)
 model.evaluate             Narendra theta (eq. 16), decision (eq. 17), isolation (eq. 19)
 model.guard                the fence around a model's own code (output, cwd, time limit, threads)
+model.describe             what a model declares, as ModelDescription (``wcopt describe``)
 **linear analysis**        :mod:`wcopt.linear`
 linear.lti                 state space, exact transfer matrices, realizations
 linear.plant               the plant as data (named input groups u, d, f, n)
@@ -55,6 +56,7 @@ kernel.rest                the at-rest check: left alone, the residuals stay at 
 library.symbolic           numbers or casadi symbols, kind codes
 library.maneuvers          pitch-rate manoeuvre commands (casadi)
 library.turbulence         Dryden turbulence, MIL-F-8785C
+library.discrete           exact zero-order-hold residual filters for casadi model files
 **loading a model**
 model.loader               the one importer of model files: ``load_model`` (linear or nonlinear)
 **engine**
@@ -85,6 +87,7 @@ report.html                report.html: the sections, the figures embedded
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)
 cli.parser                 :mod:`wcopt.cli`: the command line's argparse parser (``build_parser``)
 cli.commands               the commands (``wcopt run``, ...), calling the Python API
+cli.newcomer               ``wcopt describe`` and ``wcopt new`` (templates: wcopt/templates/, package data)
 cli.process                ``main``: exit codes, one line per error, signals, lingering threads
 cli.output                 where the CLI's text goes (``--json`` output, the one error line)
 cli.__main__               ``python -m wcopt.cli``

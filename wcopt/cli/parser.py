@@ -7,6 +7,7 @@ import sys
 
 from wcopt._package import __version__
 import wcopt.cli.commands as commands
+import wcopt.cli.newcomer as newcomer
 from wcopt.cli.output import _error
 
 __all__ = ["build_parser"]
@@ -63,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_validate(sub)
     _add_migrate(sub)
     _add_report(sub)
+    _add_describe(sub)
+    _add_new(sub)
     return p
 
 
@@ -196,3 +199,32 @@ def _add_report(sub) -> None:
                                       "the store (default: the campaign OUTDIR/run.json records, if you ran it "
                                       "on this machine; wcopt imports no model that only a folder names)")
     h.set_defaults(func=commands._cmd_report)
+
+
+def _add_describe(sub) -> None:
+    """``wcopt describe``."""
+    d = sub.add_parser("describe", help="what a model declares: parameters, kinds, faults, residuals, S-bar",
+                       description="Print what a model declares, with units, nominal values and bounds: its "
+                                   "parameters, operating-point fields, manoeuvre and fault kinds with their "
+                                   "parameters (\"required\": a campaign must give it), faults, residuals, "
+                                   "S-bar with its legend, sample time, and for a linear model whether the L1 "
+                                   "proof applies (plant matrices multi-affine in its parameters).")
+    d.add_argument("model", help="model file, path.py[:function]")
+    d.add_argument("--json", action="store_true", help="print one JSON object")
+    d.set_defaults(func=newcomer._cmd_describe)
+
+
+def _add_new(sub) -> None:
+    """``wcopt new``."""
+    n = sub.add_parser("new", help="write a small model and a campaign that runs as it is",
+                       description="Write DIR/NAME.py (a small, complete, commented model) and DIR/NAME.yaml "
+                                   "(a campaign for it that runs in seconds), to edit into your own.")
+    n.add_argument("name", metavar="NAME", help="model name (a Python identifier): the files' stem")
+    kind = n.add_mutually_exclusive_group(required=True)
+    kind.add_argument("--linear", action="store_true",
+                      help="a LinearModel: a DC-motor speed loop with three parity residuals")
+    kind.add_argument("--nonlinear", action="store_true",
+                      help="a NonlinearModel (casadi): a level-controlled tank with a saturated pump")
+    n.add_argument("--out", default=".", metavar="DIR", help="folder to write into (default: the current one)")
+    n.add_argument("--force", action="store_true", help="overwrite NAME.py and NAME.yaml if they exist")
+    n.set_defaults(func=newcomer._cmd_new)

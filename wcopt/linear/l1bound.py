@@ -109,7 +109,7 @@ from wcopt.linear.simulate import Simulator, time_grid
 from wcopt.scenarios import Side
 
 __all__ = ["ProvenBound", "GainCertificate", "prove_bracket", "certify_l1", "impulse_response", "theta_gain",
-           "noise_quantile", "ROUNDING_SLACK"]
+           "noise_quantile", "ROUNDING_SLACK", "multi_affine_reason"]
 
 #: Relative rounding allowance on every proven figure [-].
 ROUNDING_SLACK = 1e-10
@@ -904,3 +904,30 @@ def impulse_response(model, parameters: Mapping[str, float], n_frames: int) -> n
     sys, Ad, Bd = prover.system(dict(parameters))
     nr = len(model.residuals)
     return _impulse(Ad, Bd, sys.C[:nr], sys.D[:nr], n_frames)[0]
+
+
+def multi_affine_reason(model, box: Mapping[str, tuple]) -> str:
+    """Whether the proof's hypothesis holds over a box: "" if multi-affine, else why not.
+
+    The check :func:`prove_bracket` and :func:`certify_l1` make: the
+    connected plant and bank matrices against the interpolation of the
+    box's corners (``wcopt describe`` reports it).
+
+    Parameters
+    ----------
+    model : wcopt.linear.adapter.LinearAdapter
+        The linear model.
+    box : mapping of str to (float, float)
+        Plant parameters and their [lower, upper] (model units); the others
+        nominal.
+
+    Returns
+    -------
+    str
+        "" when the matrices are multi-affine over the box, else a sentence
+        starting "not proven:".
+    """
+    names = tuple(box)
+    fam = _Terms("box", -1, (), names, tuple(float(box[n][0]) for n in names),
+                 tuple(float(box[n][1]) for n in names), 1.0, 0.0, 0.0, np.zeros(0), (0.0, 0.0), -1, "")
+    return _affine_reason(_Prover(model, 2 * float(model.frame_s)), fam)
