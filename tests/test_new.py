@@ -171,3 +171,34 @@ def test_the_nonlinear_template_rests_and_its_residuals_follow_the_hand_derivati
 @pytest.mark.skipif(not NEW_CONTRACT, reason="needs the new nonlinear contract (sample returns r)")
 def test_the_nonlinear_template_runs_end_to_end(tmp_path, capsys):
     _end_to_end(tmp_path, capsys, "nonlinear")
+
+
+def _readme_blocks() -> dict:
+    """The ```python and ```yaml blocks of the README's "A linear model, complete"."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("### A linear model, complete"):text.index("### A nonlinear model")]
+    blocks = {}
+    for lang in ("python", "yaml"):
+        body = section[section.index(f"```{lang}\n") + len(lang) + 4:]
+        blocks[lang] = body[:body.index("```")]
+    return blocks
+
+
+def test_the_readme_linear_example_loads_runs_and_has_the_gains_derived_by_hand(tmp_path, capsys):
+    """heater: r1 = h (f1 - f2), r2 = h (f1 + G f_u), r3 = h (f2 + G f_u), G(0) = K = 0.5 K/W."""
+    blocks = _readme_blocks()
+    (tmp_path / "heater.py").write_text(blocks["python"])
+    (tmp_path / "heater.yaml").write_text(blocks["yaml"])
+    model = tmp_path / "heater.py"
+    assert max(_simulate(capsys, model)["r_max_abs"].values()) < 1e-12
+    f1 = _simulate(capsys, model, "--fault", "fault=f1,kind=bias,amplitude=1,onset_s=1")["r_final"]
+    assert [f1[r] for r in ("r1", "r2", "r3")] == pytest.approx([1.0, 1.0, 0.0], abs=1e-6)
+    fu = _simulate(capsys, model, "--fault", "fault=f_u,kind=bias,amplitude=2,onset_s=1", "--duration", 40)
+    assert [fu["r_final"][r] for r in ("r1", "r2", "r3")] == pytest.approx([0.0, 1.0, 1.0], abs=1e-6)
+    code, out, err = run_cli(capsys, "describe", model, "--json")
+    proof = json.loads(out)["proof"]
+    assert set(proof["multi_affine_in"]) == {"K", "a"} and set(proof["not_multi_affine_in"]) == {"tau"}
+    code, out, err = run_cli(capsys, "run", tmp_path / "heater.yaml", "--out", tmp_path / "out", "--quiet",
+                             "--no-report", "--json")
+    assert code == 0, err
+    assert json.loads(out)["all_feasible"] is True
