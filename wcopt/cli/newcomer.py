@@ -39,7 +39,7 @@ def _cmd_describe(args) -> int:
 
 def template_text(kind: str, which: int, name: str) -> str:
     """The text of a template (0: model, 1: campaign) with the model's name put in."""
-    text = resources.files("wcopt").joinpath("templates", TEMPLATES[kind][which]).read_text(encoding="utf-8")
+    text = resources.files("wcopt").joinpath("templates").joinpath(TEMPLATES[kind][which]).read_text(encoding="utf-8")
     return text.replace(_PLACEHOLDER, name)
 
 

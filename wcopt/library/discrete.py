@@ -32,6 +32,7 @@ Example, a first-order residual ``r = a/(s + a) (y - u)`` at 100 Hz::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -65,8 +66,8 @@ class DiscreteFilter:
 
     Ad: np.ndarray
     Bd: np.ndarray
-    C: object
-    D: object
+    C: Any
+    D: Any
     sample_time_s: float
 
     @property
