@@ -11,12 +11,8 @@ import numpy as np
 import pytest
 
 from wcopt.cli import main
-from wcopt.kernel.nonlinear import NonlinearModel
 
 from tests.conftest import ROOT
-
-#: The NEW nonlinear contract (sample returns r; wcopt applies eq. 16) is on this branch.
-NEW_CONTRACT = "measured" in getattr(NonlinearModel, "__dataclass_fields__", {})
 
 
 def run_cli(capsys, *argv):
@@ -167,8 +163,7 @@ def test_the_nonlinear_template_rests_and_its_residuals_follow_the_hand_derivati
     assert r[-1, 0] == pytest.approx(10.0 * (5.0 - math.sqrt(22.0)), rel=1e-3) and abs(r[-1, 1]) < 1e-6
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not NEW_CONTRACT, reason="needs the new nonlinear contract (sample returns r)")
+@pytest.mark.slow       # compiles the tank's kernel once (40-60 s), then cached
 def test_the_nonlinear_template_runs_end_to_end(tmp_path, capsys):
     _end_to_end(tmp_path, capsys, "nonlinear")
 
