@@ -119,3 +119,12 @@ def test_weights_eq_16_cannot_use_are_refused_naming_the_scenario(servo, name, v
     P = servo.parameters([{}, {name: value}])
     with pytest.raises(SpecError, match=f"scenario 1: {name} = {value:g} must be"):
         BatchSimulator(servo, "numpy").run(P, [1, 2], 1.0)
+
+
+def test_duplicate_declared_names_are_refused(servo):
+    import dataclasses
+    from wcopt.model.contract import check_model
+    kinds = servo.declaration.fault_kinds
+    decl = dataclasses.replace(servo.declaration, fault_kinds=kinds + kinds)
+    with pytest.raises(ModelError, match=r"fault kinds has duplicates: \['bias'\]"):
+        check_model(dataclasses.replace(servo, declaration=decl), "servo.py")

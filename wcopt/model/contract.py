@@ -532,8 +532,16 @@ def check_model(model, where: str) -> None:
 def _key_problems(model) -> list:
     """Keys of param_defaults and param_units that name no kernel parameter, and parameters without them."""
     names, problems = list(model.param_names), []
-    if len(set(names)) != len(names):
-        problems.append(f"param_names has duplicates: {sorted({n for n in names if names.count(n) > 1})}")
+    decl = model.declaration
+    kinds = list(decl.maneuvers) + list(decl.fault_kinds)
+    groups = [("param_names", names), ("residuals", list(model.residuals)), ("faults", list(model.faults)),
+              ("noise_names", list(getattr(model, "noise_names", ()))),
+              ("declared parameters", [p.name for p in decl.parameters]),
+              ("manoeuvre kinds", [k.name for k in decl.maneuvers]), ("fault kinds", [k.name for k in decl.fault_kinds])]
+    groups += [(f"parameters of kind {k.name!r}", [p.name for p in k.parameters]) for k in kinds]
+    for what, seq in groups:
+        if len(set(seq)) != len(seq):
+            problems.append(f"{what} has duplicates: {sorted({n for n in seq if seq.count(n) > 1})}")
     for what, mapping in (("param_defaults", model.param_defaults), ("param_units", model.param_units)):
         for key in [k for k in mapping if k not in names][:3]:
             near = difflib.get_close_matches(str(key), names, n=1)
