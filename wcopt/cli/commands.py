@@ -35,6 +35,36 @@ def _print_evidence(ts) -> None:
                       f"({'found, proven' if side == 'J^f' else 'proven, found'})")
             if not ev.convergence.converged:
                 print(f"{r.residual:8} {side} not converged: {ev.convergence.reason}")
+    _print_unproven(ts)
+
+
+#: Reasons for no proof that are not news: the run was quick, or the model has no proof method.
+_PLAIN_UNPROVEN = ("quick run", "no proof method for this model", "no proof for this model",
+                   "no family on this side")
+
+
+def _print_unproven(ts) -> None:
+    """Why a bound has no proof, one line per reason, naming the bounds it concerns (``r1 J^f, r2 J^d: ...``).
+
+    The reason is the proof's ``not proven: ...`` (a J^f proof's statement
+    ends with it in parentheses); a trailing ``(family ...)`` is dropped so
+    that the bounds with one cause share a line (thresholds.yaml keeps it).
+    """
+    groups: dict[str, list[str]] = {}
+    for r in ts.residuals:
+        for side, ev in (("J^f", r.evidence_false), ("J^d", r.evidence_detect)):
+            if ev is None or ev.proven is not None or "not proven: " not in ev.proof:
+                continue
+            at = ev.proof.index("not proven: ")
+            why = ev.proof[at + len("not proven: "):]
+            if at > 0 and why.endswith(")"):      # "<statement> (not proven: ...)"
+                why = why[:-1]
+            why = re.sub(r" \(family [^()]*\)$", "", why)
+            if why not in _PLAIN_UNPROVEN:
+                groups.setdefault(why, []).append(f"{r.residual} {side}")
+    every = 2 * len(ts.residuals)
+    for why, bounds in groups.items():
+        print(f"{'every bound' if len(bounds) == every > 2 else ', '.join(bounds)}: not proven: {why}")
 
 
 def _cmd_run(args) -> int:

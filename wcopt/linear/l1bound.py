@@ -672,7 +672,8 @@ def _group_bound(prover: _Prover, fams: list, j: int, cols: dict, z: float, side
                  max_boxes: int):
     """Certified sup (Side.FALSE) or inf (Side.DETECT) of one residual over families sharing a plant box.
 
-    Returns (value, family id, parts, converged, n_boxes).
+    Returns (value, family id, parts, converged, n_boxes, why): ``why`` is "" or, when the value is
+    not finite, what makes it so (:func:`_infinite_cause`).
     """
     f0 = fams[0]
     fixed = dict(f0.fixed_plant)
@@ -697,7 +698,61 @@ def _group_bound(prover: _Prover, fams: list, j: int, cols: dict, z: float, side
     upper, _, _, n, ok, (a, b) = _bisect(evaluate, lo, hi, rtol, max_boxes)
     leaf = prover.box(fixed, f0.names, tuple(map(float, a)), tuple(map(float, b)))
     _, fid, parts = per_family(leaf, True)
-    return (upper if side is Side.FALSE else -upper), fid, parts, ok, n
+    value = upper if side is Side.FALSE else -upper
+    why = "" if math.isfinite(value) else _infinite_cause(prover, fams, j, cols, z, side, (a, b))
+    return value, fid, parts, ok, n, why
+
+
+def _infinite_cause(prover: _Prover, fams: list, j: int, cols: dict, z: float, side: Side, leaf: tuple) -> str:
+    """Why a group's bound is not finite: the plant's response, the box's width, or an amplitude.
+
+    ``leaf``: (lo, hi) of the sub-box whose bound is the group's. For each
+    input term of each family (command, fault, noise), in that order: its
+    impulse-response sum L not finite at the sub-box's centre (the plant),
+    or its product K size L overflowing (the size); then the same with the
+    perturbation bound added, which is not finite when e_A G >= 1 (module
+    docstring: the box is too wide).
+    """
+    f0 = fams[0]
+    lo, hi = tuple(map(float, leaf[0])), tuple(map(float, leaf[1]))
+    box = prover.box(dict(f0.fixed_plant), f0.names, lo, hi)
+    terms = []
+    for fam in fams:
+        if cols["u"] >= 0 and fam.command:
+            terms.append((fam, [cols["u"]], fam.command, f"the command amplitude |u| <= {fam.command:.4g}"))
+        if fam.column >= 0 and fam.fault:
+            size = max(fam.fault, fam.amplitude[1]) if side is Side.DETECT else fam.fault
+            terms.append((fam, [cols["f"][fam.column]], size, f"the fault's size (|f| <= {size:.4g})"))
+        if z and np.any(fam.noise):
+            terms.append((fam, list(cols["n"]), z * float(np.max(fam.noise)), "the sensor noise (noise scale x std)"))
+    for bound in (False, True):        # the centre first: there, the bisection stopped (_bisect)
+        for fam, cs, size, what in terms:
+            L, extra = box.L[j, cs], box.D[j, cs] + box.slack[j, cs]
+            if not np.all(np.isfinite(L)):
+                at = ", ".join(f"{n} = {v:.6g}" for n, v in zip(f0.names, box.centre)) or "its fixed values"
+                return (f"the plant's impulse response is not finite at {at} over the horizon (an unstable "
+                        f"plant?; family {fam.id})")
+            if bound and not np.all(np.isfinite(extra)):
+                return _wide_box(prover, f0, j, lo, hi)
+            if not math.isfinite(2.0 * fam.gain * size * float(np.max(L + (extra if bound else 0.0)))):
+                return f"{what} of family {fam.id} overflows the bound: lower it"
+    return _wide_box(prover, f0, j, lo, hi)
+
+
+def _wide_box(prover: _Prover, fam: _Terms, j: int, lo: tuple, hi: tuple) -> str:
+    """The plant box too wide for the perturbation bound: the parameters that alone make it infinite."""
+    centre = 0.5 * (np.array(lo) + np.array(hi))
+    alone = []
+    for k, name in enumerate(fam.names):
+        fixed = {**dict(fam.fixed_plant), **{n: float(c) for i, (n, c) in enumerate(zip(fam.names, centre)) if i != k}}
+        b = prover.box(fixed, (name,), (lo[k],), (hi[k],))
+        if not np.all(np.isfinite(b.D[j] + b.slack[j])):
+            alone.append(name)
+    box = ", ".join(f"{n} in [{a:.6g}, {b:.6g}]" for n, a, b in zip(fam.names, fam.lo, fam.hi))
+    sub = ", ".join(f"{n} in [{a:.6g}, {b:.6g}]" for n, a, b in zip(fam.names, lo, hi))
+    names = alone or list(fam.names)
+    return (f"the plant box {box} is too wide for the perturbation bound (still infinite on the sub-box {sub}, "
+            f"family {fam.id}): narrow {' or '.join(names)} (or shorten duration_s)")
 
 
 def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1e-3,
@@ -792,13 +847,13 @@ def _side(prover, fams, j, cols, z, side: Side, affine, rtol, max_boxes):
     for key, group in _groups(fams).items():
         if affine[key]:
             return None, f"{affine[key]} (family {group[0].id})", "", (), n_total
-        value, fid, parts, ok, n = _group_bound(prover, group, j, cols, z, side, rtol, max_boxes)
+        value, fid, parts, ok, n, infinite = _group_bound(prover, group, j, cols, z, side, rtol, max_boxes)
         n_total += n
+        if infinite:
+            return None, f"not proven: the bound is not finite: {infinite}", fid, (), n_total
         results.append((value, fid, parts, ok))
     pick = max(results, key=lambda r: r[0]) if side is Side.FALSE else min(results, key=lambda r: r[0])
     value, fid, parts, _ = pick
-    if not math.isfinite(value) or any(not math.isfinite(r[0]) for r in results):
-        return None, "not proven: the bound is not finite (a box or amplitude too large)", fid, (), n_total
     loose = [r for r in results if not r[3]]
     why = f"not converged within {max_boxes} sub-boxes: a looser, still sound, bound" if loose else ""
     if side is Side.FALSE:
