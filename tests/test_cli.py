@@ -156,7 +156,7 @@ def test_signatures_json(capsys):
     d = json.loads(out)
     assert d["faults"] == FAULTS and d["residuals"] == [f"r{j}" for j in range(1, 8)]
     assert d["structure_matrix"] == [[1, 1, 0, 1], [1, 0, 1, 1], [1, 1, 0, 0], [1, 0, 1, 0],
-                                     [1, 1, 1, 0], [0, 1, 1, 0], [0, 0, -1, 1]]
+                                     [1, 1, 1, 0], [0, 1, 1, 0], [0, 0, "t", 1]]     # t: transient only
     assert d["isolation"]["unidirectional_strong"] is True and d["isolation"]["strong"] is False
     assert all({"row", "generator"} <= set(e) for e in d["afsm"])
     assert d["designed"]

@@ -301,7 +301,7 @@ def test_signatures_cli_on_the_linearization():
     res = _cli("signatures", f"{MODEL}:build_linear", "--json")
     assert res.returncode == 0, res.stderr
     report = json.loads(res.stdout)
-    assert report["structure_matrix"] == [[0, 1, 1, 0], [1, -1, 0, 0], [1, 1, 0, 1], [0, 1, 1, 1]]
+    assert report["structure_matrix"] == [[0, 1, 1, 0], [1, "t", 0, 0], [1, 1, 0, 1], [0, 1, 1, 1]]
     assert report["numeric_agrees"] and report["u_decoupled"] and report["matches_model_designed"]
     res = _cli("signatures", str(MODEL))
     assert res.returncode == 2 and "needs a linear model" in res.stderr

@@ -335,7 +335,8 @@ def test_analyze_paper_model(model):
     d = json.loads(json.dumps(rep.to_dict()))
     assert d["faults"] == ["fs1", "fs2", "fs3", "fa"]
     assert d["residuals"] == [f"r{j}" for j in range(1, 8)]
-    assert d["structure_matrix"] == EQ13 and d["numeric_agrees"] and d["matches_model_designed"]
+    assert d["structure_matrix"] == [["t" if v == -1 else v for v in r] for r in EQ13]     # t: transient only
+    assert d["numeric_agrees"] and d["matches_model_designed"]
     assert d["isolation"]["unidirectional_strong"] and d["isolation"]["weak"] and not d["isolation"]["strong"]
     assert len(d["afsm"]) == 39 and all({"row", "generator"} <= set(x) for x in d["afsm"])
     assert sorted(map(tuple, d["designed"])) == sorted({(0, 1, 1, 1), (1, 0, 1, 1), (1, 1, 0, 1), (1, 1, 1, 0)})

@@ -190,8 +190,12 @@ def _adhoc_scenario(args, model):
     return Scenario(tuple(sorted(kernel.items())), args.seed, args.duration, window)
 
 
-def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None) -> tuple:
-    """J_th from a thresholds.yaml (checked against the model) or comma-separated numbers."""
+def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None, allow_none: bool = False) -> tuple:
+    """J_th from a thresholds.yaml (checked against the model) or comma-separated numbers.
+
+    ``allow_none``: a thresholds.yaml's NaN (a residual without a constant
+    threshold) is kept, as "no threshold"; numbers must be finite and positive.
+    """
     if value is None:
         return tuple(default)
     p = Path(value)
@@ -212,13 +216,15 @@ def _thresholds_arg(value, n: int, default, names=None, units=None, weights=None
             raise SpecError(f"--thresholds {p}: computed for alpha, beta, gamma = "
                             f"{ev.get('alpha')}, {ev.get('beta')}, {ev.get('gamma')}, not this model's "
                             f"{', '.join(f'{w:g}' for w in weights)}: its J_th do not apply")
+        none_ok = allow_none
     else:
         try:
             th = tuple(float(x) for x in value.split(","))
         except ValueError:
             raise SpecError(f"--thresholds {value!r}: expected a YAML file or comma-separated numbers") from None
-    if len(th) != n or not all(math.isfinite(x) and x > 0 for x in th):    # theta >= 0: J_th <= 0 fires at t = 0
-        raise SpecError(f"--thresholds: need {n} finite positive values, got {list(th)}")
+        none_ok = False
+    if len(th) != n or not all((math.isfinite(x) and x > 0) or (none_ok and math.isnan(x)) for x in th):
+        raise SpecError(f"--thresholds: need {n} finite positive values, got {list(th)}")   # J_th <= 0 fires at t = 0
     return tuple(th)
 
 
@@ -318,14 +324,18 @@ def _simulation_inputs(args, model) -> tuple:
     if not args.witness:
         scenario = _adhoc_scenario(args, model)
         th = _thresholds_arg(args.thresholds, len(model.residuals), model.thresholds, model.residuals,
-                             model.residual_units)
+                             model.residual_units, allow_none=True)
         return None, scenario, np.array(model.designed), th
     witness, ts = _witness_scenario(args.witness)
     _check_witness_model(args.model, ts, args.witness.rsplit(":", 2)[0])
     if args.witness.rsplit(":", 2)[1] not in model.residuals:     # a file without a model hash
         raise SpecError(f"{_witness_field(args.witness)}: not a residual of {args.model} (it has "
                         f"{', '.join(model.residuals)})")
-    th = ts.thresholds if all(math.isfinite(x) for x in ts.thresholds) else model.thresholds
+    ev = ts.provenance.evaluation or {}
+    weights = tuple(ev[k] for k in ("alpha", "beta", "gamma")) if all(k in ev for k in ("alpha", "beta", "gamma")) \
+        else None                  # the witness's run's: the J_th of --thresholds must be for the same theta
+    th = _thresholds_arg(args.thresholds, len(model.residuals), ts.thresholds, model.residuals,
+                         model.residual_units, weights, allow_none=True)    # NaN: no threshold, decision skipped
     return witness, witness.scenario, np.array(ts.designed), th    # isolate with the campaign's S-bar
 
 
@@ -336,10 +346,13 @@ def _simulation_result(out, model, scenario, S, th) -> dict:
 
     fired_mask = np.isfinite(out.first_fire_s[0])
     names = model.residuals
+    none = np.isnan(np.asarray(th, dtype=float))       # no threshold: no decision, "don't care" in isolation
+    S = np.where(none[:, None], -1, np.asarray(S, dtype=int))
     return {
         "scenario": scenario.to_dict(),
         "fired": [n for n, f in zip(names, fired_mask) if f],
-        "isolated": isolate(fired_mask, S, model.faults),
+        "no_threshold": [n for n, x in zip(names, none) if x],
+        "isolated": isolate(fired_mask & ~none, S, model.faults),
         "detection_time_s": None if math.isnan(out.detection_time_s[0]) else float(out.detection_time_s[0]),
         "theta_max": dict(zip(names, map(float, out.sup[0]))),
         "theta_window_min": dict(zip(names, map(float, out.window_min[0]))),
@@ -348,7 +361,7 @@ def _simulation_result(out, model, scenario, S, th) -> dict:
         "r_max_abs": dict(zip(names, map(float, np.abs(out.r[0]).max(axis=1)))),
         "stall_count": int(out.stall_count[0]),
         "diverged": bool(out.diverged[0]),
-        "thresholds": dict(zip(names, map(float, th))),
+        "thresholds": {n: None if math.isnan(x) else float(x) for n, x in zip(names, th)},
     }
 
 
@@ -359,8 +372,12 @@ def _print_simulation(res: dict, out, names, th, scenario) -> None:
           f"stalls {res['stall_count']}" + ("; DIVERGED" if res["diverged"] else ""))
     print(f"{'residual':8} {'max|r|':>10} {'max theta':>10} {'J_th':>8}")
     for j, rname in enumerate(names):
-        print(f"{rname:8} {res['r_max_abs'][rname]:10.4g} {out.sup[0, j]:10.4g} {th[j]:8.4g}"
-              + ("  fired" if rname in res["fired"] else ""))
+        print(f"{rname:8} {res['r_max_abs'][rname]:10.4g} {out.sup[0, j]:10.4g} "
+              + (f"{'none':>8}  no threshold" if math.isnan(th[j]) else
+                 f"{th[j]:8.4g}" + ("  fired" if rname in res["fired"] else "")))
+    if res["no_threshold"]:
+        print(f"no threshold for {', '.join(res['no_threshold'])} (no constant J_th separates J^f and J^d): "
+              "not decided, and \"don't care\" in the isolation")
 
 
 def _plot_simulation(out, thresholds, residuals, units, path) -> None:
@@ -374,7 +391,8 @@ def _plot_simulation(out, thresholds, residuals, units, path) -> None:
         axes[j, 0].plot(out.t, out.r[0, j], lw=1)
         axes[j, 0].set_ylabel(f"{name} [{units[j]}]")
         axes[j, 1].plot(out.t, out.theta[0, j], lw=1, label="theta")
-        axes[j, 1].axhline(thresholds[j], color="tab:red", ls="--", lw=1, label="J_th")
+        if math.isfinite(thresholds[j]):      # NaN: no threshold
+            axes[j, 1].axhline(thresholds[j], color="tab:red", ls="--", lw=1, label="J_th")
         axes[j, 1].set_ylabel(f"theta {name}")
     axes[0, 0].set_title("residual r_j")
     axes[0, 1].set_title("theta_j vs J_th")

@@ -442,14 +442,27 @@ def check_batch(model, P, seeds, duration_s: float, window_s=None, thresholds=No
     n_frames = int(round(duration_s / dt)) + 1 if math.isfinite(duration_s) else 0
     if n_frames < 2:
         raise SpecError(f"duration_s {duration_s} must be finite and span at least one frame")
+    given = model.thresholds if thresholds is None else thresholds
     try:
-        thr = np.broadcast_to(np.asarray(model.thresholds if thresholds is None else thresholds, dtype=float),
-                              (N, nr)).copy()
+        thr = np.broadcast_to(np.asarray(given, dtype=float), (N, nr)).copy()
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"thresholds: expected shape ({nr},) (one per residual) or ({N}, {nr}) (n_scenarios, "
+                        f"n_residuals), got {_shape_of(given)}: {exc}") from None
+    try:
         window_s = np.full((N, 2), np.nan) if window_s is None else np.asarray(window_s, dtype=float).reshape(N, 2)
-    except ValueError as exc:
-        raise SpecError(f"thresholds or window_s do not fit {N} scenarios and {nr} residuals: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise SpecError(f"window_s: expected shape ({N}, 2) (n_scenarios, [start, end] in s), got "
+                        f"{_shape_of(window_s)}: {exc}") from None
     k0, k1 = window_frames(window_s, dt, n_frames, duration_s)
     return Batch(P, seeds, thr, k0, k1, n_frames)
+
+
+def _shape_of(value) -> str:
+    """The shape of an array-like argument, in words (for an error message)."""
+    try:
+        return str(np.shape(value))
+    except ValueError:     # ragged
+        return f"a ragged {type(value).__name__}"
 
 
 def check_diverged(output: BatchOutput, describe=lambda b: f"scenario {b}") -> None:

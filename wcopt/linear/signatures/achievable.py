@@ -16,7 +16,7 @@ from wcopt.errors import ModelError
 from wcopt.linear.lti import is_identically_zero, rational, s
 from wcopt.linear.plant import Plant
 from wcopt.linear.signatures.algebra import (_cancel, _degree, _format_row, _generic_ints, _integer_vector,
-                                             _is_hurwitz, _left_nullspace, _names)
+                                             _is_hurwitz, _json_row, _left_nullspace, _names)
 from wcopt.linear.signatures.structure import structure_matrix
 
 __all__ = ["SubsetInfo", "AFSM", "achievable_signatures"]
@@ -127,7 +127,7 @@ class AFSM:
         list of dict
             ``{"row", "generator", "decoupled", "strongest"}`` per row.
         """
-        return [{"row": list(r), "generator": g, "decoupled": list(z), "strongest": st}
+        return [{"row": _json_row(r), "generator": g, "decoupled": list(z), "strongest": st}
                 for r, g, z, st in zip(self.rows, self.generator_strings, self.decoupled, self.strongest)]
 
 

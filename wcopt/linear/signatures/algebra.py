@@ -142,6 +142,21 @@ def _names(faults: Sequence[str], idx) -> tuple[str, ...]:
     return tuple(faults[i] for i in idx)
 
 
-def _fmt(row) -> str:
-    """A ternary row as ``[ 1  0 -1]``."""
-    return "[" + " ".join(f"{v:2d}" for v in row) + "]"
+#: How ``wcopt signatures`` writes a transient-only entry (-1 inside the analysis), in its text and its JSON,
+#: so that -1 in wcopt's output means only S-bar's "don't care".
+TRANSIENT = "t"
+
+
+def _entry(v) -> int | str:
+    """A ternary entry as output shows it: 1, 0, or :data:`TRANSIENT` for -1 (transient only)."""
+    return TRANSIENT if int(v) == -1 else int(v)
+
+
+def _json_row(row) -> list:
+    """A ternary row for JSON: ``[1, 0, "t"]``."""
+    return [_entry(v) for v in row]
+
+
+def _fmt(row, sbar: bool = False) -> str:
+    """A ternary row as ``[ 1  0  t]``, or as an S-bar row ``[ 1  0 -1]`` (``sbar``: -1 is "don't care")."""
+    return "[" + " ".join(f"{v:2d}" if sbar else f"{_entry(v)!s:>2}" for v in row) + "]"

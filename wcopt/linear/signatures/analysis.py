@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from wcopt.linear.filters import connect, internal_form
 from wcopt.linear.lti import is_identically_zero
 from wcopt.linear.signatures.achievable import AFSM, achievable_signatures
-from wcopt.linear.signatures.algebra import _fmt
+from wcopt.linear.signatures.algebra import TRANSIENT, _entry, _fmt, _json_row
 from wcopt.linear.signatures.compare import ReferenceComparison, compare_with_reference
 from wcopt.linear.signatures.designed import MAX_COMBINATIONS, DesignedSelection, select_designed
 from wcopt.linear.signatures.isolation import IsolationProperties, isolation_properties
@@ -63,23 +63,30 @@ class SignatureReport:
     tolerances: dict
 
     def to_dict(self) -> dict:
-        """One JSON-safe object with keys ``faults``, ``residuals``,
-        ``structure_matrix``, ``afsm``, ``isolation``, ``designed``, ..."""
+        """One JSON-safe object with keys ``faults``, ``residuals``, ``legend``,
+        ``structure_matrix``, ``afsm``, ``isolation``, ``designed``, ...
+
+        Every signature row (structure matrices, AFSM rows, designed
+        selection, comparisons) has entries 1, 0 and ``"t"`` (transient
+        only), as ``legend`` says; ``model_designed`` is the model's S-bar,
+        with -1 for "don't care".
+        """
         return {
             "model": self.model,
             "faults": list(self.faults),
             "residuals": list(self.residuals),
-            "structure_matrix": [list(r) for r in self.structure_matrix],
-            "structure_matrix_numeric": [list(r) for r in self.structure_matrix_numeric],
+            "legend": dict(LEGEND),
+            "structure_matrix": [_json_row(r) for r in self.structure_matrix],
+            "structure_matrix_numeric": [_json_row(r) for r in self.structure_matrix_numeric],
             "numeric_agrees": self.structure_matrix == self.structure_matrix_numeric,
             "u_decoupled": self.u_decoupled,
             "model_designed": [list(r) for r in self.model_designed],
             "matches_model_designed": self.matches_designed,
             "afsm": self.afsm.to_dict(),
             "afsm_pole_per_s": self.afsm.pole,
-            "afsm_uncertified": [list(r) for r in self.afsm.uncertified],
+            "afsm_uncertified": [_json_row(r) for r in self.afsm.uncertified],
             "isolation": self.isolation.to_dict(),
-            "designed": [list(r) for r in self.selection.rows],
+            "designed": [_json_row(r) for r in self.selection.rows],
             "designed_selection": self.selection.to_dict(),
             "comparison": {c.label: c.to_dict() for c in self.comparisons},
             "tolerances": dict(self.tolerances),
@@ -101,12 +108,13 @@ class SignatureReport:
         w = self._width()
         nw = max([3] + [len(n) for n in names])
         head = " " * (nw + 2) + " ".join(x.rjust(w) for x in self.faults)
-        return [head] + [f"{n:<{nw}}  " + " ".join(str(v).rjust(w) for v in r) for n, r in zip(names, rows)]
+        return [head] + [f"{n:<{nw}}  " + " ".join(str(_entry(v)).rjust(w) for v in r) for n, r in zip(names, rows)]
 
     def _structure_lines(self) -> list[str]:
         """The bank's structure matrix, its checks, and its isolation."""
         f, yes = self.faults, _YES
-        out = ["Structure matrix of the filter bank (exact; 1 steady, -1 transient only, 0 decoupled):"]
+        out = [f"Structure matrix of the filter bank (exact; 1 steady, {TRANSIENT} transient only, 0 decoupled; as "
+               f"an S-bar entry, {TRANSIENT} is -1, \"don't care\"):"]
         out += ["  " + line for line in self._table(self.structure_matrix, self.residuals)]
         out.append(f"  numeric structure (rtol {self.tolerances['numeric_rtol']:g}) agrees: "
                    f"{yes[self.structure_matrix == self.structure_matrix_numeric]}")
@@ -114,7 +122,7 @@ class SignatureReport:
         out.append(f"  equals the model's designed S-bar: {yes[self.matches_designed]}")
         for r, d, name in zip(self.structure_matrix, self.model_designed, self.residuals):
             if tuple(r) != tuple(d):
-                out.append(f"    {name}: computed {_fmt(r)}, designed {_fmt(d)}")
+                out.append(f"    {name}: computed {_fmt(r)}, designed S-bar {_fmt(d, sbar=True)}")
         iso = self.isolation
         out += ["", "Isolation of the structure matrix: "
                 f"strong {yes[iso.strong]}, unidirectional strong {yes[iso.unidirectional_strong]}, "
@@ -139,14 +147,20 @@ class SignatureReport:
 
 _YES = {True: "yes", False: "no"}
 
+#: The entries of every signature row in ``wcopt signatures``' output (text and JSON); ``model_designed``
+#: is an S-bar, whose -1 is "don't care".
+LEGEND = (("1", "steady-state response: R(0) != 0 (or a pole at 0)"),
+          (TRANSIENT, "transient only: R(0) = 0 but R is not 0; as an S-bar entry it is -1, \"don't care\""),
+          ("0", "decoupled: R is identically 0"))
+
 
 def _afsm_lines(a: AFSM, w: int) -> list[str]:
     """The AFSM rows (strongest marked ``*``), their zero sets and generators; ``w``: column width."""
     out = [f"AFSM: {len(a.rows)} certified rows ({sum(a.strongest)} strongest, marked *), "
-           f"generator poles at -{a.pole:g} 1/s, exact arithmetic:"]
+           f"generator poles at -{a.pole:g} 1/s, exact arithmetic ({TRANSIENT}: transient only):"]
     out.append("   " + " ".join(x.rjust(w) for x in a.faults) + "   decoupled")
     for r, st, z, g in zip(a.rows, a.strongest, a.decoupled, a.generator_strings):
-        out.append(("*  " if st else "   ") + " ".join(str(v).rjust(w) for v in r)
+        out.append(("*  " if st else "   ") + " ".join(str(_entry(v)).rjust(w) for v in r)
                    + f"   {{{', '.join(z)}}}   {g}")
     if a.uncertified:
         out.append("  NOT listed (generator failed certification): " + ", ".join(map(_fmt, a.uncertified)))

@@ -8,7 +8,7 @@ import numpy as np
 
 from wcopt.errors import ModelError
 from wcopt.linear.signatures.achievable import AFSM
-from wcopt.linear.signatures.algebra import _fmt
+from wcopt.linear.signatures.algebra import _fmt, _json_row
 
 __all__ = ["ReferenceEntry", "ReferenceComparison", "compare_with_reference"]
 
@@ -40,7 +40,7 @@ class ReferenceEntry:
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary."""
-        return {"row": list(self.row), "status": self.status, "strongest": list(self.strongest),
+        return {"row": _json_row(self.row), "status": self.status, "strongest": _json_row(self.strongest),
                 "reason": self.reason, "generator": self.generator}
 
 
@@ -65,7 +65,7 @@ class ReferenceComparison:
     def to_dict(self) -> dict:
         """JSON-safe dictionary."""
         return {"label": self.label, "entries": [e.to_dict() for e in self.entries],
-                "missing_strongest": [list(r) for r in self.missing_strongest]}
+                "missing_strongest": [_json_row(r) for r in self.missing_strongest]}
 
 
 def compare_with_reference(afsm: AFSM, reference_rows, label: str = "reference") -> ReferenceComparison:
@@ -113,7 +113,7 @@ def _classify(afsm: AFSM, r: tuple[int, ...], index: dict) -> ReferenceEntry:
     else:
         weaker = [f[i] for i in range(len(f)) if r[i] == -1 and best[i] == 1]
         status = "weakening"
-        reason = (f"achievable but weaker than {_fmt(best)} (same zero set): -1 instead of 1 at "
+        reason = (f"achievable but weaker than {_fmt(best)} (same zero set): t (transient only) instead of 1 at "
                   f"{', '.join(weaker)}")
     return ReferenceEntry(r, status, best, reason, afsm.generator_strings[k])
 
@@ -131,5 +131,5 @@ def _why_not_achievable(afsm: AFSM, r: tuple[int, ...], Z: tuple[str, ...], best
         return (f"its zero set {{{', '.join(Z)}}} is not closed: every residual decoupled from it "
                 f"is also decoupled from {{{', '.join(extra)}}}")
     F = [f[i] for i in range(len(f)) if r[i] == -1]
-    return (f"its -1 set {{{', '.join(F)}}} is not attainable for this zero set "
+    return (f"its transient-only set {{{', '.join(F)}}} is not attainable for this zero set "
             f"(not a flat of the DC directions); strongest row here is {_fmt(best)}")

@@ -10,6 +10,7 @@ import sympy as sp
 
 from wcopt.linear.filters import FilterBank
 from wcopt.linear.signatures.achievable import AFSM
+from wcopt.linear.signatures.algebra import _json_row
 from wcopt.linear.signatures.isolation import IsolationProperties, isolation_properties
 
 __all__ = ["DesignedSelection", "select_designed", "MAX_COMBINATIONS"]
@@ -57,7 +58,7 @@ class DesignedSelection:
 
     def to_dict(self) -> dict:
         """JSON-safe dictionary."""
-        return {"found": self.found, "rows": [list(r) for r in self.rows],
+        return {"found": self.found, "rows": [_json_row(r) for r in self.rows],
                 "decoupled": [list(z) for z in self.decoupled],
                 "generators": list(self.generator_strings),
                 "realization": self.bank.realization, "n_states": self.bank.ss.n_states,
