@@ -201,6 +201,12 @@ def _outside(where: str, got: tuple, lower: float, upper: float, unit: str) -> S
                      + ("" if unit in ("", "-") else f" {unit}"))
 
 
+def _required(where: str, p) -> SpecError:
+    """``where.NAME: required ...``: a parameter without a default (nominal nan) that a campaign omits."""
+    return SpecError(f"{where}.{p.name}: required ({p.description or p.name}, in {p.unit or '-'}): the model "
+                     f"gives it no default; add {p.name}: VALUE")
+
+
 #: One way to set a group of parameters: (id label, fixed kernel values, variables).
 _Option = tuple
 
@@ -220,6 +226,8 @@ def _assign(values: dict, declared, where: str, sign: float = 1.0, nominal: bool
     options: list[_Option] = [("", {}, [])]
     for p in declared:
         if p.name not in values:
+            if nominal and math.isnan(p.nominal):
+                raise _required(where, p)
             if nominal:
                 options = [(lab, {**fx, p.target: p.factor * p.nominal * (sign if p.signed else 1.0)}, vs)
                            for lab, fx, vs in options]
@@ -301,6 +309,8 @@ def _fault_options(campaign, decl, jf: int, flt) -> list[tuple]:
     fault, kind = _fault_kind(decl, flt, where)
     onset = next(p for p in kind.parameters if p.name == "onset_s")
     latest = flt.values["onset_s"].max if "onset_s" in flt.values else onset.nominal
+    if math.isnan(latest):
+        raise _required(where, onset)
     if latest + campaign.detection_window.delay_s >= campaign.duration_s:
         raise SpecError(f"{where}.onset_s: onset {latest} s plus detection delay {campaign.detection_window.delay_s}"
                         f" s is past the horizon {campaign.duration_s} s (infeasible detection window)")

@@ -277,6 +277,12 @@ def kernel_identity(model: NonlinearModel, engine: str | None = None) -> str:
     return f"{engine} {what} {_host_cpu().split()[0]} {digest}"
 
 
+#: Seconds per 1,000 characters of kernel source that a compile takes, measured on a 2-core machine
+#: (elevator model: 70,000 characters, 15 s; EMA: 33,000, 9 s); the announced estimate before the
+#: first compile into a cache measures this machine's.
+_COMPILE_S_PER_KCHAR = 0.24
+
+
 def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None) -> Callable:
     """A model's compiled kernel, always as loaded from numba's disk cache.
 
@@ -286,14 +292,37 @@ def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     kernel keeps running its fresh code even after reloading it. So that
     every process (each worker, every resume, a witness replay) computes the
     same bits, the kernel is compiled only in a short-lived child process,
-    which writes the cache; this process then loads it.
+    which writes the cache; this process then loads it. That compile takes
+    tens of seconds: it is announced on stderr with its expected duration
+    (from the seconds per 1,000 characters of kernel source that the last
+    compile into this cache measured, else :data:`_COMPILE_S_PER_KCHAR`), and
+    its actual one.
     """
+    import time
     import warnings
 
     text, stem, options = _kernel_text(model, engine, lanes_n)
     module = import_source(text, stem)
     if not module.kernel.signatures and not _kernel_is_cached(module):
+        rate_file = Path(module.__file__).parent / "compile_s_per_kchar.txt"
+        try:
+            rate, measured = float(rate_file.read_text()), True
+            measured = 0 < rate < 1e3
+        except (OSError, ValueError):
+            measured = False
+        rate = rate if measured else _COMPILE_S_PER_KCHAR
+        what = f"{stem.removeprefix('lanes')}-lane" if engine == "lanes" else "batched"
+        print(f"wcopt: compiling the {what} kernel of model {model.name!r} (once; about "
+              f"{max(1.0, rate * len(text) / 1000):.0f} s{' on this machine' if measured else ''}) ...",
+              file=sys.stderr, flush=True)
+        start = time.perf_counter()
         _compile_in_child(module.__file__, stem, text, options)
+        took = time.perf_counter() - start
+        print(f"wcopt: ... done in {took:.0f} s", file=sys.stderr, flush=True)
+        try:
+            rate_file.write_text(f"{1000 * took / len(text):.4g}\n")
+        except OSError:
+            pass      # the next estimate is wcopt's own figure
     if not _warm(module):
         warnings.warn("numba could not cache the batched kernel (is the kernel cache folder writable? see "
                       "WCOPT_CACHE); this process runs freshly compiled code, which may differ in the last bit "

@@ -93,7 +93,8 @@ def _fault_kinds() -> tuple:
     def amplitude(unit):
         return Parameter("amplitude", unit, 0.0, description="size, times the family's sign",
                          kernel="fault_amplitude", signed=True)
-    onset = Parameter("onset_s", "s", 0.0, 0.0, math.inf, "onset", kernel="fault_onset_s")
+    onset = Parameter("onset_s", "s", math.nan, 0.0, math.inf, "onset (required: no default)",
+                      kernel="fault_onset_s")
     extra = {
         "duration_s": Parameter("duration_s", "s", FOREVER, _POSITIVE, math.inf,
                                 "how long it lasts (1e300: permanent)", kernel="fault_duration_s"),

@@ -60,7 +60,8 @@ class Parameter:
     unit : str
         Its unit.
     nominal : float
-        Value when the campaign does not set it.
+        Value when the campaign does not set it; ``math.nan``: required (a
+        campaign that does not give it is an error naming the field).
     lower, upper : float
         Admissible bounds (inclusive).
     description : str
@@ -527,7 +528,7 @@ def check_model(model, where: str) -> None:
     for p in list(decl.parameters) + [p for k in kinds for p in k.parameters]:
         if p.target not in names:
             problems.append(f"parameter {p.name!r} sets kernel parameter {p.target!r}, which does not exist")
-        if not p.lower <= p.nominal <= p.upper:
+        if not math.isnan(p.nominal) and not p.lower <= p.nominal <= p.upper:     # nan: required
             problems.append(f"parameter {p.name!r}: nominal {p.nominal} outside [{p.lower}, {p.upper}]")
     problems += [f"fault kind {k.name!r} has no parameter 'onset_s'" for k in decl.fault_kinds
                  if "onset_s" not in [p.name for p in k.parameters]]
