@@ -63,7 +63,8 @@ def test_declaration(model):
         assert k.fixed == (("fault_code", float(code)),)
         assert [p.name for p in k.parameters] == ["amplitude", "onset_s", x]
         assert k.parameters[0].signed and k.parameters[0].target == "fault_amplitude"
-        assert all(math.isfinite(p.nominal) for p in k.parameters)
+        assert all(math.isfinite(p.nominal) for p in k.parameters if p.name != "onset_s")
+        assert math.isnan(k.parameters[1].nominal)       # onset_s: required, no default
     assert d.fault("fa").fixed == (("fault_input", 3.0),)
 
 

@@ -751,8 +751,9 @@ def _wide_box(prover: _Prover, fam: _Terms, j: int, lo: tuple, hi: tuple) -> str
     box = ", ".join(f"{n} in [{a:.6g}, {b:.6g}]" for n, a, b in zip(fam.names, fam.lo, fam.hi))
     sub = ", ".join(f"{n} in [{a:.6g}, {b:.6g}]" for n, a, b in zip(fam.names, lo, hi))
     names = alone or list(fam.names)
-    return (f"the plant box {box} is too wide for the perturbation bound (still infinite on the sub-box {sub}, "
-            f"family {fam.id}): narrow {' or '.join(names)} (or shorten duration_s)")
+    where = f"still infinite on the sub-box {sub}, " if (lo, hi) != (fam.lo, fam.hi) else ""
+    return (f"the plant box {box} is too wide for the perturbation bound ({where}family {fam.id}): narrow "
+            f"{' or '.join(names)} (or shorten duration_s)")
 
 
 def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1e-3,
