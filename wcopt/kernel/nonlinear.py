@@ -277,12 +277,6 @@ def kernel_identity(model: NonlinearModel, engine: str | None = None) -> str:
     return f"{engine} {what} {_host_cpu().split()[0]} {digest}"
 
 
-#: Seconds per 1,000 characters of kernel source that a compile takes, measured on a 2-core machine
-#: (elevator model: 70,000 characters, 15 s; EMA: 33,000, 9 s); the announced estimate before the
-#: first compile into a cache measures this machine's.
-_COMPILE_S_PER_KCHAR = 0.24
-
-
 def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None) -> Callable:
     """A model's compiled kernel, always as loaded from numba's disk cache.
 
@@ -295,7 +289,8 @@ def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     which writes the cache; this process then loads it. That compile takes
     tens of seconds: it is announced on stderr with its expected duration
     (from the seconds per 1,000 characters of kernel source that the last
-    compile into this cache measured, else :data:`_COMPILE_S_PER_KCHAR`), and
+    compile into this cache measured, else 0.24 s, as measured on a 2-core
+    machine: elevator model 70,000 characters, 15 s; EMA 33,000, 9 s), and
     its actual one.
     """
     import time
@@ -310,7 +305,7 @@ def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None)
             measured = 0 < rate < 1e3
         except (OSError, ValueError):
             measured = False
-        rate = rate if measured else _COMPILE_S_PER_KCHAR
+        rate = rate if measured else 0.24
         what = f"{stem.removeprefix('lanes')}-lane" if engine == "lanes" else "batched"
         print(f"wcopt: compiling the {what} kernel of model {model.name!r} (once; about "
               f"{max(1.0, rate * len(text) / 1000):.0f} s{' on this machine' if measured else ''}) ...",
