@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from wcopt.linear.adapter import LinearAdapter
 from wcopt.model.contract import Declaration, Parameter
 
 __all__ = ["ParameterInfo", "KindInfo", "FaultInfo", "ResidualInfo", "ProofInfo", "ModelDescription",
@@ -345,7 +346,8 @@ def describe_model(model, source: str = "") -> ModelDescription:
     (True, ['fs1', 'fs2', 'fs3', 'fa'], True)
     """
     decl: Declaration = model.declaration
-    linear = getattr(model, "linear", None)
+    linear = model.linear if isinstance(model, LinearAdapter) else None
+    note = linear.rest_note if linear is not None else getattr(model, "rest_note", "")
     op = decl.operating_point
     return ModelDescription(
         name=str(model.name), source=source, linear=linear is not None, frame_s=float(model.frame_s),
@@ -359,7 +361,7 @@ def describe_model(model, source: str = "") -> ModelDescription:
         designed=tuple(tuple(int(x) for x in row) for row in model.designed),
         measured=tuple(zip(getattr(model, "measured", ()) or (), getattr(model, "measured_units", ()) or ())),
         noise=_noise(model), proof=None if linear is None else _proof(model),
-        rest_note=str(getattr(model, "rest_note", "") or ""))
+        rest_note=str(note or ""))
 
 
 def _kind(k) -> KindInfo:
@@ -368,11 +370,10 @@ def _kind(k) -> KindInfo:
 
 def _noise(model) -> tuple:
     """(channel, std) pairs: a linear model's noise inputs and σ, a nonlinear model's channels of e."""
-    linear = getattr(model, "linear", None)
-    if linear is None:
+    if not isinstance(model, LinearAdapter):
         return tuple((str(n), math.nan) for n in getattr(model, "noise_names", ()))
-    std = dict(linear.noise_std)
-    return tuple((n, float(std.get(n, 0.0))) for n in linear.plant().inputs["n"])
+    std = dict(model.linear.noise_std)
+    return tuple((n, float(std.get(n, 0.0))) for n in model.linear.plant().inputs["n"])
 
 
 def _box(p: ParameterInfo) -> tuple[float, float]:
