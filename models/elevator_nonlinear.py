@@ -325,7 +325,7 @@ _MV_KINDS = {"none": (), "step": ("amplitude_rad_s", "onset_s", "duration_s"),
              "pullup": ("onset_s", "duration_s", "n_z", "ramp_s"), "pushover": ("onset_s", "duration_s", "n_z", "ramp_s")}
 _FAULT = {  # fault-kind parameters: (unit, nominal, lower, upper, description)
     "amplitude": ("mm, deg (drift: per s) or mA (OFC)", 0.0, -1e3, 1e3, "size, times the family's sign"),
-    "onset_s": ("s", 5.0, 0.0, 600.0, "onset"),
+    "onset_s": ("s", math.nan, 0.0, 600.0, "onset (required)"),
     "frequency_hz": ("Hz", 1.0, 0.0, 100.0, "OFC frequency"),
     "value": ("mm or deg", 0.0, -1e3, 1e3, "stuck value"),
     "gain": ("-", 1.0, 0.0, 1e3, "noise-burst gain"),

@@ -553,7 +553,7 @@ def declaration() -> Declaration:
                  Kind("sine", (("maneuver_code", 3.0),),
                       (amp, onset, _p("frequency_hz", "Hz", 0.5, 0.01, 10.0, "frequency", "mv_frequency_hz")),
                       "A sin(2 pi f (t - onset))"))
-    f_onset = _p("onset_s", "s", 5.0, 0.0, 600.0, "fault onset", "fault_onset_s")
+    f_onset = _p("onset_s", "s", math.nan, 0.0, 600.0, "fault onset (required)", "fault_onset_s")
     f_amp = _p("amplitude", "A, rad, mm or N m", 0.0, -1e3, 1e3, "size, times the family's sign",
                "fault_amplitude", signed=True)
     f_rate = _p("amplitude", "A/s, rad/s, mm/s", 0.0, -1e3, 1e3, "drift rate, times the family's sign",
