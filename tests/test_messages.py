@@ -274,3 +274,28 @@ def test_check_model_accepts_a_required_parameter_and_still_checks_the_others():
             return getattr(m, name)
     with pytest.raises(ModelError, match=r"'width_s': nominal -1.0 outside \[0.0, 5.0\]"):
         check_model(WithKinds(), "valve")
+
+
+def test_the_compile_line_is_silent_under_quiet(monkeypatch, capsys, tmp_path):
+    """``_compile_announced`` prints its two lines, unless WCOPT_QUIET (set by ``--quiet``) is."""
+    import types
+    from wcopt.kernel import nonlinear
+    monkeypatch.setattr(nonlinear, "_compile_in_child", lambda *a: None)
+    module = types.SimpleNamespace(__file__=str(tmp_path / "k.py"))
+    model = types.SimpleNamespace(name="toy")
+    monkeypatch.delenv("WCOPT_QUIET", raising=False)
+    nonlinear._compile_announced(model, module, "lanes64", "x" * 5000, (), "lanes")
+    err = capsys.readouterr().err
+    assert "compiling the 64-lane kernel of model 'toy' (once; about" in err and "done in" in err
+    monkeypatch.setenv("WCOPT_QUIET", "1")
+    nonlinear._compile_announced(model, module, "lanes64", "x" * 5000, (), "lanes")
+    assert capsys.readouterr().err == ""
+
+
+def test_quiet_sets_wcopt_quiet_only_while_the_command_runs(monkeypatch):
+    import os
+    from wcopt.cli.process import _quiet_kernels
+    monkeypatch.delenv("WCOPT_QUIET", raising=False)
+    with _quiet_kernels(True):
+        assert os.environ["WCOPT_QUIET"] == "1"
+    assert "WCOPT_QUIET" not in os.environ

@@ -31,6 +31,23 @@ from wcopt.errors import WcoptError
 __all__ = ["main"]
 
 
+@contextlib.contextmanager
+def _quiet_kernels(quiet: bool):
+    """``--quiet``: no compile announcements either (``WCOPT_QUIET``, inherited by workers), restored after."""
+    if not quiet:
+        yield
+        return
+    before = os.environ.get("WCOPT_QUIET")
+    os.environ["WCOPT_QUIET"] = "1"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("WCOPT_QUIET", None)
+        else:
+            os.environ["WCOPT_QUIET"] = before
+
+
 def main(argv=None) -> int:
     """Entry point; returns the exit code.
 
@@ -145,13 +162,14 @@ def _main(argv) -> int:
     previous = _watch_signals(interrupted)
     try:
         args = build_parser().parse_args(argv)
-        if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
-            _JSON_OUT.append(stdout)
-            with contextlib.redirect_stdout(_Printable(sys.stderr)):
-                code = int(args.func(args) or 0)
-        else:
-            with contextlib.redirect_stdout(_Printable(stdout)):   # names and units from files, never raw
-                code = int(args.func(args) or 0)
+        with _quiet_kernels(bool(getattr(args, "quiet", False))):
+            if getattr(args, "json", False):     # a model that prints cannot break --json: its text goes to stderr
+                _JSON_OUT.append(stdout)
+                with contextlib.redirect_stdout(_Printable(sys.stderr)):
+                    code = int(args.func(args) or 0)
+            else:
+                with contextlib.redirect_stdout(_Printable(stdout)):   # names and units from files, never raw
+                    code = int(args.func(args) or 0)
         if interrupted:     # its KeyboardInterrupt was swallowed on the way (a finalizer, a library): still honoured
             return _failed(KeyboardInterrupt(), interrupted)
         return code

@@ -355,36 +355,46 @@ def _load_kernel(model: NonlinearModel, engine: str, lanes_n: int | None = None)
     machine: elevator model 70,000 characters, 15 s; EMA 33,000, 9 s), and
     its actual one.
     """
-    import time
     import warnings
 
     text, stem, options = _kernel_text(model, engine, lanes_n)
     module = import_source(text, stem)
     if not module.kernel.signatures and not _kernel_is_cached(module):
-        rate_file = Path(module.__file__).parent / "compile_s_per_kchar.txt"
-        try:
-            rate, measured = float(rate_file.read_text()), True
-            measured = 0 < rate < 1e3
-        except (OSError, ValueError):
-            measured = False
-        rate = rate if measured else 0.24
-        what = f"{stem.removeprefix('lanes')}-lane" if engine == "lanes" else "batched"
-        print(f"wcopt: compiling the {what} kernel of model {model.name!r} (once; about "
-              f"{max(1.0, rate * len(text) / 1000):.0f} s{' on this machine' if measured else ''}) ...",
-              file=sys.stderr, flush=True)
-        start = time.perf_counter()
-        _compile_in_child(module.__file__, stem, text, options)
-        took = time.perf_counter() - start
-        print(f"wcopt: ... done in {took:.0f} s", file=sys.stderr, flush=True)
-        try:
-            rate_file.write_text(f"{1000 * took / len(text):.4g}\n")
-        except OSError:
-            pass      # the next estimate is wcopt's own figure
+        _compile_announced(model, module, stem, text, options, engine)
     if not _warm(module):
         warnings.warn("numba could not cache the batched kernel (is the kernel cache folder writable? see "
                       "WCOPT_CACHE); this process runs freshly compiled code, which may differ in the last bit "
                       "from processes that load it from a cache", RuntimeWarning, stacklevel=3)
     return module.kernel
+
+
+def _compile_announced(model: NonlinearModel, module, stem: str, text: str, options, engine: str) -> None:
+    """Compile a kernel in a child, announcing it on stderr (unless ``WCOPT_QUIET`` is set) with its expected duration."""
+    import os
+    import time
+
+    quiet = bool(os.environ.get("WCOPT_QUIET"))
+    rate_file = Path(module.__file__).parent / "compile_s_per_kchar.txt"
+    try:
+        rate = float(rate_file.read_text())
+        measured = 0 < rate < 1e3
+    except (OSError, ValueError):
+        measured = False
+    rate = rate if measured else 0.24
+    what = f"{stem.removeprefix('lanes')}-lane" if engine == "lanes" else "batched"
+    if not quiet:
+        print(f"wcopt: compiling the {what} kernel of model {model.name!r} (once; about "
+              f"{max(1.0, rate * len(text) / 1000):.0f} s{' on this machine' if measured else ''}) ...",
+              file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    _compile_in_child(module.__file__, stem, text, options)
+    took = time.perf_counter() - start
+    if not quiet:
+        print(f"wcopt: ... done in {took:.0f} s", file=sys.stderr, flush=True)
+    try:
+        rate_file.write_text(f"{1000 * took / len(text):.4g}\n")
+    except OSError:
+        pass      # the next estimate is wcopt's own figure
 
 
 def _host_cpu() -> str:
