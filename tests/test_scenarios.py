@@ -96,7 +96,7 @@ def test_point_parameters_equal_the_family_point(nl_model):
     fam = families[1].parameters([1.1, 0.02])
     shared = {k: v for k, v in fam.items() if k not in ("alpha", "beta", "gamma", "noise_scale")}
     assert {k: point[k] for k in shared} == shared
-    minus = point_parameters(nl_model, fault=FaultFamily(fault="fs2", kind="bias", amplitude=2.85), sign=-1.0)
+    minus = point_parameters(nl_model, fault=FaultFamily(fault="fs2", kind="bias", amplitude=2.85, onset_s=5.0), sign=-1.0)
     assert minus["fault_amplitude"] == -2.85 and minus["fault_sensor"] == 1.0
     assert onset_parameter(nl_model, FaultFamily(fault="fa", kind="runaway")) == "fault_onset_s"
     with pytest.raises(SpecError, match=r"parameters.ka_scale: one scenario needs one value"):
@@ -293,3 +293,8 @@ def test_a_set_cannot_slip_past_the_declared_bounds(nl_model, tmp_path):
                       ("ka_scale: {min: 0.75, max: 1.25}", "ka_scale: {min: 0.8, max: 1.2, values: [3.0]}"))
     with pytest.raises(SpecError, match=r"parameters\.ka_scale"):
         expand(load_campaign(p), nl_model)
+
+
+def test_the_elevator_s_fault_onset_is_required(nl_model):
+    with pytest.raises(SpecError, match=r"fault.onset_s: required"):
+        point_parameters(nl_model, fault=FaultFamily(fault="fs2", kind="bias", amplitude=2.85))
