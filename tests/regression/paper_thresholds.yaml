@@ -2,13 +2,13 @@ schema_version: 2
 kind: wcopt-thresholds
 wcopt_version: 0.1.0
 provenance:
-  store_hash: 33439e01e41711243da356075f80e512f04dfd53a99ab97b58deb3e220caff6a
+  store_hash: 9f3ffece32907636ce655b7302d5561a059f3147b7c2178dea888356f8b1cc40
   campaign: {name: paper, file: campaigns/paper.yaml, sha256: 6d3fa060ae868d5aaa2bc28578e0edd2895aeee09be62985f173146e6d651733,
     quick: false}
   model:
     file: /work/main/models/elevator_nonlinear.py
     function: build
-    sha256: 1e922de5d09a7c2d807f366241101f54ee3af51ff2a6e69e3979fc9b976ef460
+    sha256: a6e0a21bcaad1600396c10458930926f7b5c4eb1fa27349f83dd762cb4efd48b
     reference_thresholds: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 5.0]
     kernel: lanes L64+8 vecmath-1 znver5 96ebf6bdf1bdb47e
   wcopt_version: 0.1.0
@@ -35,7 +35,7 @@ provenance:
     confirmation_realizations: 688
     workers: 2
     backend: joblib
-  wall_time_s: 227.346
+  wall_time_s: 52.06
   model_kind: NonlinearModel
 faults: [fs1, fs2, fs3, fa]
 designed_matrix:
