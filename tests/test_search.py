@@ -82,3 +82,59 @@ def test_restarts_keep_the_best_optimize_result():
     best = min(res.runs, key=lambda r: r.fun)
     assert res.fun == best.fun and res.seed == best.seed and res.method == best.method and res.nfev == best.nfev
     assert res.history == best.history and len(res.x) == 1 and abs(res.fun + 0.49) < 1e-2
+
+
+# ------------------------------------------------------------------ lock-step searches
+class _Recorder:
+    """An evaluator that records each batch; a point's value is the sum of its coordinates."""
+
+    def __init__(self, fail_at=None):
+        self.batches, self.fail_at = [], fail_at
+
+    def many(self, requests):
+        self.batches.append([(sub, X.copy()) for sub, X in requests])
+        if self.fail_at is not None and len(self.batches) == self.fail_at:
+            raise RuntimeError("diverged")
+        return [[float(np.sum(x)) for x in X] for _, X in requests]
+
+
+def _walker(name, steps, width):
+    """A search asking for `steps` batches of `width` points, each batch chosen from the last answer."""
+    def search(ev):
+        x, seen = np.zeros(2), []
+        for _ in range(steps):
+            values = ev(name, np.array([x + i for i in range(width)]))
+            seen.append(values)
+            x = x + min(values)
+        return name, seen
+    return search
+
+
+def test_lock_step_searches_each_follow_their_own_path_in_one_batch_per_round():
+    from wcopt.search import lock_step
+    alone = [_walker(n, s, w)(_Solo()) for n, s, w in (("a", 3, 2), ("b", 1, 3), ("c", 4, 1))]
+    rec, done = _Recorder(), []
+    got = lock_step(rec, [_walker(n, s, w) for n, s, w in (("a", 3, 2), ("b", 1, 3), ("c", 4, 1))],
+                    lambda i, r: done.append(i))
+    assert got == alone                                   # the same path as alone, whatever runs beside it
+    assert [[sub for sub, _ in b] for b in rec.batches] == [["a", "b", "c"], ["a", "c"], ["a", "c"], ["c"]]
+    assert done == [1, 0, 2]                              # b ends after round 1, a after round 3, c last
+
+
+class _Solo:
+    def __call__(self, sub, X):
+        return [float(np.sum(x)) for x in X]
+
+
+def test_an_error_in_one_search_stops_them_all_and_is_raised():
+    from wcopt.search import lock_step
+
+    def broken(ev):
+        ev("x", np.zeros((1, 2)))
+        raise ValueError("bad bounds")
+    with pytest.raises(ValueError, match="bad bounds"):
+        lock_step(_Recorder(), [_walker("a", 50, 2), broken, _walker("c", 50, 1)])
+    with pytest.raises(RuntimeError, match="diverged"):
+        lock_step(_Recorder(fail_at=2), [_walker("a", 50, 2), _walker("c", 50, 1)])
+    import threading
+    assert not [t for t in threading.enumerate() if t.name.startswith("wcopt-search-")]     # none left behind

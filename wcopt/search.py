@@ -22,6 +22,7 @@ import dataclasses
 import functools
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 
@@ -34,7 +35,7 @@ from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "NewRow", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
-           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "settings",
+           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "lock_step", "settings",
            "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
 
 
@@ -352,33 +353,55 @@ class Evaluator:
         self.n_reused = 0
 
     def __call__(self, sub: Subproblem, X: np.ndarray) -> list[Worst]:
-        # points are stored per family: one simulation serves every residual's subproblem
-        fam = self.families[sub.family]
-        found: dict = {}
-        todo = []
-        for i, x in enumerate(X):
-            for seed in self.seeds:
-                hit = self.lookup(fam.id, [float(v) for v in x], seed)
-                if hit is None:
-                    todo.append((i, seed))
-                else:
-                    found[i, seed] = hit
-                    self.n_reused += 1
-        if todo:
-            self._simulate(sub, fam, X, todo, found)
-        return [worst_of(found[i, seed] for seed in self.seeds) for i in range(len(X))]
+        """The values of the points ``X`` (rows) of one subproblem's family."""
+        return self.many([(sub, X)])[0]
 
-    def _simulate(self, sub: Subproblem, fam, X, todo, found) -> None:
+    def many(self, requests) -> list[list[Worst]]:
+        """The values of several subproblems' points in one batch: each new (point, seed) simulated once.
+
+        Parameters
+        ----------
+        requests : sequence of (Subproblem, ndarray of shape (n, n_variables))
+            Points asked for, per subproblem (of any families).
+
+        Returns
+        -------
+        list of list of Worst
+            Per request, one value per point, in order.
+        """
+        found: dict = {}
+        todo: list = []             # (request index, key): the first request that asks for a new key
+        for r, (sub, X) in enumerate(requests):
+            fid = self.families[sub.family].id
+            for x in X:
+                for seed in self.seeds:
+                    key = (fid, tuple(float(v) for v in x), seed)
+                    if key in found:
+                        continue
+                    hit = self.lookup(fid, list(key[1]), seed)
+                    if hit is None:
+                        found[key] = None
+                        todo.append((r, key))
+                    else:
+                        found[key] = hit
+                        self.n_reused += 1
+        if todo:
+            self._simulate(requests, todo, found)
+        return [[worst_of(found[(self.families[sub.family].id, tuple(float(v) for v in x), seed)]
+                          for seed in self.seeds) for x in X] for sub, X in requests]
+
+    def _simulate(self, requests, todo, found) -> None:
         t0 = time.perf_counter()
-        res, params = run_points(self.sim, self.campaign.duration_s, [(fam, X[i], seed) for i, seed in todo])
+        points = [(self.families[requests[r][0].family], np.array(key[1]), key[2]) for r, key in todo]
+        res, params = run_points(self.sim, self.campaign.duration_s, points)
         wall = (time.perf_counter() - t0) / len(todo)
         if res.diverged.any():
             b = int(np.flatnonzero(res.diverged)[0])
-            raise SimulationError(f"subproblem {sub.id}: simulation diverged at "
-                                  f"{Scenario(tuple(sorted(params[b].items())), todo[b][1], 0.0, ()).describe()}")
-        rows = [NewRow.of(fam.id, X[i], res, k, seed, wall) for k, (i, seed) in enumerate(todo)]
-        for row, (i, seed) in zip(rows, todo):
-            found[i, seed] = row.values
+            raise SimulationError(f"subproblem {requests[todo[b][0]][0].id}: simulation diverged at "
+                                  f"{Scenario(tuple(sorted(params[b].items())), todo[b][1][2], 0.0, ()).describe()}")
+        rows = [NewRow.of(key[0], np.array(key[1]), res, k, key[2], wall) for k, (_, key) in enumerate(todo)]
+        for row, (_, key) in zip(rows, todo):
+            found[key] = row.values
         self.sink(rows)
         self.n_sim += len(todo)
 
@@ -416,7 +439,7 @@ def _run_of(res: OptimizeResult) -> Run:
                tuple((int(n), float(f)) for n, f in res.history))
 
 
-def solve(sub: Subproblem, fam: Family, ev: Evaluator, opt, cfg: Settings) -> SubproblemResult:
+def solve(sub: Subproblem, fam: Family, ev, opt, cfg: Settings) -> SubproblemResult:
     """Seeded global searches of one subproblem until the best two agree (or ``cfg.max_restarts``).
 
     Restart k runs :func:`restart_plan`'s method and budget with seed k. A
@@ -439,6 +462,139 @@ def solve(sub: Subproblem, fam: Family, ev: Evaluator, opt, cfg: Settings) -> Su
         runs.append(Run(0, "exact", run.fun, 1))     # nothing to search: exact, spread 0
     return SubproblemResult(run.fun, tuple(float(v) for v in res.x), run.nfev, run.seed, run.method, run.history,
                             runs=tuple(runs), tolerance=cfg.tolerance)
+
+
+class _Aborted(Exception):
+    """Raised in a subproblem's thread when the lock-step batch it waits for failed."""
+
+
+class _Asker:
+    """What one subproblem's search sees as its evaluator: each call waits for the lock-step batch."""
+
+    def __init__(self, step: "_LockStep", index: int) -> None:
+        self.step, self.index = step, index
+
+    def __call__(self, sub: Subproblem, X: np.ndarray) -> list[Worst]:
+        return self.step.ask(self.index, sub, X)
+
+
+class _LockStep:
+    """Gathers the points the searches of several subproblems ask for into one batch per round.
+
+    Each search runs in its own thread and blocks in :meth:`ask`; the calling
+    thread (:func:`lock_step`) waits until every live search has asked or
+    finished, evaluates all requests at once in search order
+    (:meth:`Evaluator.many`: the store and the sink are touched only by it),
+    and hands each search its values. A point's value does not depend on the
+    batch it is simulated in, so each search follows the path it would follow
+    alone, whatever else runs beside it.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.cv = threading.Condition()
+        self.requests: dict = {}          # search index -> (sub, X)
+        self.answers: dict = {}           # search index -> list of Worst
+        self.finished: dict = {}          # search index -> (result, exception)
+        self.live = n
+        self.failed = False
+
+    def ask(self, index: int, sub: Subproblem, X: np.ndarray) -> list[Worst]:
+        with self.cv:
+            self.requests[index] = (sub, X)
+            self.cv.notify_all()
+            self.cv.wait_for(lambda: index in self.answers or self.failed)
+            if self.failed:
+                raise _Aborted()
+            return self.answers.pop(index)
+
+    def finish(self, index: int, result, exc) -> None:
+        with self.cv:
+            self.finished[index] = (result, exc)
+            self.live -= 1
+            self.cv.notify_all()
+
+    def round(self) -> tuple[dict, dict]:
+        """Wait until every live search asked or finished; (requests, newly finished), both taken."""
+        with self.cv:
+            self.cv.wait_for(lambda: len(self.requests) == self.live)
+            requests, self.requests = self.requests, {}
+            done, self.finished = self.finished, {}
+            return requests, done
+
+    def answer(self, values: dict) -> None:
+        with self.cv:
+            self.answers.update(values)
+            self.cv.notify_all()
+
+    def abort(self) -> None:
+        with self.cv:
+            self.failed = True
+            self.cv.notify_all()
+
+
+def lock_step(ev: Evaluator, searches, on_done=lambda i, result: None) -> list:
+    """Run searches side by side, their points evaluated in one batch per round.
+
+    Parameters
+    ----------
+    ev : Evaluator
+        Evaluates the batches (in this thread only).
+    searches : sequence of callable
+        ``search(evaluator) -> result``; each calls ``evaluator(sub, X)`` for
+        the values of points, as :func:`solve` does.
+    on_done : callable
+        ``on_done(index, result)``, in this thread, as each search ends
+        (in index order among those ending in the same round).
+
+    Returns
+    -------
+    list
+        The searches' results, in order.
+
+    Raises
+    ------
+    Exception
+        The first error of a search (in index order) or of an evaluation;
+        the other searches are stopped first.
+    """
+    if len(searches) == 1:           # nothing to run beside: no thread
+        result = searches[0](ev)
+        on_done(0, result)
+        return [result]
+    step = _LockStep(len(searches))
+
+    def run(i: int) -> None:
+        try:
+            step.finish(i, searches[i](_Asker(step, i)), None)
+        except BaseException as exc:     # noqa: BLE001 - handed to the driving thread, raised there
+            step.finish(i, None, exc)
+
+    threads = [threading.Thread(target=run, args=(i,), daemon=True, name=f"wcopt-search-{i}")
+               for i in range(len(searches))]
+    for t in threads:
+        t.start()
+    results: dict = {}
+    try:
+        while len(results) < len(searches):
+            requests, done = step.round()
+            for i in sorted(done):
+                result, exc = done[i]
+                if exc is not None and not isinstance(exc, _Aborted):
+                    raise exc
+                results[i] = result
+                on_done(i, result)
+            if requests:
+                order = sorted(requests)
+                values = ev.many([requests[i] for i in order])
+                step.answer(dict(zip(order, values)))
+    except BaseException:
+        step.abort()
+        for t in threads:
+            t.join()
+        raise
+    for t in threads:
+        t.join()
+    return [results[i] for i in range(len(searches))]
 
 
 def objective_value(worst: Worst, sub: Subproblem) -> float:
@@ -479,11 +635,10 @@ def solve_family(job: "SearchJob", family: int, sub_ids, lookup, sink, on_done=l
     cfg = settings(campaign, job.quick)
     ev = Evaluator(job.simulator(), campaign, job.families, lookup, sink, cfg.seeds)
     sub_by_id = {s.id: s for s in job.subproblems}
-    results = {}
-    for sid in sub_ids:
-        results[sid] = solve(sub_by_id[sid], job.families[family], ev, campaign.optimizer, cfg)
-        on_done(sid, results[sid], ev)
-    return results, ev
+    subs = [sub_by_id[sid] for sid in sub_ids]
+    results = lock_step(ev, [functools.partial(solve, sub, job.families[family], opt=campaign.optimizer, cfg=cfg)
+                             for sub in subs], lambda i, res: on_done(subs[i].id, res, ev))
+    return dict(zip(sub_ids, results)), ev
 
 
 # ------------------------------------------------------------------------ the work a runner sends out
