@@ -35,7 +35,8 @@ from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "NewRow", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
-           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "lock_step", "settings",
+           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "lock_step", "one_at_a_time",
+           "settings",
            "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
 
 
@@ -597,6 +598,18 @@ def lock_step(ev: Evaluator, searches, on_done=lambda i, result: None) -> list:
     return [results[i] for i in range(len(searches))]
 
 
+def one_at_a_time(ev: Evaluator, searches, on_done=lambda i, result: None) -> list:
+    """Run searches one after the other (the schedule before lock-step; ``WCOPT_LOCKSTEP=0``, for benchmarks).
+
+    Parameters and results as :func:`lock_step`'s.
+    """
+    results = []
+    for i, search in enumerate(searches):
+        results.append(search(ev))
+        on_done(i, results[-1])
+    return results
+
+
 def objective_value(worst: Worst, sub: Subproblem) -> float:
     """The minimized value of a point: -sup theta_j (J^f) or the window minimum (J^d, inf without a window)."""
     v = worst.value(sub.side, sub.residual)
@@ -606,7 +619,11 @@ def objective_value(worst: Worst, sub: Subproblem) -> float:
 
 
 def solve_family(job: "SearchJob", family: int, sub_ids, lookup, sink, on_done=lambda sid, best, ev: None):
-    """Solve the listed subproblems of one family, in order.
+    """Solve the listed subproblems of one family side by side (:func:`lock_step`).
+
+    Their searches advance together, so one kernel call carries the points
+    of all of them; ``WCOPT_LOCKSTEP=0`` runs them one after the other
+    (:func:`one_at_a_time`), as before, with the same results.
 
     Parameters
     ----------
@@ -636,8 +653,9 @@ def solve_family(job: "SearchJob", family: int, sub_ids, lookup, sink, on_done=l
     ev = Evaluator(job.simulator(), campaign, job.families, lookup, sink, cfg.seeds)
     sub_by_id = {s.id: s for s in job.subproblems}
     subs = [sub_by_id[sid] for sid in sub_ids]
-    results = lock_step(ev, [functools.partial(solve, sub, job.families[family], opt=campaign.optimizer, cfg=cfg)
-                             for sub in subs], lambda i, res: on_done(subs[i].id, res, ev))
+    searches = [functools.partial(solve, sub, job.families[family], opt=campaign.optimizer, cfg=cfg) for sub in subs]
+    schedule = lock_step if os.environ.get("WCOPT_LOCKSTEP", "1") != "0" else one_at_a_time
+    results = schedule(ev, searches, lambda i, res: on_done(subs[i].id, res, ev))
     return dict(zip(sub_ids, results)), ev
 
 
