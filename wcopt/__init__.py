@@ -64,6 +64,7 @@ spec                       campaign YAML -> frozen pydantic models
 scenarios                  campaign -> families, subproblems, designed S-bar columns
 budget                     run estimates, time and size limits
 optimize                   global optimizers (nlopt, scipy, baselines)
+methods.direct             :mod:`wcopt.methods`: batched DIRECT / DIRECT-L on the unit cube (ask/tell)
 search                     one subproblem's search: restarts, evaluator, SubproblemResult
 store                      the SQLite evaluation store (resume)
 runner                     serial, joblib and dask runners
