@@ -58,7 +58,27 @@ failures, so the cheap scalar methods are rerun with 20 seeds at budget 200
 (the tail check). A method leads when every seed gets within 0.1 % at the
 smallest budget and it has no failing tail.
 
-Usage: ``python benchmarks/worstcase.py [--seeds 5] [--quick] [--json out.json]``
+Batched methods on known answers (``--known``)
+-----------------------------------------------
+Evaluations and calls (batches) to 0.1 % of the truth, side by side in one run, for
+nlopt DIRECT-L one point a call (``wcopt.optimize.minimize(method="direct-l",
+polish=False)``, as wcopt searches today), the batched DIRECT-L and DIRECT of
+:mod:`wcopt.methods.direct` (every potentially optimal rectangle's new centres in one
+call), scipy ``differential_evolution(vectorized=True, init="sobol")`` with ``popsize =
+64 // dim`` (a generation of 64 points, one lane block; seeds 0-4, the median seed
+shown, the worst too) and ``scipy.optimize.direct`` (DIRECT-L and DIRECT, one point a
+call). "0.1 %": ``f - f* <= 1e-3 |f*|``, or ``1e-4`` where ``f* = 0``. A batched
+method pays for its whole batch: its evaluations to tolerance run to the end of the
+call in which the best first got within. Problems: scipy's DIRECT benchmark set with
+literature minima (``tests/test_direct.py``, where each minimum is checked), including
+a shifted Rastrigin and an interior kink ``sum |x_i - c_i|``; and two planted problems
+through the paper's linear model: the J^f problem above (3-D, exact truth from the
+closed form; the sup on the ka bound) and J^d of r1 in ``tests/data/interior.yaml``
+(1-D, inf strictly inside the box at a kink; truth by a 0.01 mm grid refined by golden
+section, as tests/test_campaign.py finds it).
+
+Usage: ``python benchmarks/worstcase.py [--seeds 5] [--quick] [--json out.json]``;
+``python benchmarks/worstcase.py --known [--json out.json]``
 """
 
 from __future__ import annotations
@@ -81,8 +101,12 @@ import numpy as np
 import scipy
 from scipy.signal import lfilter
 
+import sys
+import warnings
+
 import nlopt
 from wcopt import optimize as wo
+from wcopt.methods.direct import batched_direct
 from wcopt.evaluate import narendra
 from wcopt.model import load_linear_model
 from wcopt.simulate import Command, Scenario, Simulator, simulate
@@ -351,12 +375,230 @@ def machine() -> str:
             f"numpy {np.__version__}, scipy {scipy.__version__}, nlopt {nlopt.__version__}")
 
 
+# ----------------------------------------------------------------------------------------------
+# Batched methods on known answers (--known)
+# ----------------------------------------------------------------------------------------------
+
+#: Evaluations per run on the test functions and on the two model problems.
+KNOWN_BUDGET = 2000
+MODEL_BUDGET = 1000
+#: Seeds of differential_evolution (the others draw no random numbers).
+DE_SEEDS = (0, 1, 2, 3, 4)
+#: Points per generation of differential_evolution: one block of the lane kernel.
+GENERATION = 64
+#: The planted interior problem: J^d of r1 in tests/data/interior.yaml (step amplitude [mm]).
+INTERIOR_BOUNDS = ((-13.7, 4.1),)
+INTERIOR_BASE = dict(kf=1.5, command_code=1.0, command_onset_s=1.0, fault_input=1.0, fault_code=1.0,
+                     fault_amplitude=2.0, fault_onset_s=5.0, alpha=0.2, beta=0.2, gamma=0.2, noise_scale=0.0)
+
+
+def within_tol(f: float, f_star: float) -> bool:
+    """The issue's 0.1 %: ``f - f* <= 1e-3 |f*|``, or ``1e-4`` where ``f* = 0``."""
+    return f - f_star <= (1e-3 * abs(f_star) if f_star != 0 else 1e-4)
+
+
+class Counted:
+    """A function of rows ``(n, dim)`` (the caller's units): calls, rows, and the first call within 0.1 %."""
+
+    def __init__(self, fun_rows, f_star: float):
+        self.fun_rows, self.f_star = fun_rows, f_star
+        self.sizes: list = []
+        self.best = math.inf
+        self.first = None          # (evaluations paid, calls) when the best first got within tolerance
+
+    def __call__(self, X) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        v = np.asarray(self.fun_rows(X), dtype=float).reshape(-1)
+        v = np.where(np.isnan(v), math.inf, v)
+        self.sizes.append(v.size)
+        self.best = min(self.best, float(v.min()))
+        if self.first is None and within_tol(self.best, self.f_star):
+            self.first = (sum(self.sizes), len(self.sizes))
+        return v
+
+
+def _nlopt_direct_l(c, bounds, budget, seed):
+    wo.minimize(lambda x: float(c(x[None])[0]), bounds, method="direct-l", budget=budget, polish=False,
+                history=False)
+
+
+def _batched(locally_biased, eps):
+    def run_it(c, bounds, budget, seed):
+        b = np.asarray(bounds, dtype=float)
+        lo, span = b[:, 0], b[:, 1] - b[:, 0]
+        batched_direct(lambda U: c(lo + U * span), len(bounds), budget, locally_biased=locally_biased, eps=eps)
+    return run_it
+
+
+def _de(c, bounds, budget, seed):
+    from scipy.optimize import differential_evolution
+    dim = len(bounds)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # scipy's note that Sobol' rounds the population up to a power of 2
+        differential_evolution(lambda U: c(np.asarray(U).T), bounds, vectorized=True, init="sobol",
+                               popsize=GENERATION // dim, maxiter=budget // GENERATION - 1, tol=0.0, atol=0.0,
+                               polish=False, updating="deferred", rng=np.random.default_rng(seed))
+    assert c.sizes[0] == GENERATION, c.sizes[:3]
+
+
+def _scipy_direct(locally_biased):
+    def run_it(c, bounds, budget, seed):
+        from scipy.optimize import direct
+        direct(lambda x: float(c(np.asarray(x, dtype=float)[None])[0]), bounds, maxfun=budget, maxiter=10 ** 6,
+               locally_biased=locally_biased, len_tol=1e-12, vol_tol=0.0)
+    return run_it
+
+
+#: label -> (runner, seeded, never past the budget)
+KNOWN_METHODS = {
+    "nlopt DIRECT-L (1 point/call)": (_nlopt_direct_l, False, True),
+    "batched DIRECT-L, eps 1e-4": (_batched(True, 1e-4), False, True),
+    "batched DIRECT-L, eps 0": (_batched(True, 0.0), False, True),
+    "batched DIRECT, eps 1e-4": (_batched(False, 1e-4), False, True),
+    f"scipy DE sobol, {GENERATION}/gen (5 seeds)": (_de, True, True),
+    "scipy direct, DIRECT-L (1/call)": (_scipy_direct(True), False, False),
+    "scipy direct, DIRECT (1/call)": (_scipy_direct(False), False, False),
+}
+
+
+class InteriorObjective:
+    """J^d of r1 in tests/data/interior.yaml: the window minimum of theta_1 over [6, 9] s, by step amplitude."""
+
+    def __init__(self):
+        from wcopt.model import load_model
+        from wcopt.model.contract import parameter_matrix
+        self.model = load_model(str(ROOT / "models" / "paper_linear.py"))
+        self.sim = self.model.simulator()
+        self.parameter_matrix = parameter_matrix
+
+    def __call__(self, X) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        P = self.parameter_matrix(self.model, [{**INTERIOR_BASE, "command_amplitude": float(x[0])} for x in X])
+        out = self.sim.run(P, np.ones(len(X), dtype=np.int64), 10.0, window_s=np.tile([6.0, 9.0], (len(X), 1)))
+        return np.asarray(out.window_min)[:, 0]
+
+
+def interior_truth(obj, log) -> float:
+    """The inf by a 0.01 mm grid (as tests/test_campaign.py), refined by golden section around its best node."""
+    lo, hi = INTERIOR_BOUNDS[0]
+    u = np.linspace(lo, hi, 1781)
+    w = obj(u[:, None])
+    k = int(np.argmin(w))
+    a, b = u[max(k - 1, 0)], u[min(k + 1, u.size - 1)]
+    x_g, v_g, n_g = golden_max(lambda x: -float(obj(np.array([[x]]))[0]), a, b, tol=1e-12)
+    f_star = min(float(w[k]), -v_g)
+    log(f"  interior J^d of r1: grid best {w[k]:.12f} at {u[k]:+.2f} mm (ends {w[0]:.4f}, {w[-1]:.4f}); golden "
+        f"section on [{a:.2f}, {b:.2f}] ({n_g} evaluations): {-v_g:.12f} at {x_g:+.9f} mm "
+        f"({(x_g - lo) / (hi - lo):.3f} of the box)")
+    return f_star
+
+
+def known_problems(log) -> dict:
+    """name -> (function of rows, bounds, f*, budget): the test functions and the two model problems."""
+    sys.path.insert(0, str(ROOT))
+    from tests.test_direct import PROBLEMS
+    out = {name: (fun, bounds, f_star, KNOWN_BUDGET) for name, (fun, bounds, f_star, _) in PROBLEMS.items()}
+    model = load_linear_model(str(ROOT / "models" / "paper_linear.py"))
+    log("planted problem 1: J^f of r1 of the paper's linear model (the closed form of the full run):")
+    truth = true_value(model, lambda s: log(s) if "J* =" in s or "cross-check" in s else None)
+    out["paper J^f r1 (3-D, -theta)"] = (Objective(model).batch, [list(b) for b in BOUNDS], -truth["j_star"],
+                                        MODEL_BUDGET)
+    log("planted problem 2: J^d of r1 of tests/data/interior.yaml:")
+    interior = InteriorObjective()
+    out["interior J^d r1 (1-D, kink)"] = (interior, [list(b) for b in INTERIOR_BOUNDS], interior_truth(interior, log),
+                                          MODEL_BUDGET)
+    return out
+
+
+def _one_method(runner, seeded, hard_budget, fun, bounds, f_star, budget) -> dict:
+    runs = []
+    for seed in (DE_SEEDS if seeded else (0,)):
+        c = Counted(fun, f_star)
+        t0 = time.perf_counter()
+        runner(c, bounds, budget, seed)
+        dt = time.perf_counter() - t0
+        n = sum(c.sizes)
+        assert n <= budget or not hard_budget, (n, budget)     # scipy's direct finishes its iteration
+        err = (c.best - f_star) / abs(f_star) if f_star != 0 else c.best - f_star
+        runs.append({"evals": c.first[0] if c.first else math.inf, "calls": c.first[1] if c.first else math.inf,
+                     "nfev": n, "ncalls": len(c.sizes), "err": err, "time_s": dt})
+    key = lambda r: (r["evals"], r["calls"])
+    med = sorted(runs, key=key)[len(runs) // 2]
+    return {"evals": med["evals"], "calls": med["calls"], "worst_evals": max(r["evals"] for r in runs),
+            "reached": sum(r["evals"] < math.inf for r in runs), "runs": len(runs),
+            "mean_batch": float(np.mean([r["nfev"] / r["ncalls"] for r in runs])),
+            "err": float(np.median([r["err"] for r in runs])), "time_s": float(np.mean([r["time_s"] for r in runs])),
+            "nfev": runs[0]["nfev"], "ncalls": runs[0]["ncalls"]}
+
+
+def known_answers(args) -> int:
+    """Evaluations and calls to 0.1 % on the known-answer problems, every method side by side."""
+    log = lambda s="": print(s, flush=True)
+    t_start = time.perf_counter()
+    log(f"machine: {machine()}")
+    problems = known_problems(log)
+    table: dict = {}
+    for name, (fun, bounds, f_star, budget) in problems.items():
+        log()
+        log(f"{name}: dim {len(bounds)}, f* = {f_star:.12g}, budget {budget} per run")
+        log(f"  {'method':36s}{'evals':>8s}{'calls':>7s}{'worst':>8s}{'hit':>6s}{'pts/call':>9s}"
+            f"{'err at budget':>14s}{'s/run':>7s}")
+        for label, (runner, seeded, hard) in KNOWN_METHODS.items():
+            r = _one_method(runner, seeded, hard, fun, bounds, f_star, budget)
+            table.setdefault(label, {})[name] = r
+            log(f"  {label:36s}{fmt_n(r['evals'], budget):>8s}{fmt_n(r['calls'], budget):>7s}"
+                f"{fmt_n(r['worst_evals'], budget):>8s}{r['reached']:>3d}/{r['runs']:<2d}{r['mean_batch']:>9.1f}"
+                f"{r['err']:>14.1e}{r['time_s']:>7.2f}")
+    log()
+    log("summary: evaluations and calls to 0.1 % summed over the problems every method reached (DE: median seed),")
+    log("ratios to nlopt DIRECT-L (geometric mean over those problems), problems reached (DE: by every seed)")
+    ref = "nlopt DIRECT-L (1 point/call)"
+    common = [p for p in problems if all(table[m][p]["worst_evals"] < math.inf for m in table)]
+    log(f"  problems every method reached on every seed: {len(common)} of {len(problems)}")
+    log(f"  {'method':36s}{'reached':>8s}{'evals':>8s}{'calls':>8s}{'evals/ref':>10s}{'calls/ref':>10s}"
+        f"{'all: evals':>11s}{'calls':>7s}")
+    summary = {}
+    for label, rows in table.items():
+        reached = sum(rows[p]["worst_evals"] < math.inf for p in problems)
+        ev = sum(rows[p]["evals"] for p in common)
+        ca = sum(rows[p]["calls"] for p in common)
+        g_ev = math.exp(np.mean([math.log(rows[p]["evals"] / table[ref][p]["evals"]) for p in common])) if common else math.nan
+        g_ca = math.exp(np.mean([math.log(rows[p]["calls"] / table[ref][p]["calls"]) for p in common])) if common else math.nan
+        ev_all = sum(rows[p]["worst_evals"] for p in problems)       # inf unless every problem was reached
+        ca_all = sum(rows[p]["calls"] for p in problems)
+        summary[label] = {"reached": reached, "evals": ev, "calls": ca, "evals_ratio": g_ev, "calls_ratio": g_ca,
+                          "evals_all_worst": ev_all, "calls_all": ca_all}
+        log(f"  {label:36s}{reached:>5d}/{len(problems):<2d}{ev:>8d}{ca:>8d}{g_ev:>10.2f}{g_ca:>10.3f}"
+            f"{fmt_n(ev_all, ''):>11s}{fmt_n(ca_all, ''):>7s}")
+    log("  ('all': summed over every problem, DE's worst seed; 'never' if some problem was not reached)")
+    log()
+    log(f"lock-step: the {len(problems)} searches of a method advance together, their asks in one call "
+        f"(runs to the budget); only an ask/tell method can (nlopt and scipy call the objective themselves)")
+    log(f"  {'method':36s}{'calls':>7s}{'points':>8s}{'points/call':>12s}")
+    for label, rows in table.items():
+        if not label.startswith("batched"):
+            continue
+        n_calls = max(rows[p]["ncalls"] for p in problems)
+        n_points = sum(rows[p]["nfev"] for p in problems)
+        summary[label]["lock_step"] = {"calls": n_calls, "points": n_points}
+        log(f"  {label:36s}{n_calls:>7d}{n_points:>8d}{n_points / n_calls:>12.1f}")
+    log(f"total run time {time.perf_counter() - t_start:.0f} s")
+    if args.json:
+        args.json.write_text(json.dumps({"machine": machine(), "table": table, "summary": summary}, default=str,
+                                        indent=1))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--known", action="store_true",
+                    help="only the batched methods on the known-answer problems (see the docstring)")
     ap.add_argument("--seeds", type=int, default=5, help="seeds per random method (default 5)")
     ap.add_argument("--quick", action="store_true", help="budgets up to 400, 2 seeds, Monte Carlo to 3200")
     ap.add_argument("--json", type=Path, help="write the raw results here")
     args = ap.parse_args(argv)
+    if args.known:
+        return known_answers(args)
     budgets = BUDGETS[:4] if args.quick else BUDGETS
     n_seeds = 2 if args.quick else args.seeds
     mc_max = 3200 if args.quick else MC_MAX_BUDGET

@@ -12,8 +12,8 @@ finding nothing lower. Two are built to be hard for DIRECT:
 
 "Within tolerance": f - f* <= 1e-3 |f*|, or 1e-4 where f* = 0 (the issue's 0.1 %).
 The number of evaluations to tolerance of the reference is measured in the test
-(scipy's direct with the same ``eps``, ``locally_biased`` as ours); ours must get there
-within that budget.
+(scipy's direct, its ``eps`` = 1e-4, ``locally_biased`` as ours); ours must get there
+within that budget, with scipy's ``eps`` and with ours (0, the default).
 """
 
 import math
@@ -140,13 +140,14 @@ def test_the_literature_minimum_is_a_minimum(name):
 
 
 # ------------------------------------------------------------------ against scipy.optimize.direct
+@pytest.mark.parametrize("eps", [1e-4, 0.0], ids=["scipy-eps", "default-eps"])
 @pytest.mark.parametrize("locally_biased", [True, False], ids=["direct-l", "direct"])
 @pytest.mark.parametrize("name", sorted(PROBLEMS))
-def test_reaches_the_known_minimum_within_scipys_evaluations(name, locally_biased):
+def test_reaches_the_known_minimum_within_scipys_evaluations(name, locally_biased, eps):
     fun, bounds, f_star, _ = PROBLEMS[name]
     n_scipy = scipy_to_tolerance(fun, bounds, f_star, locally_biased)
     assert n_scipy < math.inf, "the reference did not get there"
-    res = batched_direct(on_unit_cube(fun, bounds), len(bounds), n_scipy, locally_biased=locally_biased)
+    res = batched_direct(on_unit_cube(fun, bounds), len(bounds), n_scipy, locally_biased=locally_biased, eps=eps)
     assert res.nfev <= n_scipy
     assert within(res.fun, f_star), (res.fun, f_star, n_scipy)
     # the best point is the point of the best value

@@ -7,8 +7,8 @@ centre. Every iteration here
 1. selects **all** potentially optimal rectangles: the rectangles on the
    lower-right convex hull of the points (size, value) for which some rate
    constant ``K > 0`` gives ``f_j - K d_j <= f_i - K d_i`` for every ``i`` and
-   ``f_j - K d_j <= f_min - eps |f_min|`` (Jones' rule, ``eps`` default
-   :data:`DEFAULT_EPS` = 1e-4 as in Jones and ``scipy.optimize.direct``);
+   ``f_j - K d_j <= f_min - eps |f_min|`` (Jones' rule; ``eps`` default
+   :data:`DEFAULT_EPS` = 0, as nlopt's DIRECT-L, see below);
 2. asks for **all** their new centres at once: ``c +- delta e_i`` for every
    longest side ``i`` of each selected rectangle, ``delta`` a third of that
    side (2 points per divided side), in one batch;
@@ -31,6 +31,14 @@ Variants (``locally_biased``)
   ``sqrt(p 9^-k + (dim - p) 9^-(k+1))`` with ``p`` sides of length ``3^-k``
   and the others ``3^-(k+1)``, and every rectangle of a class on the hull
   whose value equals the class's lowest is selected.
+
+Jones and ``scipy.optimize.direct`` take ``eps = 1e-4``; nlopt's DIRECT-L, which wcopt
+ran until now, takes 0. Measured on ``benchmarks/worstcase.py --known`` (12 problems
+with known minima), ``eps = 0`` needs the same evaluations and calls to 0.1 % (1538
+against 1534 over all 12, 182 calls each) but keeps refining the best rectangle: at the
+budget it is within 1e-12 where ``1e-4`` stalls at 4e-5 (J^f of the paper's linear
+model, as scipy's direct does), and its batches are larger (8.8 against 6.9 points on
+that problem, 21.7 against 10 on the 1-D one): the refinement rides in the same calls.
 
 Points on a hull edge (collinear) count as on the hull (Jones' rule has
 ``<=``). Rectangles whose longest side is ``3^-max_level`` are not divided
@@ -75,8 +83,8 @@ from wcopt.files.codec import decode_float, encode_float
 __all__ = ["DEFAULT_EPS", "MAX_LEVEL", "STATUS_BUDGET", "STATUS_EXHAUSTED", "STATUS_MINUS_INF", "STATUS_RUNNING",
            "DirectResult", "DirectSearch", "batched_direct"]
 
-#: Jones' ``eps`` of the potential-optimality rule (``scipy.optimize.direct``'s default too).
-DEFAULT_EPS = 1e-4
+#: ``eps`` of Jones' potential-optimality rule: 0, as nlopt's DIRECT-L (Jones and scipy: 1e-4).
+DEFAULT_EPS = 0.0
 
 #: A rectangle whose longest side is ``3**-MAX_LEVEL`` (about 1.2e-12 of the box) is not divided again.
 MAX_LEVEL = 25
