@@ -6,14 +6,16 @@ its threads: 2 on this machine), into temporary folders:
 * ``one at a time``: a family's subproblems searched one after the other (``WCOPT_LOCKSTEP=0``), each
   search asking for its points as the optimizer proposes them;
 * ``lock-step``: the family's subproblems advance together (:func:`wcopt.search.lock_step`), one kernel
-  call per round carrying the points of all of them.
+  call per round carrying the points of all of them, with the optimizer ``--method`` (default: the
+  campaign's; ``batched-direct-l`` proposes every new centre of an iteration at once).
 
 For each: wall time of the whole run (search, confirmation, proof, export; the kernel is compiled and
 loaded before either clock starts), simulations, the search's kernel calls and scenarios per call (its
 batches: :meth:`wcopt.search.Evaluator._simulate`), and J^f / J^d per residual. The bounds of the two
-must be identical: a point's value does not depend on the batch it is simulated in.
+are identical when both use the same method: a point's value does not depend on the batch it is
+simulated in.
 
-Usage: ``python benchmarks/campaign.py [CAMPAIGN.yaml] [--budget N]`` (``--budget`` overrides the
+Usage: ``python benchmarks/campaign.py [CAMPAIGN.yaml] [--budget N] [--method M]`` (``--budget`` overrides the
 campaign's evaluations per subproblem, for a shorter run).
 """
 
@@ -54,6 +56,10 @@ class _Batches:
         search.Evaluator._simulate = counted     # type: ignore[method-assign]
 
 
+def _with(campaign, **optimizer):
+    return campaign.model_copy(update={"optimizer": campaign.optimizer.model_copy(update=optimizer)})
+
+
 def _one(campaign, path: Path, lockstep: bool, batches: _Batches) -> dict:
     os.environ["WCOPT_LOCKSTEP"] = "1" if lockstep else "0"
     batches.sizes.clear()
@@ -72,20 +78,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("campaign", nargs="?", default=str(ROOT / "campaigns" / "paper.yaml"))
     ap.add_argument("--budget", type=int, help="evaluations per subproblem (default: the campaign's)")
+    ap.add_argument("--method", help="the lock-step run's optimizer (default: the campaign's)")
     args = ap.parse_args(argv)
     path = Path(args.campaign).resolve()
     campaign = load_campaign(path)
     if args.budget:
-        campaign = campaign.model_copy(update={"optimizer": campaign.optimizer.model_copy(
-            update={"budget": args.budget})})
+        campaign = _with(campaign, budget=args.budget)
     from wcopt.model.loader import load_model
     load_model(str((path.parent / campaign.model).resolve())).simulator()     # compiled and loaded before the clocks
     batches = _Batches()
     old = _one(campaign, path, False, batches)
-    new = _one(campaign, path, True, batches)
-    print(f"campaign {path.name}, budget {campaign.optimizer.budget}, method {campaign.optimizer.method}, "
-          f"serial; machine: {_machine()}")
+    new = _one(_with(campaign, method=args.method) if args.method else campaign, path, True, batches)
+    method = args.method or campaign.optimizer.method
+    print(f"campaign {path.name}, budget {campaign.optimizer.budget}, serial; machine: {_machine()}")
     print(f"{'':24}{'one at a time':>16}{'lock-step':>16}{'ratio':>10}")
+    print(f"{'method':24}{campaign.optimizer.method:>16}{method:>16}")
     print(f"{'wall time [s]':24}{old['wall']:16.1f}{new['wall']:16.1f}{old['wall'] / new['wall']:10.2f}")
     print(f"{'simulations':24}{old['simulations']:16d}{new['simulations']:16d}")
     print(f"{'search kernel calls':24}{old['calls']:16d}{new['calls']:16d}{old['calls'] / max(1, new['calls']):10.2f}")
@@ -96,8 +103,9 @@ def main(argv=None) -> int:
         jf2, jd2 = new["bounds"][name]
         same &= (jf, jd) == (jf2, jd2)
         print(f"{name + ' J^f / J^d':24}{jf:8.4g} {jd:7.4g}{jf2:8.4g} {jd2:7.4g}")
-    print("bounds identical bit for bit" if same else "BOUNDS DIFFER")
-    return 0 if same else 1
+    print("bounds identical bit for bit" if same else
+          ("BOUNDS DIFFER" if method == campaign.optimizer.method else "bounds differ (another method)"))
+    return 0 if same or method != campaign.optimizer.method else 1
 
 
 if __name__ == "__main__":

@@ -92,6 +92,9 @@ SWEEP = {
     "corner": {"direct-l": 50, "crs2": 100, "mlsl": 25, "isres": 50, "differential_evolution": 100,
                "dual_annealing": 25, "monte_carlo": 50, "latin_hypercube": 50},
 }
+# batched-direct-l: the same sweep, 20 seeds (seed k > 0 runs on a warped box)
+for _problem, _budget in {"quad4": 100, "rastrigin2": 200, "one_d": 200, "corner": 50}.items():
+    SWEEP[_problem]["batched-direct-l"] = _budget
 # grid draws no random numbers (every seed is the same run): the smallest budget of the same sweep
 for _problem, _budget in {"quad4": 50, "rastrigin2": 100, "one_d": 200, "corner": 25}.items():
     SWEEP[_problem]["grid"] = _budget
@@ -422,3 +425,16 @@ def test_an_error_inside_an_nlopt_search_is_raised_as_itself(method):
         raise KeyboardInterrupt
     with pytest.raises(KeyboardInterrupt):
         minimize(g, [(-1, 1), (-1, 1)], method=method, budget=40, seed=1)
+
+
+def test_batched_direct_l_proposes_whole_iterations_and_restarts_on_warped_boxes():
+    c = Counter(quad4, quad4_v)
+    res = minimize(None, [(-3.0, 3.0)] * 4, method="batched-direct-l", budget=200, seed=0, polish=False,
+                   vectorized_fun=c.vectorized)
+    assert c.rows == res.nfev == 200 and c.vcalls < 200 / 4        # batches, not single points
+    first = minimize(None, [(-3.0, 3.0)] * 4, method="batched-direct-l", budget=9, seed=0, polish=False,
+                     vectorized_fun=quad4_v)
+    other = minimize(None, [(-3.0, 3.0)] * 4, method="batched-direct-l", budget=9, seed=1, polish=False,
+                     vectorized_fun=quad4_v)
+    assert "warped" in other.message and "warped" not in first.message
+    assert not np.allclose(first.x, other.x)                  # another seed samples other points

@@ -27,6 +27,10 @@ Rules shared by every method:
 Methods
 -------
 ``direct-l``                nlopt ``GN_DIRECT_L`` (deterministic; ignores ``x0``)
+``batched-direct-l``        :func:`wcopt.methods.direct.batched_direct` (locally biased, eps 0): every
+                            new centre of an iteration in one ``vectorized_fun`` call; seed k > 0
+                            runs it on the box warped per axis by ``u = v ** a`` (``a`` seeded in
+                            [1/2, 2]), so restarts sample other points
 ``crs2``                    nlopt ``GN_CRS2_LM``
 ``mlsl``                    nlopt ``G_MLSL_LDS``, local ``LN_BOBYQA`` (1-D: ``LN_SBPLX``)
 ``isres``                   nlopt ``GN_ISRES``
@@ -66,7 +70,7 @@ from wcopt.errors import SpecError
 __all__ = ["METHODS", "DEFAULT_METHOD", "POLISH_SHARE", "OptimizeResult", "minimize"]
 
 #: Names accepted by :func:`minimize`.
-METHODS = ("direct-l", "crs2", "mlsl", "isres", "differential_evolution", "dual_annealing",
+METHODS = ("direct-l", "batched-direct-l", "crs2", "mlsl", "isres", "differential_evolution", "dual_annealing",
            "monte_carlo", "latin_hypercube", "grid")
 
 #: Method used when a campaign names none (see the module docstring for why).
@@ -394,6 +398,25 @@ def _run_nlopt(obj: _Objective, method: str, dim: int, n_global: int, seed: int,
     return obj.nfev - start, message
 
 
+def _warp(dim: int, seed: int) -> np.ndarray:
+    """Per-axis exponents of restart ``seed``'s warped box (all 1 for seed 0)."""
+    if seed == 0:
+        return np.ones(dim)
+    return np.exp(np.random.default_rng(seed).uniform(-math.log(2.0), math.log(2.0), dim))
+
+
+def _run_batched_direct(obj: _Objective, dim: int, n_global: int, seed: int) -> tuple[int, str]:
+    from wcopt.methods.direct import batched_direct
+    powers = _warp(dim, seed)
+    try:
+        res = batched_direct(lambda V: obj.batch(np.asarray(V, dtype=float) ** powers), dim, max(1, n_global))
+    except _BudgetExhausted:         # only when the polish share left nothing for the global phase
+        return 0, "batched DIRECT-L: budget used"
+    warped = "" if seed == 0 else f" on the box warped by exponents {np.round(powers, 3).tolist()}"
+    return int(res.nit), (f"batched DIRECT-L{warped}: {res.message} ({res.nfev} points in "
+                          f"{len(res.batch_sizes)} calls)")
+
+
 def _run_differential_evolution(obj: _Objective, dim: int, n_global: int, seed: int, u0):
     from scipy.optimize import differential_evolution
     # population S individuals, maxiter+1 generations of S evaluations; about ten generations at least
@@ -568,6 +591,8 @@ def minimize(fun: Callable[[np.ndarray], float] | None, bounds: Sequence, method
     if method in ("direct-l", "crs2", "mlsl", "isres"):
         nit, message = _run_nlopt(obj, method, dim, n_global, seed,
                                   u0 if u0 is not None else np.full(dim, 0.5))
+    elif method == "batched-direct-l":
+        nit, message = _run_batched_direct(obj, dim, n_global, seed)
     elif method == "differential_evolution":
         nit, message = _run_differential_evolution(obj, dim, n_global, seed, u0)
     elif method == "dual_annealing":

@@ -413,7 +413,7 @@ def restart_plan(method: str, budget: int, k: int) -> tuple[str, int]:
     Restart 0 is the campaign's method. DIRECT-L, MLSL and grid are
     deterministic, so later restarts of theirs use seeded CRS2 (nlopt's
     controlled random search, from a random population); the others run
-    again with seed k. Restarts from the third on double the budget each
+    again with seed k (batched DIRECT-L on a box warped by seed k). Restarts from the third on double the budget each
     time, so a subproblem that keeps disagreeing gets searched harder.
     """
     m = method if k == 0 or method not in _DETERMINISTIC else "crs2"

@@ -287,7 +287,7 @@ class ThresholdPolicy(_Strict):
 class Optimizer(_Strict):
     """Global optimizer settings for every subproblem."""
 
-    method: Literal["direct-l", "crs2", "mlsl", "isres", "differential_evolution", "dual_annealing",
+    method: Literal["direct-l", "batched-direct-l", "crs2", "mlsl", "isres", "differential_evolution", "dual_annealing",
                     "monte_carlo", "latin_hypercube", "grid"] = Field("direct-l", description="Algorithm (wcopt.optimize).")
     budget: int = Field(60, ge=1, le=100000, description="Points per subproblem and restart.")
     restarts: int = Field(2, ge=1, le=20, description="Independent runs per subproblem, at least (seeds 0, 1, ...).")
