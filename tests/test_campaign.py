@@ -182,15 +182,21 @@ class _Stop(Exception):
     pass
 
 
-def test_interrupted_run_resumes_to_the_same_result(tiny_stored, tmp_path):
+def test_interrupted_run_resumes_to_the_same_result(tiny_stored, tmp_path, monkeypatch):
     full, _ = tiny_stored
+    from wcopt.store import EvaluationStore
+    commit, calls = EvaluationStore.record_many, []
 
-    def stop_after_ten(message):
-        if message.startswith("[10/28]"):
+    def stop_after_five(self, rows):    # killed mid-search: five batches committed, the searches still running
+        commit(self, rows)
+        calls.append(len(rows))
+        if len(calls) == 5:
             raise _Stop
 
+    monkeypatch.setattr(EvaluationStore, "record_many", stop_after_five)
     with pytest.raises(_Stop):
-        run_worstcase(load_campaign(TINY), TINY, tmp_path, progress=stop_after_ten)
+        run_worstcase(load_campaign(TINY), TINY, tmp_path)
+    monkeypatch.setattr(EvaluationStore, "record_many", commit)
     resumed = run_worstcase(load_campaign(TINY), TINY, tmp_path)
     search = resumed.provenance["search"]
     assert 0 < search["simulated_this_run"] < full.provenance["search"]["simulations"]

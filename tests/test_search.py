@@ -138,3 +138,12 @@ def test_an_error_in_one_search_stops_them_all_and_is_raised():
         lock_step(_Recorder(fail_at=2), [_walker("a", 50, 2), _walker("c", 50, 1)])
     import threading
     assert not [t for t in threading.enumerate() if t.name.startswith("wcopt-search-")]     # none left behind
+
+
+def test_families_are_grouped_to_fill_a_block_in_order():
+    from wcopt.search import family_groups
+    tasks = [("a", 7), ("b", 7), ("c", 3), ("d", 7), ("e", 1)]
+    groups = family_groups(tasks, lambda t: t[1], 2, lanes=30)
+    assert groups == [[("a", 7), ("b", 7), ("c", 3)], [("d", 7), ("e", 1)]]     # 34 >= 30, then the rest
+    assert family_groups([], lambda t: 1, 2) == []
+    assert [len(g) for g in family_groups(tasks, lambda t: t[1], 2, lanes=1)] == [1] * 5

@@ -35,7 +35,8 @@ from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "NewRow", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
-           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "lock_step", "one_at_a_time",
+           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "solve_families", "family_groups",
+           "lock_step", "one_at_a_time",
            "settings",
            "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
 
@@ -648,15 +649,56 @@ def solve_family(job: "SearchJob", family: int, sub_ids, lookup, sink, on_done=l
     evaluator : Evaluator
         Its counters (``n_sim``, ``n_reused``).
     """
+    return solve_families(job, [(family, tuple(sub_ids))], lookup, sink, on_done)
+
+
+def solve_families(job: "SearchJob", tasks, lookup, sink, on_done=lambda sid, best, ev: None):
+    """Solve the pending subproblems of several families, all side by side (:func:`lock_step`).
+
+    Parameters and results as :func:`solve_family`'s; ``tasks`` is a
+    sequence of ``(family index, subproblem ids)``.
+    """
     campaign = job.campaign
     cfg = settings(campaign, job.quick)
     ev = Evaluator(job.simulator(), campaign, job.families, lookup, sink, cfg.seeds)
     sub_by_id = {s.id: s for s in job.subproblems}
-    subs = [sub_by_id[sid] for sid in sub_ids]
-    searches = [functools.partial(solve, sub, job.families[family], opt=campaign.optimizer, cfg=cfg) for sub in subs]
+    subs = [sub_by_id[sid] for _, ids in tasks for sid in ids]
+    searches = [functools.partial(solve, sub, job.families[sub.family], opt=campaign.optimizer, cfg=cfg)
+                for sub in subs]
     schedule = lock_step if os.environ.get("WCOPT_LOCKSTEP", "1") != "0" else one_at_a_time
     results = schedule(ev, searches, lambda i, res: on_done(subs[i].id, res, ev))
-    return dict(zip(sub_ids, results)), ev
+    return {sub.id: res for sub, res in zip(subs, results)}, ev
+
+
+def family_groups(tasks, n_subproblems, n_seeds: int, lanes: int = 64) -> list[list]:
+    """Consecutive families grouped so that each group's searches ask for about ``lanes`` scenarios at once.
+
+    Parameters
+    ----------
+    tasks : sequence
+        The families' tasks, in order.
+    n_subproblems : callable
+        ``n_subproblems(task) -> int``: its pending subproblems.
+    n_seeds : int
+        Noise realizations per point.
+    lanes : int
+        Scenarios that fill a kernel block.
+
+    Returns
+    -------
+    list of list
+        The tasks, in order, in groups of at least ``lanes`` scenarios per
+        round (one point per search), the last group possibly fewer.
+    """
+    groups: list[list] = [[]]
+    count = 0
+    for task in tasks:
+        if count >= lanes:
+            groups.append([])
+            count = 0
+        groups[-1].append(task)
+        count += n_subproblems(task) * n_seeds
+    return [g for g in groups if g]
 
 
 # ------------------------------------------------------------------------ the work a runner sends out

@@ -56,8 +56,8 @@ from wcopt.budget import check_run, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
 from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
-from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, decoded, settings,
-                          solve_family, stored_lookup)
+from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, decoded,
+                          family_groups, settings, solve_families, stored_lookup)
 from wcopt.spec import Campaign, campaign_hash, locate_error
 from wcopt.files.outdir import prepare
 from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, recorded_search, remember_campaign,
@@ -373,11 +373,13 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
         _report(progress, counts["done"], len(subs), f"{_result_text(s, best)} ({extra})", running, model.residuals)
 
     if runner.parallel:     # a worker gets the family's committed rows with its task and returns its new ones
-        tasks = [FamilyTask(f, tuple(ids), tuple(decoded(store.evaluations(families[f].id))))
-                 for f, ids in sorted(by_family.items())]
-        solve: Callable[[FamilyTask], FamilyResult] = job.solve
-    else:                   # here, against the store itself: every batch committed as it is simulated
-        tasks = [FamilyTask(f, tuple(ids)) for f, ids in sorted(by_family.items())]
+        tasks: list = [FamilyTask(f, tuple(ids), tuple(decoded(store.evaluations(families[f].id))))
+                       for f, ids in sorted(by_family.items())]
+        solve: Callable[..., FamilyResult] = job.solve
+    else:                   # here, against the store itself: every batch committed as it is simulated;
+        # families side by side in groups that fill a kernel block (one point per search)
+        tasks = family_groups([FamilyTask(f, tuple(ids)) for f, ids in sorted(by_family.items())],
+                              lambda t: len(t.subproblem_ids), len(settings(job.campaign, job.quick).seeds))
         solve = _solve_here(job, store, finish)
         if tasks:
             job.simulator()     # before the clock starts: a first compile is not search work
@@ -399,13 +401,15 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
     return counts["sim"], counts["reused"]
 
 
-def _solve_here(job: SearchJob, store, on_done) -> Callable[[FamilyTask], FamilyResult]:
-    """Solve a task in this process against ``store``: each batch committed, each subproblem reported, as made."""
+def _solve_here(job: SearchJob, store, on_done) -> Callable[[list], FamilyResult]:
+    """Solve a group of tasks in this process, side by side, against ``store``: each batch committed, each
+    subproblem reported, as made."""
     lookup = stored_lookup(store)
 
-    def solve(task: FamilyTask) -> FamilyResult:
-        results, ev = solve_family(job, task.family, task.subproblem_ids, lookup, store.record_many, on_done)
-        return FamilyResult(task.family, (), results, ev.n_reused, ev.n_sim)
+    def solve(group: list) -> FamilyResult:
+        results, ev = solve_families(job, [(t.family, t.subproblem_ids) for t in group], lookup, store.record_many,
+                                     on_done)
+        return FamilyResult(group[0].family, (), results, ev.n_reused, ev.n_sim)
     return solve
 
 
