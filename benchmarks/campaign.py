@@ -1,19 +1,21 @@
 """Benchmark: a whole campaign, today's one-subproblem-at-a-time search against lock-step, side by side.
 
-Runs a campaign (default ``campaigns/paper.yaml``) twice in this process, serially (the lane kernel on
-its threads: 2 on this machine), into temporary folders:
+Runs a campaign (default ``campaigns/paper.yaml``) three times in this process, serially (the lane
+kernel on its threads: 2 on this machine), into temporary folders:
 
 * ``one at a time``: a family's subproblems searched one after the other (``WCOPT_LOCKSTEP=0``), each
   search asking for its points as the optimizer proposes them;
-* ``lock-step``: the family's subproblems advance together (:func:`wcopt.search.lock_step`), one kernel
-  call per round carrying the points of all of them, with the optimizer ``--method`` (default: the
-  campaign's; ``batched-direct-l`` proposes every new centre of an iteration at once).
+* ``lock-step``: the family's subproblems, and in a serial run groups of families, advance together
+  (:func:`wcopt.search.lock_step`), one kernel call per round carrying the points of all of them
+  (the default);
+* ``lock-step METHOD``: the same with the optimizer ``--method`` (default ``batched-direct-l``, which
+  proposes every new centre of an iteration at once).
 
 For each: wall time of the whole run (search, confirmation, proof, export; the kernel is compiled and
 loaded before either clock starts), simulations, the search's kernel calls and scenarios per call (its
 batches: :meth:`wcopt.search.Evaluator._simulate`), and J^f / J^d per residual. The bounds of the two
 are identical when both use the same method: a point's value does not depend on the batch it is
-simulated in.
+simulated in (checked); the third run's differ.
 
 Usage: ``python benchmarks/campaign.py [CAMPAIGN.yaml] [--budget N] [--method M]`` (``--budget`` overrides the
 campaign's evaluations per subproblem, for a shorter run).
@@ -78,7 +80,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("campaign", nargs="?", default=str(ROOT / "campaigns" / "paper.yaml"))
     ap.add_argument("--budget", type=int, help="evaluations per subproblem (default: the campaign's)")
-    ap.add_argument("--method", help="the lock-step run's optimizer (default: the campaign's)")
+    ap.add_argument("--method", help="the third run's optimizer (default batched-direct-l)")
     args = ap.parse_args(argv)
     path = Path(args.campaign).resolve()
     campaign = load_campaign(path)
@@ -87,25 +89,31 @@ def main(argv=None) -> int:
     from wcopt.model.loader import load_model
     load_model(str((path.parent / campaign.model).resolve())).simulator()     # compiled and loaded before the clocks
     batches = _Batches()
-    old = _one(campaign, path, False, batches)
-    new = _one(_with(campaign, method=args.method) if args.method else campaign, path, True, batches)
-    method = args.method or campaign.optimizer.method
-    print(f"campaign {path.name}, budget {campaign.optimizer.budget}, serial; machine: {_machine()}")
-    print(f"{'':24}{'one at a time':>16}{'lock-step':>16}{'ratio':>10}")
-    print(f"{'method':24}{campaign.optimizer.method:>16}{method:>16}")
-    print(f"{'wall time [s]':24}{old['wall']:16.1f}{new['wall']:16.1f}{old['wall'] / new['wall']:10.2f}")
-    print(f"{'simulations':24}{old['simulations']:16d}{new['simulations']:16d}")
-    print(f"{'search kernel calls':24}{old['calls']:16d}{new['calls']:16d}{old['calls'] / max(1, new['calls']):10.2f}")
-    print(f"{'scenarios per call':24}{old['per_call']:16.1f}{new['per_call']:16.1f}")
-    print(f"{'calls of >= 64':24}{100 * old['full']:15.1f}%{100 * new['full']:15.1f}%")
-    same = True
-    for name, (jf, jd) in old["bounds"].items():
-        jf2, jd2 = new["bounds"][name]
-        same &= (jf, jd) == (jf2, jd2)
-        print(f"{name + ' J^f / J^d':24}{jf:8.4g} {jd:7.4g}{jf2:8.4g} {jd2:7.4g}")
-    print("bounds identical bit for bit" if same else
-          ("BOUNDS DIFFER" if method == campaign.optimizer.method else "bounds differ (another method)"))
-    return 0 if same or method != campaign.optimizer.method else 1
+    method = args.method or "batched-direct-l"
+    runs = [("one at a time", _one(campaign, path, False, batches)),
+            ("lock-step", _one(campaign, path, True, batches)),
+            (f"lock-step, {method}", _one(_with(campaign, method=method), path, True, batches))]
+    _print(path, campaign, runs)
+    same = runs[0][1]["bounds"] == runs[1][1]["bounds"]
+    print("one at a time and lock-step (same method): bounds identical bit for bit" if same else
+          "one at a time and lock-step: BOUNDS DIFFER")
+    return 0 if same else 1
+
+
+def _print(path: Path, campaign, runs) -> None:
+    base = runs[0][1]
+    print(f"campaign {path.name}, budget {campaign.optimizer.budget}, method {campaign.optimizer.method} unless "
+          f"named, serial; machine: {_machine()}")
+    print(f"{'':22}" + "".join(f"{label:>29}" for label, _ in runs))
+    rows = [("wall time [s]", "wall", "{:29.1f}"), ("simulations", "simulations", "{:29d}"),
+            ("search kernel calls", "calls", "{:29d}"), ("scenarios per call", "per_call", "{:29.1f}"),
+            ("share of calls >= 64", "full", "{:28.1%} ")]
+    for title, key, fmt in rows:
+        print(f"{title:22}" + "".join(fmt.format(r[key]) for _, r in runs))
+    print(f"{'speed-up (wall)':22}" + "".join(f"{base["wall"] / r["wall"]:29.2f}" for _, r in runs))
+    for name in base["bounds"]:
+        print(f"{name + ' J^f / J^d':22}" + "".join(f"{r["bounds"][name][0]:16.6g}{r["bounds"][name][1]:13.6g}"
+                                                   for _, r in runs))
 
 
 if __name__ == "__main__":
