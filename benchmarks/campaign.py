@@ -110,9 +110,9 @@ def _print(path: Path, campaign, runs) -> None:
             ("share of calls >= 64", "full", "{:28.1%} ")]
     for title, key, fmt in rows:
         print(f"{title:22}" + "".join(fmt.format(r[key]) for _, r in runs))
-    print(f"{'speed-up (wall)':22}" + "".join(f"{base["wall"] / r["wall"]:29.2f}" for _, r in runs))
+    print(f"{'speed-up (wall)':22}" + "".join(f"{base['wall'] / r['wall']:29.2f}" for _, r in runs))
     for name in base["bounds"]:
-        print(f"{name + ' J^f / J^d':22}" + "".join(f"{r["bounds"][name][0]:16.6g}{r["bounds"][name][1]:13.6g}"
+        print(f"{name + ' J^f / J^d':22}" + "".join(f"{r['bounds'][name][0]:16.6g}{r['bounds'][name][1]:13.6g}"
                                                    for _, r in runs))
 
 
