@@ -52,6 +52,8 @@ kernel.lanes               the SIMD lane kernel (L scenarios per instruction)
 kernel.nonlinear           NonlinearModel, BatchSimulator
 kernel.evaluation          wcopt's eq. (16) around a model's functions; their structure checks
 kernel.rest                the at-rest check: left alone, the residuals stay at zero
+kernel.occupancy           kernel calls and lane occupancy (KernelCalls), counted by every simulator
+                           (imports nothing of wcopt: the linear adapter counts with it too)
 **signal library**         :mod:`wcopt.library` (used by model files only)
 library.symbolic           numbers or casadi symbols, kind codes
 library.maneuvers          pitch-rate manoeuvre commands (casadi)

@@ -5,6 +5,8 @@ current best bounds per residual), fitted to the terminal's width. When the outp
 to a file, CI), plain lines are written with no control characters. Every
 message also goes, time-stamped, to ``run.log`` in the output folder, even
 with ``quiet``.
+Some lines go to ``run.log`` only (:meth:`Progress.log`): the kernel calls
+of each family, next to the run's totals that the stream gets too.
 """
 
 from __future__ import annotations
@@ -97,6 +99,10 @@ class Progress:
         else:
             self.stream.write(f"wcopt: {text}\n")
             self.stream.flush()
+
+    def log(self, text: str) -> None:
+        """A message for ``run.log`` only (e.g. a family's kernel calls): nothing on the stream."""
+        self._to_log(text)
 
     def start(self, done: int, total: int) -> None:
         """The work begins: ``done`` of ``total`` units are already finished (a resume)."""

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wcopt.kernel.occupancy import KernelCalls, calls_of
 from wcopt.model.contract import Scenario
 from wcopt.errors import SimulationError
 from wcopt.optimize import OptimizeResult, minimize
@@ -527,6 +528,9 @@ class FamilyResult:
         Points answered from what was known.
     simulated : int
         Evaluations it added.
+    kernel : KernelCalls
+        The kernel calls it made, in the process that solved it (the
+        driver sums them: :mod:`wcopt.kernel.occupancy`).
     """
 
     family: int
@@ -534,6 +538,7 @@ class FamilyResult:
     results: dict
     reused: int
     simulated: int
+    kernel: KernelCalls = KernelCalls()
 
 
 class _State:
@@ -542,6 +547,7 @@ class _State:
     def __init__(self, model) -> None:
         self.model = model
         self._sim = None
+        self.drawn = KernelCalls()      # the driver's: kernel calls of the draws simulate_draws brought back
 
     def simulator(self):
         if self._sim is None:
@@ -642,9 +648,11 @@ class SearchJob:
                 mem[(r.family_id, r.x, r.seed)] = r.values
             rows.extend(new)
 
+        before = calls_of(self.simulator())
         results, ev = solve_family(self, task.family, task.subproblem_ids,
                                    lambda fid, x, seed: mem.get((fid, tuple(x), int(seed))), sink)
-        return FamilyResult(task.family, tuple(rows), results, ev.n_reused, len(rows))
+        return FamilyResult(task.family, tuple(rows), results, ev.n_reused, len(rows),
+                            calls_of(self.simulator()) - before)
 
     def simulate(self, draws, thresholds=None):
         """The :class:`~wcopt.model.contract.BatchOutput` of ``(family index, x, seed)`` draws.
@@ -653,6 +661,16 @@ class SearchJob:
         """
         points = [(self.families[f], x, seed) for f, x, seed in draws]
         return run_points(self.simulator(), self.campaign.duration_s, points, thresholds)[0]
+
+    def _simulate_counted(self, draws, thresholds=None) -> tuple:
+        """(:meth:`simulate`'s BatchOutput, the KernelCalls it made here)."""
+        before = calls_of(self.simulator())
+        return self.simulate(draws, thresholds), calls_of(self.simulator()) - before
+
+    @property
+    def drawn(self) -> KernelCalls:
+        """Kernel calls of every batch :func:`simulate_draws` ran for this job, wherever it ran (the driver's job)."""
+        return self.live.drawn if isinstance(self.live, _State) else KernelCalls()
 
 
 def simulate_draws(runner, job: SearchJob, batches, thresholds=None):
@@ -672,6 +690,9 @@ def simulate_draws(runner, job: SearchJob, batches, thresholds=None):
     Returns
     -------
     iterator of BatchOutput
-        One per batch, in order.
+        One per batch, in order; their kernel calls are added to ``job.drawn``.
     """
-    return runner(functools.partial(job.simulate, thresholds=thresholds), batches)
+    for out, calls in runner(functools.partial(job._simulate_counted, thresholds=thresholds), batches):
+        if isinstance(job.live, _State):
+            job.live.drawn = job.live.drawn + calls
+        yield out

@@ -55,6 +55,7 @@ from wcopt.scenarios import Side, Subproblem, expand
 from wcopt.budget import check_run, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
+from wcopt.kernel.occupancy import KernelCalls, KernelOccupancy, calls_of
 from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
 from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, decoded, settings,
                           solve_family, stored_lookup)
@@ -349,8 +350,8 @@ def _open_store(out_dir: Path, setup: CampaignPlan, campaign: Campaign, campaign
     return store
 
 
-def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pending) -> tuple[int, int]:
-    """Run the pending subproblems family by family through ``runner``; (simulated, reused)."""
+def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pending) -> tuple[int, int, KernelCalls]:
+    """Run the pending subproblems family by family through ``runner``; (simulated, reused, kernel calls)."""
     model, families, subs = setup.model, setup.families, setup.subs
     sub_of = {s.id: s for s in subs}
     running: dict = {}
@@ -361,6 +362,7 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
     for s in pending:
         by_family.setdefault(s.family, []).append(s.id)
     counts = {"done": len(subs) - len(pending), "sim": 0, "reused": 0}
+    kernel = KernelCalls()
     finished: set = set()
 
     def finish(sid, best, ev=None):
@@ -392,11 +394,20 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
                 finish(sid, best)
         counts["sim"] += res.simulated
         counts["reused"] += res.reused
+        kernel += res.kernel
+        _log(progress, f"family {families[res.family].id}: kernel: {res.kernel.text()}")
         if runner.parallel:
             _report(progress, counts["done"], len(subs), f"family {families[res.family].id} done ({counts['sim']} "
                     f"simulated, {counts['reused']} reused, {runner.name} x {runner.workers})", running,
                     model.residuals)
-    return counts["sim"], counts["reused"]
+    return counts["sim"], counts["reused"], kernel
+
+
+def _log(progress, text: str) -> None:
+    """A line for ``run.log`` only (:meth:`wcopt.progress.Progress.log`); nothing for a plain callable."""
+    log = getattr(progress, "log", None)
+    if callable(log):
+        log(text)
 
 
 def _solve_here(job: SearchJob, store, on_done) -> Callable[[FamilyTask], FamilyResult]:
@@ -404,8 +415,9 @@ def _solve_here(job: SearchJob, store, on_done) -> Callable[[FamilyTask], Family
     lookup = stored_lookup(store)
 
     def solve(task: FamilyTask) -> FamilyResult:
+        before = calls_of(job.simulator())
         results, ev = solve_family(job, task.family, task.subproblem_ids, lookup, store.record_many, on_done)
-        return FamilyResult(task.family, (), results, ev.n_reused, ev.n_sim)
+        return FamilyResult(task.family, (), results, ev.n_reused, ev.n_sim, calls_of(job.simulator()) - before)
     return solve
 
 
@@ -482,8 +494,11 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                             f"({len(setup.subs) - len(pending)} of {len(setup.subs)} subproblems); "
                             f"`wcopt run {campaign_path} --out {out_dir}` resumes it")
         job = SearchJob.of(setup, campaign, quick)
-        n_sim, n_reused = _search(store, setup, job, progress, runner, pending)
+        n_sim, n_reused, searched = _search(store, setup, job, progress, runner, pending)
+        if searched.calls:
+            progress(f"kernel (search): {searched.text()}")
         conf = Confirmation(0, 0, 0)
+        drawn = job.drawn
         if cfg.confirm:
             conf = confirm(store, setup, job, runner, progress, simulate=not finished_only)
             if finished_only and conf.simulated:
@@ -491,6 +506,11 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                                 f"lacks {conf.simulated} simulations); `wcopt run {campaign_path} --out "
                                 f"{out_dir}` resumes it")
             n_sim += conf.simulated
+        kernel = KernelOccupancy(searched, job.drawn - drawn)
+        if kernel.confirmation.calls:
+            progress(f"kernel (confirmation): {kernel.confirmation.text()}")
+        if kernel.total.calls:
+            progress(f"kernel: {kernel.total.text()}")
         with _store_kept(out_dir):
             _write_subproblems(out_dir / "subproblems.json", store, setup)
         rows = decoded(store.evaluations())     # read once: the bounds and their evidence come from the same rows
@@ -504,7 +524,8 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
               "polish": cfg.polish, "noise_seeds": list(cfg.seeds), "subproblems": len(setup.subs),
               "families": len(setup.families), "simulations": n_eval, "simulated_this_run": n_sim,
               "reused_from_store": n_reused, "confirmed_points": conf.points,
-              "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name}
+              "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name,
+              "kernel": kernel.to_dict()}
     provenance = _provenance(campaign, campaign_path, setup, quick, search, time.perf_counter() - t_start)
     with _store_kept(out_dir):
         record_provenance(out_dir, provenance)

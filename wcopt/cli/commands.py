@@ -89,6 +89,8 @@ def _cmd_run(args) -> int:
             "all_feasible": ts.all_feasible,
             "residuals": {r.residual: {k: v for k, v in r.to_dict().items() if not k.startswith("witness")}
                           for r in ts.residuals},
+            "simulated_this_run": ts.provenance["search"]["simulated_this_run"],
+            "kernel": ts.provenance["search"]["kernel"],     # this run's kernel calls (wcopt.kernel.occupancy)
         }))
     else:
         print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")

@@ -56,6 +56,7 @@ import numpy as np
 
 from wcopt.kernel.evaluation import (EVALUATION_PARAMETERS, KernelFunctions, check_weights, kernel_functions,
                                     structure_problems)
+from wcopt.kernel.occupancy import KernelCalls, lane_calls, note_calls
 from wcopt.kernel.codegen import SOURCE_HEADER, compile_function, generate_source, import_source
 from wcopt.errors import ModelError, SimulationError, SpecError
 from wcopt.model.base import Model, positional
@@ -484,6 +485,11 @@ class BatchSimulator:
     ----------
     identity : str
         :func:`kernel_identity` of the model and engine.
+    kernel_calls : KernelCalls
+        What :meth:`run` ran so far: calls, scenarios, full blocks of
+        :data:`wcopt.kernel.lanes.LANES`, scenarios on the
+        :data:`SMALL_LANES` kernel and their padding
+        (:mod:`wcopt.kernel.occupancy`; counted only, never changes a result).
     """
 
     def __init__(self, model: NonlinearModel, engine: str | None = None):
@@ -500,6 +506,7 @@ class BatchSimulator:
             self._kernel = _load_kernel(model, self.engine)
         self._small = _load_kernel(model, "lanes", SMALL_LANES) if self.engine == "lanes" else None
         self._identity: str | None = None
+        self.kernel_calls = KernelCalls()
 
     @property
     def identity(self) -> str:
@@ -553,9 +560,17 @@ class BatchSimulator:
                                                               "stall", "diverged")), *tr)
         else:
             self._run_numpy(P, seeds, n_frames, dt, h, k0, k1, thr, traces, out, tr_r, tr_th)
+        self._count(N)
         return BatchOutput.from_frames(out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"],
                                        out["first_k"], out["stall"], out["diverged"], tr_r, tr_th, dt,
                                        n_frames)
+
+    def _count(self, n: int) -> None:
+        """Count a call of n scenarios: the blocks :meth:`_blocks` gave the lane kernels (else one call)."""
+        from wcopt.kernel.lanes import LANES
+        calls = lane_calls(n, LANES, SMALL_LANES) if self._small is not None else KernelCalls(1, n)
+        self.kernel_calls = self.kernel_calls + calls
+        note_calls(calls)
 
     def _blocks(self, n: int):
         """(kernel, rows) covering a batch of n: whole wide blocks, then the rest on the narrow kernel."""

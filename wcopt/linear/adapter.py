@@ -34,6 +34,7 @@ from typing import Mapping
 
 import numpy as np
 
+from wcopt.kernel.occupancy import KernelCalls, note_calls
 from wcopt.model.base import Model
 from wcopt.model.contract import BatchOutput, Declaration, FaultInput, Kind, Parameter, check_batch, check_diverged
 from wcopt.errors import ModelError, SpecError
@@ -287,6 +288,12 @@ class LinearBatchSimulator:
     chunk : int
         Most scenarios simulated at once (bounds memory; smaller for long
         horizons).
+
+    Attributes
+    ----------
+    kernel_calls : KernelCalls
+        What :meth:`run` ran so far: calls and scenarios (no lane kernel;
+        :mod:`wcopt.kernel.occupancy`).
     """
 
     def __init__(self, model: LinearAdapter, engine: str | None = None, chunk: int = 256):
@@ -303,6 +310,7 @@ class LinearBatchSimulator:
         self._has_command = bool(plant.inputs["u"])
         self._lanes = len(plant.input_names) + sys.C.shape[0] + 2 * len(model.residuals)
         self._col = {n: i for i, n in enumerate(model.param_names)}
+        self.kernel_calls = KernelCalls()
 
     def run(self, P: np.ndarray, seeds, duration_s: float, window_s=None, thresholds=None,
             traces: bool = False) -> BatchOutput:
@@ -329,6 +337,8 @@ class LinearBatchSimulator:
                 out[k][idx] = v
             if traces:
                 tr_r[idx], tr_th[idx] = r, theta
+        self.kernel_calls = self.kernel_calls + KernelCalls(1, N)
+        note_calls(KernelCalls(1, N))
         return BatchOutput.from_frames(out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"],
                                        out["first_k"], np.zeros(N, dtype=np.int64), out["diverged"], tr_r, tr_th,
                                        dt, t.size)
