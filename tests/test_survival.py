@@ -305,7 +305,7 @@ def _store_state(out: Path) -> StoreState:
     return StoreState(rows, dups, {k: json.dumps(_canon(v.to_dict()), sort_keys=True) for k, v in done.items()})
 
 
-_VOLATILE = {("wall_time_s",), ("search", "simulated_this_run"), ("search", "reused_from_store")}
+_VOLATILE = {("wall_time_s",), ("search", "simulated_this_run"), ("search", "reused_from_store"), ("search", "kernel")}
 
 
 def _thresholds_view(doc: dict) -> dict:
