@@ -162,8 +162,9 @@ def test_run_json_gives_the_kernel_calls_per_phase_consistent_with_the_simulatio
         assert p["full_block_share"] == pytest.approx(64 * p["full_blocks"] / p["scenarios"])
         assert 64 * p["full_blocks"] + p["small_scenarios"] == p["scenarios"]
         assert p["small_blocks"] * 8 - p["small_scenarios"] == p["padding_lanes"]
-    # one point under 2 noise seeds per optimizer call: 2 scenarios a call, none in a full block
-    assert phases["search"]["per_call"] == 2.0 and phases["search"]["full_blocks"] == 0
+    # one point under 2 noise seeds per DIRECT-L call, the 21 searches of the 3 families in lock-step (one
+    # group: 42 < 64 scenarios a round): more than 2 and at most 42 scenarios a call, none in a full block
+    assert 2.0 < phases["search"]["per_call"] <= 42 and phases["search"]["full_blocks"] == 0
     # the confirmation's one batch of 10 x 14 = 140 draws: 2 full blocks, 12 on the 8-lane kernel
     assert (phases["confirmation"]["calls"], phases["confirmation"]["full_blocks"],
             phases["confirmation"]["small_scenarios"]) == (1, 2, 12)
@@ -181,7 +182,7 @@ def test_run_log_gives_the_kernel_line_per_phase_and_per_family(nl_run):
     assert float(total[4]) == pytest.approx(100 * k["full_block_share"], abs=0.05)
     assert "kernel (search): " in log and "kernel (confirmation): " in log
     families = re.findall(r"family (\S+): kernel: (\d+) calls?, (\d+) scenarios?", log)
-    assert len(families) == 3                                      # one line per family
+    assert len(families) == 1                 # one line per group of families searched side by side
     assert sum(int(n) for _, _, n in families) == k["phases"]["search"]["scenarios"]
 
 
@@ -238,4 +239,6 @@ def test_joblib_workers_send_their_counts_back_with_each_family(linear_run, tmp_
     serial = linear_run[0]
     workers = run_worstcase(camp, camp_path, tmp_path / "joblib", workers=2, backend="joblib")
     a, b = serial.provenance["search"]["kernel"], workers.provenance["search"]["kernel"]
-    assert b == a and b["calls"] > 0              # the same calls, counted in the workers, summed here
+    # the same scenarios, counted in the workers and summed here; more calls: a worker runs one family at a
+    # time, the serial run groups families side by side
+    assert b["scenarios"] == a["scenarios"] and b["calls"] >= a["calls"] > 0
