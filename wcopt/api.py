@@ -76,7 +76,7 @@ class RunOutputs:
 def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers: int = 1,
         backend: str | None = None, scheduler: str | None = None, report: bool = True,
         progress: Callable[[str], None] = lambda message: None,
-        max_simulations: float | None = None) -> ThresholdSet:
+        max_simulations: float | None = None, proof: bool = True) -> ThresholdSet:
     """Run (or resume) a campaign; files are written only when ``out`` is given.
 
     Parameters
@@ -108,6 +108,9 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     max_simulations : float, optional
         Refuse a campaign that may need more simulations (default
         :data:`wcopt.budget.MAX_SIMULATIONS` or ``WCOPT_MAX_SIMULATIONS``).
+    proof : bool
+        Prove a linear model's bracket (default); False: skip it, recorded
+        as "not attempted" (``wcopt run --no-proof``).
 
     Returns
     -------
@@ -118,10 +121,10 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
     if out is not None:
         return run_into(campaign, out, campaign_path=campaign_path, quick=quick, workers=workers, backend=backend,
                         scheduler=scheduler, report=report, progress=progress,
-                        max_simulations=max_simulations).thresholds
+                        max_simulations=max_simulations, proof=proof).thresholds
     from wcopt.worstcase import run_worstcase
     campaign, path, options = _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress,
-                                        max_simulations)
+                                        max_simulations, proof)
     with tempfile.TemporaryDirectory(prefix="wcopt-") as tmp:
         try:
             return run_worstcase(campaign, path, tmp, **options)
@@ -132,7 +135,7 @@ def run(campaign, out=None, *, campaign_path=None, quick: bool = False, workers:
 def run_into(campaign, out, *, campaign_path=None, quick: bool = False, workers: int = 1,
              backend: str | None = None, scheduler: str | None = None, report: bool = True,
              progress: Callable[[str], None] = lambda message: None,
-             max_simulations: float | None = None) -> RunOutputs:
+             max_simulations: float | None = None, proof: bool = True) -> RunOutputs:
     """Run (or resume) a campaign in a folder and write its outputs (``wcopt run``).
 
     Parameters
@@ -159,6 +162,8 @@ def run_into(campaign, out, *, campaign_path=None, quick: bool = False, workers:
         is called when the search ends, before any file is written.
     max_simulations : float, optional
         Refuse a campaign that may need more simulations.
+    proof : bool
+        Prove a linear model's bracket (default); False: ``--no-proof``.
 
     Returns
     -------
@@ -168,7 +173,7 @@ def run_into(campaign, out, *, campaign_path=None, quick: bool = False, workers:
     from wcopt.files.outdir import writer
     from wcopt.worstcase import run_worstcase
     campaign, path, options = _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress,
-                                        max_simulations)
+                                        max_simulations, proof)
     with writer(out):    # one writer per output folder
         try:
             ts = run_worstcase(campaign, path, out, **options)
@@ -178,7 +183,7 @@ def run_into(campaign, out, *, campaign_path=None, quick: bool = False, workers:
     return RunOutputs(ts, tuple(written))
 
 
-def _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress, max_simulations):
+def _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress, max_simulations, proof=True):
     """The campaign, its file and the options of :func:`wcopt.worstcase.run_worstcase`, the backend checked."""
     from wcopt.runner import check_backend
     if isinstance(campaign, Campaign):
@@ -187,7 +192,7 @@ def _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progr
         path, campaign = Path(campaign), load_campaign(campaign)
     check_backend(workers, backend, scheduler)    # before anything is written
     return campaign, path, dict(quick=quick, progress=progress, workers=workers, backend=backend,
-                                scheduler=scheduler, max_simulations=max_simulations)
+                                scheduler=scheduler, max_simulations=max_simulations, proof=bool(proof))
 
 
 def _close(progress) -> None:

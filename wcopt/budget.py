@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from wcopt.errors import CampaignError, SpecError
 
 __all__ = ["MAX_SIMULATIONS", "MAX_MEMORY_GIB", "env_limit", "MAX_FAMILIES", "check_families", "check_validation", "RunEstimate", "row_bytes", "run_estimate", "check_run", "check_trace_memory",
-           "check_workers", "max_local_workers"]
+           "check_workers", "max_local_workers", "ProofEstimate", "proof_estimate", "PROOF_S_PER_FRAME"]
 
 #: Simulations one `wcopt run` may commit without being told more.
 MAX_SIMULATIONS = 20_000_000
@@ -56,6 +56,81 @@ class RunEstimate:
     simulations: int
     subproblems: int
     memory_bytes: int
+    proof: "ProofEstimate | None" = None
+
+
+#: Wall time of the proof per sub-box, frame and residual [s], and per sub-box and residual [s]:
+#: measured with benchmarks/proof.py on paper_linear (8 states, 8 inputs, 7 residuals; 2 loaded
+#: cores): 363 sub-boxes of 30,001 frames in about 28 s (77 ms each), 383 of 2,001 in about 2.2 s.
+PROOF_S_PER_FRAME = 2.6e-6 / 7
+_PROOF_S_PER_BOX = 0.6e-3 / 7
+
+
+@dataclass(frozen=True, slots=True)
+class ProofEstimate:
+    """What the proof of a linear campaign (:func:`wcopt.linear.l1bound.prove_bracket`) may cost.
+
+    Attributes
+    ----------
+    sub_boxes : int
+        Most parameter sub-boxes it evaluates: its budget per residual,
+        side and plant box (the bisection usually stops far earlier).
+    frames : int
+        Frames of the horizon (its cost per sub-box is O(N log N) in them).
+    seconds_per_box : float
+        Wall time of one sub-box [s], from :data:`PROOF_S_PER_FRAME`.
+    memory_bytes : int
+        Peak memory of one sub-box evaluation [bytes] (impulse responses,
+        matrix powers and transforms).
+    """
+
+    sub_boxes: int
+    frames: int
+    seconds_per_box: float
+    memory_bytes: int
+
+    def text(self) -> str:
+        """``"proof: up to 3,584 sub-boxes x 2,001 frames (about 4 ms each)"``."""
+        return (f"proof: up to {self.sub_boxes:,} sub-boxes x {self.frames:,} frames (about "
+                f"{_duration(self.seconds_per_box)} each; the bisection usually stops far earlier)")
+
+
+def _duration(s: float) -> str:
+    return f"{1e3 * s:.0f} ms" if s < 1 else f"{s:.1f} s"
+
+
+def proof_estimate(n_residuals: int, n_plant_boxes: int, n_frames: int, n_inputs: int,
+                   max_boxes: int = 256) -> ProofEstimate:
+    """The cost of a linear campaign's proof, before it runs.
+
+    Parameters
+    ----------
+    n_residuals : int
+        Residuals (two sides each).
+    n_plant_boxes : int
+        Distinct plant parameter boxes among the families (at least 1).
+    n_frames : int
+        Frames of the horizon.
+    n_inputs : int
+        Plant inputs (command, faults, noise).
+    max_boxes : int
+        Sub-box budget per residual, side and plant box.
+
+    Returns
+    -------
+    ProofEstimate
+
+    Examples
+    --------
+    >>> e = proof_estimate(7, 1, 2001, 8)
+    >>> e.sub_boxes, round(e.seconds_per_box, 4)
+    (3584, 0.0058)
+    """
+    boxes = 2 * n_residuals * max(n_plant_boxes, 1) * max_boxes
+    per_box = (_PROOF_S_PER_BOX + PROOF_S_PER_FRAME * n_frames) * n_residuals
+    # h, its |h| and h^2 (residuals x inputs x frames), powers and products of a 16-state block, transforms
+    memory = 8 * n_frames * (3 * n_residuals * n_inputs + 16 * (16 + n_inputs + n_residuals) + 8 * n_residuals)
+    return ProofEstimate(int(boxes), int(n_frames), float(per_box), int(memory))
 
 
 def row_bytes(n_residuals: int) -> int:
@@ -83,6 +158,11 @@ def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> No
                         "lower optimizer.budget, max_restarts or noise.realizations, or raise the limit "
                         "(--max-simulations N or WCOPT_MAX_SIMULATIONS)")
     memory = env_limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
+    if estimate.proof is not None and estimate.proof.memory_bytes > memory * 2**30:
+        raise CampaignError(f"the proof of this campaign evaluates {estimate.proof.frames:,} frames at once, which "
+                            f"would need about {estimate.proof.memory_bytes / 2**30:,.1f} GiB of memory, more than "
+                            f"the limit of {memory:g} GiB; run it with --no-proof, shorten duration_s, or raise the "
+                            "limit (WCOPT_MAX_MEMORY_GIB)")
     if estimate.memory_bytes > memory * 2**30:
         raise CampaignError(f"this campaign may run up to {estimate.simulations:,} simulations, whose rows would "
                         f"need about {estimate.memory_bytes / 2**30:,.1f} GiB of memory when its bounds are "

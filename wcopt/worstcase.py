@@ -52,7 +52,7 @@ from wcopt.model.contract import Scenario
 from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
 from wcopt.runner import SerialRunner, open_runner
 from wcopt.scenarios import Side, Subproblem, expand
-from wcopt.budget import check_run, run_estimate
+from wcopt.budget import ProofEstimate, check_run, proof_estimate, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
 from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
@@ -121,11 +121,12 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
         raise SpecError(f"{out_dir}: no store.sqlite here (give the output folder of `wcopt run`)")
     campaign_path, quick = campaign_of(out_dir, campaign_path)
     campaign = load_campaign(campaign_path)
+    original = recorded_search(out_dir)
+    proof = original.get("search", {}).get("proof") != NO_PROOF     # a run with --no-proof: none here either
     ts = _run_worstcase(campaign, campaign_path, out_dir, quick, lambda m: None, SerialRunner(),
-                        finished_only=True)
+                        finished_only=True, proof=proof)
     # the search's own figures are those of the run that made the store, not of this rebuild
     prov = dict(ts.provenance)
-    original = recorded_search(out_dir)
     for key in ("search", "wall_time_s"):
         if key in original:
             prov[key] = original[key]
@@ -136,7 +137,7 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
 def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = False,
                   progress: Callable[[str], None] = lambda m: None, workers: int = 1,
                   backend: str | None = None, scheduler: str | None = None,
-                  max_simulations: float | None = None) -> ThresholdSet:
+                  max_simulations: float | None = None, proof: bool = True) -> ThresholdSet:
     """Run (or resume) a worst-case campaign on any model.
 
     Parameters
@@ -165,6 +166,10 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     max_simulations : float, optional
         Refuse a campaign that may need more (default :data:`wcopt.budget.MAX_SIMULATIONS`
         or ``WCOPT_MAX_SIMULATIONS``).
+    proof : bool
+        Prove the bracket of a linear model's bounds (:mod:`wcopt.linear.l1bound`);
+        False (``--no-proof``): skip it, and the provenance and every bound's
+        evidence record the proof as "not attempted" (any model).
 
     Returns
     -------
@@ -173,7 +178,7 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     runner = open_runner(workers, backend, scheduler)   # a bad address fails here, before anything is written
     try:
         return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
-                              max_simulations=max_simulations)
+                              max_simulations=max_simulations, proof=proof)
     finally:
         runner.close()
 
@@ -460,20 +465,23 @@ def _final_bounds(rows, setup: CampaignPlan, campaign: Campaign) -> tuple[list, 
 
 
 def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
-                   finished_only: bool = False, max_simulations: float | None = None) -> ThresholdSet:
+                   finished_only: bool = False, max_simulations: float | None = None,
+                   proof: bool = True) -> ThresholdSet:
     """:func:`run_worstcase` once the runner is up; ``finished_only``: refuse to search (a rebuild)."""
     t_start = time.perf_counter()
     campaign_path, out_dir = Path(campaign_path), Path(out_dir)
     setup = plan_campaign(campaign, campaign_path, quick)
     cfg = settings(campaign, quick)
+    proof_cost = _proof_cost(setup, campaign) if proof and not quick else None
     if not finished_only:     # refused before anything is written
-        check_run(run_estimate(len(setup.subs), len(setup.model.residuals), cfg, campaign.noise.coverage),
-                  max_simulations)
+        estimate = run_estimate(len(setup.subs), len(setup.model.residuals), cfg, campaign.noise.coverage)
+        check_run(dataclasses.replace(estimate, proof=proof_cost), max_simulations)
     store = _open_store(out_dir, setup, campaign, campaign_path, quick, progress)
     try:
         progress(f"{len(setup.families)} families, {len(setup.subs)} subproblems, budget {cfg.budget} x "
-                 f"{cfg.restarts}-{cfg.max_restarts} restarts x {len(cfg.seeds)} noise realizations; "
-                 f"loading the simulator (compiled once per machine, then cached)")
+                 f"{cfg.restarts}-{cfg.max_restarts} restarts x {len(cfg.seeds)} noise realizations"
+                 + (f"; {proof_cost.text()}" if proof_cost and not finished_only else "")
+                 + "; loading the simulator (compiled once per machine, then cached)")
         _check_rows(store.evaluations(), setup, store.path)   # a hand-edited store fails here, in one line
         done = _check_done(store.done(), setup, store.path)
         pending = [s for s in setup.subs if s.id not in done]
@@ -495,7 +503,7 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
             _write_subproblems(out_dir / "subproblems.json", store, setup)
         rows = decoded(store.evaluations())     # read once: the bounds and their evidence come from the same rows
         wf, wd = _final_bounds(rows, setup, campaign)
-        evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf)
+        evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf, proof, progress)
         n_eval = store.count()
     finally:
         store.close()
@@ -504,7 +512,8 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
               "polish": cfg.polish, "noise_seeds": list(cfg.seeds), "subproblems": len(setup.subs),
               "families": len(setup.families), "simulations": n_eval, "simulated_this_run": n_sim,
               "reused_from_store": n_reused, "confirmed_points": conf.points,
-              "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name}
+              "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name,
+              "proof": _proof_status(setup, quick, proof)}
     provenance = _provenance(campaign, campaign_path, setup, quick, search, time.perf_counter() - t_start)
     with _store_kept(out_dir):
         record_provenance(out_dir, provenance)
@@ -523,11 +532,12 @@ def _store_kept(out_dir: Path):
                         "the same `wcopt run` finishes it without simulating again") from None
 
 
-def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, conf: Confirmation) -> list:
+def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, conf: Confirmation,
+              proof: bool = True, progress: Callable = lambda m: None) -> list:
     """(J^f evidence, J^d evidence or None) per residual: convergence, noise coverage, proof."""
     seeds = set(cfg.seeds)
     search_rows = [r for r in rows if r.seed in seeds]
-    proofs = _proofs(setup, campaign, cfg)
+    proofs = _proofs(setup, campaign, cfg, proof, progress)
     out: list[tuple] = []
     for j in range(len(setup.model.residuals)):
         pair: list[BoundEvidence | None] = []
@@ -557,29 +567,61 @@ def _search_value(rows, setup: CampaignPlan, j: int, side: Side) -> float:
     return (max(vals) if side == Side.FALSE else min(vals)) if vals else math.nan
 
 
-def _proofs(setup: CampaignPlan, campaign: Campaign, cfg) -> dict:
+#: The proof's status in provenance (``search.proof``) and evidence when ``--no-proof`` skipped it.
+NO_PROOF = "not attempted (--no-proof)"
+
+
+def _proof_status(setup: CampaignPlan, quick: bool, proof: bool) -> str:
+    """What provenance records of the proof: attempted, or not and why."""
+    if not proof:
+        return NO_PROOF
+    if setup.model.prove is None:
+        return "none: no proof method for this model"
+    return "not attempted (quick run)" if quick else "attempted (wcopt.linear.l1bound)"
+
+
+def _proof_cost(setup: CampaignPlan, campaign: Campaign) -> ProofEstimate | None:
+    """The proof's cost (:func:`wcopt.budget.proof_estimate`) of a linear campaign; None for another model."""
+    if setup.model.prove is None:
+        return None
+    from wcopt.linear.simulate import time_grid
+    plant = set(setup.model.plant_parameters)
+    boxes = {(tuple((n, v) for n, v in f.fixed if n in plant), tuple((n, lo, hi) for n, lo, hi, _ in f.variables
+                                                                      if n in plant)) for f in setup.families}
+    frames = time_grid(float(campaign.duration_s), float(setup.model.frame_s)).size
+    return proof_estimate(len(setup.model.residuals), len(boxes), frames, len(setup.model.linear.plant().input_names))
+
+
+def _proofs(setup: CampaignPlan, campaign: Campaign, cfg, proof: bool = True,
+            progress: Callable = lambda m: None) -> dict:
     """``{(residual index, side): (proven value or None, statement)}`` where a proof method applies.
 
     Linear models: :func:`wcopt.l1bound.prove_bracket`, its noise terms at
-    probability ``coverage.beta`` per scenario. Quick runs prove nothing.
+    probability ``coverage.beta`` per scenario, its progress on ``progress``.
+    Quick runs prove nothing; ``proof`` False (``--no-proof``): no model is
+    proven, every bound records :data:`NO_PROOF`, and ``progress`` says so once.
     """
+    if not proof:
+        progress(f"proof: {NO_PROOF}; thresholds.yaml records it")
+        return {(j, side): (None, NO_PROOF) for j in range(len(setup.model.residuals)) for side in Side}
     if setup.model.prove is None:     # no proof method for this kind of model (nonlinear ones)
         return {}
     if cfg.quick:
         return {(j, side): (None, "not proven: quick run") for j in range(len(setup.model.residuals))
                 for side in Side}
     out = {}
-    for j, b in enumerate(_proven(setup, campaign)):
+    for j, b in enumerate(_proven(setup, campaign, progress)):
         out[j, Side.FALSE] = (b.j_false_upper, b.statement + (f" ({b.j_false_reason})" if b.j_false_reason else ""))
         out[j, Side.DETECT] = (b.j_detect_lower, b.j_detect_reason or b.statement)
     return out
 
 
-def _proven(setup: CampaignPlan, campaign: Campaign) -> tuple:
+def _proven(setup: CampaignPlan, campaign: Campaign, progress: Callable = lambda m: None) -> tuple:
     """:func:`wcopt.l1bound.prove_bracket` of a linear campaign, cached by content in the kernel cache.
 
     The proof is a pure function of the campaign, the model's files and
     wcopt's version: a resume, a rebuild or another output folder reuses it.
+    Its progress (a line per residual side, with an ETA) goes to ``progress``.
     """
     from wcopt.kernel.codegen import cache_root
     from wcopt.linear.l1bound import ProvenBound
@@ -592,13 +634,29 @@ def _proven(setup: CampaignPlan, campaign: Campaign) -> tuple:
         pass
     prove = setup.model.prove
     assert prove is not None     # asked only of a model that has a proof method (_proofs)
-    bounds = prove(campaign, setup.families, setup.S, p=campaign.noise.coverage.beta)
+    bounds = prove(campaign, setup.families, setup.S, p=campaign.noise.coverage.beta,
+                   progress=_proof_progress(progress))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps([b.to_dict() for b in bounds]))    # never through a link
     except (OSError, SpecError):
         pass                      # a cache that cannot be written only costs time
     return bounds
+
+
+def _proof_progress(progress) -> Callable[[int, int, str], None]:
+    """``progress(done, total, text)`` of the proof on the run's progress (bar and ETA when it has them)."""
+    started = []
+
+    def report(done: int, total: int, text: str) -> None:
+        if hasattr(progress, "update"):
+            if not started:
+                started.append(True)
+                progress.start(0, total)
+            progress.update(done, total, text)
+        else:
+            progress(f"[{done}/{total}] {text}")
+    return report
 
 
 def _provenance(campaign, campaign_path, setup: CampaignPlan, quick: bool, search: dict, wall_s: float) -> Provenance:

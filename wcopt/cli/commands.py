@@ -78,7 +78,7 @@ def _cmd_run(args) -> int:
     prog = Progress(quiet=args.quiet or args.json, log_path=out / "run.log")    # closed when the search ends
     done = run_into(campaign, out, campaign_path=args.campaign, quick=args.quick, workers=args.workers,
                     backend=args.backend, scheduler=args.scheduler, report=not args.no_report, progress=prog,
-                    max_simulations=args.max_simulations)
+                    max_simulations=args.max_simulations, proof=not args.no_proof)
     ts = done.thresholds
     written = [shown / p.relative_to(out) if p.is_relative_to(out) else p for p in done.files]
     out, yml = shown, shown / "thresholds.yaml"

@@ -83,6 +83,8 @@ def _add_run(sub) -> None:
     _add_worker_options(r, "families")
     r.add_argument("--quick", action="store_true",
                    help="a small version (budget <= 12 per subproblem, no restarts)")
+    r.add_argument("--no-proof", action="store_true",
+                   help="skip the proven bracket of a linear model (recorded as \"not attempted\"; any model)")
     r.set_defaults(func=commands._cmd_run)
 
 

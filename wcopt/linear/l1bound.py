@@ -90,6 +90,8 @@ interval arithmetic.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import heapq
 import itertools
 import math
@@ -109,13 +111,17 @@ from wcopt.linear.simulate import Simulator, time_grid
 from wcopt.scenarios import Side
 
 __all__ = ["ProvenBound", "GainCertificate", "prove_bracket", "certify_l1", "impulse_response", "theta_gain",
-           "noise_quantile", "ROUNDING_SLACK", "multi_affine_reason"]
+           "noise_quantile", "ROUNDING_SLACK", "multi_affine_reason", "fft_convolve", "fft_error_bound"]
 
 #: Relative rounding allowance on every proven figure [-].
 ROUNDING_SLACK = 1e-10
 #: Rounding allowance of each L1 sum, times its norm scale |d| + sum_l ||c Ad^l||_1 ||b||_inf [-]
 #: (an a priori rounding estimate is N n 2^-53, about 2e-12 for 2,000 frames and 9 states).
 _SUM_SLACK = 1e-11
+#: Safety factor on the FFT rounding bound of :func:`fft_error_bound` (real transforms, mixed passes) [-].
+_FFT_SAFETY = 4.0
+#: Least interval between two progress calls of a proof [s].
+_TICK_S = 2.0
 #: Relative tolerance of the multi-affinity check of the plant's matrices [-].
 _AFFINE_RTOL = 1e-9
 #: Random points of the multi-affinity check (seeded).
@@ -340,17 +346,34 @@ def _norm_inf(M: np.ndarray) -> float:
 
 
 class _Prover:
-    """Sub-box evaluations of one model and horizon, cached by box."""
+    """Sub-box evaluations of one model and horizon, cached by box.
 
-    def __init__(self, model, duration_s: float, signals=()):
+    ``signals``: one entry per distinct unit fault signal (:func:`_terms`),
+    ``(input column, unit samples, k0, k1, alpha, beta, gamma)``; ``rows``:
+    per signal, the residuals whose detection side uses it (the others'
+    window minima are nan, never read); ``convolution``: "fft"
+    (:func:`fft_convolve`, O(N log N) with its stated rounding bound) or
+    "direct" (:func:`numpy.convolve`, O(N^2): the reference).
+    ``progress``: called with the number of sub-boxes evaluated so far, at
+    most every :data:`_TICK_S` seconds.
+    """
+
+    def __init__(self, model, duration_s: float, signals=(), rows=None, convolution: str = "fft",
+                 progress: Callable[[int], None] | None = None):
+        if convolution not in ("fft", "direct"):
+            raise ValueError(f"convolution must be 'fft' or 'direct', got {convolution!r}")
         self.model = model
         self.dt = float(model.frame_s)
         self.t = time_grid(duration_s, self.dt)
         self.n_frames = self.t.size
         self.sim = Simulator(model.linear, self.dt, "numpy")
         self.nr = len(model.residuals)
-        self.signals = tuple(signals)       # (input column, unit samples, k0, k1, alpha, beta, gamma)
+        rows = [tuple(range(self.nr))] * len(signals) if rows is None else rows
+        self.signals = tuple(_Signal.of(s, tuple(r), self.dt) for s, r in zip(signals, rows))
+        self.convolution = convolution
         self.cache: dict = {}
+        self.progress = progress
+        self._tick = time.perf_counter()
 
     def system(self, values: Mapping[str, float]):
         """(continuous connected system, Ad, Bd) at plant parameter values."""
@@ -362,6 +385,9 @@ class _Prover:
         key = (tuple(sorted(fixed.items())), names, lo, hi)
         if key not in self.cache:
             self.cache[key] = self._evaluate(dict(fixed), names, np.array(lo), np.array(hi))
+            if self.progress is not None and time.perf_counter() - self._tick >= _TICK_S:
+                self._tick = time.perf_counter()
+                self.progress(len(self.cache))
         return self.cache[key]
 
     def _evaluate(self, fixed, names, lo, hi) -> _Box:
@@ -384,15 +410,173 @@ class _Prover:
             hs, seq = _impulse(Ad[np.ix_(idx, idx)], Bd[idx], sub.C, sub.D, self.n_frames)
             h[rows] = hs
             out["D"][rows] = _perturbation(seq, _deltas(sub, subs, self.dt), self.n_frames - 1)
-            out["slack"][rows] = _SUM_SLACK * (np.abs(sub.D) + seq["gamma"].sum(axis=1)[:, None]
-                                                   * seq["beta"].max(axis=1, initial=0.0)[None, :])
-        wmin = tuple(self._window_min(h[:, q], f, k0, k1, a, b, g) for q, f, k0, k1, a, b, g in self.signals)
+            out["slack"][rows] = _sum_slack(self.n_frames - 1, len(idx)) * (
+                np.abs(sub.D) + seq["gamma"].sum(axis=1)[:, None] * seq["beta"].max(axis=1, initial=0.0)[None, :])
+        wmin = tuple(self._window_min(h[:, s.column], s) for s in self.signals)
         return _Box(tuple(c), np.abs(h).sum(axis=2), np.sqrt((h * h).sum(axis=2)), out["D"], out["slack"], wmin)
 
-    def _window_min(self, h, f, k0, k1, alpha, beta, gamma) -> np.ndarray:
-        r = np.stack([np.convolve(h[j], f)[:self.n_frames] for j in range(self.nr)])
-        theta = narendra(r, alpha, beta, gamma, self.dt)
-        return theta[:, k0:k1 + 1].min(axis=1)
+    def _window_min(self, h: np.ndarray, s: "_Signal") -> np.ndarray:
+        """Lower bound of min theta over the signal's window of its unit response, per residual (nan: unused row).
+
+        ``h``: shape (n_residuals, n_frames), the impulse response from the
+        signal's input. The response is needed on frames 0..k1 only, and is
+        zero before the signal's first nonzero frame k_on: frame
+        ``k_on + i`` is ``sum_(l <= i) h_l f_(k_on + i - l)``. With the FFT
+        its rounding bound E (:func:`fft_convolve`) is taken off, times the
+        gain of theta over those frames (triangle inequality:
+        ``|theta_k(r') - theta_k(r)| <= K max_m |r'_m - r_m|``).
+        """
+        out = np.full(self.nr, np.nan)
+        rows = list(s.rows)
+        if not rows:
+            return out
+        r = np.zeros((len(rows), s.k1 + 1))
+        err = np.zeros(len(rows))
+        if s.length > 0:
+            seg = h[rows, :s.length]
+            if self.convolution == "fft":
+                r[:, s.k_on:], err = fft_convolve(seg, s.samples, s.spectrum)
+            else:
+                r[:, s.k_on:] = np.stack([np.convolve(a, s.samples)[:s.length] for a in seg])
+        theta = narendra(r, s.alpha, s.beta, s.gamma, self.dt)
+        out[rows] = theta[:, s.k0:s.k1 + 1].min(axis=1) - s.gain * err
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Signal:
+    """A unit fault signal as the window minima need it: its segment k_on..k1 and that segment's spectrum."""
+
+    column: int            # plant input
+    k_on: int              # first nonzero frame (k1 + 1 when none up to k1)
+    k0: int                # detection window, frames
+    k1: int
+    alpha: float
+    beta: float
+    gamma: float
+    rows: tuple            # residuals that use it
+    samples: np.ndarray    # f[k_on..k1]
+    spectrum: np.ndarray   # its rfft, length n_fft (or empty)
+    gain: float            # K of theta over frames 0..k1
+
+    @property
+    def length(self) -> int:
+        """Frames k_on..k1."""
+        return self.samples.size
+
+    @classmethod
+    def of(cls, entry: tuple, rows: tuple, dt: float) -> "_Signal":
+        """From a ``(column, unit samples, k0, k1, alpha, beta, gamma)`` entry of :func:`_terms`."""
+        col, unit, k0, k1, a, b, g = entry
+        k1 = int(k1)
+        head = np.asarray(unit, dtype=float)[:k1 + 1]
+        nz = np.flatnonzero(head)
+        k_on = int(nz[0]) if nz.size else k1 + 1
+        samples = np.array(head[k_on:])
+        spectrum = np.fft.rfft(samples, _fft_size(samples.size)) if samples.size else np.zeros(0, complex)
+        return cls(int(col), k_on, int(k0), k1, float(a), float(b), float(g), rows, samples, spectrum,
+                   theta_gain(a, b, g, dt, k1 + 1))
+
+
+def _fft_size(m: int) -> int:
+    """The power of two n >= 2 m - 1: a circular convolution of that length is the linear one on m frames."""
+    return 1 << max(2 * m - 2, 1).bit_length()
+
+
+def fft_error_bound(n_fft: int, a1, a2, b1: float, b2: float):
+    """Bound of the rounding of one output of :func:`fft_convolve`, from the standard FFT error analysis.
+
+    Higham, *Accuracy and Stability of Numerical Algorithms* (2nd ed.),
+    Thm 24.2: a radix-2 FFT of length n computes ``y = F x`` with
+    ``||y' - y||_2 <= eps ||y||_2``, ``eps = L eta/(1 - L eta)``,
+    ``L = log2 n``, ``eta = mu + gamma_4 (sqrt 2 + mu)``, ``mu`` the error
+    of the twiddle factors (taken as 2 u, u = 2^-53) and
+    ``gamma_4 = 4u/(1 - 4u)``. With ``A = F a``, ``||A||_2 = sqrt(n) ||a||_2``,
+    ``||A||_inf <= ||a||_1``, a complex product's rounding ``<= sqrt 2 gamma_2
+    < 3u`` and the inverse's scaling by 1/n (u), the computed circular
+    convolution z' of a and b satisfies, for every output k,
+
+        |z'_k - z_k| <= ||z' - z||_2
+                     <= (1 + 2 eps) [(2 eps + 4 u)(||a||_2 ||b||_1 + ||a||_1 ||b||_2)
+                                     + eps^2 sqrt(n) ||a||_2 ||b||_2],
+
+    z the exact convolution of the same floating-point a and b. The real
+    transforms (rfft/irfft: a half-length complex FFT and a pass of
+    twiddles; the real part of the inverse, which does not increase the
+    error) are covered by the factor :data:`_FFT_SAFETY` (4) on the whole.
+    This is the allowance taken off every window minimum; the tests check
+    it against a long-double direct convolution.
+
+    Parameters
+    ----------
+    n_fft : int
+        Transform length n (a power of two).
+    a1, a2 : float or ndarray
+        ||a||_1 and ||a||_2 of the first sequence (the impulse responses; per row).
+    b1, b2 : float
+        ||b||_1 and ||b||_2 of the second (the fault signal).
+
+    Returns
+    -------
+    float or ndarray
+        The bound, in the unit of a times b.
+
+    Examples
+    --------
+    >>> e = fft_error_bound(4096, 1.0, 1.0, 2000.0, 45.0)
+    >>> 1e-12 < e < 1e-9
+    True
+    """
+    u = 2.0 ** -53
+    L = math.log2(n_fft)
+    eta = 2.0 * u + 4.0 * u / (1.0 - 4.0 * u) * (math.sqrt(2.0) + 2.0 * u)
+    eps = L * eta / (1.0 - L * eta)
+    a1, a2 = np.asarray(a1, dtype=float), np.asarray(a2, dtype=float)
+    lead = (2.0 * eps + 4.0 * u) * (a2 * b1 + a1 * b2)
+    return _FFT_SAFETY * (1.0 + 2.0 * eps) * (lead + eps * eps * math.sqrt(n_fft) * a2 * b2)
+
+
+def fft_convolve(a: np.ndarray, b: np.ndarray, b_spectrum: np.ndarray | None = None) -> tuple:
+    """First m outputs of the linear convolutions of the rows of a with b, by FFT, and their rounding bound.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n_rows, m)
+        Sequences (e.g. impulse responses), frames along the last axis.
+    b : ndarray, shape (m,)
+        One sequence (e.g. a fault signal).
+    b_spectrum : ndarray, optional
+        ``numpy.fft.rfft(b, n)`` with n = the power of two >= 2 m - 1
+        (computed when not given).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(z, bound)``: z shape (n_rows, m), ``z[i, k] = sum_(l <= k) a[i, l] b[k - l]``
+        up to rounding; bound shape (n_rows,), :func:`fft_error_bound` of each
+        row (every output of row i is within ``bound[i]`` of the exact
+        convolution of the floating-point inputs).
+
+    Examples
+    --------
+    >>> z, e = fft_convolve(np.array([[1.0, 2.0, 3.0]]), np.array([1.0, 1.0, 1.0]))
+    >>> np.round(z, 12).tolist(), bool(e[0] < 1e-13)
+    ([[1.0, 3.0, 6.0]], True)
+    """
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    b = np.asarray(b, dtype=float)
+    m = b.size
+    n = _fft_size(m)
+    B = np.fft.rfft(b, n) if b_spectrum is None else b_spectrum
+    z = np.fft.irfft(np.fft.rfft(a, n, axis=-1) * B, n, axis=-1)[:, :m]
+    bound = fft_error_bound(n, np.abs(a).sum(axis=-1), np.sqrt((a * a).sum(axis=-1)),
+                            float(np.abs(b).sum()), float(np.sqrt(b @ b)))
+    return z, bound
+
+
+def _sum_slack(steps: int, n_states: int) -> float:
+    """Rounding allowance coefficient of the |h| sums: :data:`_SUM_SLACK`, or 5 N n 2^-53 on long horizons."""
+    return max(_SUM_SLACK, 5.0 * steps * n_states * 2.0 ** -53)
 
 
 @dataclass(frozen=True, slots=True)
@@ -452,24 +636,45 @@ def _deltas(centre: _Sub, vertices: list, T: float) -> dict:
 
 
 def _impulse(Ad, Bd, C, D, n_frames: int):
-    """h, shape (n_out, n_in, n_frames), and the norm sequences of the perturbation bound."""
-    n = Ad.shape[0]
+    """h, shape (n_out, n_in, n_frames), and the norm sequences of the perturbation bound.
+
+    The powers ``Ad^l`` (l < N) by doubling: with ``Ad^0..Ad^(s-1)`` known,
+    ``Ad^(s+i) = Ad^i (Ad^(s-1) Ad)`` for i < s, one batched product per
+    doubling (log2 N Python steps instead of N); each power is a product
+    tree of depth at most 2 log2 N, so its rounding is no larger than the
+    N-step chain's that the allowance :func:`_sum_slack` assumes.
+    """
+    n, m, nr = Ad.shape[0], Bd.shape[1], C.shape[0]
     steps = n_frames - 1
-    P = np.empty((steps, n, n))
+    P = np.empty((max(steps, 1), n, n))
     P[0] = np.eye(n)
-    for k in range(1, steps):
-        P[k] = P[k - 1] @ Ad
-    X = P @ Bd                                   # (steps, n, m): Ad^l Bd
-    Y = C @ P                                    # (steps, nr, n): C Ad^l
-    h = np.empty((C.shape[0], Bd.shape[1], n_frames))
+    flat = P.reshape(-1, n)                      # the stacked powers as one (steps n, n) matrix: one BLAS call each
+    s = 1
+    while s < steps:
+        k = min(s, steps - s)
+        np.matmul(flat[:k * n], P[s - 1] @ Ad, out=flat[s * n:(s + k) * n])
+        s += k
+    P = P[:steps]
+    X = (P.reshape(-1, n) @ Bd).reshape(steps, n, m)                          # Ad^l Bd
+    Y = (C @ P.transpose(1, 0, 2).reshape(n, -1)).reshape(nr, steps, n)      # C Ad^l, (nr, steps, n)
+    h = np.empty((nr, m, n_frames))
     h[:, :, 0] = D
-    h[:, :, 1:] = np.transpose(C @ X, (1, 2, 0))
+    h[:, :, 1:] = (Y.reshape(-1, n) @ Bd).reshape(nr, steps, m).transpose(0, 2, 1)
     Yabs = np.abs(Y)
-    seq = {"beta": np.abs(X).max(axis=1).T,      # (m, steps)
-           "gamma": Yabs.sum(axis=2).T,          # (nr, steps)
-           "Yabs": Yabs,
-           "g": np.abs(P).sum(axis=2).max(axis=1)}
+    ones = np.ones(n)                            # row sums over a short axis as products (faster than .sum)
+    seq = {"beta": np.ascontiguousarray(_max_axis1(np.abs(X)).T),   # (m, steps)
+           "gamma": Yabs @ ones,                 # (nr, steps)
+           "Yabs": Yabs,                         # (nr, steps, n)
+           "g": _max_axis1((np.abs(P) @ ones)[:, :, None])[:, 0]}
     return h, seq
+
+
+def _max_axis1(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=1)`` of a (k, n, m) array with a small n, as n - 1 vectorized maxima (faster)."""
+    out = a[:, 0].copy()
+    for i in range(1, a.shape[1]):
+        np.maximum(out, a[:, i], out=out)
+    return out
 
 
 def _perturbation(seq: dict, eps: dict, steps: int) -> np.ndarray:
@@ -479,7 +684,7 @@ def _perturbation(seq: dict, eps: dict, steps: int) -> np.ndarray:
     ``|c Ad^l dA x| <= || |c Ad^l| EA ||_1 ||x||_inf`` and
     ``|c Ad^l db| <= |c Ad^l| EB``.
     """
-    beta, Y = seq["beta"], seq["Yabs"]                           # (m, steps), (steps, nr, n)
+    beta, Y = seq["beta"], seq["Yabs"]                           # (m, steps), (nr, steps, n)
     EA, EB, ec, ed = eps["EA"], eps["EB"], eps["c"], eps["d"]
     if not EA.any() and not EB.any() and not ec.any() and not ed.any():
         return np.zeros_like(ed)
@@ -488,9 +693,9 @@ def _perturbation(seq: dict, eps: dict, steps: int) -> np.ndarray:
     eb = EB.max(axis=0, initial=0.0)                             # (m,) ||db_q||_inf
     if eA * G >= 1.0:
         return np.full_like(ed, math.inf)
-    gA = (Y @ EA).sum(axis=2).T                                  # (nr, steps): || |c Ad^l| EA ||_1
+    gA = Y @ EA.sum(axis=1)                                      # (nr, steps): || |c Ad^l| EA ||_1
     GA = np.cumsum(gA, axis=1)
-    gB = np.cumsum((Y @ EB), axis=0)[-1]                         # (nr, m): sum_l |c Ad^l| EB
+    gB = (np.ones(Y.shape[1]) @ Y) @ EB                                      # (nr, m): sum_l |c Ad^l| EB
     sb = beta.sum(axis=1)
     SE = (eb * G + eA * G * sb) / (1.0 - eA * G)
     if steps >= 2:
@@ -582,7 +787,7 @@ def _fault_sup(kind: str, R: dict, t_end: float) -> float:
 
 
 def _terms(model, family, t, signals: list, noise_std: np.ndarray) -> _Terms:
-    """The :class:`_Terms` of a family (appends its unit fault signal to ``signals``)."""
+    """The :class:`_Terms` of a family (adds its unit fault signal to ``signals`` if new)."""
     R = _ranges(model, family)
     plant = model.plant_parameters
     names = tuple(n for n in plant if R[n][1] > R[n][0])
@@ -614,8 +819,18 @@ def _terms(model, family, t, signals: list, noise_std: np.ndarray) -> _Terms:
     win = family.window({family.onset: onset})
     k0, k1 = window_frames(np.array([win]), dt, nf, float(t[-1]))
     col = model.linear.plant().indices("f")[family.column]
-    signals.append((col, unit, int(k0[0]), int(k1[0]), R["alpha"][0], R["beta"][0], R["gamma"][0]))
-    return _Terms(**base, fault=fault, amplitude=amplitude, signal=len(signals) - 1, reason="")
+    entry = (col, unit, int(k0[0]), int(k1[0]), R["alpha"][0], R["beta"][0], R["gamma"][0])
+    return _Terms(**base, fault=fault, amplitude=amplitude, signal=_signal_index(signals, entry), reason="")
+
+
+def _signal_index(signals: list, entry: tuple) -> int:
+    """Index of ``entry`` in ``signals``, appended if new: families with the same unit signal share one."""
+    col, unit, *rest = entry
+    for i, (c, u, *r) in enumerate(signals):
+        if c == col and r == rest and np.array_equal(u, unit):
+            return i
+    signals.append(entry)
+    return len(signals) - 1
 
 
 def _affine_reason(prover: _Prover, fam: _Terms) -> str:
@@ -757,7 +972,8 @@ def _wide_box(prover: _Prover, fam: _Terms, j: int, lo: tuple, hi: tuple) -> str
 
 
 def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1e-3,
-                  max_boxes: int = 256) -> tuple[ProvenBound, ...]:
+                  max_boxes: int = 256, progress: Callable[[int, int, str], None] | None = None,
+                  convolution: str = "fft") -> tuple[ProvenBound, ...]:
     """Proven J^f upper and J^d lower bounds of every residual of a linear model.
 
     The bounds and why they hold are in the module docstring: the J^f
@@ -785,6 +1001,16 @@ def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1
         sub-box centre.
     max_boxes : int
         Sub-box budget per residual, side and plant box.
+    progress : callable, optional
+        ``progress(done, total, text)``: after each of the ``total = 2 x
+        n_residuals`` steps (a residual's J^f side, then its J^d side), and
+        every few seconds within a long one (``done`` steps finished, the
+        sub-boxes evaluated so far in ``text``).
+    convolution : {"fft", "direct"}
+        How the detection side's fault responses are computed: by FFT,
+        O(N log N) per sub-box, with its rounding bound taken off
+        (:func:`fft_error_bound`), or by :func:`numpy.convolve`, O(N^2)
+        (the reference the FFT is checked and benchmarked against).
 
     Returns
     -------
@@ -804,18 +1030,56 @@ def prove_bracket(model, campaign, families, S, p: float = 1e-3, rtol: float = 1
     """
     if not isinstance(model, Model) or model.prove is None:     # a model without this proof method
         raise TypeError("prove_bracket needs a wcopt.adapter.LinearAdapter (a linear model)")
-    with np.errstate(all="ignore"):     # inf * 0 from a huge box gives nan: a bound "not proven", not a warning
-        return _prove_bracket(model, campaign, families, S, p, rtol, max_boxes)
+    with np.errstate(all="ignore"), _one_blas_thread():     # inf * 0 from a huge box: nan, "not proven"
+        return _prove_bracket(model, campaign, families, S, p, rtol, max_boxes, progress, convolution)
 
 
-def _prove_bracket(model, campaign, families, S, p, rtol, max_boxes) -> tuple:
+#: (get, set) function names of the thread count in the OpenBLAS builds numpy and scipy load.
+_BLAS_THREADS = (("openblas_get_num_threads", "openblas_set_num_threads"),
+                 ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                 ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"))
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """One OpenBLAS thread while the proof runs (best effort: nothing where none can be found).
+
+    The proof's matrices are small (tens of states): a threaded BLAS only
+    waits for its threads, and on a loaded machine each wait is a
+    scheduler slice (measured: expm 6x slower on 2 busy cores). One thread
+    also makes the proof's bits independent of the core count.
+    """
+    restore = []
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            libs = sorted({line.split()[-1] for line in maps if "openblas" in line.lower() and "/" in line})
+        for path in libs:
+            lib = ctypes.CDLL(path)
+            for get, put in _BLAS_THREADS:
+                if hasattr(lib, get) and hasattr(lib, put):
+                    n = int(getattr(lib, get)())
+                    getattr(lib, put)(1)
+                    restore.append((getattr(lib, put), n))
+    except (OSError, AttributeError, ValueError):
+        pass
+    try:
+        yield
+    finally:
+        for put, n in restore:
+            put(n)
+
+
+def _prove_bracket(model, campaign, families, S, p, rtol, max_boxes, progress, convolution) -> tuple:
     duration_s = float(campaign.duration_s)
     t = time_grid(duration_s, float(model.frame_s))
     plant = model.linear.plant()
     noise_std = np.array([float(model.linear.noise_std.get(n, 0.0)) for n in plant.inputs["n"]])
     signals: list = []
     terms = [_terms(model, f, t, signals, noise_std) for f in families]
-    prover = _Prover(model, duration_s, signals)
+    S = np.asarray(S, dtype=int)
+    steps = _Steps(progress, 2 * len(model.residuals))
+    steps.tick(0)      # the clock of the ETA starts here
+    prover = _Prover(model, duration_s, signals, _signal_rows(terms, S, len(signals)), convolution, steps.tick)
     cols = {"u": plant.indices("u")[0] if plant.inputs["u"] else -1, "f": plant.indices("f"),
             "n": plant.indices("n")}
     noisy = any(np.any(f.noise) for f in terms)
@@ -825,9 +1089,40 @@ def _prove_bracket(model, campaign, families, S, p, rtol, max_boxes) -> tuple:
         key = (f.fixed_plant, f.names, f.lo, f.hi)
         if key not in affine:
             affine[key] = _affine_reason(prover, f)
-    S = np.asarray(S, dtype=int)
     return tuple(_residual(prover, model, terms, S, j, cols, z, p if noisy else 0.0, affine, rtol, max_boxes,
-                           duration_s) for j in range(len(model.residuals)))
+                           duration_s, steps) for j in range(len(model.residuals)))
+
+
+def _signal_rows(terms: list, S: np.ndarray, n_signals: int) -> list:
+    """Per signal, the residuals whose J^d side uses its window minimum (S-bar 1, a provable family)."""
+    rows: list = [set() for _ in range(n_signals)]
+    for f in terms:
+        if f.signal >= 0:
+            rows[f.signal].update(int(j) for j in np.flatnonzero(S[:, f.column] == 1))
+    return [tuple(sorted(r)) for r in rows]
+
+
+class _Steps:
+    """The proof's progress: ``progress(done, total, text)`` after each residual side, ticks within one."""
+
+    def __init__(self, progress, total: int):
+        self.progress, self.total, self.done = progress, total, 0
+        self.now, self.boxes = "starting", 0
+
+    def begin(self, text: str, boxes: int) -> None:
+        """A step starts (``boxes``: sub-boxes evaluated before it)."""
+        self.now, self.boxes = text, boxes
+
+    def tick(self, boxes: int) -> None:
+        """Within a step: ``boxes`` sub-boxes evaluated so far in all."""
+        if self.progress is not None:
+            self.progress(self.done, self.total, f"proof: {self.now}: {boxes - self.boxes} sub-boxes so far")
+
+    def end(self, text: str) -> None:
+        """A step is done."""
+        self.done += 1
+        if self.progress is not None:
+            self.progress(self.done, self.total, f"proof: {text}")
 
 
 def _groups(fams: list) -> dict:
@@ -865,14 +1160,20 @@ def _side(prover, fams, j, cols, z, side: Side, affine, rtol, max_boxes):
     return value * (1.0 - ROUNDING_SLACK), why, fid, (), n_total
 
 
-def _residual(prover, model, terms, S, j, cols, z, p, affine, rtol, max_boxes, duration_s) -> ProvenBound:
+def _residual(prover, model, terms, S, j, cols, z, p, affine, rtol, max_boxes, duration_s,
+              steps: _Steps) -> ProvenBound:
     start = time.perf_counter()
     n0 = len(prover.cache)
+    name, unit = model.residuals[j], model.residual_units[j]
     false = [f for f in terms if f.column < 0 or S[j, f.column] == 0]
     detect = [f for f in terms if f.column >= 0 and S[j, f.column] == 1]
+    steps.begin(f"{name} J^f", len(prover.cache))
     up, up_why, up_fam, parts, _ = _side(prover, false, j, cols, z, Side.FALSE, affine, rtol, max_boxes)
+    steps.end(f"{name} J^f <= {_fmt(up)} ({len(prover.cache) - n0} sub-boxes)")
+    n1 = len(prover.cache)
+    steps.begin(f"{name} J^d", n1)
     lo, lo_why, lo_fam, _, _ = _side(prover, detect, j, cols, z, Side.DETECT, affine, rtol, max_boxes)
-    name, unit = model.residuals[j], model.residual_units[j]
+    steps.end(f"{name} J^d >= {_fmt(lo)} ({len(prover.cache) - n1} sub-boxes)")
     noise = (f"and the sensor noise with probability >= 1 - {p:g} per scenario" if p
              else "with no noise (deterministic)")
     statement = (f"{name}: J^f <= upper over the {len(false)} families that must not fire it, their whole "
@@ -883,6 +1184,10 @@ def _residual(prover, model, terms, S, j, cols, z, p, affine, rtol, max_boxes, d
     lo = None if lo is None else float(lo)
     return ProvenBound(name, unit, up, up_why, up_fam, tuple(float(x) for x in parts), lo, lo_why, lo_fam, p,
                        statement, _METHOD, len(prover.cache) - n0, time.perf_counter() - start)
+
+
+def _fmt(x) -> str:
+    return "not proven" if x is None else f"{x:.4g}"
 
 
 def certify_l1(model, box: Mapping[str, tuple], residual: int, input_name: str, duration_s: float,
