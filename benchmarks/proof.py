@@ -89,6 +89,7 @@ def old_prover(rev: str):
     path.write_text(text)
     spec = importlib.util.spec_from_file_location("l1bound_old", path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules["l1bound_old"] = mod        # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod.prove_bracket
 

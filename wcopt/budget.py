@@ -158,16 +158,16 @@ def check_run(estimate: RunEstimate, max_simulations: float | None = None) -> No
                         "lower optimizer.budget, max_restarts or noise.realizations, or raise the limit "
                         "(--max-simulations N or WCOPT_MAX_SIMULATIONS)")
     memory = env_limit("WCOPT_MAX_MEMORY_GIB", MAX_MEMORY_GIB)
-    if estimate.proof is not None and estimate.proof.memory_bytes > memory * 2**30:
-        raise CampaignError(f"the proof of this campaign evaluates {estimate.proof.frames:,} frames at once, which "
-                            f"would need about {estimate.proof.memory_bytes / 2**30:,.1f} GiB of memory, more than "
-                            f"the limit of {memory:g} GiB; run it with --no-proof, shorten duration_s, or raise the "
-                            "limit (WCOPT_MAX_MEMORY_GIB)")
     if estimate.memory_bytes > memory * 2**30:
         raise CampaignError(f"this campaign may run up to {estimate.simulations:,} simulations, whose rows would "
                         f"need about {estimate.memory_bytes / 2**30:,.1f} GiB of memory when its bounds are "
                         f"computed, more than the limit of {memory:g} GiB; lower optimizer.budget, max_restarts "
                         "or noise.realizations, or raise the limit (WCOPT_MAX_MEMORY_GIB)")
+    if estimate.proof is not None and estimate.proof.memory_bytes > memory * 2**30:
+        raise CampaignError(f"the proof of this campaign evaluates {estimate.proof.frames:,} frames at once, which "
+                            f"would need about {estimate.proof.memory_bytes / 2**30:.3g} GiB of memory, more than "
+                            f"the limit of {memory:g} GiB; run it with --no-proof, shorten duration_s, or raise the "
+                            "limit (WCOPT_MAX_MEMORY_GIB)")
 
 
 def check_trace_memory(duration_s: float, frame_s: float, n_series: int, n_scenarios: int = 1,

@@ -552,8 +552,8 @@ def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, co
                               "no random input (noise scale 0)" if campaign.noise.scale == 0 else
                               "not confirmed with fresh noise (quick run): the bound holds for the search's "
                               "noise realization only")
-            proven, proof = proofs.get((j, side), (None, "not proven: no proof method for this model"))
-            pair.append(BoundEvidence(convergence(results, side), noise, proven, proof))
+            proven, statement = proofs.get((j, side), (None, "not proven: no proof method for this model"))
+            pair.append(BoundEvidence(convergence(results, side), noise, proven, statement))
         out.append(tuple(pair))
     return out
 
@@ -582,14 +582,16 @@ def _proof_status(setup: CampaignPlan, quick: bool, proof: bool) -> str:
 
 def _proof_cost(setup: CampaignPlan, campaign: Campaign) -> ProofEstimate | None:
     """The proof's cost (:func:`wcopt.budget.proof_estimate`) of a linear campaign; None for another model."""
-    if setup.model.prove is None:
+    model = setup.model
+    if model.prove is None or not hasattr(model, "linear"):
         return None
     from wcopt.linear.simulate import time_grid
-    plant = set(setup.model.plant_parameters)
+    plant = set(getattr(model, "plant_parameters"))
     boxes = {(tuple((n, v) for n, v in f.fixed if n in plant), tuple((n, lo, hi) for n, lo, hi, _ in f.variables
                                                                       if n in plant)) for f in setup.families}
     frames = time_grid(float(campaign.duration_s), float(setup.model.frame_s)).size
-    return proof_estimate(len(setup.model.residuals), len(boxes), frames, len(setup.model.linear.plant().input_names))
+    n_inputs = len(getattr(model, "linear").plant().input_names)
+    return proof_estimate(len(model.residuals), len(boxes), frames, n_inputs)
 
 
 def _proofs(setup: CampaignPlan, campaign: Campaign, cfg, proof: bool = True,
@@ -646,7 +648,7 @@ def _proven(setup: CampaignPlan, campaign: Campaign, progress: Callable = lambda
 
 def _proof_progress(progress) -> Callable[[int, int, str], None]:
     """``progress(done, total, text)`` of the proof on the run's progress (bar and ETA when it has them)."""
-    started = []
+    started: list[bool] = []
 
     def report(done: int, total: int, text: str) -> None:
         if hasattr(progress, "update"):
