@@ -80,12 +80,25 @@ centre value, or at ``max_boxes`` (then the looser certified value is
 reported; it is still sound).
 
 **Rounding.** The centre quantities are computed in floating point (scipy
-``expm``, N-step products). Each L gets an absolute allowance
-``1e-11 (|d| + sum_l gamma_l ||b||_inf)`` (a bound of the |h| sums, whose
-rounding is of order ``N n 2^-53``, about 2e-12 here), the elementwise
-exponential bounds a relative 1e-6, and every final bound a relative
-``ROUNDING_SLACK`` (1e-10). This is an allowance, not
-interval arithmetic.
+``expm``, matrix powers by doubling). Each L gets an absolute allowance
+``s (|d| + sum_l gamma_l ||b||_inf)``, ``s = max(1e-11, 5 N n 2^-53)`` (a
+bound of the |h| sums, whose rounding is of order ``N n 2^-53``: about
+2e-12 for 2,000 frames and 9 states, and growing with the horizon), the
+elementwise exponential bounds a relative 1e-6, and every final bound a
+relative ``ROUNDING_SLACK`` (1e-10). This is an allowance, not interval
+arithmetic.
+
+**Cost.** Per sub-box the work is O(N log N) in the frames N: the matrix
+powers in log2 N batched products, and the detection side's fault responses
+``r_f = h * f`` by FFT (:func:`fft_convolve`) on the frames from the fault's
+first nonzero one to the window's end, for the residuals whose J^d uses
+them, once per distinct unit signal. Each FFT output is within a stated
+bound E of the exact convolution of the same floating-point h and f
+(:func:`fft_error_bound`, from the standard FFT error analysis, with a
+safety factor 4); the window minimum is lowered by ``K E`` (K the gain of
+theta over those frames), so the bracket stays a proof (E is of order
+1e-9 relative here, far below the bisection's ``rtol``).
+``convolution="direct"`` keeps the O(N^2) numpy.convolve, the reference.
 """
 
 from __future__ import annotations
@@ -115,8 +128,8 @@ __all__ = ["ProvenBound", "GainCertificate", "prove_bracket", "certify_l1", "imp
 
 #: Relative rounding allowance on every proven figure [-].
 ROUNDING_SLACK = 1e-10
-#: Rounding allowance of each L1 sum, times its norm scale |d| + sum_l ||c Ad^l||_1 ||b||_inf [-]
-#: (an a priori rounding estimate is N n 2^-53, about 2e-12 for 2,000 frames and 9 states).
+#: Least rounding allowance of each L1 sum, times its norm scale |d| + sum_l ||c Ad^l||_1 ||b||_inf [-]
+#: (an a priori rounding estimate is N n 2^-53, about 2e-12 for 2,000 frames and 9 states; :func:`_sum_slack`).
 _SUM_SLACK = 1e-11
 #: Safety factor on the FFT rounding bound of :func:`fft_error_bound` (real transforms, mixed passes) [-].
 _FFT_SAFETY = 4.0
