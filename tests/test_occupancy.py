@@ -181,8 +181,9 @@ def test_run_log_gives_the_kernel_line_per_phase_and_per_family(nl_run):
     assert float(total[3]) == pytest.approx(k["per_call"], abs=0.05)
     assert float(total[4]) == pytest.approx(100 * k["full_block_share"], abs=0.05)
     assert "kernel (search): " in log and "kernel (confirmation): " in log
-    families = re.findall(r"family (\S+): kernel: (\d+) calls?, (\d+) scenarios?", log)
+    families = re.findall(r"famil(?:y|ies) (.+?): kernel: (\d+) calls?, (\d+) scenarios?", log)
     assert len(families) == 1                 # one line per group of families searched side by side
+    assert families[0][0].endswith("(3, side by side)")
     assert sum(int(n) for _, _, n in families) == k["phases"]["search"]["scenarios"]
 
 

@@ -402,7 +402,10 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
         counts["sim"] += res.simulated
         counts["reused"] += res.reused
         kernel += res.kernel
-        _log(progress, f"family {families[res.family].id}: kernel: {res.kernel.text()}")
+        fams = sorted({sub_of[sid].family for sid in res.results})     # a serial group: several families
+        what = f"family {families[fams[0]].id}" if len(fams) == 1 else \
+            f"families {families[fams[0]].id} .. {families[fams[-1]].id} ({len(fams)}, side by side)"
+        _log(progress, f"{what}: kernel: {res.kernel.text()}")
         if runner.parallel:
             _report(progress, counts["done"], len(subs), f"family {families[res.family].id} done ({counts['sim']} "
                     f"simulated, {counts['reused']} reused, {runner.name} x {runner.workers})", running,
