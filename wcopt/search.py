@@ -307,7 +307,7 @@ def settings(campaign: Campaign, quick: bool) -> Settings:
 
 
 #: Methods that repeat themselves for another seed: their restarts use seeded CRS2.
-_DETERMINISTIC = ("direct-l", "mlsl", "grid")
+_DETERMINISTIC = ("direct-l", "batched-direct-l", "mlsl", "grid")
 
 
 def run_points(sim, duration_s: float, points, thresholds=None):
@@ -412,10 +412,13 @@ class Evaluator:
 def restart_plan(method: str, budget: int, k: int) -> tuple[str, int]:
     """(method, budget) of restart ``k`` (0, 1, ...).
 
-    Restart 0 is the campaign's method. DIRECT-L, MLSL and grid are
-    deterministic, so later restarts of theirs use seeded CRS2 (nlopt's
-    controlled random search, from a random population); the others run
-    again with seed k (batched DIRECT-L on a box warped by seed k). Restarts from the third on double the budget each
+    Restart 0 is the campaign's method. DIRECT-L (nlopt's and the batched
+    one), MLSL and grid are deterministic, so later restarts of theirs use
+    seeded CRS2 (nlopt's controlled random search, from a random
+    population); the others run again with seed k. (Batched DIRECT-L
+    restarted on boxes warped by seed k found the same local maximum of
+    r7's J^f on the paper campaign, 12 % low, at budgets 60 and 120; CRS2
+    restarts find the sup.) Restarts from the third on double the budget each
     time, so a subproblem that keeps disagreeing gets searched harder.
     """
     m = method if k == 0 or method not in _DETERMINISTIC else "crs2"

@@ -609,15 +609,16 @@ def _proof_status(setup: CampaignPlan, quick: bool, proof: bool) -> str:
 
 def _proof_cost(setup: CampaignPlan, campaign: Campaign) -> ProofEstimate | None:
     """The proof's cost (:func:`wcopt.budget.proof_estimate`) of a linear campaign; None for another model."""
-    model = setup.model
-    if model.prove is None or not hasattr(model, "linear"):
-        return None
+    from wcopt.linear.adapter import LinearAdapter
     from wcopt.linear.simulate import time_grid
-    plant = set(getattr(model, "plant_parameters"))
+    model = setup.model
+    if model.prove is None or not isinstance(model, LinearAdapter):
+        return None
+    plant = set(model.plant_parameters)
     boxes = {(tuple((n, v) for n, v in f.fixed if n in plant), tuple((n, lo, hi) for n, lo, hi, _ in f.variables
                                                                       if n in plant)) for f in setup.families}
     frames = time_grid(float(campaign.duration_s), float(setup.model.frame_s)).size
-    n_inputs = len(getattr(model, "linear").plant().input_names)
+    n_inputs = len(model.linear.plant().input_names)
     return proof_estimate(len(model.residuals), len(boxes), frames, n_inputs)
 
 

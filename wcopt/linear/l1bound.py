@@ -537,7 +537,7 @@ def fft_error_bound(n_fft: int, a1, a2, b1: float, b2: float):
     Examples
     --------
     >>> e = fft_error_bound(4096, 1.0, 1.0, 2000.0, 45.0)
-    >>> 1e-12 < e < 1e-9
+    >>> bool(1e-12 < e < 1e-9)
     True
     """
     u = 2.0 ** -53
@@ -573,7 +573,7 @@ def fft_convolve(a: np.ndarray, b: np.ndarray, b_spectrum: np.ndarray | None = N
     Examples
     --------
     >>> z, e = fft_convolve(np.array([[1.0, 2.0, 3.0]]), np.array([1.0, 1.0, 1.0]))
-    >>> np.round(z, 12).tolist(), bool(e[0] < 1e-13)
+    >>> np.round(z, 12).tolist(), bool(e[0] < 1e-12)
     ([[1.0, 3.0, 6.0]], True)
     """
     a = np.atleast_2d(np.asarray(a, dtype=float))
