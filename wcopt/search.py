@@ -857,8 +857,23 @@ class SearchJob:
         For a worker: it never opens the store, and returns the rows for the
         driver to commit.
         """
-        fam_id = self.families[task.family].id
-        mem = {(fam_id, tuple(float(v) for v in r.x), int(r.seed)): r.values for r in task.known}
+        return self.solve_group((task,))
+
+    def solve_group(self, tasks) -> FamilyResult:
+        """Several families' pending subproblems, side by side (:func:`solve_families`), as :meth:`solve`.
+
+        Parameters
+        ----------
+        tasks : sequence of FamilyTask
+            The families, each with its committed rows.
+
+        Returns
+        -------
+        FamilyResult
+            Of the first family's index, with every family's new rows and results.
+        """
+        mem = {(self.families[t.family].id, tuple(float(v) for v in r.x), int(r.seed)): r.values
+               for t in tasks for r in t.known}
         rows: list = []
 
         def sink(new) -> None:
@@ -867,9 +882,9 @@ class SearchJob:
             rows.extend(new)
 
         before = calls_of(self.simulator())
-        results, ev = solve_family(self, task.family, task.subproblem_ids,
-                                   lambda fid, x, seed: mem.get((fid, tuple(x), int(seed))), sink)
-        return FamilyResult(task.family, tuple(rows), results, ev.n_reused, len(rows),
+        results, ev = solve_families(self, [(t.family, t.subproblem_ids) for t in tasks],
+                                     lambda fid, x, seed: mem.get((fid, tuple(x), int(seed))), sink)
+        return FamilyResult(tasks[0].family, tuple(rows), results, ev.n_reused, len(rows),
                             calls_of(self.simulator()) - before)
 
     def simulate(self, draws, thresholds=None):

@@ -380,9 +380,14 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
         _report(progress, counts["done"], len(subs), f"{_result_text(s, best)} ({extra})", running, model.residuals)
 
     if runner.parallel:     # a worker gets the family's committed rows with its task and returns its new ones
-        tasks: list = [FamilyTask(f, tuple(ids), tuple(decoded(store.evaluations(families[f].id))))
-                       for f, ids in sorted(by_family.items())]
-        solve: Callable[..., FamilyResult] = job.solve
+        # families side by side in groups too, as many groups as keep every worker busy
+        each = [FamilyTask(f, tuple(ids), tuple(decoded(store.evaluations(families[f].id))))
+                for f, ids in sorted(by_family.items())]
+        n_seeds = len(settings(job.campaign, job.quick).seeds)
+        per_round = sum(len(t.subproblem_ids) for t in each) * n_seeds
+        tasks: list = family_groups(each, lambda t: len(t.subproblem_ids), n_seeds,
+                                    lanes=max(1, min(64, per_round // (2 * max(1, runner.workers)))))
+        solve: Callable[..., FamilyResult] = job.solve_group
     else:                   # here, against the store itself: every batch committed as it is simulated;
         # families side by side in groups that fill a kernel block (one point per search)
         tasks = family_groups([FamilyTask(f, tuple(ids)) for f, ids in sorted(by_family.items())],
@@ -393,7 +398,8 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
     if hasattr(progress, "start"):
         progress.start(len(subs) - len(pending), len(subs))
     if tasks and runner.parallel:
-        progress(f"{len(tasks)} families to run on {runner.workers} {runner.name} worker(s)")
+        progress(f"{sum(len(g) for g in tasks)} families to run on {runner.workers} {runner.name} worker(s), "
+                 f"in {len(tasks)} group(s) searched side by side")
     for res in (runner(solve, tasks, ordered=False) if tasks else ()):
         store.record_many(res.rows)   # a worker's rows, committed as soon as its family returns
         for sid, best in res.results.items():
@@ -407,7 +413,7 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
             f"families {families[fams[0]].id} .. {families[fams[-1]].id} ({len(fams)}, side by side)"
         _log(progress, f"{what}: kernel: {res.kernel.text()}")
         if runner.parallel:
-            _report(progress, counts["done"], len(subs), f"family {families[res.family].id} done ({counts['sim']} "
+            _report(progress, counts["done"], len(subs), f"{what} done ({counts['sim']} "
                     f"simulated, {counts['reused']} reused, {runner.name} x {runner.workers})", running,
                     model.residuals)
     return counts["sim"], counts["reused"], kernel
