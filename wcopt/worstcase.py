@@ -389,9 +389,11 @@ def _search(store, setup: CampaignPlan, job: SearchJob, progress, runner, pendin
                                     lanes=max(1, min(64, per_round // (2 * max(1, runner.workers)))))
         solve: Callable[..., FamilyResult] = job.solve_group
     else:                   # here, against the store itself: every batch committed as it is simulated;
-        # families side by side in groups that fill a kernel block (one point per search)
+        # families side by side, up to SERIAL_GROUP searches at once (the subproblems of a family
+        # ask for the same first points, so a block needs many families)
+        n_seeds = len(settings(job.campaign, job.quick).seeds)
         tasks = family_groups([FamilyTask(f, tuple(ids)) for f, ids in sorted(by_family.items())],
-                              lambda t: len(t.subproblem_ids), len(settings(job.campaign, job.quick).seeds))
+                              lambda t: len(t.subproblem_ids), n_seeds, lanes=SERIAL_GROUP * n_seeds)
         solve = _solve_here(job, store, finish)
         if tasks:
             job.simulator()     # before the clock starts: a first compile is not search work
@@ -424,6 +426,12 @@ def _log(progress, text: str) -> None:
     log = getattr(progress, "log", None)
     if callable(log):
         log(text)
+
+
+#: Most searches a serial run keeps side by side (one thread each). On campaigns/paper.yaml all 216 in
+#: one group give 60.6 scenarios per kernel call against 14.3 in groups of about 64 (36.7 s against
+#: 53.9 s, benchmarks/campaign.py): a family's subproblems share their first points.
+SERIAL_GROUP = 512
 
 
 def _solve_here(job: SearchJob, store, on_done) -> Callable[[list], FamilyResult]:
