@@ -9,6 +9,7 @@ from importlib import resources
 
 import numpy as np
 import pytest
+import yaml
 
 from wcopt.cli import main
 
@@ -102,7 +103,7 @@ def test_the_linear_template_has_the_dc_gains_derived_by_hand(tmp_path, capsys):
 
 
 def _end_to_end(tmp_path, capsys, kind):
-    """new -> run -> simulate --witness -> report -> validate, each exit 0."""
+    """new -> run -> simulate --witness -> report -> validate, each exit 0; (thresholds.yaml, validation JSON)."""
     assert run_cli(capsys, "new", "plant", f"--{kind}", "--out", tmp_path)[0] == 0
     out = tmp_path / "out"
     code, text, err = run_cli(capsys, "run", tmp_path / "plant.yaml", "--out", out, "--quiet", "--no-report", "--json")
@@ -120,11 +121,26 @@ def _end_to_end(tmp_path, capsys, kind):
     assert (out / "report.html").stat().st_size > 10_000
     code, text, err = run_cli(capsys, "validate", out, "--epsilon", 0.05, "--beta", 0.01, "--quiet", "--json")
     assert code == 0, err
-    assert json.loads(text)["n_scenarios"] == math.ceil(math.log(1 / 0.01) / math.log(1 / 0.95))
+    validation = json.loads(text)
+    assert validation["n_scenarios"] == math.ceil(math.log(1 / 0.01) / math.log(1 / 0.95))
+    return yaml.safe_load((out / "thresholds.yaml").read_text()), validation
+
+
+def _check_thresholds_hold(thresholds, validation, residuals):
+    """Each residual of the template: J^f < J_th <= J^d, and the fresh-noise draws of validate agree with J_th."""
+    assert list(thresholds["residuals"]) == residuals
+    for name, r in thresholds["residuals"].items():
+        assert r["j_false"] < r["threshold"] <= r["j_detect"], (name, r)
+    assert validation["crossings"] == 0
+    for v in validation["residuals"]:
+        th = thresholds["residuals"][v["residual"]]["threshold"]
+        assert v["n_false"] + v["n_detect"] > 0
+        assert v["max_false"] < th and v["false_alarms"] == 0, v       # no fresh draw fires a must-not-fire residual
+        assert v["missed"] == 0 and (v["n_detect"] == 0 or v["min_detect"] >= th), v
 
 
 def test_the_linear_template_runs_end_to_end(tmp_path, capsys):
-    _end_to_end(tmp_path, capsys, "linear")
+    _check_thresholds_hold(*_end_to_end(tmp_path, capsys, "linear"), ["r1", "r2", "r3"])
 
 
 def _tank_run(mod, overrides, duration_s=8.0):
@@ -165,7 +181,7 @@ def test_the_nonlinear_template_rests_and_its_residuals_follow_the_hand_derivati
 
 @pytest.mark.slow       # compiles the tank's kernel once (40-60 s), then cached
 def test_the_nonlinear_template_runs_end_to_end(tmp_path, capsys):
-    _end_to_end(tmp_path, capsys, "nonlinear")
+    _check_thresholds_hold(*_end_to_end(tmp_path, capsys, "nonlinear"), ["r1", "r2"])
 
 
 def _readme_blocks() -> dict:
