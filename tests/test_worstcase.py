@@ -241,7 +241,10 @@ def test_dask_local_cluster_gives_the_serial_thresholds(uninterrupted, tmp_path)
     _same_thresholds(ts, ts_ref, witnesses=True)
 
 
-def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp_path):
+@pytest.mark.parametrize("victims", ["one busy worker", "every worker"])
+def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp_path, victims):
+    """A killed worker's families run again elsewhere; with every worker killed at once, what
+    the tasks need (the search job) is recomputed, not lost with the workers that held it."""
     distributed = pytest.importorskip("distributed")
     ts_ref, _ = uninterrupted
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
@@ -253,9 +256,11 @@ def test_dask_worker_killed_mid_run_loses_and_repeats_nothing(uninterrupted, tmp
             return
         busy = [w for w, tasks in client.processing().items() if tasks]
         if busy:
-            pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
-            os.kill(pid, signal.SIGKILL)
-            killed.append(pid)
+            chosen = busy[:1] if victims == "one busy worker" else list(client.processing())
+            pids = client.run(os.getpid, workers=chosen)
+            for pid in pids.values():
+                os.kill(pid, signal.SIGKILL)
+            killed.extend(pids.values())
 
     try:
         # kill as soon as the first family has come back and another is still running

@@ -90,6 +90,11 @@ def _in_worker(fn: Callable, item):
         return fn(item)
 
 
+def _held(obj):
+    """``obj`` itself: a dask task whose result a lost worker's successor can recompute."""
+    return obj
+
+
 def _failures(backend: str, results):
     """Yield from ``results``; a failure that is not wcopt's own becomes one SimulationError line."""
     try:
@@ -553,7 +558,10 @@ class DaskRunner:
         """``fn(item)`` for every item as dask tasks; results in item order, or as they come.
 
         ``fn`` (with what it is bound to: the campaign, the model's files) is
-        scattered to every worker once; each task carries only its item.
+        sent once, as the result of a task of its own, and each task carries
+        only its item. Scattered data would be lost with the worker that holds
+        it (the tasks that need it are then cancelled); a task's result is
+        recomputed by the scheduler from the task it came from.
         """
         from dask.distributed import as_completed
         items = list(items)
@@ -562,7 +570,7 @@ class DaskRunner:
         except (TimeoutError, OSError):
             raise SchedulerError(f"dask scheduler {self.client.scheduler.address}: no worker joined within 60 s") from None
         self.workers = len(self.client.scheduler_info().get("workers", {}))
-        fn_f = self.client.scatter(fn, broadcast=True)
+        fn_f = self.client.submit(_held, fn, pure=False)
         # a task whose worker dies is rescheduled by the scheduler (its allowed-failures setting);
         # a task that raises is not retried: the error is deterministic, and reported once
         futures = self.client.map(_in_worker, [fn_f] * len(items), items, pure=False)
