@@ -21,7 +21,7 @@ DATA = Path(__file__).resolve().parent / "data"
 @pytest.mark.parametrize("n, full, small, blocks, padding", [
     (130, 2, 2, 1, 6),        # 130 = 2 x 64 + 2; the 2 padded to one 8-lane block
     (64, 1, 0, 0, 0),         # exactly one full block, nothing for the narrow kernel
-    (63, 0, 63, 8, 1),        # 63 = 7 x 8 + 7: eight 8-lane blocks, one padding lane
+    (32, 0, 32, 4, 0),        # a rest of 32 (under PAD_FROM): four 8-lane blocks
     (1, 0, 1, 1, 7),          # one point: one 8-lane block, seven lanes of padding
     (200, 3, 8, 1, 0),        # 200 = 3 x 64 + 8
 ])
@@ -30,7 +30,17 @@ def test_a_batch_is_counted_as_full_blocks_and_padded_8_lane_blocks(n, full, sma
     assert (c.calls, c.scenarios, c.full_blocks, c.small_scenarios, c.small_blocks, c.padding_lanes) == \
         (1, n, full, small, blocks, padding)
     assert c.full_block_share == pytest.approx(64 * full / n)
-    assert c.full_blocks * 64 + c.small_scenarios == n
+    assert c.full_blocks * 64 + c.small_scenarios == n and c.partial_blocks == 0
+
+
+@pytest.mark.parametrize("n, full, rest", [(63, 0, 63), (33, 0, 33), (100, 1, 36), (191, 2, 63)])
+def test_a_rest_of_pad_from_or_more_is_one_padded_wide_block(n, full, rest):
+    from wcopt.kernel.occupancy import PAD_FROM, lane_split
+    assert rest >= PAD_FROM
+    c = lane_calls(n, 64, 8)
+    assert (c.full_blocks, c.partial_blocks, c.partial_scenarios, c.small_scenarios) == (full, 1, rest, 0)
+    assert lane_split(n, 64, 8) == n and f"{rest} in 1 padded block" in c.text()
+    assert lane_split(n - rest + PAD_FROM - 1, 64, 8) == full * 64    # one fewer: the narrow kernel
 
 
 def test_counts_add_subtract_and_round_trip():
@@ -94,6 +104,23 @@ def test_the_lane_kernel_counts_the_blocks_it_runs(toy, monkeypatch):
         == (2, 131, 2, 3, 2, 13)
     assert got.lanes == 64 and got.small_lanes == 8
     assert process_calls() - process == got          # the process's count too
+
+
+def test_a_padded_wide_block_gives_the_narrow_kernels_bits(toy, monkeypatch):
+    """A rest run as one padded 64-lane block (PAD_FROM) or on the 8-lane kernel: the same bits."""
+    import dataclasses
+    import wcopt.kernel.occupancy as occupancy
+    m, sim = toy
+    seen = _spy(sim, monkeypatch)
+    rng = np.random.default_rng(3)
+    P = m.parameters([{"k": rng.uniform(2, 20), "w": rng.uniform(0.5, 6)} for _ in range(100)])
+    window = np.tile([0.1, 0.4], (100, 1))
+    padded = sim.run(P, np.arange(100) + 3, 0.5, window_s=window)
+    monkeypatch.setattr(occupancy, "PAD_FROM", 65)                  # never pad
+    narrow = sim.run(P, np.arange(100) + 3, 0.5, window_s=window)
+    assert seen == [("_kernel", 100), ("_kernel", 64), ("_small", 36)]
+    for f in dataclasses.fields(padded):
+        assert np.array_equal(getattr(padded, f.name), getattr(narrow, f.name), equal_nan=True), f.name
 
 
 def test_counting_leaves_the_results_bit_for_bit(toy):

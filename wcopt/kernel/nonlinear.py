@@ -56,7 +56,7 @@ import numpy as np
 
 from wcopt.kernel.evaluation import (EVALUATION_PARAMETERS, KernelFunctions, check_weights, kernel_functions,
                                     structure_problems)
-from wcopt.kernel.occupancy import KernelCalls, lane_calls, note_calls
+from wcopt.kernel.occupancy import KernelCalls, lane_calls, lane_split, note_calls
 from wcopt.kernel.codegen import SOURCE_HEADER, compile_function, generate_source, import_source
 from wcopt.errors import ModelError, SimulationError, SpecError
 from wcopt.model.base import Model, positional
@@ -573,11 +573,11 @@ class BatchSimulator:
         note_calls(calls)
 
     def _blocks(self, n: int):
-        """(kernel, rows) covering a batch of n: whole wide blocks, then the rest on the narrow kernel."""
+        """(kernel, rows) covering a batch of n: wide blocks (:func:`lane_split`), then the rest on the narrow kernel."""
         from wcopt.kernel.lanes import LANES
         if self._small is None:
             return [(self._kernel, slice(0, n))]
-        wide = (n // LANES) * LANES
+        wide = lane_split(n, LANES, SMALL_LANES)
         return [(k, r) for k, r in ((self._kernel, slice(0, wide)), (self._small, slice(wide, n)))
                 if r.stop > r.start]
 

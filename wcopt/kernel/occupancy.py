@@ -19,7 +19,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
-__all__ = ["KernelCalls", "KernelOccupancy", "lane_calls", "calls_of", "note_calls", "process_calls"]
+__all__ = ["KernelCalls", "KernelOccupancy", "PAD_FROM", "lane_split", "lane_calls", "calls_of", "note_calls",
+           "process_calls"]
+
+#: A batch's rest (after its full blocks) of at least this many scenarios runs as one padded block
+#: of the wide kernel rather than on the narrow one: one 64-lane block costs about as much as 5
+#: blocks of 8 (two of them side by side on two threads), so a rest of 33 or more is cheaper padded
+#: (``python benchmarks/padding.py`` measures both ways). Either kernel gives the same
+#: bits for a scenario, so this changes the time, never a result.
+PAD_FROM = 33
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,6 +53,11 @@ class KernelCalls:
     padding_lanes : int
         Lanes of those blocks that held padding (copies of the batch's last
         scenario), ``small_blocks * small_lanes - small_scenarios`` [-].
+    partial_blocks : int
+        Wide blocks run partly filled: a batch's rest of :data:`PAD_FROM`
+        scenarios or more, padded to ``lanes`` [-].
+    partial_scenarios : int
+        Scenarios of those blocks [-].
     lanes : int
         Lanes of a full block (64); 0: no lane kernel (the scalar and numpy
         engines, linear models), every scenario counts outside full blocks.
@@ -58,6 +71,8 @@ class KernelCalls:
     small_scenarios: int = 0
     small_blocks: int = 0
     padding_lanes: int = 0
+    partial_blocks: int = 0
+    partial_scenarios: int = 0
     lanes: int = 0
     small_lanes: int = 0
 
@@ -96,6 +111,8 @@ class KernelCalls:
             return head + " (no lane kernel)"
         head += (f", {100 * self.full_block_share:.1f} % in full {self.lanes}-lane blocks "
                  f"({_n(self.full_blocks, 'block')})")
+        if self.partial_blocks:
+            head += f", {self.partial_scenarios} in {_n(self.partial_blocks, 'padded block')}"
         if self.small_lanes:
             head += (f", {self.small_scenarios} on the {self.small_lanes}-lane kernel "
                      f"({_n(self.small_blocks, 'block')}, {_n(self.padding_lanes, 'padding lane')})")
@@ -118,11 +135,29 @@ def _n(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
+def lane_split(n: int, lanes: int, small_lanes: int) -> int:
+    """The rows of a batch of ``n`` that run on the wide kernel (the rest runs on the narrow one).
+
+    Whole blocks of ``lanes``; the rest too, padded, when it is at least
+    :data:`PAD_FROM` scenarios or there is no narrow kernel
+    (``small_lanes = 0``).
+
+    Examples
+    --------
+    >>> lane_split(130, 64, 8), lane_split(100, 64, 8), lane_split(20, 64, 0)
+    (128, 100, 20)
+    """
+    full = (int(n) // int(lanes)) * int(lanes)
+    rest = int(n) - full
+    return int(n) if not small_lanes or rest >= PAD_FROM else full
+
+
 def lane_calls(n: int, lanes: int, small_lanes: int) -> KernelCalls:
     """The counts of one call of ``n`` scenarios on the lane kernels.
 
-    ``n // lanes`` full blocks on the wide kernel, the rest on the narrow
-    one, padded up to a multiple of ``small_lanes`` (the blocks
+    ``n // lanes`` full blocks on the wide kernel; the rest on the narrow
+    one, padded up to a multiple of ``small_lanes``, or in one padded wide
+    block (:func:`lane_split`: the blocks
     :meth:`wcopt.kernel.nonlinear.BatchSimulator.run` runs).
 
     Parameters
@@ -143,13 +178,18 @@ def lane_calls(n: int, lanes: int, small_lanes: int) -> KernelCalls:
     Examples
     --------
     >>> c = lane_calls(130, 64, 8)
-    >>> c.full_blocks, c.small_scenarios, c.small_blocks, c.padding_lanes
-    (2, 2, 1, 6)
+    >>> c.full_blocks, c.small_scenarios, c.small_blocks, c.padding_lanes, c.partial_blocks
+    (2, 2, 1, 6, 0)
+    >>> c = lane_calls(100, 64, 8)
+    >>> c.full_blocks, c.small_scenarios, c.partial_blocks, c.partial_scenarios
+    (1, 0, 1, 36)
     """
     full, rest = divmod(int(n), int(lanes))
-    width = int(small_lanes) or int(lanes)
-    blocks = -(-rest // width)
-    return KernelCalls(1, int(n), full, rest, blocks, blocks * width - rest, int(lanes), int(small_lanes))
+    if lane_split(n, lanes, small_lanes) == int(n) and rest:
+        return KernelCalls(1, int(n), full, 0, 0, 0, 1, rest, int(lanes), int(small_lanes))
+    blocks = -(-rest // int(small_lanes)) if rest else 0
+    return KernelCalls(1, int(n), full, rest, blocks, blocks * int(small_lanes) - rest, 0, 0, int(lanes),
+                       int(small_lanes))
 
 
 def calls_of(simulator) -> KernelCalls:
