@@ -302,6 +302,32 @@ class Optimizer(_Strict):
         return self
 
 
+class AdaptiveGain(_Strict):
+    """One adapted residual at a given gain: J_th(t) = J_0 + c theta_rho(t) (written by wcopt's choice)."""
+
+    residual: str = Field(min_length=1, description="The residual r_j.")
+    signal: str = Field(min_length=1, description="The measured signal rho (declared by the model).")
+    c: float = Field(ge=0.0, le=1e12, description="Gain c >= 0 [residual unit / signal unit].")
+
+
+class Adaptive(_Strict):
+    """Adaptive thresholds J_th,j(t) = J_0,j + c_j theta_rho(t) where no constant threshold exists (issue 22).
+
+    After the constant campaign, wcopt tries each signal on each residual
+    named (default: those without a constant threshold): it chooses the
+    gain c >= 0 with the largest margin J^d(c) - J^f(c) over ``points``
+    gains, on every point the constant search evaluated, then searches the
+    worst cases of theta_j - c theta_rho at that gain as it searches any bound.
+    """
+
+    signals: tuple[str, ...] = Field(min_length=1, description="Measured signals to try (the model's `measured`).")
+    residuals: tuple[str, ...] = Field((), description="Residuals to adapt; empty: those with no constant threshold.")
+    points: int = Field(13, ge=3, le=65, description="Gains tried per residual and signal, 0 to twice the gain "
+                        "that cancels the constant J^f witness [-].")
+    gains: tuple[AdaptiveGain, ...] = Field((), description="The gains to bound (written by wcopt for the "
+                                            "adapted run; empty: choose them).")
+
+
 class Campaign(_Strict):
     """A worst-case threshold campaign on any model (schema version 2).
 
@@ -327,6 +353,7 @@ class Campaign(_Strict):
     detection_window: DetectionWindow = Field(default_factory=DetectionWindow, description="Detection window.")
     threshold_policy: ThresholdPolicy = Field(default_factory=ThresholdPolicy, description="Threshold placement.")
     optimizer: Optimizer = Field(default_factory=Optimizer, description="Optimizer settings.")
+    adaptive: Optional[Adaptive] = Field(None, description="Adaptive thresholds where no constant one exists.")
 
     @model_validator(mode="after")
     def _check(self):
@@ -446,9 +473,15 @@ def load_campaign(path) -> Campaign:
         raise CampaignError(_format_errors(path, text, exc)) from None
 
 
+#: Campaign fields added after stores existed (issue 22): not hashed while None.
+_LATER_FIELDS = ("adaptive",)
+
+
 def campaign_hash(campaign: Campaign) -> str:
     """SHA-256 of the canonical JSON of a campaign (key order and format free)."""
-    canon = json.dumps(campaign.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    # a field added later is left out while it is unset, so that earlier stores keep their hash
+    unset = {name for name in _LATER_FIELDS if getattr(campaign, name) is None}
+    canon = json.dumps(campaign.model_dump(mode="json", exclude=unset), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()
 
 

@@ -15,7 +15,14 @@ the model's own ``init``, ``sample`` and ``substep``:
 
 The model's parameter vector ``p`` is a prefix of the kernel's: the
 contract's evaluation parameters a model does not declare are appended
-(:data:`EVALUATION_PARAMETERS`). :func:`structure_problems` lists, in
+(:data:`EVALUATION_PARAMETERS`), and so are the gains of adaptive
+thresholds. An :class:`AdaptiveSlot` asks for one more output column:
+``theta_j - c theta_rho``, with ``theta_rho`` the evaluation (eq. 16, the
+same alpha, beta, gamma) of a measured signal ``m_rho`` (one more Narendra
+state per signal used). ``theta_j >= J_0 + c theta_rho`` (an adaptive
+threshold) is then ``theta_j - c theta_rho >= J_0``: a constant threshold on
+that column, so the whole engine (search, confirmation, evidence) serves it
+unchanged. :func:`structure_problems` lists, in
 words, every way the three functions disagree with each other and with the
 model's names (state, hold, noise, residual and measured-signal sizes,
 residuals that depend on no measurement).
@@ -31,12 +38,34 @@ import numpy as np
 from wcopt.errors import SpecError
 from wcopt.model.evaluate import narendra_step
 
-__all__ = ["EVALUATION_PARAMETERS", "KernelFunctions", "kernel_functions", "structure_problems", "check_weights",
-           "sx_form"]
+__all__ = ["EVALUATION_PARAMETERS", "ADAPTIVE_PREFIX", "AdaptiveSlot", "KernelFunctions", "kernel_functions", "structure_problems",
+           "check_weights", "sx_form"]
 
 #: The contract's evaluation parameters (eq. 16): name, default, unit. A model that does not
 #: declare them gets them, appended to its parameters.
 EVALUATION_PARAMETERS = (("alpha", 0.2, "-"), ("beta", 0.2, "1/s"), ("gamma", 0.2, "1/s"))
+
+#: Names of the kernel parameters that hold adaptive-threshold gains (``adapt_c_0``, ...).
+ADAPTIVE_PREFIX = "adapt_c_"
+
+
+@dataclass(frozen=True, slots=True)
+class AdaptiveSlot:
+    """One adapted residual: the column ``theta_j - c theta_rho`` of the kernel's output.
+
+    Attributes
+    ----------
+    residual : int
+        Index ``j`` of the model's residual.
+    signal : int
+        Index ``rho`` of the model's measured signal.
+    param : str
+        The kernel parameter holding the gain ``c`` [residual unit / signal unit].
+    """
+
+    residual: int
+    signal: int
+    param: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,7 +96,7 @@ def sx_form(fn: ca.Function) -> ca.Function:
 
 
 def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Function, param_names,
-                     frame_s: float) -> KernelFunctions:
+                     frame_s: float, adaptive=()) -> KernelFunctions:
     """The model's functions with the evaluation of eq. (16) added.
 
     Parameters
@@ -79,6 +108,9 @@ def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Functio
         Every kernel parameter, ``alpha``, ``beta`` and ``gamma`` among them.
     frame_s : float
         Frame (sample time of the residuals) [s].
+    adaptive : sequence of AdaptiveSlot
+        Adapted residuals, each one more output column after the model's
+        residuals (none: the kernel of constant thresholds, unchanged).
 
     Returns
     -------
@@ -87,24 +119,46 @@ def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Functio
     init, sample, substep = sx_form(init), sx_form(sample), sx_form(substep)
     names = list(param_names)
     nc, nd, ne, nr = sample.size1_in(0), sample.size1_in(1), sample.size1_in(2), sample.size1_out(2)
+    used = sorted({slot.signal for slot in adaptive})        # measured signals with a Narendra state
     p = ca.SX.sym("p", len(names))
     pm = p[:sample.size1_in(3)]
-    xc, xd = ca.SX.sym("xc", nc), ca.SX.sym("xd", nd + nr)
+    xc, xd = ca.SX.sym("xc", nc), ca.SX.sym("xd", nd + nr + len(used))
     e, t = ca.SX.sym("e", ne), ca.SX.sym("t", 1)
     hold = ca.SX.sym("hold", sample.size1_out(1))
     xc0, xd0 = init(pm)
     out = sample(xc, xd[:nd], e, pm, t)
     xd_next, hold_out, r = out[0], out[1], out[2]
     a, b, g = (p[names.index(n)] for n, _, _ in EVALUATION_PARAMETERS)
-    theta, z_next = narendra_step(ca.fabs(r), xd[nd:], a, b, g, float(frame_s), ca)
+    theta, z_next = narendra_step(ca.fabs(r), xd[nd:nd + nr], a, b, g, float(frame_s), ca)
+    if adaptive:
+        r, theta, z_next = _adapted(out[3], r, theta, z_next, xd[nd + nr:], used, adaptive, p, names,
+                                    (a, b, g), float(frame_s))
     xc_next, stall = substep(xc, hold, pm, t)
     dense = ca.densify       # a structural zero is written as 0.0 (the kernels fill every entry)
     return KernelFunctions(
-        init=ca.Function("init", [p], [dense(xc0), dense(ca.vertcat(xd0, ca.SX.zeros(nr)))]),
+        init=ca.Function("init", [p], [dense(xc0), dense(ca.vertcat(xd0, ca.SX.zeros(nr + len(used))))]),
         sample=ca.Function("sample", [xc, xd, e, p, t], [dense(ca.vertcat(xd_next, z_next)), dense(hold_out),
                                                         dense(r), dense(theta)]),
         substep=ca.Function("substep", [xc, hold, p, t], [dense(xc_next), dense(stall)]),
         n_model_states=nd)
+
+
+def _adapted(m, r, theta, z_next, zm, used, adaptive, p, names, weights, frame_s: float):
+    """``(r, theta, z_next)`` with the adapted columns appended.
+
+    Column ``theta_j - c theta_rho`` per slot, with ``theta_rho`` the
+    evaluation of ``m_rho`` (its state ``zm``); its ``r`` entry is
+    ``|r_j| - c |m_rho|``, the signal that column evaluates (eq. 16 is
+    linear in ``|r|``).
+    """
+    m_used = ca.vertcat(*[m[i] for i in used])
+    theta_m, zm_next = narendra_step(ca.fabs(m_used), zm, *weights, frame_s, ca)
+    cols_r, cols_theta = [], []
+    for slot in adaptive:
+        c, k = p[names.index(slot.param)], used.index(slot.signal)
+        cols_r.append(ca.fabs(r[slot.residual]) - c * ca.fabs(m_used[k]))
+        cols_theta.append(theta[slot.residual] - c * theta_m[k])
+    return ca.vertcat(r, *cols_r), ca.vertcat(theta, *cols_theta), ca.vertcat(z_next, zm_next)
 
 
 def _io_problems(init: ca.Function, sample: ca.Function, substep: ca.Function, n_measured: int) -> list[str]:
@@ -150,7 +204,8 @@ def _size_problems(init, sample, substep, param_names, n_noise: int, n_residuals
     problems = [f"{a} has {na} entries but {b} has {nb}" for a, na, b, nb in pairs if na != nb]
     if npar > len(param_names):
         problems.append(f"p of sample has {npar} entries but the model names {len(param_names)} parameters")
-    unused = [n for n in list(param_names)[npar:] if n not in {e[0] for e in EVALUATION_PARAMETERS}]
+    unused = [n for n in list(param_names)[npar:] if n not in {e[0] for e in EVALUATION_PARAMETERS}
+              and not n.startswith(ADAPTIVE_PREFIX)]
     if unused:
         problems.append(f"p of sample has {npar} entries, so the model never sees its parameter(s) "
                         f"{', '.join(map(repr, unused))}")

@@ -110,6 +110,10 @@ class NonlinearModel(Model):
         Largest ``|r_j|`` of that run that counts as zero, per residual, in
         its unit (default: :data:`wcopt.kernel.rest.REST_RELATIVE` of the
         reference threshold).
+    adaptive : tuple of AdaptiveSlot
+        Adapted residuals (``theta_j - c theta_rho``, :mod:`wcopt.kernel.evaluation`):
+        the last ``len(adaptive)`` entries of ``residuals``. Set by
+        :func:`wcopt.adaptive.model.adapted`, never by a model file.
 
     Raises
     ------
@@ -129,6 +133,7 @@ class NonlinearModel(Model):
     measured_units: tuple = ()
     rest_note: str = ""
     rest_tolerance: tuple | None = None
+    adaptive: tuple = ()
 
     def __post_init__(self):
         names, defaults, units = list(self.param_names), dict(self.param_defaults), dict(self.param_units)
@@ -140,8 +145,9 @@ class NonlinearModel(Model):
         object.__setattr__(self, "param_names", tuple(names))
         object.__setattr__(self, "param_defaults", defaults)
         object.__setattr__(self, "param_units", units)
+        base = self.residuals[:len(self.residuals) - len(self.adaptive)]      # the model's own residuals
         problems = structure_problems(self.init, self.sample, self.substep, names, self.noise_names,
-                                      self.residuals, self.measured)
+                                      base, self.measured)
         if len(self.measured_units) != len(self.measured):
             problems.append(f"{len(self.measured_units)} measured_units for {len(self.measured)} measured signals")
         if problems:
@@ -152,7 +158,8 @@ class NonlinearModel(Model):
         """The functions the kernels run: the model's, with wcopt's evaluation (eq. 16) added."""
         fns = self.__dict__.get("_kernel_functions")
         if fns is None:
-            fns = kernel_functions(self.init, self.sample, self.substep, self.param_names, self.frame_s)
+            fns = kernel_functions(self.init, self.sample, self.substep, self.param_names, self.frame_s,
+                                   self.adaptive)
             self.__dict__["_kernel_functions"] = fns
         return fns
 
