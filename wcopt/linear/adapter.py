@@ -29,6 +29,7 @@ batch it runs in.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -41,7 +42,10 @@ from wcopt.errors import ModelError, SpecError
 from wcopt.model.evaluate import narendra
 from wcopt.linear.model import LinearModel
 from wcopt.linear.signals import FAULT_KINDS
+from wcopt.linear import simulate as _simulate
+from wcopt.linear.signals import command_signal, fault_signal
 from wcopt.linear.simulate import Command, Fault, Scenario, Simulator, time_grid
+from wcopt.model.evaluate import narendra_weights
 
 __all__ = ["LinearAdapter", "LinearBatchSimulator", "summarize", "COMMAND_CODES", "FAULT_CODES"]
 
@@ -311,6 +315,14 @@ class LinearBatchSimulator:
         self._lanes = len(plant.input_names) + sys.C.shape[0] + 2 * len(model.residuals)
         self._col = {n: i for i, n in enumerate(model.param_names)}
         self.kernel_calls = KernelCalls()
+        self.fused = self.engine == "numba" and os.environ.get("WCOPT_LINEAR_FUSED", "1") != "0"
+        self._fused = FusedRunner(model, self._sim, self._col, self._cannot_build)
+
+    @staticmethod
+    def _cannot_build(b: int, values: tuple, exc: Exception) -> SpecError:
+        """The one-line error of scenario ``b`` whose plant the model refuses to build at ``values``."""
+        return SpecError(f"scenario {b}: the plant cannot be built at "
+                         f"{', '.join(f'{k}={v:.6g}' for k, v in values)}: {type(exc).__name__}: {exc}")
 
     def run(self, P: np.ndarray, seeds, duration_s: float, window_s=None, thresholds=None,
             traces: bool = False) -> BatchOutput:
@@ -331,12 +343,15 @@ class LinearBatchSimulator:
                    first_k=np.zeros((N, nr), dtype=np.int64), diverged=np.zeros(N, dtype=np.bool_))
         shape = (N, nr, t.size) if traces else (0, 0, 0)
         tr_r, tr_th = np.zeros(shape), np.zeros(shape)
-        for idx in self._chunks(P, t.size):
-            r, theta = self._evaluate(P, idx, seeds, t)
-            for k, v in summarize(theta, k0[idx], k1[idx], thr[idx]).items():
-                out[k][idx] = v
-            if traces:
-                tr_r[idx], tr_th[idx] = r, theta
+        if traces or not self.fused:
+            for idx in self._chunks(P, t.size):
+                r, theta = self._evaluate(P, idx, seeds, t)
+                for k, v in summarize(theta, k0[idx], k1[idx], thr[idx]).items():
+                    out[k][idx] = v
+                if traces:
+                    tr_r[idx], tr_th[idx] = r, theta
+        else:
+            self._fused.run(P, seeds, t, k0, k1, thr, out)
         self.kernel_calls = self.kernel_calls + KernelCalls(1, N)
         note_calls(KernelCalls(1, N))
         return BatchOutput.from_frames(out["sup"], out["sup_k"], out["wmin"], out["wmin_k"], out["wend"],
@@ -363,8 +378,7 @@ class LinearBatchSimulator:
         try:
             self._sim.system((), values)
         except Exception as exc:   # a model's own refusal of these values, named by scenario
-            raise SpecError(f"scenario {int(idx[0])}: the plant cannot be built at "
-                            f"{', '.join(f'{k}={v:.6g}' for k, v in values)}: {type(exc).__name__}: {exc}") from None
+            raise self._cannot_build(int(idx[0]), values, exc) from None
         scenarios = [self._scenario(P[b], int(seeds[b]), values) for b in idx]
         with np.errstate(all="ignore"):     # a diverging scenario is flagged, not warned about
             r = self._sim.outputs(scenarios, t)[:, :len(m.residuals)]
@@ -387,3 +401,131 @@ class LinearBatchSimulator:
     def check(self, output: BatchOutput, describe=lambda b: f"scenario {b}") -> None:
         """Raise :class:`SimulationError` naming the first diverged scenario."""
         check_diverged(output, describe)
+
+
+#: Bytes of noise records :class:`FusedRunner` keeps by seed (confirmation draws each seed at every point).
+_NOISE_CACHE_BYTES = 64e6
+
+
+class FusedRunner:
+    """The summaries of a batch in one compiled pass (:func:`wcopt.linear.simulate._summary_loops`).
+
+    Bit-identical to :meth:`LinearBatchSimulator._evaluate` then
+    :func:`summarize` (the same sums in the same order), without the
+    per-scenario Python: inputs are built per kind for the whole batch, each
+    noise record once per seed, each plant discretization once per
+    parameter values (:meth:`wcopt.linear.simulate.Simulator.system`), and
+    scenarios with different plants share the compiled loop's lanes.
+
+    Parameters
+    ----------
+    model : LinearAdapter
+        The model.
+    sim : Simulator
+        Its simulator (plants and discretizations, cached by values).
+    col : dict of str to int
+        Column of each kernel parameter in ``P``.
+    cannot_build : callable
+        ``cannot_build(b, values, exc) -> SpecError`` for a plant the model refuses.
+    """
+
+    def __init__(self, model: "LinearAdapter", sim: Simulator, col: Mapping[str, int], cannot_build):
+        self.model, self.sim, self.col, self.cannot_build = model, sim, col, cannot_build
+        plant = sim.system()[0]
+        iu, self.i_f, self.i_n = plant.indices("u"), plant.indices("f"), plant.indices("n")
+        self.iu = iu[0] if iu else -1
+        self.fault_cols = np.array([self.i_f[plant.fault_index(f)] for f in model.faults], dtype=np.int64)
+        self.std = np.array([float(model.linear.noise_std.get(n, 0.0)) for n in plant.inputs["n"]])
+        self._noise: dict = {}
+
+    def run(self, P, seeds, t, k0, k1, thr, out: dict) -> None:
+        """Fill ``out`` (the arrays of :func:`summarize`) for every scenario of ``P``."""
+        n_frames, nr = t.size, len(self.model.residuals)
+        size = max(1, int(_CHUNK_BYTES // (8 * 2 * n_frames)))
+        for a in range(0, P.shape[0], size):
+            idx = np.arange(a, min(a + size, P.shape[0]))
+            res = [np.empty((idx.size, nr)), np.zeros((idx.size, nr), dtype=np.int64), np.empty((idx.size, nr)),
+                   np.zeros((idx.size, nr), dtype=np.int64), np.empty((idx.size, nr)),
+                   np.zeros((idx.size, nr), dtype=np.int64), np.zeros(idx.size, dtype=np.bool_)]
+            self._chunk(P[idx], seeds[idx], t, k0[idx], k1[idx], thr[idx], res, a)
+            for k, v in zip(("sup", "sup_k", "wmin", "wmin_k", "wend", "first_k", "diverged"), res):
+                out[k][idx] = v
+
+    def _chunk(self, P, seeds, t, k0, k1, thr, res: list, offset: int) -> None:
+        """One chunk: systems, inputs, noise, then the compiled pass."""
+        M, system = self._systems(P, offset)
+        ti, tj = _simulate._sparse_terms(M)
+        U, F, fcol = self._signals(P, t)
+        noise, nrow, nscale = self._noise_of(P, seeds, t.size)
+        c = self.col
+        weights = np.empty((P.shape[0], 4))
+        for g in np.unique(P[:, c["gamma"]]):
+            decay, gain = narendra_weights(float(g), self.model.frame_s)
+            weights[P[:, c["gamma"]] == g, 2:] = decay, gain
+        weights[:, 0], weights[:, 1] = P[:, c["alpha"]], P[:, c["beta"]]
+        kernel = _simulate._summary_kernel
+        assert kernel is not None      # the fused path runs with numba only (LinearBatchSimulator.fused)
+        kernel(M, ti, tj, system, U, self.iu, F, fcol, noise, nrow, nscale,
+               np.asarray(self.i_n, dtype=np.int64), weights, np.ascontiguousarray(k0, dtype=np.int64),
+               np.ascontiguousarray(k1, dtype=np.int64), np.ascontiguousarray(thr), *res)
+
+    def _systems(self, P, offset: int):
+        """``M[s] = [[C, D], [Ad, Bd]]`` (C, D: residual rows) of each distinct plant, and each scenario's ``s``."""
+        c, names, nr = self.col, self.model.plant_parameters, len(self.model.residuals)
+        keys = np.ascontiguousarray(P[:, [c[n] for n in names]] + 0.0)      # -0.0 and 0.0: one key
+        uniq, first, system = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        mats = []
+        for row, b in zip(uniq, first):
+            values = tuple(sorted((n, float(v)) for n, v in zip(names, row)))
+            try:
+                _, sys, Ad, Bd = self.sim.system((), values)
+            except Exception as exc:   # a model's own refusal of these values, named by scenario
+                raise self.cannot_build(int(b) + offset, values, exc) from None
+            mats.append(np.block([[sys.C[:nr], sys.D[:nr]], [Ad, Bd]]))
+        if len({mt.shape for mt in mats}) != 1:
+            raise ModelError("the plant's number of states changes with its parameters")
+        return np.ascontiguousarray(np.stack(mats)), np.ascontiguousarray(system.reshape(-1), dtype=np.int64)
+
+    def _signals(self, P, t):
+        """Command and fault samples, shape (n, n_frames) each, built per kind, and each fault's input column."""
+        c, N = self.col, P.shape[0]
+        U, F = np.zeros((N, t.size)), np.zeros((N, t.size))
+        code = P[:, c["command_code"]].astype(np.int64)
+        for k in np.unique(code[code > 0]):
+            rows = np.flatnonzero(code == k)
+            U[rows] = command_signal(COMMAND_CODES[k], t, P[rows, c["command_amplitude"]],
+                                     P[rows, c["command_onset_s"]], P[rows, c["command_width_s"]])
+        fcode = P[:, c["fault_code"]].astype(np.int64)
+        ramp = FAULT_CODES.index("ramp")
+        limit = np.where(fcode == ramp, P[:, c["fault_limit"]], 0.0)     # a ramp's cap is a scalar of its call
+        for k, lim in {(int(k), float(v)) for k, v in zip(fcode[fcode > 0], limit[fcode > 0])}:
+            rows = np.flatnonzero((fcode == k) & (limit == lim))
+            F[rows] = fault_signal(FAULT_CODES[k], t, P[rows, c["fault_amplitude"]], P[rows, c["fault_onset_s"]],
+                                   P[rows, c["fault_duration_s"]], P[rows, c["fault_time_constant_s"]],
+                                   lim if k == ramp else FOREVER)
+        fcol = np.where(fcode > 0, self.fault_cols[np.where(fcode > 0, P[:, c["fault_input"]], 0).astype(np.int64)],
+                        -1)
+        return U, F, np.ascontiguousarray(fcol, dtype=np.int64)
+
+    def _noise_of(self, P, seeds, n_frames: int):
+        """Noise records by seed (shape (n_seeds, n_noise, n_frames)), each scenario's row (-1: none) and scale."""
+        scale = P[:, self.col["noise_scale"]]
+        on = (scale != 0) & (len(self.i_n) > 0)
+        uniq, inverse = np.unique(seeds[on], return_inverse=True)
+        noise = np.zeros((max(1, uniq.size), len(self.i_n), n_frames))
+        for i, s in enumerate(uniq):
+            noise[i] = self._record(int(s), n_frames)
+        nrow = np.full(P.shape[0], -1, dtype=np.int64)
+        nrow[on] = inverse.reshape(-1)
+        nscale = scale[:, None] * self.std[None, :]          # the noise input is (scale * std) * N(0, 1)
+        return noise, nrow, np.ascontiguousarray(nscale)
+
+    def _record(self, seed: int, n_frames: int) -> np.ndarray:
+        """``default_rng(seed).standard_normal((n_noise, n_frames))``, as :meth:`Simulator.inputs` draws it."""
+        key = (seed, n_frames)
+        rec = self._noise.get(key)
+        if rec is None:
+            if len(self._noise) * 8 * len(self.i_n) * n_frames > _NOISE_CACHE_BYTES:
+                self._noise.clear()
+            rec = self._noise[key] = np.random.default_rng(seed).standard_normal((len(self.i_n), n_frames))
+        return rec

@@ -236,7 +236,7 @@ class Simulator:
         """Plant, connected system and its discretization at the given scales and values."""
         key = (tuple(scales), tuple(parameters))
         if key not in self._cache:
-            if len(self._cache) > 64:
+            if len(self._cache) > 1024:
                 self._cache.clear()
             plant = self.model.make_plant(**self.parameter_values(scales, parameters))
             y_cols, u_cols = self.bank.check_against(plant)
@@ -415,3 +415,149 @@ def simulate(model: LinearModel, scenario: Scenario, duration_s: float,
     plant = sim.system(tuple(sorted(scenario.scales)), tuple(sorted(scenario.parameters)))[0]
     W = sim.inputs(plant, [scenario], t)[0]
     return Trajectory(t, W[plant.indices("u")], W[plant.indices("f")], y[0], r[0], scenario)
+
+
+#: Scenarios one pass of :func:`_summary_loops` carries side by side (its lanes).
+SUMMARY_LANES = 8
+
+
+def _sparse_terms(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column of every entry of ``M`` (shape (n_systems, rows, cols)) nonzero in some system, by row
+    then column: the order in which :func:`_lsim_loops` adds the terms of each row."""
+    rows, cols = np.nonzero(np.any(M != 0, axis=0))
+    return rows.astype(np.int64), cols.astype(np.int64)
+
+
+def _summary_loops(M, ti, tj, system, U, iu, F, fcol, noise, nrow, nscale, ncol, weights,
+                   k0, k1, thr, sup, sup_k, wmin, wmin_k, wend, first_k, diverged):  # pragma: no cover - numba
+    """Simulation, theta and summaries of a batch, ``SUMMARY_LANES`` scenarios side by side.
+
+    ``M[s]`` is ``[[C, D], [Ad, Bd]]`` of system ``s`` (the residual rows of
+    C and D), ``(ti, tj)`` its terms that are nonzero in some system
+    (:func:`_sparse_terms`). Every lane does the arithmetic of
+    :func:`_lsim_loops`: each row of ``M [x; w]`` summed from 0 over
+    ascending columns; the terms skipped are exact zeros, whose products
+    ``0 * v`` leave a sum unchanged while every ``v`` is finite (a sum
+    starting at +0 is never -0), and a lane stops at the first frame with a
+    non-finite state or input (``sum(0 * v)`` is nan), where every residual
+    of :func:`_lsim_loops` would be non-finite. Then
+    :func:`wcopt.model.evaluate.narendra` (theta ``alpha |r| + beta z``,
+    then ``z <- c |r| + w z``, the recursion of ``lfilter``) and
+    :func:`wcopt.linear.adapter.summarize` (first maximum, first window
+    minimum, window end, first crossing, alive while every theta has been
+    finite). So the results are bit-identical to theirs, and lanes share
+    only the loop, never values.
+    """
+    L = SUMMARY_LANES
+    N, nt = U.shape
+    rows, nv = M.shape[1], M.shape[2]
+    nr = thr.shape[1]
+    n = rows - nr
+    T, nq = ti.shape[0], ncol.shape[0]
+    coef = np.zeros((T, L))
+    v = np.zeros((nv, L))
+    acc = np.zeros((rows, L))
+    z = np.zeros((nr, L))
+    th = np.zeros((nr, L))
+    lt = np.zeros((4, L))            # alpha, beta, decay, gain
+    lk = np.zeros((2, L), dtype=np.int64)
+    lthr = np.zeros((nr, L))
+    s_sup = np.zeros((nr, L))
+    s_supk = np.zeros((nr, L), dtype=np.int64)
+    s_wmin = np.zeros((nr, L))
+    s_wmink = np.zeros((nr, L), dtype=np.int64)
+    s_wend = np.zeros((nr, L))
+    s_first = np.zeros((nr, L), dtype=np.int64)
+    alive = np.zeros(L, dtype=np.bool_)
+    chk = np.zeros(L)
+    for b0 in range(0, N, L):
+        nl = min(L, N - b0)
+        coef[:] = 0.0
+        v[:] = 0.0
+        z[:] = 0.0
+        lt[:] = 0.0
+        lthr[:] = 0.0
+        lk[0, :] = 1
+        lk[1, :] = -1
+        s_sup[:] = -np.inf
+        s_supk[:] = 0
+        s_wmin[:] = np.inf
+        s_wmink[:] = 0
+        s_wend[:] = np.nan
+        s_first[:] = -1
+        for l in range(L):
+            alive[l] = l < nl
+        for l in range(nl):
+            b, s = b0 + l, system[b0 + l]
+            for t in range(T):
+                coef[t, l] = M[s, ti[t], tj[t]]
+            for q in range(4):
+                lt[q, l] = weights[b, q]
+            lk[0, l] = k0[b]
+            lk[1, l] = k1[b]
+            for i in range(nr):
+                lthr[i, l] = thr[b, i]
+        for k in range(nt):
+            for j in range(n, nv):
+                for l in range(L):
+                    v[j, l] = 0.0
+            for l in range(nl):
+                b = b0 + l
+                if iu >= 0:
+                    v[n + iu, l] = U[b, k]
+                if fcol[b] >= 0:
+                    v[n + fcol[b], l] += F[b, k]
+                if nrow[b] >= 0:
+                    for q in range(nq):
+                        v[n + ncol[q], l] = nscale[b, q] * noise[nrow[b], q, k]
+            chk[:] = 0.0
+            for j in range(nv):
+                for l in range(L):
+                    chk[l] += v[j, l] * 0.0
+            acc[:] = 0.0
+            for t in range(T):
+                i, j = ti[t], tj[t]
+                for l in range(L):
+                    acc[i, l] += coef[t, l] * v[j, l]
+            for i in range(n):
+                for l in range(L):
+                    v[i, l] = acc[nr + i, l]
+            for i in range(nr):
+                for l in range(L):
+                    ar = abs(acc[i, l])
+                    th[i, l] = lt[0, l] * ar + lt[1, l] * z[i, l]
+                    z[i, l] = ar * lt[3, l] + z[i, l] * lt[2, l]
+                    chk[l] += th[i, l] * 0.0
+            for l in range(L):
+                alive[l] = alive[l] and chk[l] == 0.0
+            for i in range(nr):
+                for l in range(L):
+                    x = th[i, l]
+                    up = alive[l] and x > s_sup[i, l]
+                    s_sup[i, l] = x if up else s_sup[i, l]
+                    s_supk[i, l] = k if up else s_supk[i, l]
+                    inwin = alive[l] and lk[0, l] <= k and k <= lk[1, l]
+                    up = inwin and x < s_wmin[i, l]
+                    s_wmin[i, l] = x if up else s_wmin[i, l]
+                    s_wmink[i, l] = k if up else s_wmink[i, l]
+                    s_wend[i, l] = x if inwin and k == lk[1, l] else s_wend[i, l]
+                    up = alive[l] and s_first[i, l] < 0 and x >= lthr[i, l]
+                    s_first[i, l] = k if up else s_first[i, l]
+        for l in range(nl):
+            b = b0 + l
+            diverged[b] = not alive[l]
+            for i in range(nr):
+                sup[b, i] = s_sup[i, l]
+                sup_k[b, i] = s_supk[i, l]
+                wmin[b, i] = s_wmin[i, l]
+                wmin_k[b, i] = s_wmink[i, l] if s_wmin[i, l] < np.inf else -1
+                wend[b, i] = s_wend[i, l]
+                first_k[b, i] = s_first[i, l]
+
+
+_summary_kernel: Callable[..., None] | None
+try:
+    import numba as _numba
+    _summary_kernel = _numba.njit(cache=True, fastmath=False)(_summary_loops)
+except ImportError:  # pragma: no cover
+    _summary_kernel = None
