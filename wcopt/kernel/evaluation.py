@@ -152,7 +152,8 @@ def _adapted(m, r, theta, z_next, zm, used, adaptive, p, names, weights, frame_s
     linear in ``|r|``).
     """
     m_used = ca.vertcat(*[m[i] for i in used])
-    theta_m, zm_next = narendra_step(ca.fabs(m_used), zm, *weights, frame_s, ca)
+    a, b, g = weights
+    theta_m, zm_next = narendra_step(ca.fabs(m_used), zm, a, b, g, frame_s, ca)
     cols_r, cols_theta = [], []
     for slot in adaptive:
         c, k = p[names.index(slot.param)], used.index(slot.signal)
