@@ -791,7 +791,8 @@ def _worker_state(job: "SearchJob") -> _State:
                 tmp = target.with_suffix(f".{os.getpid()}.tmp")
                 tmp.write_text(text, encoding="utf-8")
                 os.replace(tmp, target)
-        model = load_model(f"{folder / job.model_file}:{job.model_function}")
+        from wcopt.adaptive.model import adapt_for
+        model = adapt_for(job.campaign, load_model(f"{folder / job.model_file}:{job.model_function}"))
         _STATES.clear()
         _STATES[job.store_hash] = _State(model)
     return _STATES[job.store_hash]

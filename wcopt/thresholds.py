@@ -26,13 +26,15 @@ from wcopt.errors import SpecError
 from wcopt.model.contract import Scenario
 from wcopt.evidence import BoundEvidence, optional_float
 
-__all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "ThresholdSet", "place_threshold",
+__all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "GainCurve", "AdaptiveThreshold", "ThresholdSet", "place_threshold",
            "synthesize_thresholds"]
 
 #: Version of the ``thresholds.yaml`` schema that :meth:`ThresholdSet.to_dict` writes (2: with the
 #: evidence behind each bound; version 1 files, without it, are still read).
 SCHEMA_VERSION = 2
-_READABLE = (1, 2)
+#: The schema of a file with adaptive thresholds (schema 2 and an ``adaptive`` list).
+ADAPTIVE_SCHEMA_VERSION = 3
+_READABLE = (1, 2, 3)
 
 _KIND = "wcopt-thresholds"
 _TABLE_COLUMNS = ("unit", "j_false", "j_detect", "threshold", "margin", "feasible", "note")
@@ -233,6 +235,111 @@ class Provenance(Mapping):
 
 
 @dataclass(frozen=True, slots=True)
+class GainCurve:
+    """Estimated bounds of one residual adapted on one signal, over a grid of gains.
+
+    Attributes
+    ----------
+    residual, signal : str
+        The residual and the measured signal.
+    unit : str
+        The gain's unit (residual unit / signal unit).
+    c_ref : float
+        Gain that cancels the constant J^f witness's peak (nan: theta_rho is 0 there).
+    gains : tuple of float
+        The grid [unit].
+    j_false, j_detect : tuple of float
+        Estimates of J^f(c) and J^d(c) on the evaluated points, per gain
+        [residual unit]: a lower estimate of the sup and an upper one of
+        the inf (the points were searched for the constant bounds).
+    points : int
+        Points the estimates are taken over.
+    chosen : float
+        The gain with the largest estimated margin (nan without a grid).
+    """
+
+    residual: str
+    signal: str
+    unit: str
+    c_ref: float
+    gains: tuple
+    j_false: tuple
+    j_detect: tuple
+    points: int
+    chosen: float
+
+    @property
+    def margins(self) -> tuple:
+        """Estimated J^d(c) - J^f(c) per gain [residual unit]."""
+        return tuple(d - f for f, d in zip(self.j_false, self.j_detect))
+
+    def to_dict(self) -> dict:
+        """JSON-safe form (non-finite values as None)."""
+        def g(v):
+            return float(v) if math.isfinite(v) else None
+        return {"residual": self.residual, "signal": self.signal, "unit": self.unit, "c_ref": g(self.c_ref),
+                "gains": [g(c) for c in self.gains], "j_false": [g(v) for v in self.j_false],
+                "j_detect": [g(v) for v in self.j_detect], "points": self.points, "chosen": g(self.chosen)}
+
+
+@dataclass(frozen=True, slots=True)
+class AdaptiveThreshold:
+    """``J_th,j(t) = J_0 + c theta_rho(t)`` for one residual and one measured signal.
+
+    Attributes
+    ----------
+    residual, signal : str
+        The residual r_j and the measured signal rho.
+    c : float
+        The gain [``c_unit``].
+    c_unit : str
+        Residual unit / signal unit.
+    bounds : ResidualThreshold
+        The bounds of ``theta_j - c theta_rho`` (residual ``"r1~u_mm"``):
+        ``j_false`` = J^f(c), ``j_detect`` = J^d(c), ``threshold`` = J_0,
+        the margin, the witnesses and the evidence of both bounds.
+    curve : GainCurve
+        The estimates the gain was chosen from.
+    """
+
+    residual: str
+    signal: str
+    c: float
+    c_unit: str
+    bounds: ResidualThreshold
+    curve: GainCurve
+
+    @property
+    def feasible(self) -> bool:
+        """J^f(c) < J^d(c): the adaptive threshold separates the scenarios."""
+        return self.bounds.feasible
+
+    def formula(self) -> str:
+        """``"J_th(t) = 0.0449 mm + 0.5 mm/mm * theta_s_mm(t)"``."""
+        return (f"J_th(t) = {self.bounds.threshold:.4g} {self.bounds.unit} + {self.c:.4g} {self.c_unit} * "
+                f"theta_{self.signal}(t)")
+
+    def to_dict(self) -> dict:
+        """JSON/YAML-safe form: residual, signal, c, c_unit, j0, the bounds and the choice."""
+        return {"residual": self.residual, "signal": self.signal, "c": float(self.c), "c_unit": self.c_unit,
+                "j0": self.bounds.to_dict()["threshold"], "feasible": self.feasible,
+                "bounds": self.bounds.to_dict(), "choice": self.curve.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "AdaptiveThreshold":
+        """Inverse of :meth:`to_dict`."""
+        ch = d["choice"]
+
+        def f(v):
+            return math.nan if v is None else float(v)
+        curve = GainCurve(ch["residual"], ch["signal"], ch["unit"], f(ch["c_ref"]), tuple(map(f, ch["gains"])),
+                          tuple(map(f, ch["j_false"])), tuple(map(f, ch["j_detect"])), int(ch["points"]),
+                          f(ch["chosen"]))
+        return cls(d["residual"], d["signal"], float(d["c"]), d["c_unit"],
+                   ResidualThreshold.from_dict(f"{d['residual']}~{d['signal']}", d["bounds"]), curve)
+
+
+@dataclass(frozen=True, slots=True)
 class ThresholdSet:
     """Thresholds of a whole filter bank with their provenance.
 
@@ -246,12 +353,16 @@ class ThresholdSet:
         The designed S-bar used.
     provenance : Provenance
         Campaign, model, versions, settings, evaluations, wall time.
+    adaptive : tuple of AdaptiveThreshold
+        Adaptive thresholds ``J_0 + c theta_rho(t)`` where the campaign
+        asked for them (:mod:`wcopt.adaptive`), per residual and signal.
     """
 
     residuals: tuple
     faults: tuple
     designed: tuple
     provenance: Provenance = field(default_factory=Provenance)
+    adaptive: tuple = ()
 
     @property
     def thresholds(self) -> tuple:
@@ -321,13 +432,14 @@ class ThresholdSet:
         True
         """
         return {
-            "schema_version": SCHEMA_VERSION,
+            "schema_version": ADAPTIVE_SCHEMA_VERSION if self.adaptive else SCHEMA_VERSION,
             "kind": _KIND,
             "wcopt_version": __version__,
             "provenance": Provenance.from_dict(self.provenance).to_dict(),
             "faults": list(self.faults),
             "designed_matrix": [list(r) for r in self.designed],
             "residuals": {r.residual: r.to_dict() for r in self.residuals},
+            **({"adaptive": [a.to_dict() for a in self.adaptive]} if self.adaptive else {}),
         }
 
     @classmethod
@@ -361,8 +473,9 @@ class ThresholdSet:
                             f"(this wcopt reads {', '.join(map(str, _READABLE))})")
         try:
             res = tuple(ResidualThreshold.from_dict(k, v) for k, v in d["residuals"].items())
+            adaptive = tuple(AdaptiveThreshold.from_dict(a) for a in d.get("adaptive") or ())
             return cls(res, tuple(d["faults"]), tuple(tuple(r) for r in d["designed_matrix"]),
-                       Provenance.from_dict(d.get("provenance") or {}))
+                       Provenance.from_dict(d.get("provenance") or {}), adaptive)
         except (KeyError, TypeError, ValueError) as exc:
             raise SpecError(f"{source}: malformed thresholds file: {type(exc).__name__}: {exc}") from None
 

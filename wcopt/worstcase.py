@@ -57,6 +57,7 @@ from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
 from wcopt.kernel.occupancy import KernelCalls, KernelOccupancy, calls_of
 from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
+from wcopt.adaptive.model import adapt_for
 from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, decoded,
                           family_groups, settings, solve_families, stored_lookup)
 from wcopt.spec import Campaign, campaign_hash, locate_error
@@ -178,10 +179,30 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     """
     runner = open_runner(workers, backend, scheduler)   # a bad address fails here, before anything is written
     try:
-        return _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
-                              max_simulations=max_simulations, proof=proof)
+        ts = _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
+                            max_simulations=max_simulations, proof=proof)
+        if campaign.adaptive is not None and not campaign.adaptive.gains:
+            ts = _adaptive(ts, campaign, Path(campaign_path), Path(out_dir), quick, progress,
+                           lambda c: _run_worstcase(c, campaign_path, Path(out_dir) / "adaptive", quick, progress,
+                                                    runner, max_simulations=max_simulations, proof=proof))
+        return ts
     finally:
         runner.close()
+
+
+def _adaptive(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_dir: Path, quick: bool, progress,
+              run_adapted) -> ThresholdSet:
+    """``ts`` with the adaptive thresholds the campaign asks for (:mod:`wcopt.adaptive.synthesis`)."""
+    from wcopt.adaptive.synthesis import synthesize
+    from wcopt.store import EvaluationStore
+    plan = plan_campaign(campaign, campaign_path, quick)
+    with EvaluationStore.open(out_dir / "store.sqlite", None, read_only=True) as st:
+        records = st.evaluations()
+    try:
+        adaptive = synthesize(ts, campaign, plan, records, run_adapted, progress)
+    except SpecError as exc:
+        raise CampaignError(locate_error(campaign_path, str(exc))) from None
+    return dataclasses.replace(ts, adaptive=adaptive)
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -255,7 +276,7 @@ def plan_campaign(campaign: Campaign, campaign_path: Path, quick: bool) -> Campa
     """
     model_path, model_func = parse_model_ref(campaign.model, campaign_path.parent)
     try:
-        model = load_model(f"{model_path}:{model_func}")
+        model = adapt_for(campaign, load_model(f"{model_path}:{model_func}"))
         families, subs, S = expand(campaign, model)
     except SpecError as exc:
         raise CampaignError(locate_error(campaign_path, str(exc))) from None

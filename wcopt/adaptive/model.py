@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from wcopt.errors import SpecError
 from wcopt.kernel.evaluation import ADAPTIVE_PREFIX, AdaptiveSlot
 
-__all__ = ["Adaptation", "adapted", "column_name"]
+__all__ = ["Adaptation", "adapted", "adapt_for", "column_name"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,3 +121,24 @@ def adapted(model, adaptations):
         model, residuals=tuple(model.residuals) + tuple(a.column() for a in adaptations),
         residual_units=tuple(runits), thresholds=tuple(thr), designed=tuple(rows), param_names=tuple(names),
         param_defaults=defaults, param_units=punits, adaptive=tuple(slots))
+
+
+def adapt_for(campaign, model):
+    """The model a campaign runs on: adapted with its ``adaptive.gains`` (else the model as it is).
+
+    Parameters
+    ----------
+    campaign : Campaign
+        A validated campaign.
+    model : Model
+        Its model, as loaded.
+
+    Returns
+    -------
+    Model
+        :func:`adapted` with one column per gain, or ``model``.
+    """
+    adaptive = getattr(campaign, "adaptive", None)
+    if adaptive is None or not adaptive.gains:
+        return model
+    return adapted(model, [Adaptation(g.residual, g.signal, g.c) for g in adaptive.gains])

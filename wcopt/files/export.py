@@ -106,7 +106,7 @@ def read_thresholds(path) -> ThresholdSet:
     from wcopt.files.untrusted import load_yaml
     path = Path(path)
     data, _ = load_yaml(path, "wcopt thresholds file")
-    if isinstance(data, dict) and data.get("kind") == "wcopt-thresholds" and data.get("schema_version") in (1, 2):
+    if isinstance(data, dict) and data.get("kind") == "wcopt-thresholds" and data.get("schema_version") in (1, 2, 3):
         from wcopt.files.schemas import check_thresholds_doc
         check_thresholds_doc(data, str(path))     # types, strict booleans, sizes, no unknown key
     try:

@@ -127,16 +127,44 @@ class ProvenanceDoc(BaseModel):
     model: Optional[IdentityDoc] = None
 
 
-class ThresholdsDoc(_Doc):
-    """A ``thresholds.yaml`` (schema 1 or 2)."""
+class GainCurveDoc(_Doc):
+    """:class:`wcopt.thresholds.GainCurve`: the estimates an adaptive gain was chosen from."""
 
-    schema_version: Literal[1, 2]
+    residual: Name
+    signal: Name
+    unit: Annotated[str, Field(max_length=200)]
+    c_ref: Optional[float]
+    gains: list[Optional[float]] = Field(max_length=1000)
+    j_false: list[Optional[float]] = Field(max_length=1000)
+    j_detect: list[Optional[float]] = Field(max_length=1000)
+    points: StrictInt = Field(ge=0)
+    chosen: Optional[float]
+
+
+class AdaptiveDoc(_Doc):
+    """:class:`wcopt.thresholds.AdaptiveThreshold`: J_th(t) = j0 + c theta_signal(t) (schema 3)."""
+
+    residual: Name
+    signal: Name
+    c: Finite = Field(ge=0)
+    c_unit: Annotated[str, Field(max_length=200)]
+    j0: Optional[float]
+    feasible: StrictBool
+    bounds: ResidualDoc
+    choice: GainCurveDoc
+
+
+class ThresholdsDoc(_Doc):
+    """A ``thresholds.yaml`` (schema 1, 2, or 3: 2 with adaptive thresholds)."""
+
+    schema_version: Literal[1, 2, 3]
     kind: Literal["wcopt-thresholds"]
     wcopt_version: Annotated[str, Field(max_length=100)]
     provenance: ProvenanceDoc = Field(default_factory=ProvenanceDoc)
     faults: list[Name] = Field(max_length=1000)
     designed_matrix: list[list[Literal[-1, 0, 1]]] = Field(max_length=10000)
     residuals: dict[Name, ResidualDoc] = Field(max_length=10000)
+    adaptive: list[AdaptiveDoc] = Field(default_factory=list, max_length=10000)
 
 
 def check_thresholds_doc(data, source: str) -> None:
