@@ -22,7 +22,7 @@ import numpy as np
 
 from wcopt.errors import SimulationError
 from wcopt.scenarios import Side
-from wcopt.search import NewRow, SearchJob, decoded, simulate_draws, worst_of
+from wcopt.search import NewRow, SearchJob, decoded, diverged_text, simulate_draws, worst_of
 
 __all__ = ["Confirmation", "confirmation_seeds", "candidates", "confirm"]
 
@@ -42,11 +42,15 @@ class Confirmation:
         Fresh noise seeds per point (n).
     simulated : int
         Simulations this run (the rest were in the store).
+    diverged : int
+        Of those, simulations that diverged (kept in the store, counted as
+        the campaign's ``on_divergence`` says).
     """
 
     points: int
     realizations: int
     simulated: int
+    diverged: int = 0
 
 
 def confirmation_seeds(noise) -> tuple[int, ...]:
@@ -61,13 +65,14 @@ def confirmation_seeds(noise) -> tuple[int, ...]:
     return tuple(out)
 
 
-def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
+def candidates(records, setup, noise, policy: str = "exclude") -> list[tuple[int, tuple]]:
     """The points to confirm: per residual and side, the ``coverage.candidates`` best (family index, x).
 
     Ranked on every stored row (:func:`wcopt.search.decoded`: values as
     :class:`~wcopt.search.Evaluation`) except the confirmation's own, so a
     resumed confirmation picks the same points. ``setup`` is the
-    :class:`~wcopt.worstcase.CampaignPlan`.
+    :class:`~wcopt.worstcase.CampaignPlan`; a diverged row ranks as the
+    campaign's ``on_divergence`` ``policy`` counts it (:func:`wcopt.search.bound_view`).
     """
     fam_of = {f.id: i for i, f in enumerate(setup.families)}
     skip = set(confirmation_seeds(noise))
@@ -75,7 +80,7 @@ def candidates(records, setup, noise) -> list[tuple[int, tuple]]:
     for r in records:
         if r.family_id in fam_of and r.seed not in skip:
             rows.setdefault((fam_of[r.family_id], tuple(r.x)), []).append(r.values)
-    worst = {k: worst_of(v) for k, v in rows.items()}
+    worst = {k: worst_of(v, policy) for k, v in rows.items()}
     keys = sorted(worst)                        # canonical order: ties resolve the same way every run
     chosen: list = []
     for j in range(len(setup.model.residuals)):
@@ -112,9 +117,16 @@ def confirm(store, setup, job: SearchJob, runner, progress=lambda message: None,
     Returns
     -------
     Confirmation
+
+    Raises
+    ------
+    SimulationError
+        A fresh-noise draw diverged under ``on_divergence: fail`` (its batch
+        is committed first). Under ``exclude`` and ``worst`` it is a row
+        like any other, counted in ``diverged`` and reported with the run's.
     """
-    noise = job.campaign.noise
-    points = candidates(decoded(store.evaluations()), setup, noise)
+    noise, policy = job.campaign.noise, job.campaign.on_divergence
+    points = candidates(decoded(store.evaluations()), setup, noise, policy)
     seeds = confirmation_seeds(noise)
     draws = [(f, list(x), s) for f, x in points for s in seeds
              if store.lookup(setup.families[f].id, list(x), s) is None]
@@ -124,12 +136,15 @@ def confirm(store, setup, job: SearchJob, runner, progress=lambda message: None,
     if draws:
         progress(f"confirming {len(points)} points under {len(seeds)} fresh noise realizations "
                  f"({len(draws)} simulations)")
+    diverged = 0
     for i, res in enumerate(simulate_draws(runner, job, batches)):
         batch = batches[i]
-        if res.diverged.any():
-            f, x, s = batch[int(np.flatnonzero(res.diverged)[0])]
-            raise SimulationError(f"confirmation: simulation diverged in family {setup.families[f].id} at "
-                                  f"{dict(zip([v[0] for v in setup.families[f].variables], x))}, seed {s}")
         store.record_many([NewRow.of(setup.families[f].id, x, res, k, s) for k, (f, x, s) in enumerate(batch)])
-        progress(f"confirmed {min((i + 1) * _BATCH, len(draws))}/{len(draws)}")
-    return Confirmation(len(points), len(seeds), len(draws))
+        if res.diverged.any() and policy == "fail":     # committed first: a rerun resumes
+            f, x, s = batch[int(np.flatnonzero(res.diverged)[0])]
+            raise SimulationError(diverged_text(f"confirmation of family {setup.families[f].id}", setup.families[f],
+                                                x, s))
+        diverged += int(np.count_nonzero(res.diverged))
+        progress(f"confirmed {min((i + 1) * _BATCH, len(draws))}/{len(draws)}"
+                 + (f" ({diverged} diverged: on_divergence {policy})" if diverged else ""))
+    return Confirmation(len(points), len(seeds), len(draws), diverged)

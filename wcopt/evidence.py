@@ -23,10 +23,12 @@ import math
 from dataclasses import dataclass, replace
 from typing import Optional
 
+from wcopt.model.contract import Scenario
 from wcopt.scenarios import Side
 
 __all__ = ["optional_float", "Convergence", "NoiseCoverage", "BoundEvidence", "convergence", "noise_coverage",
-           "with_validation", "BoundValidation"]
+           "with_validation", "BoundValidation", "DIVERGENCE_MEANING", "DivergedFamily", "Divergence", "divergence",
+           "with_exclusions"]
 
 
 def optional_float(x) -> float | None:
@@ -276,3 +278,160 @@ class BoundValidation:
 def with_validation(ev: BoundEvidence | None, figures: BoundValidation) -> BoundEvidence | None:
     """``ev`` with ``wcopt validate``'s figures for it."""
     return None if ev is None else replace(ev, validation=figures)
+
+
+# ------------------------------------------------------------------------ where the envelope diverged
+
+#: What each ``on_divergence`` policy means for the bounds, in words (report, run.log, thresholds.yaml).
+DIVERGENCE_MEANING = {
+    "fail": "a diverged scenario stops the run (on_divergence: fail)",
+    "exclude": ("diverged scenarios are part of neither bound (on_divergence: exclude, the default: the model "
+                "left its valid domain or the aircraft was lost, outside the envelope in which the FDI must "
+                "work); each bound says how many of its scenarios it excludes"),
+    "worst": ("a diverged scenario counts as an unbounded theta (on_divergence: worst): J^f = inf for every "
+              "residual that must not fire on its family, a detection for every residual that must fire"),
+}
+
+#: Replayable scenarios kept per diverged family.
+DIVERGED_WITNESSES = 3
+
+
+@dataclass(frozen=True, slots=True)
+class DivergedFamily:
+    """The diverged scenarios of one family.
+
+    Attributes
+    ----------
+    family : str
+        Family id.
+    diverged : int
+        Its diverged scenarios (point and noise seed) in the store.
+    simulated : int
+        All its scenarios in the store.
+    region : tuple of (str, str, float, float)
+        ``(variable as the campaign names it, unit, min, max)`` over the
+        diverged points, per continuous variable of the family.
+    witnesses : tuple of dict
+        Up to :data:`DIVERGED_WITNESSES` diverged scenarios, ``{"family",
+        "description", "scenario"}`` (the scenario as a witness's: every
+        kernel parameter, the seed, the horizon, the window), in canonical
+        (point, seed) order: each replays to a divergence.
+    """
+
+    family: str
+    diverged: int
+    simulated: int
+    region: tuple
+    witnesses: tuple
+
+    def to_dict(self) -> dict:
+        """YAML-safe form."""
+        return {"family": self.family, "diverged": self.diverged, "simulated": self.simulated,
+                "region": {name: {"unit": unit, "min": lo, "max": hi} for name, unit, lo, hi in self.region},
+                "witnesses": [dict(w) for w in self.witnesses]}
+
+    @classmethod
+    def from_dict(cls, d) -> "DivergedFamily":
+        """Inverse of :meth:`to_dict`."""
+        region = tuple((str(k), str(v["unit"]), float(v["min"]), float(v["max"])) for k, v in d["region"].items())
+        return cls(str(d["family"]), int(d["diverged"]), int(d["simulated"]), region,
+                   tuple(dict(w) for w in d.get("witnesses", ())))
+
+    def words(self) -> str:
+        """``"<family>: 3 of 40 scenarios, p 1.2 .. 2 -"``: one line for the report and run.log."""
+        box = ", ".join(f"{name} {lo:.4g} .. {hi:.4g} {unit}".rstrip() for name, unit, lo, hi in self.region)
+        return f"{self.family}: {self.diverged} of {self.simulated} scenarios" + (f", {box}" if box else "")
+
+
+@dataclass(frozen=True, slots=True)
+class Divergence:
+    """Where a campaign's envelope diverged, and what that means for its bounds.
+
+    Attributes
+    ----------
+    policy : str
+        The campaign's ``on_divergence``: ``fail``, ``exclude`` or ``worst``.
+    meaning : str
+        What the policy means for the bounds (:data:`DIVERGENCE_MEANING`).
+    scenarios : int
+        Diverged scenarios in the store, over every family.
+    families : tuple of DivergedFamily
+        The families with a diverged scenario, in campaign order.
+    """
+
+    policy: str
+    meaning: str
+    scenarios: int
+    families: tuple = ()
+
+    def to_dict(self) -> dict:
+        """YAML-safe form (``provenance.divergence`` of ``thresholds.yaml``)."""
+        return {"policy": self.policy, "meaning": self.meaning, "scenarios": self.scenarios,
+                "families": [f.to_dict() for f in self.families]}
+
+    @classmethod
+    def from_dict(cls, d) -> "Divergence":
+        """Inverse of :meth:`to_dict`."""
+        return cls(str(d["policy"]), str(d["meaning"]), int(d["scenarios"]),
+                   tuple(DivergedFamily.from_dict(f) for f in d.get("families", ())))
+
+    def count(self, family_ids) -> int:
+        """Diverged scenarios of the given families."""
+        ids = set(family_ids)
+        return sum(f.diverged for f in self.families if f.family in ids)
+
+    def words(self) -> str:
+        """One line: how many scenarios diverged, in how many families, and what that means."""
+        if not self.scenarios:
+            return f"no scenario diverged (on_divergence: {self.policy})"
+        return (f"{self.scenarios} scenario(s) diverged in {len(self.families)} famil"
+                f"{'y' if len(self.families) == 1 else 'ies'}: {self.meaning}")
+
+
+def divergence(rows, families, policy: str, duration_s: float) -> Divergence:
+    """The :class:`Divergence` of a campaign's stored rows.
+
+    Parameters
+    ----------
+    rows : sequence of EvaluationRecord
+        Every stored row, values as :class:`wcopt.search.Evaluation`.
+    families : sequence of Family
+        The campaign's families (:func:`wcopt.scenarios.expand`).
+    policy : str
+        Its ``on_divergence``.
+    duration_s : float
+        Its horizon [s] (the witnesses' scenarios).
+
+    Returns
+    -------
+    Divergence
+    """
+    by_family: dict = {}
+    for r in rows:
+        by_family.setdefault(r.family_id, []).append(r)
+    out = []
+    for fam in families:
+        mine = by_family.get(fam.id, [])
+        bad = sorted(((tuple(r.x), r.seed) for r in mine if r.values.diverged))
+        if not bad:
+            continue
+        labels = fam.labels or tuple((name, "") for name, *_ in fam.variables)
+        region = tuple((lab, unit, min(x[i] for x, _ in bad), max(x[i] for x, _ in bad))
+                       for i, (lab, unit) in enumerate(labels))
+        witnesses = []
+        for x, seed in bad[:DIVERGED_WITNESSES]:
+            p = fam.parameters(x)
+            sc = Scenario(tuple(sorted(p.items())), int(seed), float(duration_s), tuple(float(w) for w in fam.window(p)))
+            witnesses.append({"family": fam.id, "description": f"{fam.describe(x)}; noise seed {int(seed)}",
+                              "scenario": sc.to_dict()})
+        out.append(DivergedFamily(fam.id, len(bad), len(mine), region, tuple(witnesses)))
+    return Divergence(policy, DIVERGENCE_MEANING[policy], sum(f.diverged for f in out), tuple(out))
+
+
+def with_exclusions(ev: BoundEvidence | None, excluded: int) -> BoundEvidence | None:
+    """``ev`` whose noise statement says it excludes ``excluded`` diverged scenarios (none: ``ev`` itself)."""
+    if ev is None or not excluded:
+        return ev
+    noise = replace(ev.noise, statement=f"{ev.noise.statement}; excluding {excluded} diverged scenario"
+                                        f"{'s' if excluded != 1 else ''} (on_divergence: exclude)")
+    return replace(ev, noise=noise)

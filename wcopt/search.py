@@ -36,7 +36,7 @@ from wcopt.scenarios import Family, Side, Subproblem
 from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "NewRow", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
-           "worst_of", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "solve_families", "family_groups",
+           "worst_of", "bound_view", "diverged_text", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "solve_families", "family_groups",
            "lock_step", "one_at_a_time",
            "settings",
            "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
@@ -62,6 +62,10 @@ class Evaluation:
         When it is attained [s] (nan if no window).
     stall_count : int
         Substeps during which the actuator stalled (0 for linear models).
+    diverged : bool
+        The simulation diverged (non-finite state): the other fields are
+        what the kernel had when it stopped, not results
+        (:func:`bound_view` says what they count as).
     """
 
     sup: tuple
@@ -69,25 +73,33 @@ class Evaluation:
     window_min: tuple
     window_min_time_s: tuple
     stall_count: int = 0
+    diverged: bool = False
 
     @classmethod
     def of(cls, res, k: int) -> "Evaluation":
         """Scenario ``k`` of a :class:`~wcopt.model.contract.BatchOutput`."""
         return cls(tuple(res.sup[k].tolist()), tuple(res.sup_time_s[k].tolist()),
                    tuple(res.window_min[k].tolist()), tuple(res.window_min_time_s[k].tolist()),
-                   int(res.stall_count[k]))
+                   int(res.stall_count[k]), bool(res.diverged[k]))
 
     def to_dict(self) -> dict:
-        """The store's form: ``{"sup", "sup_t", "wmin", "wmin_t": list of float, "stall": int}``."""
-        return {"sup": list(self.sup), "sup_t": list(self.sup_time_s), "wmin": list(self.window_min),
-                "wmin_t": list(self.window_min_time_s), "stall": self.stall_count}
+        """The store's form: ``{"sup", "sup_t", "wmin", "wmin_t": list of float, "stall": int}``.
+
+        A diverged row also has ``"diverged": 1`` (the others are written as
+        before it existed, bit for bit).
+        """
+        d = {"sup": list(self.sup), "sup_t": list(self.sup_time_s), "wmin": list(self.window_min),
+             "wmin_t": list(self.window_min_time_s), "stall": self.stall_count}
+        if self.diverged:
+            d["diverged"] = 1
+        return d
 
     @classmethod
     def from_dict(cls, d) -> "Evaluation":
         """Inverse of :meth:`to_dict` (a row without ``stall`` has 0); rows are checked before (worstcase)."""
         return cls(tuple(float(v) for v in d["sup"]), tuple(float(v) for v in d["sup_t"]),
                    tuple(float(v) for v in d["wmin"]), tuple(float(v) for v in d["wmin_t"]),
-                   int(d.get("stall", 0)))
+                   int(d.get("stall", 0)), d.get("diverged", 0) == 1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -318,9 +330,29 @@ def run_points(sim, duration_s: float, points, thresholds=None):
     return sim.model.evaluate(scenarios, thresholds, simulator=sim), params
 
 
-def worst_of(rows) -> Worst:
-    """Per residual, the largest sup theta and the smallest window minimum over some :class:`Evaluation` s."""
-    rows = list(rows)
+def bound_view(row: Evaluation, policy: str = "exclude") -> Evaluation:
+    """What a row counts as in the bounds under ``on_divergence`` ``policy`` (a row that did not diverge: itself).
+
+    A diverged row under ``exclude`` (or ``fail``, which never gets that far)
+    is part of neither bound: sup theta = -inf (below every J^f candidate)
+    and window minimum = +inf (above every J^d candidate). Under ``worst``
+    its theta is unbounded: sup theta = +inf (J^f = inf), and the window
+    minimum +inf as well (an unbounded theta is a detection, it does not
+    lower J^d).
+    """
+    if not row.diverged:
+        return row
+    n = len(row.sup)
+    sup = math.inf if policy == "worst" else -math.inf
+    return Evaluation((sup,) * n, (math.nan,) * n, (math.inf,) * n, (math.nan,) * n, row.stall_count, True)
+
+
+def worst_of(rows, policy: str = "exclude") -> Worst:
+    """Per residual, the largest sup theta and the smallest window minimum over some :class:`Evaluation` s.
+
+    Diverged rows count as :func:`bound_view` says under ``policy``.
+    """
+    rows = [bound_view(r, policy) for r in rows]
     return Worst(tuple(np.max([r.sup for r in rows], axis=0).tolist()),
                  tuple(np.min([r.window_min for r in rows], axis=0).tolist()))
 
@@ -338,6 +370,14 @@ def stored_lookup(store):
     return lookup
 
 
+def diverged_text(where: str, fam: Family, x, seed: int) -> str:
+    """``"<where>: simulation diverged at <scenario> (on_divergence: fail ...)"``: the line a failed run ends with."""
+    p = fam.parameters(np.asarray(x, dtype=float))
+    return (f"{where}: simulation diverged at {Scenario(tuple(sorted(p.items())), int(seed), 0.0, ()).describe()} "
+            "(on_divergence: fail; the store keeps what was simulated; `on_divergence: exclude` or `worst` "
+            "carries on and reports where the envelope diverged)")
+
+
 class Evaluator:
     """Simulates points of a family under the search's noise seeds, answering known ones first.
 
@@ -346,14 +386,23 @@ class Evaluator:
     Evaluation | None`` and ``sink(rows)`` connect it to the store: the driver
     commits every batch as it is made; a worker keeps its rows in memory
     and returns them to the driver, which commits them.
+
+    A diverged simulation is a row like any other (its
+    :attr:`Evaluation.diverged` set), committed with the batch; its value
+    is :func:`worst_of`'s under the campaign's ``on_divergence``, and with
+    ``fail`` the batch is committed first, then :class:`SimulationError`
+    names the subproblem and the scenario (a rerun resumes, and stops there
+    again without simulating it).
     """
 
     def __init__(self, sim, campaign: Campaign, families, lookup, sink, seeds):
         self.sim, self.campaign, self.families = sim, campaign, families
         self.lookup, self.sink = lookup, sink
         self.seeds = tuple(seeds)
+        self.policy = getattr(campaign, "on_divergence", "exclude")
         self.n_sim = 0
         self.n_reused = 0
+        self.n_diverged = 0
 
     def __call__(self, sub: Subproblem, X: np.ndarray) -> list[Worst]:
         """The values of the points ``X`` (rows) of one subproblem's family."""
@@ -390,23 +439,31 @@ class Evaluator:
                         self.n_reused += 1
         if todo:
             self._simulate(requests, todo, found)
-        return [[worst_of(found[(self.families[sub.family].id, tuple(float(v) for v in x), seed)]
-                          for seed in self.seeds) for x in X] for sub, X in requests]
+        if self.policy == "fail":
+            self._fail_on_divergence(requests, found)
+        return [[worst_of([found[(self.families[sub.family].id, tuple(float(v) for v in x), seed)]
+                           for seed in self.seeds], self.policy) for x in X] for sub, X in requests]
 
     def _simulate(self, requests, todo, found) -> None:
         t0 = time.perf_counter()
         points = [(self.families[requests[r][0].family], np.array(key[1]), key[2]) for r, key in todo]
-        res, params = run_points(self.sim, self.campaign.duration_s, points)
+        res, _ = run_points(self.sim, self.campaign.duration_s, points)
         wall = (time.perf_counter() - t0) / len(todo)
-        if res.diverged.any():
-            b = int(np.flatnonzero(res.diverged)[0])
-            raise SimulationError(f"subproblem {requests[todo[b][0]][0].id}: simulation diverged at "
-                                  f"{Scenario(tuple(sorted(params[b].items())), todo[b][1][2], 0.0, ()).describe()}")
         rows = [NewRow.of(key[0], np.array(key[1]), res, k, key[2], wall) for k, (_, key) in enumerate(todo)]
         for row, (_, key) in zip(rows, todo):
             found[key] = row.values
-        self.sink(rows)
+        self.sink(rows)           # diverged rows too, before anything is raised: a rerun resumes
         self.n_sim += len(todo)
+        self.n_diverged += int(np.count_nonzero(res.diverged))
+
+    def _fail_on_divergence(self, requests, found) -> None:
+        """``on_divergence: fail``: one SimulationError line naming the first request's diverged scenario."""
+        for sub, X in requests:
+            fam = self.families[sub.family]
+            for x in X:
+                for seed in self.seeds:
+                    if found[(fam.id, tuple(float(v) for v in x), seed)].diverged:
+                        raise SimulationError(diverged_text(f"subproblem {sub.id}", fam, x, seed))
 
 
 def restart_plan(method: str, budget: int, k: int) -> tuple[str, int]:

@@ -302,6 +302,10 @@ class Optimizer(_Strict):
         return self
 
 
+#: The default of ``on_divergence``: a diverged scenario is outside the envelope the thresholds cover.
+ON_DIVERGENCE_DEFAULT: Literal["fail", "exclude", "worst"] = "exclude"
+
+
 class Campaign(_Strict):
     """A worst-case threshold campaign on any model (schema version 2).
 
@@ -327,6 +331,14 @@ class Campaign(_Strict):
     detection_window: DetectionWindow = Field(default_factory=DetectionWindow, description="Detection window.")
     threshold_policy: ThresholdPolicy = Field(default_factory=ThresholdPolicy, description="Threshold placement.")
     optimizer: Optimizer = Field(default_factory=Optimizer, description="Optimizer settings.")
+    on_divergence: Literal["fail", "exclude", "worst"] = Field(ON_DIVERGENCE_DEFAULT, description=(
+        "What a scenario whose simulation diverges (non-finite state: the model left its valid domain, or the "
+        "aircraft was lost) means for the bounds. 'fail': the run stops at the first one (exit 2; what was "
+        "simulated stays in the store). 'exclude' (the default): it is part of neither bound, every bound says "
+        "how many it excludes, and the run reports where the envelope diverged; the thresholds cover the "
+        "envelope in which the FDI must work, and a diverged scenario lies outside it. 'worst': it counts as an "
+        "unbounded theta: J^f = inf (no constant threshold) for every residual that must not fire on its "
+        "family, a detection for every residual that must fire."))
 
     @model_validator(mode="after")
     def _check(self):
@@ -448,7 +460,10 @@ def load_campaign(path) -> Campaign:
 
 def campaign_hash(campaign: Campaign) -> str:
     """SHA-256 of the canonical JSON of a campaign (key order and format free)."""
-    canon = json.dumps(campaign.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    tree = campaign.model_dump(mode="json")
+    if tree.get("on_divergence") == ON_DIVERGENCE_DEFAULT:     # the hash of a campaign written before it existed
+        del tree["on_divergence"]
+    canon = json.dumps(tree, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()
 
 

@@ -56,8 +56,9 @@ from wcopt.budget import ProofEstimate, check_run, proof_estimate, run_estimate
 from wcopt.files.outdir import write_text_atomic
 from wcopt.confirm import Confirmation, confirm
 from wcopt.kernel.occupancy import KernelCalls, KernelOccupancy, calls_of
-from wcopt.evidence import BoundEvidence, NoiseCoverage, convergence, noise_coverage
-from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, decoded,
+from wcopt.evidence import (BoundEvidence, Divergence, NoiseCoverage, convergence, divergence, noise_coverage,
+                            with_exclusions)
+from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, bound_view, decoded,
                           family_groups, settings, solve_families, stored_lookup)
 from wcopt.spec import Campaign, campaign_hash, locate_error
 from wcopt.files.outdir import prepare
@@ -306,13 +307,22 @@ def _row_problem(r, n: int) -> str:
     stall = v.get("stall", 0)
     if isinstance(stall, bool) or not isinstance(stall, int) or stall < 0:
         return "holds a stall count that is not an integer >= 0"
+    if "diverged" in v and (v["diverged"] != 1 or isinstance(v["diverged"], bool)):
+        return "holds a divergence flag that is not 1"
     try:
+        if v.get("diverged") == 1:      # what the kernel had when the state became non-finite: not results
+            return _seed_and_point_problem(r)
         if not all(math.isfinite(a) and a >= 0 for a in v["sup"]) or not all(math.isfinite(a) for a in v["sup_t"]):
             return "holds a sup of theta that is not a finite number >= 0"
         if any(math.isinf(a) for a in v["wmin"] + v["wmin_t"]):
             return "holds an infinite window minimum"
     except OverflowError:
         return "holds an integer too large for a float"
+    return _seed_and_point_problem(r)
+
+
+def _seed_and_point_problem(r) -> str:
+    """What is wrong with a row's seed or point (empty if nothing)."""
     if isinstance(r.seed, bool) or r.seed < 0:
         return f"has a negative noise seed ({r.seed})"
     if not all(math.isfinite(a) for a in r.x):
@@ -337,7 +347,8 @@ def _check_done(done: dict, setup: CampaignPlan, path: Path) -> dict:
     """The store's finished subproblems (``store.done()``) if finite and of their family's shape, else one line."""
     dims = {s.id: len(setup.families[s.family].variables) for s in setup.subs}
     for sid, r in done.items():
-        ok = math.isfinite(r.fun) and all(math.isfinite(a) for a in r.x) and len(r.x) == dims.get(sid, len(r.x))
+        # fun may be +-inf: points that diverged (on_divergence exclude or worst), never nan
+        ok = not math.isnan(r.fun) and all(math.isfinite(a) for a in r.x) and len(r.x) == dims.get(sid, len(r.x))
         if not ok:
             raise StoreError(f"{path}: the result of finished subproblem {sid!r} is malformed: the store was not "
                             "written by this campaign's run")
@@ -483,7 +494,7 @@ def _final_bounds(rows, setup: CampaignPlan, campaign: Campaign) -> tuple[list, 
         for rec in records:
             fam = families[fam_of[rec.family_id]]
             side = Side.of_entry(fam.entry(S, j))
-            row: Evaluation = rec.values
+            row: Evaluation = bound_view(rec.values, campaign.on_divergence)
             if side is Side.FALSE:
                 v = row.sup[j]
                 if best_f is None or v > best_f[0]:
@@ -544,7 +555,9 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
             _write_subproblems(out_dir / "subproblems.json", store, setup)
         rows = decoded(store.evaluations())     # read once: the bounds and their evidence come from the same rows
         wf, wd = _final_bounds(rows, setup, campaign)
-        evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf, proof, progress)
+        div = divergence(rows, setup.families, campaign.on_divergence, campaign.duration_s)
+        _report_divergence(div, progress)
+        evidence = _evidence(store.done(), rows, setup, campaign, cfg, conf, proof, progress, div)
         n_eval = store.count()
     finally:
         store.close()
@@ -556,11 +569,38 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
               "confirmation_realizations": conf.realizations, "workers": runner.workers, "backend": runner.name,
               "kernel": kernel.to_dict(), "proof": _proof_status(setup, quick, proof)}
     provenance = _provenance(campaign, campaign_path, setup, quick, search, time.perf_counter() - t_start)
+    provenance = dataclasses.replace(provenance, extra={**provenance.extra, "divergence": div.to_dict()})
     with _store_kept(out_dir):
         record_provenance(out_dir, provenance)
-    return synthesize_thresholds(setup.model.residuals, setup.model.residual_units, wf, wd, setup.model.faults,
-                                 setup.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor,
-                                 provenance, evidence)
+    ts = synthesize_thresholds(setup.model.residuals, setup.model.residual_units, wf, wd, setup.model.faults,
+                               setup.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor,
+                               provenance, evidence)
+    return _unbounded_notes(ts, setup, div)
+
+
+def _report_divergence(div: Divergence, progress) -> None:
+    """What ``on_divergence`` means, in ``run.log``; where the envelope diverged, on the progress lines."""
+    _log(progress, f"on_divergence: {div.policy}: {div.meaning}")
+    if div.scenarios:
+        progress(div.words())
+        for fam in div.families:
+            progress(f"  diverged: {fam.words()}")
+
+
+def _unbounded_notes(ts: ThresholdSet, setup: CampaignPlan, div: Divergence) -> ThresholdSet:
+    """``on_divergence: worst``: the note of each residual whose J^f is infinite says that a divergence made it so."""
+    if div.policy != "worst" or not div.scenarios:
+        return ts
+    out = []
+    for j, r in enumerate(ts.residuals):
+        fams = [f.id for f in setup.families if f.entry(setup.S, j) == Side.FALSE.entry]
+        n = div.count(fams)
+        if n and math.isinf(r.j_false):
+            r = dataclasses.replace(r, note=f"no constant threshold: {n} scenario(s) that must not fire it diverged, "
+                                            f"and on_divergence: worst counts each as an unbounded theta (J^f = inf; "
+                                            f"see provenance.divergence). {r.note}".strip())
+        out.append(r)
+    return dataclasses.replace(ts, residuals=tuple(out))
 
 
 @contextlib.contextmanager
@@ -574,8 +614,12 @@ def _store_kept(out_dir: Path):
 
 
 def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, conf: Confirmation,
-              proof: bool = True, progress: Callable = lambda m: None) -> list:
-    """(J^f evidence, J^d evidence or None) per residual: convergence, noise coverage, proof."""
+              proof: bool = True, progress: Callable = lambda m: None, div: Divergence | None = None) -> list:
+    """(J^f evidence, J^d evidence or None) per residual: convergence, noise coverage, proof.
+
+    Under ``on_divergence: exclude`` each bound's noise statement says how many diverged scenarios of its
+    families it excludes (``div``).
+    """
     seeds = set(cfg.seeds)
     search_rows = [r for r in rows if r.seed in seeds]
     proofs = _proofs(setup, campaign, cfg, proof, progress)
@@ -587,24 +631,26 @@ def _evidence(done: dict, rows, setup: CampaignPlan, campaign: Campaign, cfg, co
             if not results:
                 pair.append(None)
                 continue
-            value = _search_value(search_rows, setup, j, side)
+            value = _search_value(search_rows, setup, j, side, campaign.on_divergence)
             noise = noise_coverage(campaign.noise, conf.points, value, side) if cfg.confirm else \
                 NoiseCoverage(len(cfg.seeds), None, None, 0, 0, None if math.isnan(value) else value,
                               "no random input (noise scale 0)" if campaign.noise.scale == 0 else
                               "not confirmed with fresh noise (quick run): the bound holds for the search's "
                               "noise realization only")
             proven, statement = proofs.get((j, side), (None, "not proven: no proof method for this model"))
-            pair.append(BoundEvidence(convergence(results, side), noise, proven, statement))
+            excluded = div.count(f.id for f in setup.families if f.entry(setup.S, j) == side.entry) \
+                if div is not None and div.policy == "exclude" else 0
+            pair.append(with_exclusions(BoundEvidence(convergence(results, side), noise, proven, statement), excluded))
         out.append(tuple(pair))
     return out
 
 
-def _search_value(rows, setup: CampaignPlan, j: int, side: Side) -> float:
+def _search_value(rows, setup: CampaignPlan, j: int, side: Side, policy: str = "exclude") -> float:
     """The bound of residual j over the search's own rows (typed, before confirmation)."""
     fam_of = {f.id: f for f in setup.families}
-    vals = [r.values.sup[j] if side == Side.FALSE else r.values.window_min[j] for r in rows
-            if r.family_id in fam_of and fam_of[r.family_id].entry(setup.S, j) == side.entry]
-    vals = [v for v in vals if math.isfinite(v)]
+    vals = [bound_view(r.values, policy).sup[j] if side == Side.FALSE else bound_view(r.values, policy).window_min[j]
+            for r in rows if r.family_id in fam_of and fam_of[r.family_id].entry(setup.S, j) == side.entry]
+    vals = [v for v in vals if math.isfinite(v) or (side == Side.FALSE and v == math.inf)]
     return (max(vals) if side == Side.FALSE else min(vals)) if vals else math.nan
 
 

@@ -16,6 +16,12 @@ N >= ln(1/beta) / ln(1/(1 - epsilon)) (:func:`sample_size`).
 
 Every exceedance of a bound is committed to the run's store with its own
 seed, so a following ``wcopt run`` on the folder takes it into J^f or J^d.
+
+A draw whose simulation diverges follows the campaign's ``on_divergence``:
+``fail`` stops (one line, exit 2), ``exclude`` counts it apart (not a
+crossing; the statement says how many were excluded), ``worst`` counts its
+theta as unbounded (a false alarm of every residual that must not fire, a
+detection of every one that must). Each is committed to the store.
 """
 
 from __future__ import annotations
@@ -133,6 +139,10 @@ class Validation:
         Per residual.
     committed : int
         Exceedances of a bound committed to the store.
+    diverged : int
+        Draws whose simulation diverged (``on_divergence`` says what they count as).
+    diverged_witnesses : tuple of dict
+        The first few of them, ``{"family", "description", "scenario"}`` (replayable).
     """
 
     epsilon: float
@@ -144,6 +154,8 @@ class Validation:
     statement: str
     residuals: tuple
     committed: int
+    diverged: int = 0
+    diverged_witnesses: tuple = ()
 
     def to_dict(self) -> dict:
         """JSON-safe form (what ``validation.json`` holds; infinities as strings via strict JSON)."""
@@ -246,37 +258,55 @@ def _bound(k: int, n: int, beta: float) -> float:
     return float(beta_dist.ppf(1 - beta, k + 1, n - k)) if k < n else 1.0
 
 
-def _batch(res, setup, campaign, draws, th, tallies, store) -> tuple[int, int]:
-    """Tally one simulated batch of draws; (scenarios crossing J_th, rows committed)."""
+def _batch(res, setup, campaign, draws, th, tallies, store, diverged: list) -> tuple[int, int]:
+    """Tally one simulated batch of draws; (scenarios crossing J_th, rows committed).
+
+    A diverged draw is appended to ``diverged`` as a replayable scenario
+    (``fail``: committed, then one SimulationError line).
+    """
     from wcopt.errors import SimulationError
     from wcopt.scenarios import Side
     from wcopt.search import NewRow
     from wcopt.thresholds import Witness
     fams = setup.families
     crossings, rows = 0, []
+    unbounded = campaign.on_divergence == "worst"
     for k, (f, x, seed) in enumerate(draws):
         def scenario(f=f, x=x, seed=seed):   # built only for a new extreme or a divergence
             p = fams[f].parameters(x)
             return Scenario(tuple(sorted(p.items())), seed, campaign.duration_s,
                             tuple(float(t) for t in fams[f].window(p)))
 
-        if res.diverged[k]:
-            raise SimulationError(f"validation: simulation diverged at {scenario().describe()}")
         fam, crossed, exceeds = fams[f], False, False
+        if res.diverged[k]:
+            if store.lookup(fam.id, x, seed) is None:
+                rows.append(NewRow.of(fam.id, x, res, k, seed))
+            if campaign.on_divergence == "fail":
+                store.record_many(rows)
+                raise SimulationError(f"validation: simulation diverged at {scenario().describe()} "
+                                      "(on_divergence: fail)")
+            diverged.append({"family": fam.id, "description": f"{fam.describe(x)}; noise seed {seed}",
+                             "scenario": scenario().to_dict()})
+            if not unbounded:
+                continue
         for j, tally in enumerate(tallies):
             side = Side.of_entry(fam.entry(setup.S, j))
             if side is Side.FALSE:
                 v, t = float(res.sup[k, j]), float(res.sup_time_s[k, j])
+                if res.diverged[k]:     # on_divergence: worst: an unbounded theta fires it
+                    v, t = math.inf, math.nan
                 tally.add_false(v, lambda: Witness(fam.id, scenario(), v, t).to_dict())
                 crossed |= bool(v >= th[j])
                 exceeds |= bool(v > tally.r.j_false)
             elif side is Side.DETECT:
                 v, t = float(res.window_min[k, j]), float(res.window_min_time_s[k, j])
+                if res.diverged[k]:     # on_divergence: worst: an unbounded theta is a detection
+                    v, t = math.inf, math.nan
                 tally.add_detect(v, lambda: Witness(fam.id, scenario(), v, t).to_dict())
                 crossed |= bool(v < th[j])
                 exceeds |= bool(v < tally.r.j_detect)
         crossings += int(crossed)
-        if exceeds and store.lookup(fam.id, x, seed) is None:    # a following `wcopt run` takes it in
+        if exceeds and not res.diverged[k] and store.lookup(fam.id, x, seed) is None:    # a following `wcopt run` takes it in
             rows.append(NewRow.of(fam.id, x, res, k, seed))
     store.record_many(rows)
     return crossings, len(rows)
@@ -347,26 +377,39 @@ def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, pro
     th = np.array([r.threshold for r in ts.residuals], dtype=float)
     tallies = [_Tally(r) for r in ts.residuals]
     crossings = committed = 0
+    diverged: list = []
     try:
         draws = list(_draws(setup.families, n, seed))
         batches = [draws[i:i + _BATCH] for i in range(0, n, _BATCH)]
         for i, res in enumerate(simulate_draws(runner, job, batches, th)):
-            c, k = _batch(res, setup, job.campaign, batches[i], th, tallies, store)
+            c, k = _batch(res, setup, job.campaign, batches[i], th, tallies, store, diverged)
             crossings, committed = crossings + c, committed + k
-            progress(f"validated {min((i + 1) * _BATCH, n)}/{n} scenarios: {crossings} cross J_th")
+            progress(f"validated {min((i + 1) * _BATCH, n)}/{n} scenarios: {crossings} cross J_th"
+                     + (f", {len(diverged)} diverged (on_divergence: {job.campaign.on_divergence})" if diverged else ""))
     finally:
         store.close()
         runner.close()
     p_u = _bound(crossings, n, beta)
     statement = (f"with confidence 1 - {beta:g}, a scenario drawn from this campaign (families in equal shares, "
                  f"variables {_laws(setup.families)}, fresh noise) crosses J_th with probability at most {p_u:.3g}"
-                 + (f" ({crossings} crossings in {n} draws)" if crossings else f" (0 crossings in {n} draws)"))
+                 + (f" ({crossings} crossings in {n} draws)" if crossings else f" (0 crossings in {n} draws)")
+                 + _diverged_words(len(diverged), job.campaign.on_divergence))
     v = Validation(float(epsilon), float(beta), n, seed, crossings, p_u, statement,
-                   tuple(t.result() for t in tallies), committed)
+                   tuple(t.result() for t in tallies), committed, len(diverged), tuple(diverged[:3]))
     tied = {"store_hash": setup.store_hash, **v.to_dict()}     # tied to its run folder (wcopt.runrecord)
     write_text_atomic(out_dir / VALIDATION_FILE, json.dumps(strict_json(tied), indent=1, allow_nan=False))
     _record_in_thresholds(out_dir / "thresholds.yaml", ts, v)
     return v
+
+
+def _diverged_words(n: int, policy: str) -> str:
+    """What the statement says of ``n`` diverged draws under ``on_divergence`` ``policy`` (empty: none)."""
+    if not n:
+        return ""
+    if policy == "worst":
+        return f"; {n} draw{'s' if n != 1 else ''} diverged, counted as unbounded theta (on_divergence: worst)"
+    return (f"; excluding {n} diverged draw{'s' if n != 1 else ''} (on_divergence: exclude: the model left its "
+            "valid domain there), which are not counted among the draws that cross")
 
 
 def _record_in_thresholds(path: Path, ts, v: Validation) -> None:
