@@ -314,8 +314,9 @@ class DivergedFamily:
     witnesses : tuple of dict
         Up to :data:`DIVERGED_WITNESSES` diverged scenarios, ``{"family",
         "description", "scenario"}`` (the scenario as a witness's: every
-        kernel parameter, the seed, the horizon, the window), in canonical
-        (point, seed) order: each replays to a divergence.
+        kernel parameter, the seed, the horizon, the window): the first,
+        middle and last in canonical (point, seed) order; each replays to a
+        divergence.
     """
 
     family: str
@@ -419,7 +420,8 @@ def divergence(rows, families, policy: str, duration_s: float) -> Divergence:
         region = tuple((lab, unit, min(x[i] for x, _ in bad), max(x[i] for x, _ in bad))
                        for i, (lab, unit) in enumerate(labels))
         witnesses = []
-        for x, seed in bad[:DIVERGED_WITNESSES]:
+        picks = sorted({round(i * (len(bad) - 1) / max(1, DIVERGED_WITNESSES - 1)) for i in range(DIVERGED_WITNESSES)})
+        for x, seed in (bad[i] for i in picks):
             p = fam.parameters(x)
             sc = Scenario(tuple(sorted(p.items())), int(seed), float(duration_s), tuple(float(w) for w in fam.window(p)))
             witnesses.append({"family": fam.id, "description": f"{fam.describe(x)}; noise seed {int(seed)}",

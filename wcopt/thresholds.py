@@ -282,6 +282,13 @@ class ThresholdSet:
         raise KeyError(f"no residual {name!r}; residuals are {[r.residual for r in self.residuals]}")
 
     @property
+    def divergence(self):
+        """Where the envelope diverged (:class:`wcopt.evidence.Divergence`; None in files written before)."""
+        from wcopt.evidence import Divergence
+        d = self.provenance.get("divergence") if isinstance(self.provenance, Mapping) else None
+        return None if d is None else Divergence.from_dict(d)
+
+    @property
     def all_feasible(self) -> bool:
         """True when every residual has a threshold."""
         return all(r.feasible for r in self.residuals)

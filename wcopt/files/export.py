@@ -43,7 +43,7 @@ from wcopt.thresholds import SCHEMA_VERSION, ThresholdSet
 warnings.filterwarnings("ignore", message="Glyph .* missing from font")
 
 __all__ = ["write_text_atomic", "write_bytes_atomic", "save_figure", "SCHEMA_VERSION", "json_number", "strict_json",
-           "write_thresholds", "read_thresholds", "format_report", "margins_figure", "plot_margins"]
+           "write_thresholds", "read_thresholds", "format_report", "divergence_lines", "margins_figure", "plot_margins"]
 
 
 def json_number(x):
@@ -134,6 +134,7 @@ def format_report(ts: ThresholdSet) -> str:
         lines.append(f"| {r.residual} | {r.unit} | {_g(r.j_false)} | {_g(r.j_detect)} | {_g(r.threshold)} | "
                      f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
     lines += _evidence_lines(ts)
+    lines += divergence_lines(ts)
     lines += ["", "## Witnesses", ""]
     for r in ts.residuals:
         lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s: "
@@ -177,6 +178,27 @@ def _evidence_lines(ts: ThresholdSet) -> list[str]:
     return out
 
 
+def divergence_lines(ts: ThresholdSet) -> list[str]:
+    """The "Where the envelope diverged" section (Markdown): the policy, and per family count, region, witnesses.
+
+    Empty for a file written before wcopt recorded divergences.
+    """
+    div = ts.divergence
+    if div is None:
+        return []
+    out = ["", "## Where the envelope diverged", "", f"on_divergence: **{div.policy}**: {div.meaning}.", ""]
+    if not div.scenarios:
+        return out + ["No scenario diverged."]
+    out.append(f"{div.scenarios} diverged scenario(s); the region is the box of the diverged points "
+               "(min .. max per variable); each witness replays to a divergence "
+               "(`provenance.divergence` in thresholds.yaml holds their scenarios).")
+    out.append("")
+    for fam in div.families:
+        out.append(f"- {fam.words()}")
+        out += [f"  - witness: {w.get('description', '')}" for w in fam.witnesses]
+    return out
+
+
 def margins_figure(ts: ThresholdSet):
     """Bar chart of J^f, J^d and J_th per residual (log scale).
 
@@ -202,7 +224,7 @@ def margins_figure(ts: ThresholdSet):
     x = np.arange(len(names))
     fig = Figure(figsize=(7, 3.5))
     ax = fig.subplots()
-    jf = [r.j_false for r in ts.residuals]
+    jf = [r.j_false if math.isfinite(r.j_false) else np.nan for r in ts.residuals]    # inf: a divergence (worst)
     jd = [r.j_detect if math.isfinite(r.j_detect) else np.nan for r in ts.residuals]
     ax.bar(x - 0.2, jf, 0.4, label="J^f (sup, must not fire)", color="tab:blue")
     ax.bar(x + 0.2, jd, 0.4, label="J^d (inf, must detect)", color="tab:green")
@@ -210,7 +232,8 @@ def margins_figure(ts: ThresholdSet):
         if math.isfinite(r.threshold):
             ax.hlines(r.threshold, i - 0.45, i + 0.45, colors="tab:red", lw=2, label="J_th" if i == 0 else "")
         if not r.feasible:
-            ax.annotate("infeasible", (i, max(jf[i], 1e-6)), ha="center", va="bottom", color="red")
+            ax.annotate("infeasible", (i, max(jf[i], 1e-6) if math.isfinite(jf[i]) else 1e-6), ha="center",
+                        va="bottom", color="red")
     ax.set_xticks(x, [f"{n}\n[{r.unit}]" for n, r in zip(names, ts.residuals)])
     ax.set_yscale("log")
     ax.set_ylabel("theta")

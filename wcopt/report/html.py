@@ -292,6 +292,21 @@ def _evidence_html(ts: ThresholdSet) -> list[str]:
             "could still reach it.</p>"]
 
 
+def _divergence_html(ts: ThresholdSet) -> list[str]:
+    """Where the envelope diverged (:attr:`ThresholdSet.divergence`): the policy, then per family."""
+    div = ts.divergence
+    if div is None:
+        return []
+    parts = ["<h2>Where the envelope diverged</h2>", f"<p>on_divergence: <b>{_e(div.policy)}</b>: {_e(div.meaning)}.</p>"]
+    if not div.scenarios:
+        return parts + ["<p>No scenario diverged.</p>"]
+    items = "".join(f"<li>{_e(f.words())}<ul>" + "".join(f"<li>witness: {_e(w.get('description', ''))}</li>"
+                                                         for w in f.witnesses) + "</ul></li>" for f in div.families)
+    return parts + [f"<p>{div.scenarios} diverged scenario(s); region: min .. max per variable over the diverged "
+                    "points; the witnesses' scenarios are in <code>provenance.divergence</code>.</p>",
+                    f"<ul>{items}</ul>"]
+
+
 def _store_html(out: Path, notes: list) -> list[str]:
     parts = ["<h2>Evaluation store</h2>"]
     st_path = out / "store.sqlite"
@@ -377,7 +392,7 @@ def write_report_html(out_dir, campaign=None) -> Path:
         model = run_model(out, ts, campaign)
     except SpecError as exc:
         model = exc
-    parts += _summary_html(ts, out) + _evidence_html(ts) + _witness_html(ts, out, notes, model)
+    parts += _summary_html(ts, out) + _evidence_html(ts) + _divergence_html(ts) + _witness_html(ts, out, notes, model)
     parts += _signature_html(ts, subproblems, notes, model)
     parts += _validation_html(out, notes)
     parts += _convergence_html(ts, out, subproblems, sp_error, notes) + _store_html(out, notes)
