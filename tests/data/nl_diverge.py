@@ -4,8 +4,8 @@ State x' = c x^2 with x(0) = 1, c = 1 / ESCAPE_S for p > 1 and 0 otherwise: for 
 stays exactly 1; for p > 1 it is 1 / (1 - t / ESCAPE_S), which escapes to infinity at t = ESCAPE_S
 = 1.2 s, and the kernel's state becomes non-finite. Residuals (unit mm), u the step command:
 r1 = q (x - 1 + u), q u where the state stays (it grows without bound where it escapes), and
-r2 = (q + f) / x - q, the sensor bias f from its onset on where the state stays (it tends to -q
-where the state escapes, below |f| = 3 mm: a diverged run's window minimum is smaller).
+r2 = f / x, the sensor bias f from its onset on where the state stays (it tends to 0 where the
+state escapes: a diverged run's window minimum is smaller).
 """
 
 import casadi as ca
@@ -39,7 +39,7 @@ def build():
     hold = ca.SX.sym("hold", 1)
     f = ca.if_else(t[0] >= P["fault_onset_s"], P["fault_mm"], 0.0)
     r = ca.vertcat(P["q_mm"] * (xc[0] - 1.0 + P["u_mm"]),
-                   (P["q_mm"] + f) / xc[0] - P["q_mm"] + 0.0 * P["noise_scale"] * e[0])
+                   f / xc[0] + 0.0 * P["noise_scale"] * e[0])
     init = ca.Function("init", [p], [ca.vertcat(1.0), ca.SX.zeros(1)])
     sample = ca.Function("sample", [xc, xd, e, p, t], [xd, ca.vertcat(P["u_mm"]), r])
     h = FRAME_S / N_SUB
