@@ -80,7 +80,7 @@ class Evaluation:
         """Scenario ``k`` of a :class:`~wcopt.model.contract.BatchOutput`."""
         return cls(tuple(res.sup[k].tolist()), tuple(res.sup_time_s[k].tolist()),
                    tuple(res.window_min[k].tolist()), tuple(res.window_min_time_s[k].tolist()),
-                   int(res.stall_count[k]), bool(res.diverged[k]))
+                   int(res.stall_count[k]), bool(_diverged(res)[k]))
 
     def to_dict(self) -> dict:
         """The store's form: ``{"sup", "sup_t", "wmin", "wmin_t": list of float, "stall": int}``.
@@ -100,6 +100,12 @@ class Evaluation:
         return cls(tuple(float(v) for v in d["sup"]), tuple(float(v) for v in d["sup_t"]),
                    tuple(float(v) for v in d["wmin"]), tuple(float(v) for v in d["wmin_t"]),
                    int(d.get("stall", 0)), d.get("diverged", 0) == 1)
+
+
+def _diverged(res) -> np.ndarray:
+    """``res.diverged`` of a BatchOutput (all False for a stand-in that has no such field)."""
+    d = getattr(res, "diverged", None)
+    return np.zeros(len(res.sup), dtype=bool) if d is None else d
 
 
 @dataclass(frozen=True, slots=True)
@@ -454,7 +460,7 @@ class Evaluator:
             found[key] = row.values
         self.sink(rows)           # diverged rows too, before anything is raised: a rerun resumes
         self.n_sim += len(todo)
-        self.n_diverged += int(np.count_nonzero(res.diverged))
+        self.n_diverged += int(np.count_nonzero(_diverged(res)))
 
     def _fail_on_divergence(self, requests, found) -> None:
         """``on_divergence: fail``: one SimulationError line naming the first request's diverged scenario."""
