@@ -96,8 +96,8 @@ def test_from_dict_rejects_what_is_not_a_thresholds_tree():
     with pytest.raises(SpecError, match="x.yaml: not a wcopt thresholds file"):
         ThresholdSet.from_dict({"a": 1}, "x.yaml")
     tree = small_threshold_set().to_dict()
-    with pytest.raises(SpecError, match="schema_version 3 is not supported"):
-        ThresholdSet.from_dict({**tree, "schema_version": 3})
+    with pytest.raises(SpecError, match="schema_version 4 is not supported"):     # 3: with adaptive thresholds
+        ThresholdSet.from_dict({**tree, "schema_version": 4})
     del tree["residuals"]["r1"]["unit"]
     with pytest.raises(SpecError, match="malformed thresholds file: KeyError"):
         ThresholdSet.from_dict(tree)

@@ -74,6 +74,9 @@ confirm                    confirmation of bounds with fresh noise realizations
 evidence                   convergence and noise-coverage evidence of a bound
 thresholds                 J^f, J^d, J_th, margins: ThresholdSet
 progress                   progress bar and run.log
+adaptive.model             an adapted model: columns theta_j - c theta_rho after its residuals
+adaptive.choice            the gain of each residual and signal, on the constant search's points
+adaptive.synthesis         adaptive thresholds: choice, then worst-case bounds at the chosen gains
 worstcase                  the campaign: expand, search, store, resume, confirm, synthesize
 **files written**          :mod:`wcopt.files`
 files.export               thresholds.yaml, figures, atomic writes

@@ -7,3 +7,5 @@
 * :mod:`wcopt.adaptive.synthesis`: the worst-case bounds at the chosen gains
   (a campaign on the adapted model) and the :class:`AdaptiveThreshold` s.
 """
+
+__all__: list[str] = []
