@@ -399,6 +399,45 @@ class ThresholdSet:
         d = self.provenance.get("divergence") if isinstance(self.provenance, Mapping) else None
         return None if d is None else Divergence.from_dict(d)
 
+    def verdict(self, residual: str) -> str:
+        """In words: whether a constant or an adaptive threshold exists for a residual, and on which signal.
+
+        Parameters
+        ----------
+        residual : str
+            The residual's name.
+
+        Returns
+        -------
+        str
+            One line: the constant threshold, or the adaptive one that
+            restores feasibility, or why none of the signals tried suffices
+            (with the witness that defeats the best of them).
+        """
+        r = self.residual(residual)
+        tried = [a for a in self.adaptive if a.residual == residual]
+        if r.feasible and not tried:
+            return f"{residual}: constant threshold {r.threshold:.4g} {r.unit} (margin {r.margin:.4g})"
+        head = (f"{residual}: constant threshold {r.threshold:.4g} {r.unit}" if r.feasible
+                else f"{residual}: no constant threshold (J^f {r.j_false:.4g} >= J^d {r.j_detect:.4g} {r.unit})")
+        if not tried:
+            return head + "; no signal tried"
+        best = max(tried, key=lambda a: a.bounds.margin)
+        if best.feasible:
+            return (f"{head}; adaptive on {best.signal} restores it: {best.formula()}, "
+                    f"J^f(c) {best.bounds.j_false:.4g}, J^d(c) {best.bounds.j_detect:.4g}, "
+                    f"margin {best.bounds.margin:.4g} {r.unit}")
+        w = best.bounds.witness_detect or best.bounds.witness_false
+        return (f"{head}; none of {', '.join(a.signal for a in tried)} suffices: the best, {best.signal} at c = "
+                f"{best.c:.4g} {best.c_unit}, leaves margin {best.bounds.margin:.4g} {r.unit} "
+                f"(defeated by {w.description})")
+
+    @property
+    def all_covered(self) -> bool:
+        """True when every residual has a threshold: a constant one, or a feasible adaptive one."""
+        adapted = {a.residual for a in self.adaptive if a.feasible}
+        return all(r.feasible or r.residual in adapted for r in self.residuals)
+
     @property
     def all_feasible(self) -> bool:
         """True when every residual has a threshold."""

@@ -58,7 +58,7 @@ from wcopt.confirm import Confirmation, confirm
 from wcopt.kernel.occupancy import KernelCalls, KernelOccupancy, calls_of
 from wcopt.evidence import (BoundEvidence, Divergence, NoiseCoverage, convergence, divergence, noise_coverage,
                             with_exclusions)
-from wcopt.adaptive.model import adapt_for
+from wcopt.adaptive.model import adapt_for, check_adaptive
 from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, bound_view, decoded,
                           family_groups, settings, solve_families, stored_lookup)
 from wcopt.spec import Campaign, campaign_hash, locate_error
@@ -277,7 +277,9 @@ def plan_campaign(campaign: Campaign, campaign_path: Path, quick: bool) -> Campa
     """
     model_path, model_func = parse_model_ref(campaign.model, campaign_path.parent)
     try:
-        model = adapt_for(campaign, load_model(f"{model_path}:{model_func}"))
+        model = load_model(f"{model_path}:{model_func}")
+        check_adaptive(campaign, model)
+        model = adapt_for(campaign, model)
         families, subs, S = expand(campaign, model)
     except SpecError as exc:
         raise CampaignError(locate_error(campaign_path, str(exc))) from None

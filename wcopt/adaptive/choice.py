@@ -8,7 +8,7 @@ its largest value over a grid of gains is found without local traps.
 
 Here both are *estimated* on every point the constant campaign's search
 simulated (one replay of the store, with one column per gain in the same
-simulation: :func:`wcopt.adaptive.model.adapted`); the chosen gain's bounds
+simulation: :func:`grid_model`); the chosen gain's bounds
 are then searched as any bound (:mod:`wcopt.adaptive.synthesis`). The grid
 runs from 0 to twice ``c_ref``, the gain at which ``c theta_rho`` equals theta_j
 at the constant J^f witness's peak (it cancels that witness).
@@ -24,37 +24,56 @@ from wcopt.thresholds import GainCurve
 from wcopt.model.contract import Scenario
 from wcopt.scenarios import Side
 
-__all__ = ["reference_gain", "gain_curves"]
+__all__ = ["grid_model", "reference_gains", "gain_curves"]
 
 
-def reference_gain(model, witness, signal: str, residual: str) -> float:
-    """``theta_j / theta_rho`` at the time of a J^f witness's peak (nan when theta_rho is 0 there).
+def grid_model(model, pairs, gains):
+    """The model with one column per (pair, gain): ``"r1~u_mm#k"``, in pair order.
+
+    Its kernel does not depend on the gains (they are parameters), so every
+    grid of the same shape runs on one compiled kernel.
+    """
+    return adapted(model, [Adaptation(r, s, float(c), f"{r}~{s}#{k}") for (r, s), cs in zip(pairs, gains)
+                           for k, c in enumerate(cs)])
+
+
+def reference_gains(model, witnesses, pairs, points: int) -> list[float]:
+    """Per (residual, signal): ``theta_j / theta_rho`` at the peak of the residual's J^f witness.
+
+    The gain at which ``c theta_rho`` cancels that witness's theta_j (nan
+    where theta_rho is 0 there: the signal cannot adapt the residual there).
 
     Parameters
     ----------
     model : NonlinearModel
         The campaign's model (not adapted).
-    witness : wcopt.thresholds.Witness
-        The constant J^f witness of ``residual``.
-    signal, residual : str
-        Names.
+    witnesses : mapping of str to Witness
+        The constant J^f witness of each residual.
+    pairs : sequence of (str, str)
+        ``(residual, signal)``.
+    points : int
+        Gains per pair of the grid that follows (the probe runs on its kernel).
 
     Returns
     -------
-    float
-        The gain [residual unit / signal unit].
+    list of float
+        Gains [residual unit / signal unit], in pair order.
     """
-    probe = adapted(model, [Adaptation(residual, signal, 1.0)])
-    sc = witness.scenario
-    out = probe.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True)
-    j = model.residuals.index(residual)
-    k = int(np.argmin(np.abs(out.t - witness.time_s)))
-    theta_j, theta_rho = out.theta[0, j, k], out.theta[0, j, k] - out.theta[0, -1, k]
-    return float(theta_j / theta_rho) if theta_rho > 0 and np.isfinite(theta_j) else math.nan
+    probe = grid_model(model, pairs, [(1.0,) + (0.0,) * (points - 1)] * len(pairs))
+    nr, out = len(model.residuals), []
+    for n, (r, s) in enumerate(pairs):
+        w = witnesses[r]
+        sc = w.scenario
+        res = probe.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True)
+        j, k = model.residuals.index(r), int(np.argmin(np.abs(res.t - w.time_s)))
+        theta_j = res.theta[0, j, k]
+        theta_rho = theta_j - res.theta[0, nr + n * points, k]
+        out.append(float(theta_j / theta_rho) if theta_rho > 0 and np.isfinite(theta_j) else math.nan)
+    return out
 
 
-def gain_curves(model, plan, records, pairs, duration_s: float, points: int) -> list[GainCurve]:
-    """Estimated J^f(c), J^d(c) of every (residual, signal, c_ref) pair on the stored points.
+def gain_curves(model, plan, records, pairs, c_refs, duration_s: float, points: int) -> list[GainCurve]:
+    """Estimated J^f(c), J^d(c) of every (residual, signal) on the stored points, over its grid.
 
     Parameters
     ----------
@@ -64,12 +83,14 @@ def gain_curves(model, plan, records, pairs, duration_s: float, points: int) -> 
         The constant campaign's plan (families, S-bar).
     records : sequence of EvaluationRecord
         The constant search's evaluated points.
-    pairs : sequence of (str, str, float)
-        ``(residual, signal, c_ref)``; a nan ``c_ref`` gets no grid.
+    pairs : sequence of (str, str)
+        ``(residual, signal)``.
+    c_refs : sequence of float
+        :func:`reference_gains`; a nan one gets no grid (its curve is empty).
     duration_s : float
         Horizon [s].
     points : int
-        Gains per pair.
+        Gains per pair, 0 to ``2 c_ref``.
 
     Returns
     -------
@@ -77,37 +98,40 @@ def gain_curves(model, plan, records, pairs, duration_s: float, points: int) -> 
         One per pair, in order.
     """
     from wcopt.search import run_points
-    grid = [(r, s, c_ref, tuple(float(c_ref) * 2.0 * k / (points - 1) for k in range(points)))
-            for r, s, c_ref in pairs if math.isfinite(c_ref)]
-    asks = [Adaptation(r, s, c, f"{r}~{s}#{k}") for r, s, _, cs in grid for k, c in enumerate(cs)]
+    grids = [tuple(float(c) * 2.0 * k / (points - 1) for k in range(points)) if math.isfinite(c) else (0.0,) * points
+             for c in c_refs]
     by_id = {fam.id: fam for fam in plan.families}
     rows = [(by_id[rec.family_id], np.asarray(rec.x, dtype=float), int(rec.seed)) for rec in records
-            if rec.family_id in by_id]
-    sup = np.full((0, len(asks)), -np.inf)
-    wmin = np.full((0, len(asks)), np.inf)
-    sides = np.zeros((0, len(asks)), dtype=int)
-    if asks and rows:
-        sim = adapted(model, asks).simulator()
-        nr = len(model.residuals)
+            if rec.family_id in by_id and not _diverged(rec)]
+    nr, ncol = len(model.residuals), len(pairs) * points
+    sup, wmin = np.full((0, ncol), -np.inf), np.full((0, ncol), np.inf)
+    sides = np.zeros((0, len(pairs)), dtype=int)
+    if rows and pairs:
+        sim = grid_model(model, pairs, grids).simulator()
         parts = [run_points(sim, duration_s, rows[i:i + 4096])[0] for i in range(0, len(rows), 4096)]
-        sup = np.vstack([p.sup[:, nr:] for p in parts])
-        wmin = np.vstack([p.window_min[:, nr:] for p in parts])
-        js = [model.residuals.index(a.residual) for a in asks]
-        sides = np.array([[_side(plan.S, fam, j) for j in js] for fam, _, _ in rows], dtype=int)
-    out, col = [], 0
-    for r, s, c_ref in pairs:
+        ok = np.concatenate([~p.diverged for p in parts])
+        sup = np.vstack([p.sup[:, nr:] for p in parts])[ok]
+        wmin = np.vstack([p.window_min[:, nr:] for p in parts])[ok]
+        js = [model.residuals.index(r) for r, _ in pairs]
+        sides = np.array([[_side(plan.S, fam, j) for j in js] for fam, _, _ in rows], dtype=int)[ok]
+    out = []
+    for n, ((r, s), c_ref, cs) in enumerate(zip(pairs, c_refs, grids)):
         unit = f"{model.residual_units[model.residuals.index(r)]}/{model.measured_units[model.measured.index(s)]}"
         if not math.isfinite(c_ref):
             out.append(GainCurve(r, s, unit, math.nan, (), (), (), len(rows), math.nan))
             continue
-        cs = grid[[g[:2] for g in grid].index((r, s))][3]
-        jf = tuple(float(np.max(sup[sides[:, col + k] == 0, col + k], initial=-np.inf)) for k in range(points))
-        jd = tuple(float(np.min(wmin[sides[:, col + k] == 1, col + k], initial=np.inf)) for k in range(points))
-        col += points
+        cols = range(n * points, (n + 1) * points)
+        jf = tuple(float(np.max(sup[sides[:, n] == 0, c], initial=-np.inf)) for c in cols)
+        jd = tuple(float(np.min(wmin[sides[:, n] == 1, c], initial=np.inf)) for c in cols)
         margin = [d - f for f, d in zip(jf, jd)]
-        best = int(np.argmax(margin))                  # the first (smallest gain) of equal margins
-        out.append(GainCurve(r, s, unit, float(c_ref), cs, jf, jd, len(rows), cs[best]))
+        out.append(GainCurve(r, s, unit, float(c_ref), cs, jf, jd, len(sup), cs[int(np.argmax(margin))]))
     return out
+
+
+def _diverged(rec) -> bool:
+    """A stored row of a diverged simulation (on_divergence): not a point of either bound."""
+    values = rec.values if isinstance(rec.values, dict) else {}
+    return bool(values.get("diverged", 0))
 
 
 def _side(S, fam, j: int) -> int:

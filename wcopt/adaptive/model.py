@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from wcopt.errors import SpecError
 from wcopt.kernel.evaluation import ADAPTIVE_PREFIX, AdaptiveSlot
 
-__all__ = ["Adaptation", "adapted", "adapt_for", "column_name"]
+__all__ = ["Adaptation", "adapted", "adapt_for", "check_adaptive", "column_name"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +121,34 @@ def adapted(model, adaptations):
         model, residuals=tuple(model.residuals) + tuple(a.column() for a in adaptations),
         residual_units=tuple(runits), thresholds=tuple(thr), designed=tuple(rows), param_names=tuple(names),
         param_defaults=defaults, param_units=punits, adaptive=tuple(slots))
+
+
+def check_adaptive(campaign, model) -> None:
+    """Refuse, before anything runs, an ``adaptive`` section that names what the model does not declare.
+
+    Raises
+    ------
+    SpecError
+        ``adaptive.signals.N: ...`` or ``adaptive.residuals.N: ...`` (the
+        campaign's loader adds the file and line).
+    """
+    spec = getattr(campaign, "adaptive", None)
+    if spec is None:
+        return
+    measured = tuple(getattr(model, "measured", ()))
+    for n, s in enumerate(spec.signals):
+        if s not in measured:
+            raise SpecError(f"adaptive.signals.{n}: {s!r} is not a measured signal of model {model.name!r} "
+                            + (f"(it declares {', '.join(measured)})" if measured else
+                               "(it declares none: a nonlinear model's `measured=` names and the 4th output m "
+                               "of sample; linear models have none yet)"))
+    base = model.residuals[:len(model.residuals) - len(getattr(model, "adaptive", ()))]
+    for n, r in enumerate(spec.residuals):
+        if r not in base:
+            raise SpecError(f"adaptive.residuals.{n}: {r!r} is not a residual of model {model.name!r} "
+                            f"(it has {', '.join(base)})")
+    if len(set(spec.signals)) != len(spec.signals):
+        raise SpecError("adaptive.signals: a signal is named twice")
 
 
 def adapt_for(campaign, model):

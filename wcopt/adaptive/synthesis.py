@@ -21,11 +21,11 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from wcopt.adaptive.choice import gain_curves, reference_gain
+from wcopt.adaptive.choice import gain_curves, reference_gains
 from wcopt.adaptive.model import column_name
 from wcopt.thresholds import AdaptiveThreshold
 
-__all__ = ["synthesize", "verdict"]
+__all__ = ["synthesize"]
 
 
 def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lambda m: None) -> tuple:
@@ -57,11 +57,12 @@ def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lamb
         progress("adaptive: every residual has a constant threshold; nothing to adapt")
         return ()
     model = plan.model
-    pairs = [(r, s, reference_gain(model, ts.residual(r).witness_false, s, r)) for r in names
-             for s in spec.signals]
+    pairs = [(r, s) for r in names for s in spec.signals]
+    witnesses = {r: ts.residual(r).witness_false for r in names}
     progress(f"adaptive: choosing the gains of {', '.join(names)} on {', '.join(spec.signals)} "
              f"({spec.points} gains each, on {len(records)} evaluated points)")
-    curves = gain_curves(model, plan, records, pairs, campaign.duration_s, spec.points)
+    c_refs = reference_gains(model, witnesses, pairs, spec.points)
+    curves = gain_curves(model, plan, records, pairs, c_refs, campaign.duration_s, spec.points)
     for c in curves:
         progress(f"adaptive: {c.residual} on {c.signal}: " + (
             f"theta_{c.signal} is 0 where the J^f witness peaks: it cannot adapt {c.residual}"
@@ -80,23 +81,3 @@ def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lamb
         curve = by_pair[(g.residual, g.signal)]
         out.append(AdaptiveThreshold(g.residual, g.signal, g.c, curve.unit, bounds, curve))
     return tuple(out)
-
-
-def verdict(ts, residual: str) -> str:
-    """In words: whether a constant or adaptive threshold exists for a residual, and which signal."""
-    r = ts.residual(residual)
-    tried = [a for a in ts.adaptive if a.residual == residual]
-    if r.feasible and not tried:
-        return f"{residual}: constant threshold {r.threshold:.4g} {r.unit} (margin {r.margin:.4g})"
-    head = (f"{residual}: constant threshold {r.threshold:.4g} {r.unit}" if r.feasible
-            else f"{residual}: no constant threshold (J^f {r.j_false:.4g} >= J^d {r.j_detect:.4g} {r.unit})")
-    if not tried:
-        return head + "; no signal tried"
-    best = max(tried, key=lambda a: a.bounds.margin)
-    if best.feasible:
-        return (f"{head}; adaptive on {best.signal} restores it: {best.formula()}, J^f(c) {best.bounds.j_false:.4g}, "
-                f"J^d(c) {best.bounds.j_detect:.4g}, margin {best.bounds.margin:.4g} {r.unit}")
-    w = best.bounds.witness_detect or best.bounds.witness_false
-    return (f"{head}; none of {', '.join(a.signal for a in tried)} suffices: the best, {best.signal} at c = "
-            f"{best.c:.4g} {best.c_unit}, leaves margin {best.bounds.margin:.4g} {r.unit} "
-            f"(defeated by {w.description})")

@@ -91,6 +91,11 @@ def _cmd_run(args) -> int:
                           for r in ts.residuals},
             "simulated_this_run": ts.provenance["search"]["simulated_this_run"],
             "kernel": ts.provenance["search"]["kernel"],     # this run's kernel calls (wcopt.kernel.occupancy)
+            "all_covered": ts.all_covered,
+            "adaptive": [{k: v for k, v in a.to_dict().items() if k != "bounds"} | {
+                "j_false": a.bounds.to_dict()["j_false"], "j_detect": a.bounds.to_dict()["j_detect"],
+                "margin": a.bounds.to_dict()["margin"]} for a in ts.adaptive],
+            "verdicts": {name: ts.verdict(name) for name in {a.residual: 0 for a in ts.adaptive}},
         }))
     else:
         print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")
@@ -98,8 +103,10 @@ def _cmd_run(args) -> int:
             print(f"{r.residual:8} {r.unit:5} {r.j_false:10.4g} {r.j_detect:10.4g} {r.threshold:10.4g} "
                   f"{r.margin:10.4g}  {'yes' if r.feasible else 'NO: ' + r.note}")
         _print_evidence(ts)
+        for name in {a.residual: 0 for a in ts.adaptive}:      # adapted residuals, once each, in order
+            print(ts.verdict(name))
         print("wrote " + ", ".join(str(p) for p in written))
-    return 1 if (args.strict and not ts.all_feasible) else 0
+    return 1 if (args.strict and not ts.all_covered) else 0
 
 
 # ------------------------------------------------------------------ signatures

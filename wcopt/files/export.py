@@ -121,6 +121,24 @@ def _g(x: float) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4g}"
 
 
+def _adaptive_lines(ts: ThresholdSet) -> list[str]:
+    """The report's section on adaptive thresholds (none: no lines)."""
+    if not ts.adaptive:
+        return []
+    lines = ["", "## Adaptive thresholds", "",
+             "J_th,j(t) = J_0 + c theta_rho(t): theta_rho is the signal's evaluation (eq. 16, the same alpha, beta, "
+             "gamma); J^f(c) and J^d(c) are the worst cases of theta_j - c theta_rho, searched and confirmed as the "
+             "constant bounds; c was chosen on the constant search's points (largest estimated margin).", "",
+             "| residual | signal | c | J_0 | J^f(c) | J^d(c) | margin | feasible |", "|---|---|---|---|---|---|---|---|"]
+    for a in ts.adaptive:
+        b = a.bounds
+        lines.append(f"| {a.residual} | {a.signal} | {a.c:.4g} {a.c_unit} | {_g(b.threshold)} | {_g(b.j_false)} | "
+                     f"{_g(b.j_detect)} | {_g(b.margin)} {b.unit} | {'yes' if a.feasible else 'no'} |")
+    lines.append("")
+    lines += [f"- {ts.verdict(name)}" for name in {a.residual: 0 for a in ts.adaptive}]
+    return lines
+
+
 def format_report(ts: ThresholdSet) -> str:
     """Short human-readable report (Markdown) of a threshold set."""
     p = ts.provenance
@@ -135,6 +153,7 @@ def format_report(ts: ThresholdSet) -> str:
                      f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
     lines += _evidence_lines(ts)
     lines += divergence_lines(ts)
+    lines += _adaptive_lines(ts)
     lines += ["", "## Witnesses", ""]
     for r in ts.residuals:
         lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s: "
