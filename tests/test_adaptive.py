@@ -1,0 +1,198 @@
+"""Adaptive thresholds (issue 22): adapted columns, the choice of the gain, the bounds, the file.
+
+The toy (tests/data/nl_adaptive.py) has r = kappa s + f + noise, kappa in [-0.5, 0.5], s the
+measured servo error of a step command: no constant threshold, and theta_r - 0.5 theta_s <= 0
+without a fault (so J^f(0.5) = 0 exactly: eq. 16 is linear and positive, theta = 0 at t = 0).
+The references here are an independent numpy recursion of the toy and a brute-force grid.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wcopt.adaptive.model import Adaptation, adapted, column_name
+from wcopt.errors import SpecError
+from wcopt.model.evaluate import narendra
+from wcopt.model.loader import load_model
+
+DATA = Path(__file__).resolve().parent / "data"
+TOY = DATA / "nl_adaptive.py"
+CAMPAIGN = DATA / "adaptive.yaml"
+T, AL, BE, GA = 0.01, 0.2, 0.2, 0.2
+
+
+@pytest.fixture(scope="module")
+def toy():
+    return load_model(f"{TOY}:build")
+
+
+def replay(kappa, amp, fault=0.0, onset=1e300, duration=10.0):
+    """r, s, u of the toy by an independent numpy recursion (no noise)."""
+    t = np.arange(int(round(duration / T)) + 1) * T
+    u = np.where(t >= 1.0 - 1e-9, amp, 0.0)
+    xh, w = np.zeros(t.size), math.exp(-8.0 * T)
+    for k in range(t.size - 1):
+        xh[k + 1] = w * xh[k] + (1 - w) * u[k]
+    s = u - xh
+    r = kappa * s + np.where(t >= onset - 1e-9, fault, 0.0)
+    return t, r, s, u
+
+
+def column(kappa, amp, c, fault=0.0, onset=1e300, signal="s"):
+    """theta_r - c theta_signal over time."""
+    t, r, s, u = replay(kappa, amp, fault, onset)
+    rho = s if signal == "s" else u
+    return t, narendra(r, AL, BE, GA, T) - c * narendra(rho, AL, BE, GA, T)
+
+
+# ------------------------------------------------------------------ the adapted model
+
+@pytest.mark.parametrize("engine", ["numpy", pytest.param("lanes", marks=pytest.mark.slow)])
+def test_an_adapted_column_is_theta_minus_c_theta_rho(toy, engine):
+    m = adapted(toy, [Adaptation("r", "s_mm", 0.5), Adaptation("r", "u_mm", 0.1)])
+    assert m.residuals == ("r", "r~s_mm", "r~u_mm") and m.param_units["adapt_c_1"] == "mm/mm"
+    rows = [dict(kappa=0.5, u_mm=5.0, noise_scale=0.0),
+            dict(kappa=-0.3, u_mm=-4.0, fault_mm=0.3, fault_onset_s=5.0, noise_scale=0.0)]
+    out = m.simulator(engine).run(m.parameters(rows), [1, 2], 10.0, traces=True)
+    for b, row in enumerate(rows):
+        args = (row["kappa"], row["u_mm"], row.get("fault_mm", 0.0), row.get("fault_onset_s", 1e300))
+        _, ref_s = column(*args[:2], 0.5, *args[2:])
+        _, ref_u = column(*args[:2], 0.1, *args[2:], signal="u")
+        np.testing.assert_allclose(out.theta[b, 1], ref_s, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(out.theta[b, 2], ref_u, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(out.sup[b, 1:], [ref_s.max(), ref_u.max()], rtol=0, atol=1e-13)
+
+
+def test_without_adaptation_the_kernel_is_the_constant_one(toy):
+    """No adaptive column asked: the same model, the same kernel text (the golden campaign stays bit for bit)."""
+    assert adapted(toy, []) is toy
+    from wcopt.kernel.nonlinear import kernel_identity
+    one = adapted(toy, [Adaptation("r", "s_mm", 0.5)])
+    assert kernel_identity(one, "numpy") != kernel_identity(toy, "numpy")
+    assert toy.kernel_functions.sample.size1_out(3) == 1 and one.kernel_functions.sample.size1_out(3) == 2
+
+
+@pytest.mark.parametrize("asks, words", [
+    ([Adaptation("r", "nope", 0.5)], "'nope' is not a measured signal of model 'adaptive-servo'"),
+    ([Adaptation("q", "s_mm", 0.5)], "'q' is not a residual"),
+    ([Adaptation("r", "s_mm", -1.0)], "must be finite and >= 0"),
+    ([Adaptation("r", "s_mm", math.nan)], "must be finite and >= 0"),
+    ([Adaptation("r", "s_mm", 1.0), Adaptation("r", "s_mm", 2.0)], "names must be new and distinct"),
+])
+def test_bad_adaptations_are_one_line(toy, asks, words):
+    with pytest.raises(SpecError, match=words):
+        adapted(toy, asks)
+
+
+def test_a_model_without_measured_signals_cannot_be_adapted():
+    plain = load_model(f"{DATA / 'nl_mistakes.py'}:build")
+    with pytest.raises(SpecError, match="declares no measured signals"):
+        adapted(plain, [Adaptation("r", "u", 1.0)])
+
+
+def test_the_margin_is_concave_in_the_gain():
+    """J^f(c) is a sup of functions affine in c (convex), J^d(c) an inf (concave): checked on a scenario grid."""
+    cs = np.linspace(0.0, 1.0, 11)
+    free = [column(k, a, 0.0)[1] for k in (-0.5, 0.0, 0.5) for a in (-5.0, 2.0, 5.0)]
+    fault = [column(k, a, 0.0, 0.3, 5.0)[1][600:901] for k in (-0.5, 0.5) for a in (-5.0, 0.0, 5.0)]
+    s_free = [narendra(replay(k, a)[2], AL, BE, GA, T) for k in (-0.5, 0.0, 0.5) for a in (-5.0, 2.0, 5.0)]
+    s_fault = [narendra(replay(k, a, 0.3, 5.0)[2], AL, BE, GA, T)[600:901] for k in (-0.5, 0.5)
+               for a in (-5.0, 0.0, 5.0)]
+    jf = np.array([max(np.max(th - c * s) for th, s in zip(free, s_free)) for c in cs])
+    jd = np.array([min(np.min(th - c * s) for th, s in zip(fault, s_fault)) for c in cs])
+    margin = jd - jf
+    assert np.all(np.diff(margin, 2) <= 1e-12)          # concave: no local trap for the grid
+    assert margin[0] < 0 < margin[5]                    # infeasible at c = 0, feasible at 0.5
+
+
+# ------------------------------------------------------------------ the whole run
+
+@pytest.fixture(scope="module")
+def adaptive_run(tmp_path_factory):
+    from wcopt.spec import load_campaign
+    from wcopt.worstcase import run_worstcase
+    out = tmp_path_factory.mktemp("adaptive")
+    return run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, out), out
+
+
+def brute_force(c, signal):
+    """J^f(c), J^d(c) over a 41 x 41 grid of (kappa, amplitude), window [6, 9] s."""
+    kappas, amps = np.linspace(-0.5, 0.5, 41), np.linspace(-5.0, 5.0, 41)
+    jf = max(np.max(column(k, a, c, signal=signal)[1]) for k in kappas for a in amps)
+    jd = min(np.min(column(k, a, c, f, 5.0, signal=signal)[1][600:901]) for k in kappas for a in amps
+             for f in (0.3, -0.3))
+    return jf, jd
+
+
+@pytest.mark.slow     # compiles two lane kernels of the toy (about 1 min in a fresh environment)
+def test_the_signal_that_separates_is_found_and_bounded(adaptive_run):
+    ts, _ = adaptive_run
+    r = ts.residual("r")
+    assert not r.feasible and not ts.all_feasible
+    by_signal = {a.signal: a for a in ts.adaptive}
+    s, u = by_signal["s_mm"], by_signal["u_mm"]
+    assert s.feasible and ts.all_covered and not u.feasible
+    assert s.c == pytest.approx(0.5, rel=1e-12)          # c_ref: theta_r / theta_s at the J^f witness's peak
+    jf, jd = brute_force(s.c, "s")
+    assert abs(s.bounds.j_false - jf) <= 1e-12 and jf == pytest.approx(0.0, abs=1e-12)
+    assert s.bounds.j_detect == pytest.approx(jd, rel=2e-3)     # the search and the grid, within 0.2 %
+    assert s.bounds.j_false < s.bounds.threshold <= s.bounds.j_detect
+    text = ts.verdict("r")
+    assert "adaptive on s_mm restores it" in text and "J_th(t) = " in text
+
+
+@pytest.mark.slow
+def test_the_adaptive_witness_replays_to_its_bound(adaptive_run, toy):
+    ts, _ = adaptive_run
+    a = next(a for a in ts.adaptive if a.signal == "s_mm")
+    w = a.bounds.witness_detect
+    m = adapted(toy, [Adaptation("r", "s_mm", a.c)])
+    out = m.evaluate([w.scenario])
+    assert out.window_min[0, 1] == w.value == a.bounds.j_detect
+
+
+@pytest.mark.slow
+def test_the_file_has_schema_3_round_trips_and_resumes(adaptive_run):
+    import yaml
+    from wcopt.files.export import read_thresholds
+    from wcopt.files.schemas import check_thresholds_doc
+    from wcopt.spec import load_campaign
+    from wcopt.worstcase import run_worstcase
+    from wcopt.files.export import write_thresholds
+    ts, out = adaptive_run
+    path = write_thresholds(ts, out / "thresholds.yaml")
+    doc = yaml.safe_load(path.read_text())
+    assert doc["schema_version"] == 3 and [a["signal"] for a in doc["adaptive"]] == ["s_mm", "u_mm"]
+    check_thresholds_doc(doc, str(path))
+    back = read_thresholds(path)
+    assert back.adaptive == ts.adaptive
+    again = run_worstcase(load_campaign(CAMPAIGN), CAMPAIGN, out)       # resumes: nothing simulated
+    assert again.adaptive == ts.adaptive
+    assert (out / "adaptive" / "store.sqlite").exists()
+
+
+def test_a_constant_file_keeps_schema_2(tmp_path):
+    from tests.test_thresholds import small_threshold_set
+    assert small_threshold_set().to_dict()["schema_version"] == 2
+    assert "adaptive" not in small_threshold_set().to_dict()
+
+
+@pytest.mark.parametrize("edit, words", [
+    ("signals: [s_mm, nope]", "adaptive.signals.1: 'nope' is not a measured signal"),
+    ("signals: [s_mm], residuals: [q]", "adaptive.residuals.0: 'q' is not a residual"),
+    ("signals: [s_mm], gains: [{residual: r, signal: s_mm, c: -1.0}]", "adaptive.gains.0.c: Input should be greater"),
+    ("signals: []", "adaptive.signals: "),
+])
+def test_bad_adaptive_sections_are_one_line_with_file_line_and_field(tmp_path, capsys, edit, words):
+    from wcopt.cli.process import main
+    text = CAMPAIGN.read_text().replace("model: nl_adaptive.py", f"model: {TOY}")
+    camp = tmp_path / "c.yaml"
+    camp.write_text(text.replace("signals: [s_mm, u_mm]", edit))
+    code = main(["run", str(camp), "--out", str(tmp_path / "o")])
+    out, err = capsys.readouterr()
+    line = next(i for i, l in enumerate(camp.read_text().splitlines(), 1) if l.startswith("adaptive:"))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"c.yaml:{line}: " in err and words in err, err
+    assert not (tmp_path / "o" / "store.sqlite").exists()
