@@ -52,7 +52,8 @@ def column(kappa, amp, c, fault=0.0, onset=1e300, signal="s"):
 @pytest.mark.parametrize("engine", ["numpy", pytest.param("lanes", marks=pytest.mark.slow)])
 def test_an_adapted_column_is_theta_minus_c_theta_rho(toy, engine):
     m = adapted(toy, [Adaptation("r", "s_mm", 0.5), Adaptation("r", "u_mm", 0.1)])
-    assert m.residuals == ("r", "r~s_mm", "r~u_mm") and m.param_units["adapt_c_1"] == "mm/mm"
+    assert m.residuals == ("r~s_mm", "r~u_mm") and m.base_residuals == ("r",)
+    assert m.param_units["adapt_c_1"] == "mm/mm"
     rows = [dict(kappa=0.5, u_mm=5.0, noise_scale=0.0),
             dict(kappa=-0.3, u_mm=-4.0, fault_mm=0.3, fault_onset_s=5.0, noise_scale=0.0)]
     out = m.simulator(engine).run(m.parameters(rows), [1, 2], 10.0, traces=True)
@@ -60,9 +61,9 @@ def test_an_adapted_column_is_theta_minus_c_theta_rho(toy, engine):
         args = (row["kappa"], row["u_mm"], row.get("fault_mm", 0.0), row.get("fault_onset_s", 1e300))
         _, ref_s = column(*args[:2], 0.5, *args[2:])
         _, ref_u = column(*args[:2], 0.1, *args[2:], signal="u")
-        np.testing.assert_allclose(out.theta[b, 1], ref_s, rtol=0, atol=1e-13)
-        np.testing.assert_allclose(out.theta[b, 2], ref_u, rtol=0, atol=1e-13)
-        np.testing.assert_allclose(out.sup[b, 1:], [ref_s.max(), ref_u.max()], rtol=0, atol=1e-13)
+        np.testing.assert_allclose(out.theta[b, 0], ref_s, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(out.theta[b, 1], ref_u, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(out.sup[b], [ref_s.max(), ref_u.max()], rtol=0, atol=1e-13)
 
 
 def test_without_adaptation_the_kernel_is_the_constant_one(toy):
@@ -71,7 +72,7 @@ def test_without_adaptation_the_kernel_is_the_constant_one(toy):
     from wcopt.kernel.nonlinear import kernel_identity
     one = adapted(toy, [Adaptation("r", "s_mm", 0.5)])
     assert kernel_identity(one, "numpy") != kernel_identity(toy, "numpy")
-    assert toy.kernel_functions.sample.size1_out(3) == 1 and one.kernel_functions.sample.size1_out(3) == 2
+    assert toy.kernel_functions.sample.size1_out(3) == one.kernel_functions.sample.size1_out(3) == 1
 
 
 @pytest.mark.parametrize("asks, words", [
@@ -150,7 +151,7 @@ def test_the_adaptive_witness_replays_to_its_bound(adaptive_run, toy):
     w = a.bounds.witness_detect
     m = adapted(toy, [Adaptation("r", "s_mm", a.c)])
     out = m.evaluate([w.scenario])
-    assert out.window_min[0, 1] == w.value == a.bounds.j_detect
+    assert out.window_min[0, 0] == w.value == a.bounds.j_detect
 
 
 @pytest.mark.slow

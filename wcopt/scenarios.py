@@ -286,8 +286,8 @@ def designed_matrix(campaign, model) -> np.ndarray:
     """The campaign's S-bar (or the model's), checked against the model's shape."""
     S = np.array(campaign.designed_matrix if campaign.designed_matrix is not None else model.designed, dtype=int)
     adaptive = getattr(model, "adaptive", ())
-    if adaptive and campaign.designed_matrix is not None and S.shape[0] == len(model.residuals) - len(adaptive):
-        S = np.vstack([S] + [S[slot.residual][None, :] for slot in adaptive])   # an adapted row is its residual's
+    if adaptive and campaign.designed_matrix is not None and S.shape[0] == len(model.base_residuals):
+        S = np.array([S[slot.residual] for slot in adaptive], dtype=int).reshape(len(adaptive), -1)  # its residual's
     if S.shape != (len(model.residuals), len(model.faults)):
         raise SpecError(f"designed_matrix: shape {S.shape}, expected ({len(model.residuals)}, {len(model.faults)})")
     return S
@@ -406,10 +406,8 @@ def expand(campaign, model) -> tuple[list[Family], list[Subproblem], np.ndarray]
     S = designed_matrix(campaign, model)
     families = _families(campaign, model)
     subs = []
-    first = len(model.residuals) - len(getattr(model, "adaptive", ()))
-    searched = range(first, len(model.residuals)) if first < len(model.residuals) else range(first)
     for i, fam in enumerate(families):
-        for j, res in ((j, model.residuals[j]) for j in searched):
+        for j, res in enumerate(model.residuals):
             side = Side.of_entry(fam.entry(S, j))
             if side is not None:
                 subs.append(Subproblem(f"{fam.id}/{res}:{side.value}", i, j, side))

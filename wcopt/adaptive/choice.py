@@ -59,15 +59,15 @@ def reference_gains(model, witnesses, pairs, points: int) -> list[float]:
     list of float
         Gains [residual unit / signal unit], in pair order.
     """
-    probe = grid_model(model, pairs, [(1.0,) + (0.0,) * (points - 1)] * len(pairs))
-    nr, out = len(model.residuals), []
+    probe = grid_model(model, pairs, [(0.0, 1.0) + (0.0,) * (points - 2)] * len(pairs))   # theta_j, theta_j - theta_rho
+    out = []
     for n, (r, s) in enumerate(pairs):
         w = witnesses[r]
         sc = w.scenario
         res = probe.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True)
-        j, k = model.residuals.index(r), int(np.argmin(np.abs(res.t - w.time_s)))
-        theta_j = res.theta[0, j, k]
-        theta_rho = theta_j - res.theta[0, nr + n * points, k]
+        k = int(np.argmin(np.abs(res.t - w.time_s)))
+        theta_j = res.theta[0, n * points, k]
+        theta_rho = theta_j - res.theta[0, n * points + 1, k]
         out.append(float(theta_j / theta_rho) if theta_rho > 0 and np.isfinite(theta_j) else math.nan)
     return out
 
@@ -103,15 +103,15 @@ def gain_curves(model, plan, records, pairs, c_refs, duration_s: float, points: 
     by_id = {fam.id: fam for fam in plan.families}
     rows = [(by_id[rec.family_id], np.asarray(rec.x, dtype=float), int(rec.seed)) for rec in records
             if rec.family_id in by_id and not _diverged(rec)]
-    nr, ncol = len(model.residuals), len(pairs) * points
+    ncol = len(pairs) * points
     sup, wmin = np.full((0, ncol), -np.inf), np.full((0, ncol), np.inf)
     sides = np.zeros((0, len(pairs)), dtype=int)
     if rows and pairs:
         sim = grid_model(model, pairs, grids).simulator()
         parts = [run_points(sim, duration_s, rows[i:i + 4096])[0] for i in range(0, len(rows), 4096)]
         ok = np.concatenate([~p.diverged for p in parts])
-        sup = np.vstack([p.sup[:, nr:] for p in parts])[ok]
-        wmin = np.vstack([p.window_min[:, nr:] for p in parts])[ok]
+        sup = np.vstack([p.sup for p in parts])[ok]
+        wmin = np.vstack([p.window_min for p in parts])[ok]
         js = [model.residuals.index(r) for r, _ in pairs]
         sides = np.array([[_side(plan.S, fam, j) for j in js] for fam, _, _ in rows], dtype=int)[ok]
     out = []

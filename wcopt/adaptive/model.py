@@ -2,13 +2,13 @@
 
 An adaptive threshold ``J_th,j(t) = J_0 + c theta_rho(t)`` fires where
 ``theta_j(t) - c theta_rho(t) >= J_0``: a constant threshold on the column
-``theta_j - c theta_rho``. :func:`adapted` returns the model with one such
-column per :class:`Adaptation` after its own residuals (named
+``theta_j - c theta_rho``. :func:`adapted` returns the model whose
+residuals are these columns, one per :class:`Adaptation` (named
 ``"r1~u_mm"``), the gain held by a kernel parameter whose default is ``c``
-(:data:`wcopt.kernel.evaluation.ADAPTIVE_PREFIX`). Its S-bar rows,
+(:data:`wcopt.kernel.evaluation.ADAPTIVE_PREFIX`). Their S-bar rows,
 reference thresholds and units are the residual's: the engine (search,
-confirmation, evidence, witnesses) then treats an adapted residual as any
-other.
+confirmation, evidence, witnesses, validation) then treats an adapted
+model as any other.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def _check(model, adaptations) -> None:
         if not (math.isfinite(a.c) and a.c >= 0):
             raise SpecError(f"adaptive: the gain c of {a.column()} must be finite and >= 0 (got {a.c!r})")
     names = [a.column() for a in adaptations]
-    if len(set(names)) != len(names) or set(names) & set(model.residuals):
+    if len(set(names)) != len(names):
         raise SpecError(f"adaptive: column names must be new and distinct (got {', '.join(names)})")
 
 
@@ -87,8 +87,9 @@ def adapted(model, adaptations):
     Returns
     -------
     NonlinearModel
-        A copy with ``residuals``, ``residual_units``, ``thresholds``,
-        ``designed`` extended, one gain parameter per column
+        A copy whose ``residuals`` are the adapted columns (with their
+        ``residual_units``, ``thresholds`` and ``designed`` rows: the
+        residual's), one gain parameter per column
         (``adapt_c_0``, ... with the gains as defaults and units
         ``residual unit / signal unit``) and :attr:`adaptive` set.
 
@@ -106,7 +107,7 @@ def adapted(model, adaptations):
         return model
     measured, units = tuple(model.measured), tuple(model.measured_units)
     names, defaults, punits = list(model.param_names), dict(model.param_defaults), dict(model.param_units)
-    slots, rows, thr, runits = [], list(model.designed), list(model.thresholds), list(model.residual_units)
+    slots, rows, thr, runits = [], [], [], []
     for k, a in enumerate(adaptations):
         j, i = model.residuals.index(a.residual), measured.index(a.signal)
         param = f"{ADAPTIVE_PREFIX}{k}"
@@ -118,9 +119,10 @@ def adapted(model, adaptations):
         thr.append(model.thresholds[j])
         runits.append(model.residual_units[j])
     return dataclasses.replace(
-        model, residuals=tuple(model.residuals) + tuple(a.column() for a in adaptations),
-        residual_units=tuple(runits), thresholds=tuple(thr), designed=tuple(rows), param_names=tuple(names),
-        param_defaults=defaults, param_units=punits, adaptive=tuple(slots))
+        model, residuals=tuple(a.column() for a in adaptations), residual_units=tuple(runits),
+        thresholds=tuple(thr), designed=tuple(rows), param_names=tuple(names), param_defaults=defaults,
+        param_units=punits, adaptive=tuple(slots), base_residuals=tuple(model.residuals),
+        rest_tolerance=None)
 
 
 def check_adaptive(campaign, model) -> None:
@@ -142,7 +144,7 @@ def check_adaptive(campaign, model) -> None:
                             + (f"(it declares {', '.join(measured)})" if measured else
                                "(it declares none: a nonlinear model's `measured=` names and the 4th output m "
                                "of sample; linear models have none yet)"))
-    base = model.residuals[:len(model.residuals) - len(getattr(model, "adaptive", ()))]
+    base = getattr(model, "base_residuals", ()) or model.residuals
     for n, r in enumerate(spec.residuals):
         if r not in base:
             raise SpecError(f"adaptive.residuals.{n}: {r!r} is not a residual of model {model.name!r} "

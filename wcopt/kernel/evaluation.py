@@ -16,8 +16,8 @@ the model's own ``init``, ``sample`` and ``substep``:
 The model's parameter vector ``p`` is a prefix of the kernel's: the
 contract's evaluation parameters a model does not declare are appended
 (:data:`EVALUATION_PARAMETERS`), and so are the gains of adaptive
-thresholds. An :class:`AdaptiveSlot` asks for one more output column:
-``theta_j - c theta_rho``, with ``theta_rho`` the evaluation (eq. 16, the
+thresholds. An adapted model's outputs are its columns, one per
+:class:`AdaptiveSlot`: ``theta_j - c theta_rho``, with ``theta_rho`` the evaluation (eq. 16, the
 same alpha, beta, gamma) of a measured signal ``m_rho`` (one more Narendra
 state per signal used). ``theta_j >= J_0 + c theta_rho`` (an adaptive
 threshold) is then ``theta_j - c theta_rho >= J_0``: a constant threshold on
@@ -109,8 +109,9 @@ def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Functio
     frame_s : float
         Frame (sample time of the residuals) [s].
     adaptive : sequence of AdaptiveSlot
-        Adapted residuals, each one more output column after the model's
-        residuals (none: the kernel of constant thresholds, unchanged).
+        Adapted residuals: the outputs are then these columns, in order,
+        instead of the model's residuals (none: the kernel of constant
+        thresholds, unchanged).
 
     Returns
     -------
@@ -144,7 +145,7 @@ def kernel_functions(init: ca.Function, sample: ca.Function, substep: ca.Functio
 
 
 def _adapted(m, r, theta, z_next, zm, used, adaptive, p, names, weights, frame_s: float):
-    """``(r, theta, z_next)`` with the adapted columns appended.
+    """``(r, theta, z_next)`` of an adapted model: its columns only, and every Narendra state.
 
     Column ``theta_j - c theta_rho`` per slot, with ``theta_rho`` the
     evaluation of ``m_rho`` (its state ``zm``); its ``r`` entry is
@@ -159,7 +160,7 @@ def _adapted(m, r, theta, z_next, zm, used, adaptive, p, names, weights, frame_s
         c, k = p[names.index(slot.param)], used.index(slot.signal)
         cols_r.append(ca.fabs(r[slot.residual]) - c * ca.fabs(m_used[k]))
         cols_theta.append(theta[slot.residual] - c * theta_m[k])
-    return ca.vertcat(r, *cols_r), ca.vertcat(theta, *cols_theta), ca.vertcat(z_next, zm_next)
+    return ca.vertcat(*cols_r), ca.vertcat(*cols_theta), ca.vertcat(z_next, zm_next)
 
 
 def _io_problems(init: ca.Function, sample: ca.Function, substep: ca.Function, n_measured: int) -> list[str]:

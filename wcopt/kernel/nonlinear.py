@@ -112,8 +112,10 @@ class NonlinearModel(Model):
         reference threshold).
     adaptive : tuple of AdaptiveSlot
         Adapted residuals (``theta_j - c theta_rho``, :mod:`wcopt.kernel.evaluation`):
-        the last ``len(adaptive)`` entries of ``residuals``. Set by
+        an adapted model's ``residuals`` are these columns. Set by
         :func:`wcopt.adaptive.model.adapted`, never by a model file.
+    base_residuals : tuple of str
+        An adapted model's own residuals (what ``sample`` returns).
 
     Raises
     ------
@@ -134,6 +136,7 @@ class NonlinearModel(Model):
     rest_note: str = ""
     rest_tolerance: tuple | None = None
     adaptive: tuple = ()
+    base_residuals: tuple = ()
 
     def __post_init__(self):
         names, defaults, units = list(self.param_names), dict(self.param_defaults), dict(self.param_units)
@@ -145,7 +148,7 @@ class NonlinearModel(Model):
         object.__setattr__(self, "param_names", tuple(names))
         object.__setattr__(self, "param_defaults", defaults)
         object.__setattr__(self, "param_units", units)
-        base = self.residuals[:len(self.residuals) - len(self.adaptive)]      # the model's own residuals
+        base = self.base_residuals if self.adaptive else self.residuals      # the model's own residuals
         problems = structure_problems(self.init, self.sample, self.substep, names, self.noise_names,
                                       base, self.measured)
         if len(self.measured_units) != len(self.measured):
