@@ -183,12 +183,39 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
         ts = _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                             max_simulations=max_simulations, proof=proof)
         if campaign.adaptive is not None and not campaign.adaptive.gains:
-            ts = _adaptive(ts, campaign, Path(campaign_path), Path(out_dir), quick, progress,
-                           lambda c: _run_worstcase(c, campaign_path, Path(out_dir) / "adaptive", quick, progress,
-                                                    runner, max_simulations=max_simulations, proof=proof))
+            def run_adapted(adapted: Campaign) -> ThresholdSet:
+                from wcopt.files.export import write_thresholds
+                from wcopt.spec import load_campaign
+                path = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive")
+                ts_adapted = _run_worstcase(load_campaign(path), path, path.parent, quick, progress, runner,
+                                            max_simulations=max_simulations, proof=proof)
+                write_thresholds(ts_adapted, path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
+                return ts_adapted
+            ts = _adaptive(ts, campaign, Path(campaign_path), Path(out_dir), quick, progress, run_adapted)
         return ts
     finally:
         runner.close()
+
+
+def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path) -> Path:
+    """Write the adapted run's campaign as ``folder/campaign.yaml``: the user's file, its gains added.
+
+    The model is named by absolute path; ``wcopt run`` or ``wcopt validate``
+    on that folder then work as on any run.
+    """
+    import yaml
+    from wcopt.files.untrusted import load_yaml
+    data, _ = load_yaml(campaign_path, "campaign")
+    model_path, model_func = parse_model_ref(adapted.model, campaign_path.parent)
+    data["model"] = f"{Path(model_path).resolve()}:{model_func}"
+    data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in adapted.adaptive.gains]}
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "campaign.yaml"
+    text = (f"# written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose\n"
+            + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
+    if not path.exists() or path.read_text(encoding="utf-8") != text:
+        write_text_atomic(path, text)
+    return path
 
 
 def _adaptive(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_dir: Path, quick: bool, progress,
