@@ -507,12 +507,30 @@ def _cmd_validate(args) -> int:
     from wcopt.files.export import strict_json
     from wcopt.checks.validate import validate
 
-    v = validate(args.outdir, args.epsilon, args.beta, args.seed,
-                 progress=lambda m: None if (args.quiet or args.json) else print(f"wcopt: {m}", file=sys.stderr),
-                 workers=args.workers, backend=args.backend, scheduler=args.scheduler, campaign=args.campaign)
+    say = lambda m: None if (args.quiet or args.json) else print(f"wcopt: {m}", file=sys.stderr)  # noqa: E731
+    folders = [Path(args.outdir)]
+    adapted = Path(args.outdir) / "adaptive"
+    if args.campaign is None and (adapted / "thresholds.yaml").is_file():
+        folders.append(adapted)          # the run's adaptive thresholds: the adapted run, validated the same way
+    results = [validate(folder, args.epsilon, args.beta, args.seed, progress=say, workers=args.workers,
+                        backend=args.backend, scheduler=args.scheduler,
+                        campaign=args.campaign if folder == folders[0] else None) for folder in folders]
+    crossed = any(v.crossings for v in results)
     if args.json:
-        _emit_json(strict_json(v.to_dict()))
-        return 1 if v.crossings else 0
+        tree = results[0].to_dict()
+        if len(results) > 1:
+            tree["adaptive"] = results[1].to_dict()
+        _emit_json(strict_json(tree))
+        return 1 if crossed else 0
+    for folder, v in zip(folders, results):
+        if folder != folders[0]:
+            print(f"\nadaptive thresholds ({folder}): theta_j - c theta_rho against J_0")
+        _print_validation(v)
+    return 1 if crossed else 0
+
+
+def _print_validation(v) -> None:
+    """The validation table, its statement and what it committed."""
     print(f"{'residual':8} {'unit':6} {'J^f':>10} {'max θ':>10} {'>J^f':>5} {'≥J_th':>5}   "
           f"{'J^d':>10} {'min θ':>10} {'<J^d':>5} {'<J_th':>5}")
     for r in v.residuals:
@@ -522,7 +540,6 @@ def _cmd_validate(args) -> int:
     if v.committed:
         print(f"{v.committed} scenarios beyond a bound were committed to the store: `wcopt run` on this folder "
               f"now includes them in J^f and J^d")
-    return 1 if v.crossings else 0
 
 
 # ------------------------------------------------------------------ migrate
