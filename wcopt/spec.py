@@ -332,6 +332,18 @@ class Adaptive(_Strict):
 ON_DIVERGENCE_DEFAULT: Literal["fail", "exclude", "worst"] = "exclude"
 
 
+class Schedule(_Strict):
+    """Scheduled thresholds: a constant J_th per value of the fields the flight software schedules on.
+
+    The campaign's operating-point cells are grouped by their values of
+    ``over``; each group's bounds are those of its cells' families (taken
+    from the constant search, no more simulation).
+    """
+
+    over: tuple[str, ...] = Field(min_length=1, description="Operating-point fields the schedule is indexed by "
+                                  "(each must take at least two values over the cells).")
+
+
 class Campaign(_Strict):
     """A worst-case threshold campaign on any model (schema version 2).
 
@@ -366,6 +378,7 @@ class Campaign(_Strict):
         "unbounded theta: J^f = inf (no constant threshold) for every residual that must not fire on its "
         "family, a detection for every residual that must fire."))
     adaptive: Optional[Adaptive] = Field(None, description="Adaptive thresholds where no constant one exists.")
+    schedule: Optional[Schedule] = Field(None, description="Thresholds scheduled over operating-point fields.")
 
     @model_validator(mode="after")
     def _check(self):
@@ -486,7 +499,7 @@ def load_campaign(path) -> Campaign:
 
 
 #: Campaign fields added after stores existed (issue 22): not hashed while None.
-_LATER_FIELDS = ("adaptive",)
+_LATER_FIELDS = ("adaptive", "schedule")
 
 
 def campaign_hash(campaign: Campaign) -> str:

@@ -26,7 +26,7 @@ from wcopt.errors import SpecError
 from wcopt.model.contract import Scenario
 from wcopt.evidence import BoundEvidence, optional_float
 
-__all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "GainCurve", "AdaptiveThreshold", "ThresholdSet", "place_threshold",
+__all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "GainCurve", "AdaptiveThreshold", "ScheduleEntry", "ScheduledThreshold", "ThresholdSet", "place_threshold",
            "synthesize_thresholds"]
 
 #: Version of the ``thresholds.yaml`` schema that :meth:`ThresholdSet.to_dict` writes (2: with the
@@ -340,6 +340,70 @@ class AdaptiveThreshold:
 
 
 @dataclass(frozen=True, slots=True)
+class ScheduleEntry:
+    """One row of a scheduled threshold: a value of the schedule's fields and its bounds.
+
+    Attributes
+    ----------
+    key : tuple of (str, object)
+        ``(field, value)`` of the schedule's fields, e.g. ``(("altitude_m", 300),)``.
+    cells : tuple of str
+        The operating-point cells with that value.
+    bounds : ResidualThreshold
+        J^f, J^d, J_th, margin and witnesses over those cells' families.
+    """
+
+    key: tuple
+    cells: tuple
+    bounds: ResidualThreshold
+
+    def to_dict(self) -> dict:
+        """JSON/YAML-safe form."""
+        return {"key": {k: v for k, v in self.key}, "cells": list(self.cells), "bounds": self.bounds.to_dict()}
+
+    @classmethod
+    def from_dict(cls, name: str, d: dict) -> "ScheduleEntry":
+        """Inverse of :meth:`to_dict`."""
+        return cls(tuple(d["key"].items()), tuple(d["cells"]), ResidualThreshold.from_dict(name, d["bounds"]))
+
+
+@dataclass(frozen=True, slots=True)
+class ScheduledThreshold:
+    """A residual's threshold scheduled over operating-point fields: one constant J_th per entry.
+
+    Attributes
+    ----------
+    residual, unit : str
+        The residual and its unit.
+    over : tuple of str
+        The fields the schedule is indexed by.
+    entries : tuple of ScheduleEntry
+        One per value of those fields.
+    """
+
+    residual: str
+    unit: str
+    over: tuple
+    entries: tuple
+
+    @property
+    def feasible(self) -> bool:
+        """Every entry has J^f < J^d."""
+        return all(e.bounds.feasible for e in self.entries)
+
+    def to_dict(self) -> dict:
+        """JSON/YAML-safe form."""
+        return {"residual": self.residual, "unit": self.unit, "over": list(self.over), "feasible": self.feasible,
+                "entries": [e.to_dict() for e in self.entries]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ScheduledThreshold":
+        """Inverse of :meth:`to_dict`."""
+        return cls(d["residual"], d["unit"], tuple(d["over"]),
+                   tuple(ScheduleEntry.from_dict(d["residual"], e) for e in d["entries"]))
+
+
+@dataclass(frozen=True, slots=True)
 class ThresholdSet:
     """Thresholds of a whole filter bank with their provenance.
 
@@ -356,6 +420,9 @@ class ThresholdSet:
     adaptive : tuple of AdaptiveThreshold
         Adaptive thresholds ``J_0 + c theta_rho(t)`` where the campaign
         asked for them (:mod:`wcopt.adaptive`), per residual and signal.
+    scheduled : tuple of ScheduledThreshold
+        Thresholds scheduled over operating-point fields, per residual
+        (:mod:`wcopt.adaptive.schedule`), where the campaign asked for them.
     """
 
     residuals: tuple
@@ -363,6 +430,7 @@ class ThresholdSet:
     designed: tuple
     provenance: Provenance = field(default_factory=Provenance)
     adaptive: tuple = ()
+    scheduled: tuple = ()
 
     @property
     def thresholds(self) -> tuple:
@@ -400,7 +468,7 @@ class ThresholdSet:
         return None if d is None else Divergence.from_dict(d)
 
     def verdict(self, residual: str) -> str:
-        """In words: whether a constant or an adaptive threshold exists for a residual, and on which signal.
+        """In words: whether a constant, scheduled or adaptive threshold exists for a residual.
 
         Parameters
         ----------
@@ -410,33 +478,59 @@ class ThresholdSet:
         Returns
         -------
         str
-            One line: the constant threshold, or the adaptive one that
-            restores feasibility, or why none of the signals tried suffices
-            (with the witness that defeats the best of them).
+            One line: the constant threshold, or what restores one where
+            none exists (scheduling, adaptation on which signal, both or
+            neither), with the witness that defeats the best adaptive try.
         """
         r = self.residual(residual)
         tried = [a for a in self.adaptive if a.residual == residual]
-        if r.feasible and not tried:
-            return f"{residual}: constant threshold {r.threshold:.4g} {r.unit} (margin {r.margin:.4g})"
-        head = (f"{residual}: constant threshold {r.threshold:.4g} {r.unit}" if r.feasible
-                else f"{residual}: no constant threshold (J^f {r.j_false:.4g} >= J^d {r.j_detect:.4g} {r.unit})")
-        if not tried:
-            return head + "; no signal tried"
+        sched = next((t for t in self.scheduled if t.residual == residual), None)
+        if r.feasible:
+            head = f"{residual}: constant threshold {r.threshold:.4g} {r.unit} (margin {r.margin:.4g})"
+        else:
+            head = f"{residual}: no constant threshold (J^f {r.j_false:.4g} >= J^d {r.j_detect:.4g} {r.unit})"
+        parts = [head]
+        if sched is not None:
+            parts.append(self._schedule_words(sched))
+        if tried:
+            parts.append(self._adaptive_words(tried, r.unit))
+        if not r.feasible and (sched is not None or tried):
+            ways = [w for w, ok in (("scheduling", sched is not None and sched.feasible),
+                                    ("adaptation", any(a.feasible for a in tried))) if ok]
+            parts.append("restored by " + " and by ".join(ways) if ways else "neither restores it")
+        return "; ".join(parts)
+
+    @staticmethod
+    def _schedule_words(sched) -> str:
+        """What the schedule gives a residual, in words."""
+        over = ", ".join(sched.over)
+        if sched.feasible:
+            worst = min(sched.entries, key=lambda e: e.bounds.margin)
+            return (f"scheduled over {over}: every entry has a threshold (smallest margin {worst.bounds.margin:.4g} "
+                    f"{sched.unit} at {', '.join(f'{k} {v}' for k, v in worst.key)})")
+        bad = [e for e in sched.entries if not e.bounds.feasible]
+        return (f"scheduled over {over}: no threshold at " + ", ".join(
+            f"{'/'.join(map(str, (v for _, v in e.key)))} (J^f {e.bounds.j_false:.4g} >= J^d {e.bounds.j_detect:.4g})"
+            for e in bad))
+
+    @staticmethod
+    def _adaptive_words(tried, unit: str) -> str:
+        """What the best adaptive try gives a residual, in words."""
         best = max(tried, key=lambda a: a.bounds.margin)
         if best.feasible:
-            return (f"{head}; adaptive on {best.signal} restores it: {best.formula()}, "
-                    f"J^f(c) {best.bounds.j_false:.4g}, J^d(c) {best.bounds.j_detect:.4g}, "
-                    f"margin {best.bounds.margin:.4g} {r.unit}")
+            return (f"adaptive on {best.signal}: {best.formula()}, J^f(c) {best.bounds.j_false:.4g}, "
+                    f"J^d(c) {best.bounds.j_detect:.4g}, margin {best.bounds.margin:.4g} {unit}")
         w = best.bounds.witness_detect or best.bounds.witness_false
-        return (f"{head}; none of {', '.join(a.signal for a in tried)} suffices: the best, {best.signal} at c = "
-                f"{best.c:.4g} {best.c_unit}, leaves margin {best.bounds.margin:.4g} {r.unit} "
-                f"(defeated by {w.description})")
+        return (f"adaptive: none of {', '.join(a.signal for a in tried)} suffices (the best, {best.signal} at "
+                f"c = {best.c:.4g} {best.c_unit}, leaves margin {best.bounds.margin:.4g} {unit}; defeated by "
+                f"{w.description})")
 
     @property
     def all_covered(self) -> bool:
-        """True when every residual has a threshold: a constant one, or a feasible adaptive one."""
-        adapted = {a.residual for a in self.adaptive if a.feasible}
-        return all(r.feasible or r.residual in adapted for r in self.residuals)
+        """True when every residual has a threshold: constant, or a feasible scheduled or adaptive one."""
+        covered = {a.residual for a in self.adaptive if a.feasible} | {t.residual for t in self.scheduled
+                                                                        if t.feasible}
+        return all(r.feasible or r.residual in covered for r in self.residuals)
 
     @property
     def all_feasible(self) -> bool:
@@ -478,7 +572,7 @@ class ThresholdSet:
         True
         """
         return {
-            "schema_version": ADAPTIVE_SCHEMA_VERSION if self.adaptive else SCHEMA_VERSION,
+            "schema_version": ADAPTIVE_SCHEMA_VERSION if self.adaptive or self.scheduled else SCHEMA_VERSION,
             "kind": _KIND,
             "wcopt_version": __version__,
             "provenance": Provenance.from_dict(self.provenance).to_dict(),
@@ -486,6 +580,7 @@ class ThresholdSet:
             "designed_matrix": [list(r) for r in self.designed],
             "residuals": {r.residual: r.to_dict() for r in self.residuals},
             **({"adaptive": [a.to_dict() for a in self.adaptive]} if self.adaptive else {}),
+            **({"scheduled": [t.to_dict() for t in self.scheduled]} if self.scheduled else {}),
         }
 
     @classmethod
@@ -520,8 +615,9 @@ class ThresholdSet:
         try:
             res = tuple(ResidualThreshold.from_dict(k, v) for k, v in d["residuals"].items())
             adaptive = tuple(AdaptiveThreshold.from_dict(a) for a in d.get("adaptive") or ())
+            sched = tuple(ScheduledThreshold.from_dict(t) for t in d.get("scheduled") or ())
             return cls(res, tuple(d["faults"]), tuple(tuple(r) for r in d["designed_matrix"]),
-                       Provenance.from_dict(d.get("provenance") or {}), adaptive)
+                       Provenance.from_dict(d.get("provenance") or {}), adaptive, sched)
         except (KeyError, TypeError, ValueError) as exc:
             raise SpecError(f"{source}: malformed thresholds file: {type(exc).__name__}: {exc}") from None
 

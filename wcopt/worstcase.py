@@ -59,6 +59,7 @@ from wcopt.kernel.occupancy import KernelCalls, KernelOccupancy, calls_of
 from wcopt.evidence import (BoundEvidence, Divergence, NoiseCoverage, convergence, divergence, noise_coverage,
                             with_exclusions)
 from wcopt.adaptive.model import adapt_for, check_adaptive
+from wcopt.adaptive.schedule import check_schedule
 from wcopt.search import (Evaluation, FamilyResult, FamilyTask, SearchJob, SubproblemResult, bound_view, decoded,
                           family_groups, settings, solve_families, stored_lookup)
 from wcopt.spec import Campaign, campaign_hash, locate_error
@@ -182,6 +183,8 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     try:
         ts = _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                             max_simulations=max_simulations, proof=proof)
+        if campaign.schedule is not None:
+            ts = _scheduled(ts, campaign, Path(campaign_path), Path(out_dir), quick)
         if campaign.adaptive is not None and not campaign.adaptive.gains:
             def run_adapted(adapted: Campaign) -> ThresholdSet:
                 from wcopt.files.export import write_thresholds
@@ -197,6 +200,19 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
         runner.close()
 
 
+def _scheduled(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_dir: Path, quick: bool) -> ThresholdSet:
+    """``ts`` with its thresholds scheduled over ``campaign.schedule`` (:mod:`wcopt.adaptive.schedule`)."""
+    from wcopt.adaptive.schedule import scheduled
+    plan = plan_campaign(campaign, campaign_path, quick)
+    with EvaluationStore.open(out_dir / "store.sqlite", None, read_only=True) as st:
+        rows = decoded(st.evaluations())
+
+    def synthesize(wf, wd) -> ThresholdSet:
+        return synthesize_thresholds(plan.model.residuals, plan.model.residual_units, wf, wd, plan.model.faults,
+                                     plan.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor)
+    return dataclasses.replace(ts, scheduled=scheduled(ts, campaign, plan, rows, _final_bounds, synthesize))
+
+
 def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path) -> Path:
     """Write the adapted run's campaign as ``folder/campaign.yaml``: the user's file, its gains added.
 
@@ -208,7 +224,8 @@ def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path)
     data, _ = load_yaml(campaign_path, "campaign")
     model_path, model_func = parse_model_ref(adapted.model, campaign_path.parent)
     data["model"] = f"{Path(model_path).resolve()}:{model_func}"
-    data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in adapted.adaptive.gains]}
+    gains = adapted.adaptive.gains if adapted.adaptive is not None else ()
+    data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in gains]}
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "campaign.yaml"
     text = (f"# written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose\n"
@@ -306,6 +323,7 @@ def plan_campaign(campaign: Campaign, campaign_path: Path, quick: bool) -> Campa
     try:
         model = load_model(f"{model_path}:{model_func}")
         check_adaptive(campaign, model)
+        check_schedule(campaign)
         model = adapt_for(campaign, model)
         families, subs, S = expand(campaign, model)
     except SpecError as exc:

@@ -121,10 +121,29 @@ def _g(x: float) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4g}"
 
 
-def _adaptive_lines(ts: ThresholdSet) -> list[str]:
-    """The report's section on adaptive thresholds (none: no lines)."""
-    if not ts.adaptive:
+def _scheduled_lines(ts: ThresholdSet) -> list[str]:
+    """The report's section on scheduled thresholds (none: no lines)."""
+    if not ts.scheduled:
         return []
+    over = ", ".join(ts.scheduled[0].over)
+    lines = ["", f"## Scheduled thresholds (over {over})", "",
+             "One constant threshold per value of the schedule's fields: the bounds over the families of the cells "
+             "with that value, from the same search (no more simulation; the confirmation with fresh noise covers "
+             "the points that define the campaign-wide bounds).", "",
+             "| residual | entry | cells | J^f | J^d | J_th | margin | feasible |", "|---|---|---|---|---|---|---|---|"]
+    for t in ts.scheduled:
+        for en in t.entries:
+            b = en.bounds
+            lines.append(f"| {t.residual} | {', '.join(f'{k} {v}' for k, v in en.key)} | {', '.join(en.cells)} | "
+                         f"{_g(b.j_false)} | {_g(b.j_detect)} | {_g(b.threshold)} | {_g(b.margin)} {b.unit} | "
+                         f"{'yes' if b.feasible else 'no'} |")
+    return lines
+
+
+def _adaptive_lines(ts: ThresholdSet) -> list[str]:
+    """The report's section on adaptive thresholds, and the verdicts (none: no lines)."""
+    if not ts.adaptive:
+        return [""] + [f"- {ts.verdict(t.residual)}" for t in ts.scheduled] if ts.scheduled else []
     lines = ["", "## Adaptive thresholds", "",
              "J_th,j(t) = J_0 + c theta_rho(t): theta_rho is the signal's evaluation (eq. 16, the same alpha, beta, "
              "gamma); J^f(c) and J^d(c) are the worst cases of theta_j - c theta_rho, searched and confirmed as the "
@@ -135,7 +154,8 @@ def _adaptive_lines(ts: ThresholdSet) -> list[str]:
         lines.append(f"| {a.residual} | {a.signal} | {a.c:.4g} {a.c_unit} | {_g(b.threshold)} | {_g(b.j_false)} | "
                      f"{_g(b.j_detect)} | {_g(b.margin)} {b.unit} | {'yes' if a.feasible else 'no'} |")
     lines.append("")
-    lines += [f"- {ts.verdict(name)}" for name in {a.residual: 0 for a in ts.adaptive}]
+    names = {a.residual: 0 for a in ts.adaptive} | {t.residual: 0 for t in ts.scheduled}
+    lines += [f"- {ts.verdict(name)}" for name in names]
     return lines
 
 
@@ -153,6 +173,7 @@ def format_report(ts: ThresholdSet) -> str:
                      f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
     lines += _evidence_lines(ts)
     lines += divergence_lines(ts)
+    lines += _scheduled_lines(ts)
     lines += _adaptive_lines(ts)
     lines += ["", "## Witnesses", ""]
     for r in ts.residuals:

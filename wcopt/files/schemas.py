@@ -19,7 +19,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Literal, Optional
+from typing import Union, Annotated, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
@@ -154,6 +154,24 @@ class AdaptiveDoc(_Doc):
     choice: GainCurveDoc
 
 
+class ScheduleEntryDoc(_Doc):
+    """:class:`wcopt.thresholds.ScheduleEntry`."""
+
+    key: dict[Name, Union[Finite, Annotated[str, Field(max_length=200)]]] = Field(max_length=100)
+    cells: list[Name] = Field(max_length=10000)
+    bounds: ResidualDoc
+
+
+class ScheduledDoc(_Doc):
+    """:class:`wcopt.thresholds.ScheduledThreshold` (schema 3)."""
+
+    residual: Name
+    unit: Annotated[str, Field(max_length=100)]
+    over: list[Name] = Field(max_length=100)
+    feasible: StrictBool
+    entries: list[ScheduleEntryDoc] = Field(max_length=10000)
+
+
 class ThresholdsDoc(_Doc):
     """A ``thresholds.yaml`` (schema 1, 2, or 3: 2 with adaptive thresholds)."""
 
@@ -165,6 +183,7 @@ class ThresholdsDoc(_Doc):
     designed_matrix: list[list[Literal[-1, 0, 1]]] = Field(max_length=10000)
     residuals: dict[Name, ResidualDoc] = Field(max_length=10000)
     adaptive: list[AdaptiveDoc] = Field(default_factory=list, max_length=10000)
+    scheduled: list[ScheduledDoc] = Field(default_factory=list, max_length=10000)
 
 
 def check_thresholds_doc(data, source: str) -> None:
