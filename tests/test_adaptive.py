@@ -28,7 +28,7 @@ def toy():
     return load_model(f"{TOY}:build")
 
 
-def replay(kappa, amp, fault=0.0, onset=1e300, duration=10.0):
+def replay(kappa, amp, fault=0.0, onset=1e300, duration=10.0, leak=1.0):
     """r, s, u of the toy by an independent numpy recursion (no noise)."""
     t = np.arange(int(round(duration / T)) + 1) * T
     u = np.where(t >= 1.0 - 1e-9, amp, 0.0)
@@ -36,7 +36,7 @@ def replay(kappa, amp, fault=0.0, onset=1e300, duration=10.0):
     for k in range(t.size - 1):
         xh[k + 1] = w * xh[k] + (1 - w) * u[k]
     s = u - xh
-    r = kappa * s + np.where(t >= onset - 1e-9, fault, 0.0)
+    r = leak * kappa * s + np.where(t >= onset - 1e-9, fault, 0.0)
     return t, r, s, u
 
 
@@ -141,7 +141,7 @@ def test_the_signal_that_separates_is_found_and_bounded(adaptive_run):
     assert s.bounds.j_detect == pytest.approx(jd, rel=2e-3)     # the search and the grid, within 0.2 %
     assert s.bounds.j_false < s.bounds.threshold <= s.bounds.j_detect
     text = ts.verdict("r")
-    assert "adaptive on s_mm restores it" in text and "J_th(t) = " in text
+    assert "adaptive on s_mm: J_th(t) = 0.04" in text and text.endswith("restored by adaptation"), text
 
 
 @pytest.mark.slow
@@ -197,3 +197,67 @@ def test_bad_adaptive_sections_are_one_line_with_file_line_and_field(tmp_path, c
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert f"c.yaml:{line}: " in err and words in err, err
     assert not (tmp_path / "o" / "store.sqlite").exists()
+
+
+# ------------------------------------------------------------------ scheduled thresholds
+
+SCHEDULED = """
+operating_points:
+  - {name: low, leak: 0.2}
+  - {name: mid, leak: 0.2}
+  - {name: high, leak: 1.0}
+schedule: {over: [leak]}
+"""
+
+
+@pytest.fixture(scope="module")
+def scheduled_run(tmp_path_factory):
+    from wcopt.spec import load_campaign
+    from wcopt.worstcase import run_worstcase
+    out = tmp_path_factory.mktemp("scheduled")
+    text = CAMPAIGN.read_text().replace("model: nl_adaptive.py", f"model: {TOY}")
+    text = text.replace("adaptive: {signals: [s_mm, u_mm]}", SCHEDULED)
+    camp = out / "c.yaml"
+    camp.write_text(text)
+    return run_worstcase(load_campaign(camp), camp, out / "o")
+
+
+@pytest.mark.slow
+def test_a_schedule_bounds_each_group_of_cells_as_a_brute_force_does(scheduled_run):
+    ts = scheduled_run
+    (sched,) = ts.scheduled
+    assert [dict(e.key) for e in sched.entries] == [{"leak": 0.2}, {"leak": 1.0}]
+    assert [e.cells for e in sched.entries] == [("low", "mid"), ("high",)]
+    kappas, amps = np.linspace(-0.5, 0.5, 41), np.linspace(-5.0, 5.0, 41)
+    for e in sched.entries:
+        leak = dict(e.key)["leak"]
+        jf = max(narendra(replay(k, a, leak=leak)[1], AL, BE, GA, T).max() for k in kappas for a in amps)
+        jd = min(narendra(replay(k, a, f, 5.0, leak=leak)[1], AL, BE, GA, T)[600:901].min() for k in kappas
+                 for a in amps for f in (0.3, -0.3))
+        assert e.bounds.j_false == pytest.approx(jf, rel=2e-3) and e.bounds.j_detect == pytest.approx(jd, rel=2e-3)
+    r = ts.residual("r")        # the campaign-wide bounds are the extremes over the entries, exactly
+    assert r.j_false == max(e.bounds.j_false for e in sched.entries)
+    assert r.j_detect == min(e.bounds.j_detect for e in sched.entries)
+    low, high = sched.entries
+    assert low.bounds.feasible and not high.bounds.feasible and not r.feasible and not sched.feasible
+    assert "scheduled over leak: no threshold at 1.0" in ts.verdict("r") and "neither restores it" in ts.verdict("r")
+
+
+@pytest.mark.parametrize("schedule, words", [
+    ("schedule: {over: [speed]}", "schedule.over.0: 'speed' is not given in every operating point"),
+    ("schedule: {over: [leak]}\noperating_points: [{name: a, leak: 1.0}, {name: b, leak: 1.0}]",
+     "schedule.over.0: 'leak' is 1.0 in every cell: the campaign does not vary it"),
+    ("schedule: {over: [leak]}", "schedule.over: a schedule needs operating_points with at least two cells"),
+])
+def test_a_schedule_over_what_the_cells_do_not_vary_is_one_line(tmp_path, capsys, schedule, words):
+    from wcopt.cli.process import main
+    text = CAMPAIGN.read_text().replace("model: nl_adaptive.py", f"model: {TOY}")
+    if "speed" in schedule:
+        schedule += "\noperating_points: [{name: a, leak: 1.0}, {name: b, leak: 0.5}]"
+    camp = tmp_path / "c.yaml"
+    camp.write_text(text.replace("adaptive: {signals: [s_mm, u_mm]}", schedule))
+    code = main(["run", str(camp), "--out", str(tmp_path / "o")])
+    out, err = capsys.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and words in err, err
+    line = next(i for i, l in enumerate(camp.read_text().splitlines(), 1) if l.startswith("schedule:"))
+    assert f"c.yaml:{line}: " in err, err
