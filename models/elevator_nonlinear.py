@@ -40,6 +40,9 @@ Flight computer, every frame (10 ms):
   ka(dP) = ka sqrt(dP / dP_ref): B(ka), D(ka) are exact expressions in ka
   derived from Q(s) (this is the realization that is scheduled);
 * the residuals r; wcopt applies the Narendra evaluation (eq. 16) itself;
+* the measured signals m (``MEASURED``): the rod command u, its rate, the load
+  factor n_z, the measured pitch rate and a hinge-load estimate, for adaptive
+  thresholds;
 * pitch-rate PI law turning the manoeuvre's q_c into the rod command u,
   applied one frame later (``delay_frames = 1``); a direct rod command
   ``u_step_mm`` can be added (used for the linear comparison).
@@ -119,6 +122,15 @@ PARAMETERS = (
 )
 PARAM_NAMES = tuple(n for n, _, _ in PARAMETERS)
 NOISE_NAMES = ("n_y1", "n_y2", "n_y3", "n_q", "n_gust_u", "n_gust_w")
+#: (name, unit) of the signals the flight software measures, the 4th output of ``sample`` (for
+#: adaptive thresholds), each the value the FCC has at the frame: the rod command the law sends at
+#: this frame (about trim: the THS holds the trim, so 0 in trim; the servo applies it one frame
+#: later), its backward difference over the frame, the load factor at the CG (-F_Az / (m g) of
+#: the sampled state, gusts included: an ideal accelerometer, no noise; about 1 g in level trim)
+#: and the pitch rate the law uses (with its sensor noise); last, a hinge-load estimate: the rod
+#: load of the sampled air data and rod position with the nominal hinge coefficients (load_scale,
+#: an uncertainty, is not known to the FCC), positive opposing rod extension.
+MEASURED = (("u_mm", "mm"), ("u_rate_mm_s", "mm/s"), ("n_z_g", "g"), ("q_rad_s", "rad/s"), ("hinge_kN", "kN"))
 
 
 @functools.lru_cache(maxsize=1)
@@ -275,7 +287,10 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     alpha_s = rcam.stabilizer_alpha_rad(ad.alpha_t_rad, delta_e)
     xd_next = ca.vertcat(xs_next, xf_next, integ_next, u_cmd)
     hold_out = ca.vertcat(u_applied, noise[0] * eff.sensor_noise_gain[0], alpha_s, ad.qbar_Pa)
-    sample = ca.Function("sample", [xc, xd, e, p, t], [xd_next, hold_out, r])
+    # measured signals (MEASURED): what the FCC has at this frame, no future values
+    hinge_est = rcam.hinge_force_N(alpha_s, delta_e, ad.qbar_Pa) / 1000.0     # nominal coefficients [kN]
+    m = ca.vertcat(u_cmd, (u_cmd - xd[15]) / T, ad.n_z_g, q_meas, hinge_est)
+    sample = ca.Function("sample", [xc, xd, e, p, t], [xd_next, hold_out, r, m])
 
     # ---- actuator substep: RK4 at h with the holds
     h = frame_s / n_substeps
@@ -301,7 +316,7 @@ def build(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS) -> NonlinearMo
         frame_s=frame_s, n_substeps=n_substeps, residuals=tuple(f"r{j}" for j in range(1, 8)),
         faults=("fs1", "fs2", "fs3", "fa"), designed=paper.DESIGNED, thresholds=paper.THRESHOLDS,
         residual_units=("mm", "mm", "deg", "mm", "mm", "deg", "mm/s"), declaration=declaration(),
-        validate=validate)
+        validate=validate, measured=tuple(n for n, _ in MEASURED), measured_units=tuple(u for _, u in MEASURED))
 
 
 def _p(name, unit, nominal, lower, upper, description, prefix="", signed=False):

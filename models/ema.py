@@ -90,7 +90,8 @@ differentiated resolver angle, which a 100 Hz frame gets wrong by amperes during
 accelerations): rate-limit the command, sample the sensors and the applied
 command, run the bank, exactly discretized for inputs linear between samples
 (made causal with xi = x - G1 v, see ``_discrete_bank``), and return the residuals
-(wcopt applies the Narendra evaluation, eq. 16). The plant is integrated with RK4 at 1 ms
+(wcopt applies the Narendra evaluation, eq. 16) and the measured signals (``MEASURED``: the
+command, its rate and the drive current, for adaptive thresholds). The plant is integrated with RK4 at 1 ms
 (``FRAME_S / N_SUBSTEPS``).
 """
 
@@ -112,7 +113,7 @@ from wcopt.model import LinearModel
 from wcopt.nonlinear import NonlinearModel
 from wcopt.plant import Plant
 
-__all__ = ["PARAMETERS", "PARAM_NAMES", "NOISE_NAMES", "RESIDUALS", "RESIDUAL_UNITS", "FAULTS", "DESIGNED",
+__all__ = ["PARAMETERS", "PARAM_NAMES", "NOISE_NAMES", "RESIDUALS", "MEASURED", "RESIDUAL_UNITS", "FAULTS", "DESIGNED",
            "THRESHOLDS", "FAULT_KINDS", "MANEUVER_KINDS", "transmission_mm_per_rad", "hinge_Nm_per_rad",
            "equilibrium", "filter_transfer", "filter_bank", "linear_plant", "build_linear", "build_functions",
            "build", "declaration", "validate", "fault_parameters", "maneuver_parameters"]
@@ -148,6 +149,11 @@ DEFAULTS = {n: v for n, v, _ in PARAMETERS}
 NOISE_NAMES = ("n_i", "n_theta", "n_x")
 
 RESIDUALS = ("r1", "r2", "r3", "r4")
+#: (name, unit) of the signals the ECU measures, the 4th output of ``sample`` (for adaptive
+#: thresholds), each the value it has at the frame: the rate-limited rod command it sends this frame,
+#: its backward difference over the frame, and the motor current the drive delivers at the sample
+#: (the control lane's own current sensor, not the monitor's y_i: its fault f_i is not in it).
+MEASURED = (("u_mm", "mm"), ("u_rate_mm_s", "mm/s"), ("i_A", "A"))
 RESIDUAL_UNITS = ("mm", "A", "N m", "mm")
 FAULTS = ("f_i", "f_theta", "f_x", "f_tau")
 FILTER_INPUTS = ("y_i", "y_theta", "y_x", "u")
@@ -503,9 +509,12 @@ def build_functions(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS):
     xi = xd[1:1 + nf]
     r = residuals(xi, v)
     xi_next = ca.mtimes(_dm(Phi), xi) + ca.mtimes(_dm(Gxi), v)
-    outputs = [ca.vertcat(u, xi_next), ca.vertcat(u_prev, u, noise[2], t[0]), r]
+    # measured signals (MEASURED): the command sent this frame, its rate, the control lane's current
+    i_drive, _ = _drive(P, xc[0], xc[1], u_prev, c * xc[0] + flt[0][2] + noise[2])
+    m = ca.vertcat(u, (u - u_prev) / T, i_drive)
+    outputs = [ca.vertcat(u, xi_next), ca.vertcat(u_prev, u, noise[2], t[0]), r, m]
     sample = ca.Function("sample", [xc, xd, e, p, t], [ca.densify(o) for o in outputs],
-                         ["xc", "xd", "e", "p", "t"], ["xd_next", "hold", "r"])
+                         ["xc", "xd", "e", "p", "t"], ["xd_next", "hold", "r", "m"])
 
     # ---- plant substep: RK4, fault signals held over the substep
     h = frame_s / n_substeps
@@ -530,7 +539,8 @@ def build(frame_s: float = FRAME_S, n_substeps: int = N_SUBSTEPS) -> NonlinearMo
         name="ema", init=init, sample=sample, substep=substep, param_names=PARAM_NAMES,
         param_defaults=dict(DEFAULTS), param_units={n: u for n, _, u in PARAMETERS}, noise_names=NOISE_NAMES,
         frame_s=frame_s, n_substeps=n_substeps, residuals=RESIDUALS, faults=FAULTS, designed=DESIGNED,
-        thresholds=THRESHOLDS, residual_units=RESIDUAL_UNITS, declaration=declaration(), validate=validate)
+        thresholds=THRESHOLDS, residual_units=RESIDUAL_UNITS, declaration=declaration(), validate=validate,
+        measured=tuple(n for n, _ in MEASURED), measured_units=tuple(u for _, u in MEASURED))
 
 
 def _p(name, unit, nominal, lower, upper, description, kernel, signed=False):
