@@ -2,13 +2,13 @@ schema_version: 2
 kind: wcopt-thresholds
 wcopt_version: 0.1.0
 provenance:
-  store_hash: 9f3ffece32907636ce655b7302d5561a059f3147b7c2178dea888356f8b1cc40
+  store_hash: 9df51309c5f86348ded6b34ca1465783ba7d13f6474d2ea24cb7984192b4a136
   campaign: {name: paper, file: campaigns/paper.yaml, sha256: 6d3fa060ae868d5aaa2bc28578e0edd2895aeee09be62985f173146e6d651733,
     quick: false}
   model:
     file: /work/main/models/elevator_nonlinear.py
     function: build
-    sha256: a6e0a21bcaad1600396c10458930926f7b5c4eb1fa27349f83dd762cb4efd48b
+    sha256: 352954de42e37c9020baefcf126768742f2a88d98ca704d16dbc6284bd597de4
     reference_thresholds: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 5.0]
     kernel: lanes L64+8 vecmath-1 znver5 96ebf6bdf1bdb47e
   wcopt_version: 0.1.0
@@ -30,12 +30,33 @@ provenance:
     families: 32
     simulations: 47474
     simulated_this_run: 47474
-    reused_from_store: 31774
+    reused_from_store: 3390
     confirmed_points: 27
     confirmation_realizations: 688
     workers: 2
     backend: joblib
-  wall_time_s: 52.06
+    kernel:
+      calls: 2043
+      scenarios: 47474
+      per_call: 23.237395986294665
+      full_block_share: 0.40982432489362597
+      full_blocks: 304
+      small_scenarios: 11090
+      small_blocks: 2269
+      padding_lanes: 7062
+      partial_blocks: 350
+      partial_scenarios: 16928
+      lanes: 64
+      small_lanes: 8
+      phases:
+        search: {calls: 2024, scenarios: 28898, per_call: 14.277667984189723, full_block_share: 0.031005605924285418,
+          full_blocks: 14, small_scenarios: 11074, small_blocks: 2267, padding_lanes: 7062, partial_blocks: 350,
+          partial_scenarios: 16928, lanes: 64, small_lanes: 8}
+        confirmation: {calls: 19, scenarios: 18576, per_call: 977.6842105263158, full_block_share: 0.9991386735572783,
+          full_blocks: 290, small_scenarios: 16, small_blocks: 2, padding_lanes: 0, partial_blocks: 0,
+          partial_scenarios: 0, lanes: 64, small_lanes: 8}
+    proof: 'none: no proof method for this model'
+  wall_time_s: 53.657
   model_kind: NonlinearModel
 faults: [fs1, fs2, fs3, fa]
 designed_matrix:
