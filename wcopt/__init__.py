@@ -77,6 +77,8 @@ progress                   progress bar and run.log
 adaptive.model             an adapted model: columns theta_j - c theta_rho after its residuals
 adaptive.choice            the gain of each residual and signal, on the constant search's points
 adaptive.synthesis         adaptive thresholds: choice, then worst-case bounds at the chosen gains
+adaptive.schedule          scheduled thresholds: a constant one per value of the scheduled fields
+adaptive.decide            the thresholds to fly, and the decision (17) / isolation (19) with them
 worstcase                  the campaign: expand, search, store, resume, confirm, synthesize
 **files written**          :mod:`wcopt.files`
 files.export               thresholds.yaml, figures, atomic writes

@@ -7,16 +7,20 @@ J^f(c) is convex, J^d(c) concave and the margin J^d(c) - J^f(c) concave in c:
 its largest value over a grid of gains is found without local traps.
 
 Here both are *estimated* on every point the constant campaign's search
-simulated (one replay of the store, with one column per gain in the same
-simulation: :func:`grid_model`); the chosen gain's bounds
-are then searched as any bound (:mod:`wcopt.adaptive.synthesis`). The grid
-runs from 0 to twice ``c_ref``, the gain at which ``c theta_rho`` equals theta_j
-at the constant J^f witness's peak (it cancels that witness).
+simulated: one replay of the store on a probe model (:func:`probe_model`)
+whose traces give theta_j(t) and theta_rho(t) of every residual and signal
+tried, from which theta_j - c theta_rho is formed for every gain of the grid
+(so the kernel does not grow with the grid). The chosen gain's bounds are
+then searched as any bound (:mod:`wcopt.adaptive.synthesis`). The grid runs
+from 0 to twice ``c_ref``, the gain at which ``c theta_rho`` equals theta_j at
+the constant J^f witness's peak (it cancels that witness).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 import numpy as np
 
 from wcopt.adaptive.model import Adaptation, adapted
@@ -24,20 +28,49 @@ from wcopt.thresholds import GainCurve
 from wcopt.model.contract import Scenario
 from wcopt.scenarios import Side
 
-__all__ = ["grid_model", "reference_gains", "gain_curves"]
+__all__ = ["probe_model", "Probe", "reference_gains", "gain_curves"]
 
 
-def grid_model(model, pairs, gains):
-    """The model with one column per (pair, gain): ``"r1~u_mm#k"``, in pair order.
+#: Scenarios per replayed batch (their traces: scenarios x columns x frames doubles).
+_BATCH = 256
 
-    Its kernel does not depend on the gains (they are parameters), so every
-    grid of the same shape runs on one compiled kernel.
+
+@dataclass(frozen=True, slots=True)
+class Probe:
+    """A model whose traces give theta_j(t) of the residuals and theta_rho(t) of the signals tried.
+
+    Attributes
+    ----------
+    model : NonlinearModel
+        Columns: theta_j of each residual (gain 0), then theta_r0 - theta_rho of
+        each signal (gain 1 on the first residual r0).
+    residuals, signals : tuple of str
+        What it probes, in column order.
+    sim : simulator
+        The model's simulator (built once).
     """
-    return adapted(model, [Adaptation(r, s, float(c), f"{r}~{s}#{k}") for (r, s), cs in zip(pairs, gains)
-                           for k, c in enumerate(cs)])
+
+    model: Any
+    residuals: tuple
+    signals: tuple
+    sim: Any = None
+
+    def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(theta_j, theta_rho)`` traces, shapes (n, residuals, frames) and (n, signals, frames)."""
+        nr = len(self.residuals)
+        return theta[:, :nr], theta[:, :1] - theta[:, nr:]
 
 
-def reference_gains(model, witnesses, pairs, points: int) -> list[float]:
+def probe_model(model, residuals, signals) -> Probe:
+    """The :class:`Probe` of some residuals and signals of a model (one small kernel for any grid)."""
+    residuals, signals = tuple(residuals), tuple(signals)
+    asks = [Adaptation(r, signals[0], 0.0, f"{r}") for r in residuals]
+    asks += [Adaptation(residuals[0], s, 1.0, f"{residuals[0]}-{s}") for s in signals]
+    probe = adapted(model, asks)
+    return Probe(probe, residuals, signals, probe.simulator())
+
+
+def reference_gains(probe: Probe, witnesses, pairs) -> list[float]:
     """Per (residual, signal): ``theta_j / theta_rho`` at the peak of the residual's J^f witness.
 
     The gain at which ``c theta_rho`` cancels that witness's theta_j (nan
@@ -45,44 +78,42 @@ def reference_gains(model, witnesses, pairs, points: int) -> list[float]:
 
     Parameters
     ----------
-    model : NonlinearModel
-        The campaign's model (not adapted).
+    probe : Probe
+        :func:`probe_model` of the residuals and signals.
     witnesses : mapping of str to Witness
         The constant J^f witness of each residual.
     pairs : sequence of (str, str)
         ``(residual, signal)``.
-    points : int
-        Gains per pair of the grid that follows (the probe runs on its kernel).
 
     Returns
     -------
     list of float
         Gains [residual unit / signal unit], in pair order.
     """
-    probe = grid_model(model, pairs, [(0.0, 1.0) + (0.0,) * (points - 2)] * len(pairs))   # theta_j, theta_j - theta_rho
     out = []
-    for n, (r, s) in enumerate(pairs):
+    for r, s in pairs:
         w = witnesses[r]
         sc = w.scenario
-        res = probe.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True)
+        res = probe.model.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True,
+                                   simulator=probe.sim)
+        th, rho = probe.split(res.theta)
         k = int(np.argmin(np.abs(res.t - w.time_s)))
-        theta_j = res.theta[0, n * points, k]
-        theta_rho = theta_j - res.theta[0, n * points + 1, k]
+        theta_j, theta_rho = th[0, probe.residuals.index(r), k], rho[0, probe.signals.index(s), k]
         out.append(float(theta_j / theta_rho) if theta_rho > 0 and np.isfinite(theta_j) else math.nan)
     return out
 
 
-def gain_curves(model, plan, records, pairs, c_refs, duration_s: float, points: int) -> list[GainCurve]:
+def gain_curves(probe: Probe, plan, records, pairs, c_refs, duration_s: float, points: int) -> list[GainCurve]:
     """Estimated J^f(c), J^d(c) of every (residual, signal) on the stored points, over its grid.
 
     Parameters
     ----------
-    model : NonlinearModel
-        The campaign's model.
+    probe : Probe
+        :func:`probe_model` of the residuals and signals.
     plan : wcopt.worstcase.CampaignPlan
         The constant campaign's plan (families, S-bar).
     records : sequence of EvaluationRecord
-        The constant search's evaluated points.
+        The constant search's evaluated points (diverged ones are left out).
     pairs : sequence of (str, str)
         ``(residual, signal)``.
     c_refs : sequence of float
@@ -97,35 +128,64 @@ def gain_curves(model, plan, records, pairs, c_refs, duration_s: float, points: 
     list of GainCurve
         One per pair, in order.
     """
-    from wcopt.search import run_points
-    grids = [tuple(float(c) * 2.0 * k / (points - 1) for k in range(points)) if math.isfinite(c) else (0.0,) * points
-             for c in c_refs]
+    model = plan.model
+    grids = [np.array([float(c) * 2.0 * k / (points - 1) for k in range(points)]) if math.isfinite(c)
+             else np.zeros(points) for c in c_refs]
     by_id = {fam.id: fam for fam in plan.families}
     rows = [(by_id[rec.family_id], np.asarray(rec.x, dtype=float), int(rec.seed)) for rec in records
             if rec.family_id in by_id and not _diverged(rec)]
-    ncol = len(pairs) * points
-    sup, wmin = np.full((0, ncol), -np.inf), np.full((0, ncol), np.inf)
-    sides = np.zeros((0, len(pairs)), dtype=int)
-    if rows and pairs:
-        sim = grid_model(model, pairs, grids).simulator()
-        parts = [run_points(sim, duration_s, rows[i:i + 4096])[0] for i in range(0, len(rows), 4096)]
-        ok = np.concatenate([~p.diverged for p in parts])
-        sup = np.vstack([p.sup for p in parts])[ok]
-        wmin = np.vstack([p.window_min for p in parts])[ok]
-        js = [model.residuals.index(r) for r, _ in pairs]
-        sides = np.array([[_side(plan.S, fam, j) for j in js] for fam, _, _ in rows], dtype=int)[ok]
+    jf = np.full((len(pairs), points), -np.inf)
+    jd = np.full((len(pairs), points), np.inf)
+    used = 0
+    for i in range(0, len(rows), _BATCH):
+        used += _fold(probe, plan, rows[i:i + _BATCH], pairs, grids, duration_s, jf, jd)
     out = []
-    for n, ((r, s), c_ref, cs) in enumerate(zip(pairs, c_refs, grids)):
+    for n, ((r, s), c_ref) in enumerate(zip(pairs, c_refs)):
         unit = f"{model.residual_units[model.residuals.index(r)]}/{model.measured_units[model.measured.index(s)]}"
         if not math.isfinite(c_ref):
-            out.append(GainCurve(r, s, unit, math.nan, (), (), (), len(rows), math.nan))
+            out.append(GainCurve(r, s, unit, math.nan, (), (), (), used, math.nan))
             continue
-        cols = range(n * points, (n + 1) * points)
-        jf = tuple(float(np.max(sup[sides[:, n] == 0, c], initial=-np.inf)) for c in cols)
-        jd = tuple(float(np.min(wmin[sides[:, n] == 1, c], initial=np.inf)) for c in cols)
-        margin = [d - f for f, d in zip(jf, jd)]
-        out.append(GainCurve(r, s, unit, float(c_ref), cs, jf, jd, len(sup), cs[int(np.argmax(margin))]))
+        best = int(np.argmax(jd[n] - jf[n]))            # the first (smallest gain) of equal margins
+        out.append(GainCurve(r, s, unit, float(c_ref), tuple(map(float, grids[n])), tuple(map(float, jf[n])),
+                             tuple(map(float, jd[n])), used, float(grids[n][best])))
     return out
+
+
+def _fold(probe: Probe, plan, rows, pairs, grids, duration_s: float, jf, jd) -> int:
+    """Replay one batch of stored points and fold its theta_j - c theta_rho into ``jf``, ``jd``; the points used."""
+    from wcopt.model.contract import window_frames
+    res, params = _traced(probe, rows, duration_s)
+    th, rho = probe.split(res.theta)
+    n_frames = th.shape[2]
+    windows = np.array([fam.window(p) for (fam, _, _), p in zip(rows, params)], dtype=float)
+    k0, k1 = window_frames(windows, float(res.t[1] - res.t[0]) if n_frames > 1 else 1.0, n_frames, duration_s)
+    frames = np.arange(n_frames)
+    in_window = (frames[None, :] >= k0[:, None]) & (frames[None, :] <= k1[:, None])
+    ok = ~np.asarray(res.diverged, dtype=bool)
+    for n, (r, s) in enumerate(pairs):
+        j, i = probe.residuals.index(r), probe.signals.index(s)
+        sides = np.array([_side(plan.S, fam, model_index(plan.model, r)) for fam, _, _ in rows])
+        free, detect = ok & (sides == 0), ok & (sides == 1)
+        col = th[:, j, None, :] - grids[n][None, :, None] * rho[:, i, None, :]      # (n, gains, frames)
+        if free.any():
+            jf[n] = np.maximum(jf[n], np.max(col[free], axis=(0, 2)))
+        if detect.any():
+            masked = np.where(in_window[detect][:, None, :], col[detect], np.inf)
+            jd[n] = np.minimum(jd[n], np.min(masked, axis=(0, 2)))
+    return int(ok.sum())
+
+
+def _traced(probe: Probe, rows, duration_s: float):
+    """The probe's traces of stored points: (BatchOutput with traces, the points' kernel parameters)."""
+    params = [fam.parameters(x) for fam, x, _ in rows]
+    scenarios = [Scenario(tuple(sorted(p.items())), int(seed), float(duration_s), tuple(map(float, fam.window(p))))
+                 for (fam, _, seed), p in zip(rows, params)]
+    return probe.model.evaluate(scenarios, traces=True, simulator=probe.sim), params
+
+
+def model_index(model, residual: str) -> int:
+    """Index of a residual in a model's residuals."""
+    return list(model.residuals).index(residual)
 
 
 def _diverged(rec) -> bool:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from wcopt.adaptive.choice import gain_curves, reference_gains
+from wcopt.adaptive.choice import gain_curves, probe_model, reference_gains
 from wcopt.adaptive.model import column_name
 from wcopt.thresholds import AdaptiveThreshold
 
@@ -61,8 +61,9 @@ def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lamb
     witnesses = {r: ts.residual(r).witness_false for r in names}
     progress(f"adaptive: choosing the gains of {', '.join(names)} on {', '.join(spec.signals)} "
              f"({spec.points} gains each, on {len(records)} evaluated points)")
-    c_refs = reference_gains(model, witnesses, pairs, spec.points)
-    curves = gain_curves(model, plan, records, pairs, c_refs, campaign.duration_s, spec.points)
+    probe = probe_model(model, names, spec.signals)
+    c_refs = reference_gains(probe, witnesses, pairs)
+    curves = gain_curves(probe, plan, records, pairs, c_refs, campaign.duration_s, spec.points)
     for c in curves:
         progress(f"adaptive: {c.residual} on {c.signal}: " + (
             f"theta_{c.signal} is 0 where the J^f witness peaks: it cannot adapt {c.residual}"

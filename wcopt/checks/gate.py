@@ -1,7 +1,8 @@
 """CI gate on margins: compare a new ``thresholds.yaml`` against a baseline.
 
 For every residual (matched by name) the margin ``J^d - J^f`` of NEW is
-compared with that of OLD. A residual *regresses* when
+compared with that of OLD, and so is every adaptive threshold (by its column,
+``r1~q_rad_s``) and every entry of a scheduled one (``r1@altitude_m=300``). A residual *regresses* when
 
 * its margin shrank by more than the tolerance: ``old - new > tol``
   (absolute, in the residual's unit) or ``old - new > tol * |old|``
@@ -43,7 +44,8 @@ from wcopt.errors import SpecError
 from wcopt.files.export import json_number, read_thresholds
 from wcopt.thresholds import ThresholdSet
 
-__all__ = ["STATUSES", "CHANGES", "GateEntry", "GateReport", "compare_thresholds", "format_gate", "junit_xml",
+__all__ = ["STATUSES", "CHANGES", "GateEntry", "GateReport", "compared_bounds", "compare_thresholds", "format_gate",
+           "junit_xml",
            "load_thresholds", "check_tolerance", "check_allowed"]
 
 #: Kinds of difference between the two files that fail the gate unless allowed.
@@ -298,6 +300,20 @@ def check_allowed(allow) -> frozenset:
     return allowed
 
 
+def compared_bounds(ts: ThresholdSet) -> dict:
+    """Every bound pair the gate compares, by name: the residuals, then their adaptive and scheduled thresholds.
+
+    An adaptive threshold is named by its column (``"r1~q_rad_s"``, the
+    bounds of theta_j - c theta_rho at its gain), a schedule's entry by its
+    residual and key (``"r1@altitude_m=300"``).
+    """
+    out = {r.residual: r for r in ts.residuals}
+    out.update({a.bounds.residual: a.bounds for a in ts.adaptive})
+    out.update({f"{t.residual}@{','.join(f'{k}={v}' for k, v in e.key)}": e.bounds for t in ts.scheduled
+                for e in t.entries})
+    return out
+
+
 def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 0.0,
                        relative: bool = False, require_converged: bool = False, allow=()) -> GateReport:
     """Compare the margins of NEW against the baseline OLD, per residual name.
@@ -330,8 +346,7 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
     tol = check_tolerance(tolerance)
     if relative and tol >= 1:
         raise SpecError(f"--tolerance {tolerance!r} --relative: must be < 1 (a margin may not shrink to nothing)")
-    by_new = {r.residual: r for r in new.residuals}
-    by_old = {r.residual: r for r in old.residuals}
+    by_new, by_old = compared_bounds(new), compared_bounds(old)
     entries = [_compare_one(name, r, by_new.get(name), tol, bool(relative)) for name, r in by_old.items()]
     entries += [_compare_one(name, None, r, tol, bool(relative)) for name, r in by_new.items() if name not in by_old]
     if require_converged:
