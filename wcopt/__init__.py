@@ -90,6 +90,7 @@ checks.validate            validation with fresh noise (``wcopt validate``)
 checks.gate                margin regressions, JUnit (``wcopt gate``)
 report.replay              witness replay: theta_j(t) of the witnesses, isolation per family
 report.figures             witness theta_j(t) and convergence figures (PNG)
+report.adaptive            adaptive witnesses: theta_j(t) against J_th(t); isolation at the flight thresholds
 report.html                report.html: the sections, the figures embedded
 **front ends**
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)

@@ -189,7 +189,9 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
             def run_adapted(adapted: Campaign) -> ThresholdSet:
                 from wcopt.files.export import write_thresholds
                 from wcopt.spec import load_campaign
-                path = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive")
+                folder = Path(out_dir) / "adaptive"
+                _set_aside_other_choice(folder, adapted, Path(campaign_path), quick, progress)
+                path = _adapted_campaign_file(adapted, Path(campaign_path), folder)
                 ts_adapted = _run_worstcase(load_campaign(path), path, path.parent, quick, progress, runner,
                                             max_simulations=max_simulations, proof=proof)
                 write_thresholds(ts_adapted, path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
@@ -211,6 +213,28 @@ def _scheduled(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_di
         return synthesize_thresholds(plan.model.residuals, plan.model.residual_units, wf, wd, plan.model.faults,
                                      plan.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor)
     return dataclasses.replace(ts, scheduled=scheduled(ts, campaign, plan, rows, _final_bounds, synthesize))
+
+
+def _set_aside_other_choice(folder: Path, adapted: Campaign, campaign_path: Path, quick: bool, progress) -> None:
+    """Move ``folder`` to ``folder.<hash>`` when its store holds another choice of gains (kept, not resumed)."""
+    store = folder / "campaign.yaml"
+    if not (folder / "store.sqlite").is_file() or not store.is_file():
+        return
+    from wcopt.spec import load_campaign
+    try:
+        old = load_campaign(store)
+    except SpecError:
+        old = None
+    if old is not None and old.adaptive is not None and adapted.adaptive is not None \
+            and old.adaptive.gains == adapted.adaptive.gains:
+        return                                            # the same choice: resume it
+    with EvaluationStore.open(folder / "store.sqlite", None, read_only=True) as st:
+        tag = st.header.campaign_hash[:12]
+    target = folder.with_name(f"{folder.name}.{tag}")
+    if target.exists():
+        raise StoreError(f"{folder}: holds the adapted run of other gains, and {target} exists: remove one of them")
+    folder.rename(target)
+    progress(f"adaptive: {folder} held the run of other gains; moved to {target} (kept, not resumed)")
 
 
 def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path) -> Path:

@@ -221,6 +221,51 @@ def _witness_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]:
     return parts
 
 
+def _adaptive_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]:
+    """Scheduled and adaptive thresholds: tables, verdicts, witness plots with J_th(t), isolation with them."""
+    if not ts.adaptive and not ts.scheduled:
+        return []
+    parts = ["<h2>Where no constant threshold exists</h2>", "<ul>" + "".join(
+        f"<li>{_e(ts.verdict(n))}</li>" for n in {a.residual: 0 for a in ts.adaptive}
+        | {t.residual: 0 for t in ts.scheduled}) + "</ul>"]
+    if ts.scheduled:
+        parts.append(f"<h3>Scheduled over {_e(', '.join(ts.scheduled[0].over))}</h3>")
+        parts.append(_table(["residual", "entry", "cells", "J^f", "J^d", "J_th", "margin", "feasible"], [
+            [_e(t.residual), _e(", ".join(f"{k} {v}" for k, v in e.key)), _e(", ".join(e.cells)),
+             _g(e.bounds.j_false), _g(e.bounds.j_detect), _g(e.bounds.threshold), _g(e.bounds.margin),
+             "yes" if e.bounds.feasible else '<span class="bad">no</span>'] for t in ts.scheduled for e in t.entries],
+            left=(0, 1, 2)))
+    if not ts.adaptive:
+        return parts
+    parts.append("<h3>Adaptive: J_th(t) = J_0 + c theta_rho(t)</h3>")
+    parts.append(_table(["residual", "signal", "c", "J_0", "J^f(c)", "J^d(c)", "margin", "feasible"], [
+        [_e(a.residual), _e(a.signal), _e(f"{a.c:.4g} {a.c_unit}"), _g(a.bounds.threshold), _g(a.bounds.j_false),
+         _g(a.bounds.j_detect), _g(a.bounds.margin), "yes" if a.feasible else '<span class="bad">no</span>']
+        for a in ts.adaptive], left=(0, 1, 2)))
+    try:
+        if isinstance(model, Exception):
+            raise model
+        from wcopt.model.loader import load_model
+        from wcopt.report.adaptive import (adaptive_figure, adaptive_traces, flight_isolation, isolation_figure,
+                                           save)
+        built = load_model(model)
+        traces = adaptive_traces(ts, built)
+        parts.append(_img(save(adaptive_figure(traces), out / "adaptive_theta.png"),
+                          "theta_j(t) against J_th(t) at the adaptive witnesses"))
+        bad = [tr for tr in traces if tr.replayed != tr.value]
+        if bad:
+            notes.append(f"{len(bad)} adaptive witness replays differ from the stored values")
+        cases = flight_isolation(ts, built)
+        if cases:
+            parts.append(_img(save(isolation_figure(ts, cases), out / "adaptive_isolation.png"),
+                              "isolation at the flight thresholds"))
+    except Exception as exc:  # a missing or changed model must not lose the rest of the report
+        msg = f"adaptive witness replay skipped: {type(exc).__name__}: {exc}"
+        notes.append(msg)
+        parts.append(f'<p class="bad">{_e(msg)}</p>')
+    return parts
+
+
 def _signature_html(ts: ThresholdSet, subproblems, notes: list, model) -> list[str]:
     rows = [[_e(name)] + [(_e(v), {1: "s1", 0: "s0"}.get(v, "sm")) for v in row]
             for name, row in zip([r.residual for r in ts.residuals], ts.designed)]
@@ -393,6 +438,7 @@ def write_report_html(out_dir, campaign=None) -> Path:
     except SpecError as exc:
         model = exc
     parts += _summary_html(ts, out) + _evidence_html(ts) + _divergence_html(ts) + _witness_html(ts, out, notes, model)
+    parts += _adaptive_html(ts, out, notes, model)
     parts += _signature_html(ts, subproblems, notes, model)
     parts += _validation_html(out, notes)
     parts += _convergence_html(ts, out, subproblems, sp_error, notes) + _store_html(out, notes)

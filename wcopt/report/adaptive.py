@@ -1,0 +1,150 @@
+"""The report's adaptive thresholds: theta_j(t) against J_th(t) = J_0 + c theta_rho(t), and isolation with them.
+
+:func:`adaptive_traces` replays the J^f and J^d witness of each adaptive
+threshold on a probe of the model (theta_j and theta_rho in one run) and
+returns theta_j(t) and J_th(t); :func:`flight_isolation` replays each J^d
+witness at the flight thresholds (:mod:`wcopt.adaptive.decide`: constant
+where a constant threshold exists, adaptive where it does not) and names the
+fault eq. (19) isolates, as the paper's Fig. 4 shows it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wcopt.model.contract import Scenario
+from wcopt.thresholds import ThresholdSet
+
+__all__ = ["AdaptiveTrace", "adaptive_traces", "flight_isolation", "adaptive_figure", "isolation_figure"]
+
+
+@dataclass
+class AdaptiveTrace:
+    """theta_j(t) and J_th(t) of one witness of an adaptive threshold.
+
+    Attributes
+    ----------
+    residual, signal, side : str
+        The residual, the signal and ``"false"`` or ``"detect"``.
+    description : str
+        The witness in words.
+    value, replayed : float
+        The stored bound of theta_j - c theta_rho and the replay's.
+    t, theta, threshold : ndarray
+        Time [s], theta_j(t) and J_th(t) [residual unit].
+    window_s : tuple of float
+        Detection window (nan, nan when none).
+    """
+
+    residual: str
+    signal: str
+    side: str
+    description: str
+    value: float
+    replayed: float
+    t: np.ndarray
+    theta: np.ndarray
+    threshold: np.ndarray
+    window_s: tuple
+
+
+def adaptive_traces(ts: ThresholdSet, model) -> list[AdaptiveTrace]:
+    """Replay the witnesses of every adaptive threshold of ``ts`` on ``model`` (not adapted)."""
+    from wcopt.adaptive.model import Adaptation, adapted
+    out = []
+    for a in ts.adaptive:
+        probe = adapted(model, [Adaptation(a.residual, a.signal, 0.0, "theta"),
+                                Adaptation(a.residual, a.signal, a.c, "column")])
+        for side, w in (("false", a.bounds.witness_false), ("detect", a.bounds.witness_detect)):
+            if w is None:
+                continue
+            sc = w.scenario
+            res = probe.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True)
+            theta, column = res.theta[0, 0], res.theta[0, 1]
+            got = float(res.sup[0, 1] if side == "false" else res.window_min[0, 1])
+            out.append(AdaptiveTrace(a.residual, a.signal, side, w.description, float(w.value), got,
+                                     np.asarray(res.t), theta, a.bounds.threshold + theta - column,
+                                     tuple(sc.window_s)))
+    return out
+
+
+def flight_isolation(ts: ThresholdSet, model) -> list[tuple]:
+    """``[(scenario words, expected fault, Decision, t, theta / J_th per residual)]`` for each adaptive J^d witness."""
+    from wcopt.adaptive.decide import decide, flight_model, flight_thresholds
+    chosen = flight_thresholds(ts)
+    fm = flight_model(ts, model)
+    thr = np.array([f.j0 for f in chosen], dtype=float)
+    out = []
+    for a in ts.adaptive:
+        w = a.bounds.witness_detect
+        if w is None or not a.feasible:
+            continue
+        sc = Scenario(w.scenario.parameters, w.scenario.seed, w.scenario.duration_s, w.scenario.window_s)
+        column = fm.evaluate([sc], thr, traces=True).theta[0]        # theta_j - c_j theta_rho_j
+        theta = model.evaluate([sc], traces=True)
+        (d,) = decide(ts, model, [sc])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = theta.theta[0] / (thr[:, None] + theta.theta[0] - column)     # theta_j / J_th,j(t)
+        out.append((w.description, w.family, d, np.asarray(theta.t), ratio))
+    return out
+
+
+def adaptive_figure(traces: list[AdaptiveTrace]):
+    """One panel per witness: theta_j(t) (solid) against J_th(t) = J_0 + c theta_rho(t) (dashed)."""
+    from wcopt.report.figures import _figure
+    n = max(1, len(traces))
+    ncol = 2
+    nrow = -(-n // ncol)
+    fig = _figure((10.4, 2.3 * nrow + 0.6))
+    axes = fig.subplots(nrow, ncol, squeeze=False)
+    for k, tr in enumerate(traces):
+        ax = axes[k // ncol, k % ncol]
+        ax.plot(tr.t, tr.theta, lw=1.0, label=f"theta_{tr.residual}")
+        ax.plot(tr.t, tr.threshold, "--", lw=1.0, label=f"J_th(t) on {tr.signal}")
+        if all(math.isfinite(v) for v in tr.window_s):
+            ax.axvspan(*tr.window_s, color="0.9")
+        ax.set_title(f"{tr.residual} {'J^f' if tr.side == 'false' else 'J^d'} witness: {tr.description}"[:90],
+                     fontsize=7)
+        ax.legend(fontsize=6, loc="upper left")
+        ax.tick_params(labelsize=7)
+    for k in range(len(traces), nrow * ncol):
+        axes[k // ncol, k % ncol].set_visible(False)
+    fig.suptitle("adaptive thresholds: theta_j(t) against J_th(t) = J_0 + c theta_rho(t) at their witnesses "
+                 "(grey: detection window)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def isolation_figure(ts: ThresholdSet, cases: list[tuple]):
+    """theta_j(t) / J_th,j(t) of every residual at the flight thresholds, per case (above 1: fired)."""
+    from wcopt.report.figures import _figure
+    n = max(1, len(cases))
+    fig = _figure((6.0, 2.4 * n + 0.5))
+    axes = fig.subplots(n, 1, squeeze=False)
+    names = [r.residual for r in ts.residuals]
+    for k, (words, family, d, t, ratio) in enumerate(cases):
+        ax = axes[k, 0]
+        for j, name in enumerate(names):
+            if np.all(np.isnan(ratio[j])):
+                continue
+            ax.plot(t, np.clip(ratio[j], 1e-3, None), lw=0.9, label=name + (" *" if name in d.fired else ""))
+        ax.axhline(1.0, color="k", lw=0.6)
+        ax.set_yscale("log")
+        ax.set_title(f"{family}: fired {', '.join(d.fired) or 'none'} -> isolated {d.isolated}"[:90], fontsize=7)
+        ax.legend(fontsize=6, ncol=4, loc="upper left")
+        ax.tick_params(labelsize=7)
+    axes[-1, 0].set_xlabel("t [s]", fontsize=8)
+    fig.suptitle("decision (17) and isolation (19) at the flight thresholds: theta_j(t) / J_th,j(t) "
+                 "(above 1: fired, *)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def save(fig, path) -> Path:
+    """Write a figure as PNG (:func:`wcopt.files.export.save_figure`)."""
+    from wcopt.files.export import save_figure
+    return save_figure(fig, Path(path))
