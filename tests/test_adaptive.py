@@ -261,3 +261,52 @@ def test_a_schedule_over_what_the_cells_do_not_vary_is_one_line(tmp_path, capsys
     assert code == 2 and len(err.strip().splitlines()) == 1 and words in err, err
     line = next(i for i, l in enumerate(camp.read_text().splitlines(), 1) if l.startswith("schedule:"))
     assert f"c.yaml:{line}: " in err, err
+
+
+# ------------------------------------------------------------------ flying them: decision, isolation, gate, report
+
+@pytest.mark.slow
+def test_the_flight_thresholds_are_constant_where_possible_else_adaptive(adaptive_run, toy):
+    from wcopt.adaptive.decide import decide, flight_thresholds
+    ts, _ = adaptive_run
+    (f,) = flight_thresholds(ts)
+    a = next(a for a in ts.adaptive if a.signal == "s_mm")
+    assert (f.kind, f.signal, f.c, f.j0) == ("adaptive", "s_mm", a.c, a.bounds.threshold)
+    # the constant J^f witness (fires any constant threshold below J^f) and the adaptive J^d witness (a fault)
+    scenarios = [ts.residual("r").witness_false.scenario, a.bounds.witness_detect.scenario]
+    got = decide(ts, toy, scenarios)
+    for d, sc in zip(got, scenarios):
+        p = dict(sc.parameters)
+        t, th = column(p["kappa"], p["u_mm"], a.c, p.get("fault_mm", 0.0), p.get("fault_onset_s", 1e300))
+        fires = th >= f.j0                                  # theta_r >= J_0 + c theta_s, by the numpy recursion
+        assert (d.fired == ("r",)) == bool(fires.any())
+        if fires.any():
+            assert d.first_fire_s[0] == pytest.approx(t[np.argmax(fires)], abs=1e-9)
+    assert got[0].isolated == "none" and got[1].isolated == "fy"
+
+
+@pytest.mark.slow
+def test_the_gate_compares_each_adaptive_threshold(adaptive_run):
+    import dataclasses
+    from wcopt.checks.gate import compare_thresholds
+    ts, _ = adaptive_run
+    same = compare_thresholds(ts, ts)
+    assert same.passed and "r~s_mm" in {e.name for e in same.entries}
+    a = next(a for a in ts.adaptive if a.signal == "s_mm")
+    worse = dataclasses.replace(a, bounds=dataclasses.replace(a.bounds, j_detect=a.bounds.j_detect * 0.5,
+                                                              margin=a.bounds.margin - 0.5 * a.bounds.j_detect))
+    new = dataclasses.replace(ts, adaptive=tuple(worse if x is a else x for x in ts.adaptive))
+    report = compare_thresholds(new, ts)
+    assert not report.passed and report.entry("r~s_mm").status == "REGRESSED"
+
+
+@pytest.mark.slow
+def test_the_report_draws_theta_against_j_th_of_t(adaptive_run):
+    from wcopt.files.export import write_thresholds
+    from wcopt.report.html import write_report_html
+    ts, out = adaptive_run
+    write_thresholds(ts, out / "thresholds.yaml")
+    html = write_report_html(out, campaign=CAMPAIGN).read_text()
+    assert "Where no constant threshold exists" in html and "restored by adaptation" in html
+    assert (out / "adaptive_theta.png").stat().st_size > 1000 and (out / "adaptive_isolation.png").is_file()
+    assert "adaptive witness replays differ" not in html and "replay skipped" not in html
