@@ -310,3 +310,16 @@ def test_the_report_draws_theta_against_j_th_of_t(adaptive_run):
     assert "Where no constant threshold exists" in html and "restored by adaptation" in html
     assert (out / "adaptive_theta.png").stat().st_size > 1000 and (out / "adaptive_isolation.png").is_file()
     assert "adaptive witness replays differ" not in html and "replay skipped" not in html
+
+
+def test_wcopt_migrate_writes_a_schema_2_file_in_schema_3(tmp_path, capsys):
+    from wcopt.cli.process import main
+    from wcopt.files.export import read_thresholds
+    old = Path(__file__).resolve().parent / "regression" / "paper_thresholds.yaml"
+    out = tmp_path / "t3.yaml"
+    assert main(["migrate", str(old), "--out", str(out)]) == 0
+    assert out.read_text().startswith("schema_version: 3\n")
+    assert read_thresholds(out).residuals == read_thresholds(old).residuals
+    capsys.readouterr()
+    assert main(["migrate", str(out)]) == 2
+    assert "already schema 3" in capsys.readouterr().err

@@ -132,7 +132,9 @@ _EXPORTS = {"run": "api", "run_into": "api", "write_outputs": "api", "Declaratio
             "load_model": "model.loader", "Campaign": "spec", "load_campaign": "spec", "ThresholdSet": "thresholds",
             "validate": "checks.validate", "write_report_html": "report.html", "rebuild_from_store": "worstcase",
             "compare_thresholds": "checks.gate", "detectability": "linear.detectability",
-            "migrate_campaign": "files.migrate"}
+            "migrate_campaign": "files.migrate", "migrate_thresholds": "files.migrate",
+            "AdaptiveThreshold": "thresholds", "ScheduledThreshold": "thresholds",
+            "flight_thresholds": "adaptive.decide", "decide": "adaptive.decide"}
 
 
 def __getattr__(name: str):
@@ -169,4 +171,4 @@ sys.modules[__name__].__class__ = _Package
 __all__ = ["__version__", "run", "run_into", "write_outputs", "load_campaign", "load_model", "read_thresholds",
            "ThresholdSet", "Campaign", "LinearModel", "Model", "Declaration", "Parameter", "Kind", "FaultInput",
            "OperatingPoint", "Scenario", "validate", "write_report_html", "rebuild_from_store", "compare_thresholds",
-           "detectability", "migrate_campaign"]
+           "detectability", "migrate_campaign", "migrate_thresholds", "AdaptiveThreshold", "ScheduledThreshold", "flight_thresholds", "decide"]

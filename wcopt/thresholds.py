@@ -315,19 +315,43 @@ class AdaptiveThreshold:
         return self.bounds.feasible
 
     def formula(self) -> str:
-        """``"J_th(t) = 0.0449 mm + 0.5 mm/mm * theta_s_mm(t)"``."""
+        """The threshold as flight code implements it.
+
+        Returns
+        -------
+        str
+            E.g. ``"J_th(t) = 0.0449 mm + 0.5 mm/mm * theta_s_mm(t)"``.
+        """
         return (f"J_th(t) = {self.bounds.threshold:.4g} {self.bounds.unit} + {self.c:.4g} {self.c_unit} * "
                 f"theta_{self.signal}(t)")
 
     def to_dict(self) -> dict:
-        """JSON/YAML-safe form: residual, signal, c, c_unit, j0, the bounds and the choice."""
+        """JSON/YAML-safe form.
+
+        Returns
+        -------
+        dict
+            ``residual``, ``signal``, ``c``, ``c_unit``, ``j0``, ``feasible``,
+            ``bounds`` (:meth:`ResidualThreshold.to_dict`) and ``choice``
+            (:meth:`GainCurve.to_dict`).
+        """
         return {"residual": self.residual, "signal": self.signal, "c": float(self.c), "c_unit": self.c_unit,
                 "j0": self.bounds.to_dict()["threshold"], "feasible": self.feasible,
                 "bounds": self.bounds.to_dict(), "choice": self.curve.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "AdaptiveThreshold":
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            As :meth:`to_dict` writes it.
+
+        Returns
+        -------
+        AdaptiveThreshold
+        """
         ch = d["choice"]
 
         def f(v):
@@ -392,13 +416,29 @@ class ScheduledThreshold:
         return all(e.bounds.feasible for e in self.entries)
 
     def to_dict(self) -> dict:
-        """JSON/YAML-safe form."""
+        """JSON/YAML-safe form.
+
+        Returns
+        -------
+        dict
+            ``residual``, ``unit``, ``over``, ``feasible`` and ``entries``.
+        """
         return {"residual": self.residual, "unit": self.unit, "over": list(self.over), "feasible": self.feasible,
                 "entries": [e.to_dict() for e in self.entries]}
 
     @classmethod
     def from_dict(cls, d: dict) -> "ScheduledThreshold":
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            As :meth:`to_dict` writes it.
+
+        Returns
+        -------
+        ScheduledThreshold
+        """
         return cls(d["residual"], d["unit"], tuple(d["over"]),
                    tuple(ScheduleEntry.from_dict(d["residual"], e) for e in d["entries"]))
 

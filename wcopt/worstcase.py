@@ -217,12 +217,12 @@ def _scheduled(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_di
 
 def _set_aside_other_choice(folder: Path, adapted: Campaign, campaign_path: Path, quick: bool, progress) -> None:
     """Move ``folder`` to ``folder.<hash>`` when its store holds another choice of gains (kept, not resumed)."""
-    store = folder / "campaign.yaml"
-    if not (folder / "store.sqlite").is_file() or not store.is_file():
+    written = folder / "campaign.yaml"
+    if not (folder / "store.sqlite").is_file():
         return
     from wcopt.spec import load_campaign
     try:
-        old = load_campaign(store)
+        old = load_campaign(written) if written.is_file() else None
     except SpecError:
         old = None
     if old is not None and old.adaptive is not None and adapted.adaptive is not None \

@@ -60,7 +60,18 @@ class FlightThreshold:
 
 
 def flight_thresholds(ts) -> tuple:
-    """Per residual, in bank order: the constant threshold, else the best feasible adaptive one, else none."""
+    """Per residual, in bank order: the constant threshold, else the best feasible adaptive one, else none.
+
+    Parameters
+    ----------
+    ts : ThresholdSet
+        Thresholds of a run (constant, adaptive).
+
+    Returns
+    -------
+    tuple of FlightThreshold
+        One per residual.
+    """
     out = []
     for r in ts.residuals:
         feasible = [a for a in ts.adaptive if a.residual == r.residual and a.feasible]

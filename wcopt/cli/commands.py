@@ -558,7 +558,13 @@ def _cmd_migrate(args) -> int:
         raise SpecError(f"--out {out}: exists (or is the input); give another file or --force")
     if out is not None and not out.parent.is_dir():
         raise SpecError(f"--out {out}: folder {out.parent} does not exist")
-    text, notes = migrate_campaign(args.campaign, out.parent if out else None)
+    from wcopt.files.untrusted import load_yaml
+    data, _ = load_yaml(Path(args.campaign), "campaign or thresholds file")
+    if isinstance(data, dict) and data.get("kind") == "wcopt-thresholds":
+        from wcopt.files.migrate import migrate_thresholds
+        text, notes = migrate_thresholds(args.campaign)
+    else:
+        text, notes = migrate_campaign(args.campaign, out.parent if out else None)
     if out is not None:
         write_text_atomic(out, text)      # before the notes: an error stays one line
     for note in notes:

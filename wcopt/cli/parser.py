@@ -179,10 +179,11 @@ def _add_validate(sub) -> None:
 
 def _add_migrate(sub) -> None:
     """``wcopt migrate``."""
-    m = sub.add_parser("migrate", help="rewrite a version-1 campaign file in schema version 2",
-                       description="Print (or write) a version-1 campaign in schema version 2; what changes in "
-                                   "meaning (scale factors made absolute, the grid search) is said on stderr.")
-    m.add_argument("campaign", help="version-1 campaign YAML file")
+    m = sub.add_parser("migrate", help="rewrite a version-1 campaign in schema 2, or a thresholds.yaml in schema 3",
+                       description="Print (or write) a version-1 campaign in schema version 2, or a thresholds.yaml "
+                                   "of schema 1 or 2 in schema 3 (the same thresholds; schema 3 may add adaptive and "
+                                   "scheduled ones); what changes in meaning is said on stderr.")
+    m.add_argument("campaign", help="version-1 campaign YAML file, or a thresholds.yaml")
     m.add_argument("--out", help="write here instead of standard output")
     m.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     m.set_defaults(func=commands._cmd_migrate)

@@ -23,7 +23,7 @@ import yaml
 
 from wcopt.errors import SpecError
 
-__all__ = ["migrate_campaign"]
+__all__ = ["migrate_campaign", "migrate_thresholds"]
 
 _COMMON = ("name", "description", "model", "evaluation", "designed_matrix", "noise", "detection_window",
            "threshold_policy", "optimizer", "duration_s")
@@ -133,6 +133,44 @@ def _nonlinear(data: dict, path: Path, notes: list) -> dict:
                       **{k: (v if k == "signs" else _value(v)) for k, v in f.items()
                          if k not in ("kind", "sensor", "signature")}} for f in data.get("faults", ())]
     return out
+
+
+def migrate_thresholds(path) -> tuple[str, list[str]]:
+    """The schema-3 YAML text of a ``thresholds.yaml`` of schema 1 or 2, and notes.
+
+    Schema 3 is schema 2 with the optional ``adaptive`` and ``scheduled``
+    lists (:mod:`wcopt.adaptive`); a file without them is the same
+    thresholds, read the same way. The file is read as any thresholds file
+    (:func:`wcopt.files.export.read_thresholds`) and written back whole.
+
+    Parameters
+    ----------
+    path : path
+        A thresholds file.
+
+    Returns
+    -------
+    text : str
+        The file in schema 3.
+    notes : list of str
+        What changed.
+
+    Raises
+    ------
+    SpecError
+        Unreadable file, not a thresholds file, or already schema 3.
+    """
+    import yaml
+    from wcopt.files.export import read_thresholds
+    from wcopt.files.untrusted import load_yaml
+    data, _ = load_yaml(Path(path), "wcopt thresholds file")
+    if isinstance(data, dict) and data.get("schema_version") == 3:
+        raise SpecError(f"{path}: already schema 3")
+    tree = read_thresholds(path).to_dict()
+    notes = [f"schema_version {tree['schema_version']} -> 3: the same thresholds; schema 3 may add adaptive and "
+             "scheduled thresholds"]
+    tree["schema_version"] = 3
+    return yaml.safe_dump(tree, sort_keys=False, default_flow_style=None, width=100), notes
 
 
 def migrate_campaign(path, out_dir=None) -> tuple[str, list[str]]:
