@@ -189,9 +189,8 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
             def run_adapted(adapted: Campaign) -> ThresholdSet:
                 from wcopt.files.export import write_thresholds
                 from wcopt.spec import load_campaign
-                folder = Path(out_dir) / "adaptive"
-                _set_aside_other_choice(folder, adapted, Path(campaign_path), quick, progress)
-                path = _adapted_campaign_file(adapted, Path(campaign_path), folder)
+                path = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive", quick,
+                                              progress)
                 ts_adapted = _run_worstcase(load_campaign(path), path, path.parent, quick, progress, runner,
                                             max_simulations=max_simulations, proof=proof)
                 write_thresholds(ts_adapted, path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
@@ -215,33 +214,27 @@ def _scheduled(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_di
     return dataclasses.replace(ts, scheduled=scheduled(ts, campaign, plan, rows, _final_bounds, synthesize))
 
 
-def _set_aside_other_choice(folder: Path, adapted: Campaign, campaign_path: Path, quick: bool, progress) -> None:
-    """Move ``folder`` to ``folder.<hash>`` when its store holds another choice of gains (kept, not resumed)."""
-    written = folder / "campaign.yaml"
+def _set_aside_other_choice(folder: Path, expected_hash: str, progress) -> None:
+    """Move ``folder`` to ``folder.<hash>`` when its store is not the adapted run's (other gains): kept, not resumed."""
     if not (folder / "store.sqlite").is_file():
         return
-    from wcopt.spec import load_campaign
-    try:
-        old = load_campaign(written) if written.is_file() else None
-    except SpecError:
-        old = None
-    if old is not None and old.adaptive is not None and adapted.adaptive is not None \
-            and old.adaptive.gains == adapted.adaptive.gains:
-        return                                            # the same choice: resume it
     with EvaluationStore.open(folder / "store.sqlite", None, read_only=True) as st:
-        tag = st.header.campaign_hash[:12]
-    target = folder.with_name(f"{folder.name}.{tag}")
+        found = st.header.campaign_hash
+    if found == expected_hash:
+        return                                            # the same adapted run: resume it
+    target = folder.with_name(f"{folder.name}.{found[:12]}")
     if target.exists():
         raise StoreError(f"{folder}: holds the adapted run of other gains, and {target} exists: remove one of them")
     folder.rename(target)
     progress(f"adaptive: {folder} held the run of other gains; moved to {target} (kept, not resumed)")
 
 
-def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path) -> Path:
+def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path, quick: bool, progress) -> Path:
     """Write the adapted run's campaign as ``folder/campaign.yaml``: the user's file, its gains added.
 
     The model is named by absolute path; ``wcopt run`` or ``wcopt validate``
-    on that folder then work as on any run.
+    on that folder then work as on any run. A folder holding the run of
+    other gains is moved aside first (:func:`_set_aside_other_choice`).
     """
     import yaml
     from wcopt.files.untrusted import load_yaml
@@ -250,8 +243,10 @@ def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path)
     data["model"] = f"{Path(model_path).resolve()}:{model_func}"
     gains = adapted.adaptive.gains if adapted.adaptive is not None else ()
     data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in gains]}
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / "campaign.yaml"
+    expected = plan_campaign(Campaign.model_validate(data), path, quick).store_hash
+    _set_aside_other_choice(folder, expected, progress)
+    folder.mkdir(parents=True, exist_ok=True)
     text = (f"# written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose\n"
             + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
     if not path.exists() or path.read_text(encoding="utf-8") != text:
