@@ -53,22 +53,35 @@ class AdaptiveTrace:
 
 
 def adaptive_traces(ts: ThresholdSet, model) -> list[AdaptiveTrace]:
-    """Replay the witnesses of every adaptive threshold of ``ts`` on ``model`` (not adapted)."""
+    """Replay the witnesses of every adaptive threshold of ``ts`` on ``model`` (not adapted).
+
+    Two kernels serve every threshold, both compiled by the run: the adapted
+    model of all the gains (its columns give the replayed bounds, bit for
+    bit) and the probe of the choice (theta_j and theta_rho, for J_th(t)).
+    """
+    from wcopt.adaptive.choice import probe_model
     from wcopt.adaptive.model import Adaptation, adapted
+    if not ts.adaptive:
+        return []
+    names = tuple(dict.fromkeys(a.residual for a in ts.adaptive))
+    signals = tuple(dict.fromkeys(a.signal for a in ts.adaptive))
+    probe = probe_model(model, names, signals)
+    columns = adapted(model, [Adaptation(a.residual, a.signal, a.c) for a in ts.adaptive])
+    col_sim = columns.simulator()
     out = []
-    for a in ts.adaptive:
-        probe = adapted(model, [Adaptation(a.residual, a.signal, 0.0, "theta"),
-                                Adaptation(a.residual, a.signal, a.c, "column")])
+    for n, a in enumerate(ts.adaptive):
         for side, w in (("false", a.bounds.witness_false), ("detect", a.bounds.witness_detect)):
             if w is None:
                 continue
-            sc = w.scenario
-            res = probe.evaluate([Scenario(sc.parameters, sc.seed, sc.duration_s, sc.window_s)], traces=True)
-            theta, column = res.theta[0, 0], res.theta[0, 1]
-            got = float(res.sup[0, 1] if side == "false" else res.window_min[0, 1])
+            sc = Scenario(w.scenario.parameters, w.scenario.seed, w.scenario.duration_s, w.scenario.window_s)
+            res = columns.evaluate([sc], simulator=col_sim)
+            traced = probe.model.evaluate([sc], traces=True, simulator=probe.sim)
+            th, rho = probe.split(traced.theta)
+            theta = th[0, names.index(a.residual)]
+            got = float(res.sup[0, n] if side == "false" else res.window_min[0, n])
             out.append(AdaptiveTrace(a.residual, a.signal, side, w.description, float(w.value), got,
-                                     np.asarray(res.t), theta, a.bounds.threshold + theta - column,
-                                     tuple(sc.window_s)))
+                                     np.asarray(traced.t), theta,
+                                     a.bounds.threshold + a.c * rho[0, signals.index(a.signal)], tuple(sc.window_s)))
     return out
 
 
