@@ -341,3 +341,13 @@ def test_an_adapted_run_of_other_gains_is_moved_aside_not_resumed(adaptive_run, 
     _set_aside_other_choice(folder, "0" * 64, said.append)      # another choice of gains
     assert not folder.exists() and (tmp_path / f"adaptive.{mine[:12]}" / "store.sqlite").is_file()
     assert len(said) == 1 and "moved to" in said[0]
+
+
+def test_a_stored_adapted_column_may_be_negative_a_residual_may_not():
+    """theta_j - c theta_rho < 0 is a value (resume reads it back); a negative theta_j is a corrupt store."""
+    from types import SimpleNamespace
+    from wcopt.worstcase import _row_problem
+    row = SimpleNamespace(values={"sup": [-0.25], "sup_t": [1.0], "wmin": [-0.5], "wmin_t": [6.0], "stall": 0},
+                          seed=1, x=(0.0,))
+    assert _row_problem(row, 1, signed=True) == ""
+    assert "not a finite number >= 0" in _row_problem(row, 1)

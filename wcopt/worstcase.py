@@ -374,17 +374,21 @@ def _check_rows(records, setup: CampaignPlan, path: Path) -> list:
     (:func:`~wcopt.search.decoded`).
     """
     n = len(setup.model.residuals)
+    signed = bool(getattr(setup.model, "adaptive", ()))      # theta_j - c theta_rho may be < 0
     boxes = {f.id: [(lo, hi) for _, lo, hi, _ in f.variables] for f in setup.families}
     for r in records:
-        problem = _row_problem(r, n) or _point_problem(r.x, boxes.get(r.family_id))
+        problem = _row_problem(r, n, signed) or _point_problem(r.x, boxes.get(r.family_id))
         if problem:
             raise StoreError(f"{path}: evaluation {r.row_id} ({r.family_id}) {problem}: the store was not "
                             "written by this campaign's run")
     return records
 
 
-def _row_problem(r, n: int) -> str:
-    """What is wrong with one store row (empty if nothing): shapes, types, finiteness, seed."""
+def _row_problem(r, n: int, signed: bool = False) -> str:
+    """What is wrong with one store row (empty if nothing): shapes, types, finiteness, seed.
+
+    ``signed``: the columns are adapted residuals, whose sup may be negative.
+    """
     v = r.values
     keys = ("sup", "sup_t", "wmin", "wmin_t")
     if not (isinstance(v, dict) and all(isinstance(v.get(k), list) and len(v[k]) == n for k in keys)):
@@ -399,8 +403,9 @@ def _row_problem(r, n: int) -> str:
     try:
         if v.get("diverged") == 1:      # what the kernel had when the state became non-finite: not results
             return _seed_and_point_problem(r)
-        if not all(math.isfinite(a) and a >= 0 for a in v["sup"]) or not all(math.isfinite(a) for a in v["sup_t"]):
-            return "holds a sup of theta that is not a finite number >= 0"
+        if not all(math.isfinite(a) and (signed or a >= 0) for a in v["sup"]) \
+                or not all(math.isfinite(a) for a in v["sup_t"]):
+            return "holds a sup of theta that is not a finite number" + ("" if signed else " >= 0")
         if any(math.isinf(a) for a in v["wmin"] + v["wmin_t"]):
             return "holds an infinite window minimum"
     except OverflowError:
