@@ -103,7 +103,7 @@ def reference_gains(probe: Probe, witnesses, pairs) -> list[float]:
     return out
 
 
-def gain_curves(probe: Probe, plan, records, pairs, c_refs, duration_s: float, points: int) -> list[GainCurve]:
+def gain_curves(probe: Probe, plan, records, pairs, c_refs, duration_s: float, points: int) -> tuple[list, list]:
     """Estimated J^f(c), J^d(c) of every (residual, signal) on the stored points, over its grid.
 
     Parameters
@@ -125,8 +125,13 @@ def gain_curves(probe: Probe, plan, records, pairs, c_refs, duration_s: float, p
 
     Returns
     -------
-    list of GainCurve
+    curves : list of GainCurve
         One per pair, in order.
+    defining : list of tuple
+        Per pair, ``(side, (family, x, seed))`` of the stored points that
+        attain the estimates of J^f (side 0) and J^d (side 1) at the chosen gain (the synthesis replays
+        them on the adapted kernel: a known scenario is never left out of
+        a bound).
     """
     model = plan.model
     grids = [np.array([float(c) * 2.0 * k / (points - 1) for k in range(points)]) if math.isfinite(c)
@@ -136,23 +141,27 @@ def gain_curves(probe: Probe, plan, records, pairs, c_refs, duration_s: float, p
             if rec.family_id in by_id and not _diverged(rec)]
     jf = np.full((len(pairs), points), -np.inf)
     jd = np.full((len(pairs), points), np.inf)
+    where = np.full((2, len(pairs), points), -1, dtype=np.int64)      # the rows attaining jf, jd
     used = 0
     for i in range(0, len(rows), _BATCH):
-        used += _fold(probe, plan, rows[i:i + _BATCH], pairs, grids, duration_s, jf, jd)
-    out = []
+        used += _fold(probe, plan, rows[i:i + _BATCH], i, pairs, grids, duration_s, jf, jd, where)
+    out: list = []
+    defining: list = []
     for n, ((r, s), c_ref) in enumerate(zip(pairs, c_refs)):
         unit = f"{model.residual_units[model.residuals.index(r)]}/{model.measured_units[model.measured.index(s)]}"
         if not math.isfinite(c_ref):
             out.append(GainCurve(r, s, unit, math.nan, (), (), (), used, math.nan))
+            defining.append(())
             continue
         best = int(np.argmax(jd[n] - jf[n]))            # the first (smallest gain) of equal margins
         out.append(GainCurve(r, s, unit, float(c_ref), tuple(map(float, grids[n])), tuple(map(float, jf[n])),
                              tuple(map(float, jd[n])), used, float(grids[n][best])))
-    return out
+        defining.append(tuple((side, rows[k]) for side, k in enumerate(where[:, n, best]) if k >= 0))
+    return out, defining
 
 
-def _fold(probe: Probe, plan, rows, pairs, grids, duration_s: float, jf, jd) -> int:
-    """Replay one batch of stored points and fold its theta_j - c theta_rho into ``jf``, ``jd``; the points used."""
+def _fold(probe: Probe, plan, rows, offset: int, pairs, grids, duration_s: float, jf, jd, where) -> int:
+    """Replay one batch of stored points; fold its theta_j - c theta_rho into ``jf``, ``jd`` (rows in ``where``)."""
     from wcopt.model.contract import window_frames
     res, params = _traced(probe, rows, duration_s)
     th, rho = probe.split(res.theta)
@@ -165,13 +174,16 @@ def _fold(probe: Probe, plan, rows, pairs, grids, duration_s: float, jf, jd) -> 
     for n, (r, s) in enumerate(pairs):
         j, i = probe.residuals.index(r), probe.signals.index(s)
         sides = np.array([_side(plan.S, fam, model_index(plan.model, r)) for fam, _, _ in rows])
-        free, detect = ok & (sides == 0), ok & (sides == 1)
         col = th[:, j, None, :] - grids[n][None, :, None] * rho[:, i, None, :]      # (n, gains, frames)
-        if free.any():
-            jf[n] = np.maximum(jf[n], np.max(col[free], axis=(0, 2)))
-        if detect.any():
-            masked = np.where(in_window[detect][:, None, :], col[detect], np.inf)
-            jd[n] = np.minimum(jd[n], np.min(masked, axis=(0, 2)))
+        sup = np.where((ok & (sides == 0))[:, None], np.max(col, axis=2), -np.inf)            # (n, gains)
+        low = np.where((ok & (sides == 1))[:, None],
+                       np.min(np.where(in_window[:, None, :], col, np.inf), axis=2), np.inf)
+        for side, vals, best, better in ((0, sup, jf, np.greater), (1, low, jd, np.less)):
+            k = np.argmax(vals, axis=0) if side == 0 else np.argmin(vals, axis=0)
+            v = vals[k, np.arange(vals.shape[1])]
+            take = better(v, best[n])
+            best[n] = np.where(take, v, best[n])
+            where[side, n] = np.where(take, offset + k, where[side, n])
     return int(ok.sum())
 
 

@@ -63,7 +63,7 @@ def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lamb
              f"({spec.points} gains each, on {len(records)} evaluated points)")
     probe = probe_model(model, names, spec.signals)
     c_refs = reference_gains(probe, witnesses, pairs)
-    curves = gain_curves(probe, plan, records, pairs, c_refs, campaign.duration_s, spec.points)
+    curves, defining = gain_curves(probe, plan, records, pairs, c_refs, campaign.duration_s, spec.points)
     for c in curves:
         progress(f"adaptive: {c.residual} on {c.signal}: " + (
             f"theta_{c.signal} is 0 where the J^f witness peaks: it cannot adapt {c.residual}"
@@ -75,10 +75,48 @@ def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lamb
     if not gains:
         return ()
     adapted_ts = run_adapted(campaign.model_copy(update={"adaptive": spec.model_copy(update={"gains": gains})}))
-    by_pair = {(c.residual, c.signal): c for c in curves}
+    by_pair = {(c.residual, c.signal): (c, d) for c, d in zip(curves, defining)}
+    kept = [by_pair[(g.residual, g.signal)] for g in gains]
+    bounds = _with_known_points(adapted_ts, model, gains, [d for _, d in kept], campaign)
+    return tuple(AdaptiveThreshold(g.residual, g.signal, g.c, c.unit, b, c)
+                 for g, (c, _), b in zip(gains, kept, bounds))
+
+
+def _with_known_points(adapted_ts, model, gains, defining, campaign) -> list:
+    """The adapted run's bounds, each widened by the stored points that attain its estimate, replayed exactly.
+
+    The points of the choice are scenarios the constant search simulated:
+    replayed on the adapted kernel (the run's, so bit for bit as a witness),
+    one that goes beyond a searched bound becomes that bound's witness.
+    """
+    import dataclasses
+    from wcopt.adaptive.model import Adaptation, adapted
+    from wcopt.model.contract import Scenario
+    from wcopt.thresholds import Witness, place_threshold
+    columns = adapted(model, [Adaptation(g.residual, g.signal, g.c) for g in gains])
+    sim = columns.simulator()
     out = []
-    for g in gains:
-        bounds = adapted_ts.residual(column_name(g.residual, g.signal))
-        curve = by_pair[(g.residual, g.signal)]
-        out.append(AdaptiveThreshold(g.residual, g.signal, g.c, curve.unit, bounds, curve))
-    return tuple(out)
+    for n, (g, points) in enumerate(zip(gains, defining)):
+        b = adapted_ts.residual(column_name(g.residual, g.signal))
+        for side, (fam, x, seed) in points:
+            p = fam.parameters(x)
+            sc = Scenario(tuple(sorted(p.items())), int(seed), float(campaign.duration_s),
+                          tuple(map(float, fam.window(p))))
+            res = columns.evaluate([sc], simulator=sim)
+            words = f"{fam.describe(x)}; noise seed {seed} (a point of the constant search)"
+            if side == 0:
+                v = float(res.sup[0, n])
+                if v > b.j_false:
+                    b = dataclasses.replace(b, j_false=v, witness_false=Witness(
+                        fam.id, sc, v, float(res.sup_time_s[0, n]), words))
+            elif math.isfinite(float(res.window_min[0, n])) and float(res.window_min[0, n]) < b.j_detect:
+                v = float(res.window_min[0, n])
+                b = dataclasses.replace(b, j_detect=v, witness_detect=Witness(
+                    fam.id, sc, v, float(res.window_min_time_s[0, n]), words))
+        if b is not adapted_ts.residual(column_name(g.residual, g.signal)):
+            th, note = place_threshold(b.j_false, b.j_detect, campaign.threshold_policy.kind,
+                                       campaign.threshold_policy.factor)
+            b = dataclasses.replace(b, threshold=th, margin=b.j_detect - b.j_false, feasible=b.j_false < b.j_detect,
+                                    note=note + "; a bound set by a point of the constant search")
+        out.append(b)
+    return out
