@@ -45,3 +45,8 @@ noise: {scale: 1.0, seed: 1, realizations: 2, coverage: {p: 0.01, beta: 1.0e-3, 
 detection_window: {delay_s: 1.0, length_s: 10.0}
 threshold_policy: {kind: midpoint}
 optimizer: {method: direct-l, budget: 40, restarts: 1, max_restarts: 2, tolerance: 0.02, polish: true}
+# where no constant threshold exists (README, "When no constant threshold exists"): one constant
+# threshold per altitude (the flight software schedules on it), and adaptive ones J_0 + c theta_rho(t)
+# on the signals the model declares as measured
+schedule: {over: [altitude_m]}
+adaptive: {signals: [q_rad_s, u_mm, n_z_g, u_rate_mm_s]}
