@@ -268,7 +268,7 @@ def test_unknown_allow_is_bad_input(capsys, base):
 
 
 # ------------------------------------------------------------------ bad input
-@pytest.mark.parametrize("case", ["missing new", "missing baseline", "campaign file", "schema 3", "bad yaml",
+@pytest.mark.parametrize("case", ["missing new", "missing baseline", "campaign file", "schema 4", "bad yaml",
                                   "residuals list", "negative tolerance", "nan tolerance"])
 def test_bad_input_exit_2_one_line(capsys, base, tmp_path, case):
     path, doc = base
@@ -280,8 +280,8 @@ def test_bad_input_exit_2_one_line(capsys, base, tmp_path, case):
         argv, named = [path, "--baseline", tmp_path / "nope.yaml"], "nope.yaml"
     elif case == "campaign file":
         argv, named = [DATA / "tiny.yaml", "--baseline", path], "tiny.yaml"
-    elif case == "schema 3":
-        d["schema_version"] = 3
+    elif case == "schema 4":
+        d["schema_version"] = 4      # 3 (adaptive, scheduled) is readable
         argv, named = [write_doc(tmp_path, "v2", d), "--baseline", path], "v2.yaml"
     elif case == "bad yaml":
         p = tmp_path / "broken.yaml"
