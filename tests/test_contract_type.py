@@ -47,7 +47,7 @@ def test_a_nonlinear_model_is_built_positionally_or_by_keyword_as_before(toy):
     assert params == ["name", "init", "sample", "substep", "param_names", "param_defaults", "param_units",
                       "noise_names", "frame_s", "n_substeps", "residuals", "faults", "designed", "thresholds",
                       "residual_units", "declaration", "validate", "measured", "measured_units", "rest_note",
-                      "rest_tolerance"]
+                      "rest_tolerance", "adaptive", "base_residuals"]      # the last two: set by wcopt.adaptive
     values = {f.name: getattr(toy, f.name) for f in dataclasses.fields(toy)}
     assert NonlinearModel(**values) == toy == dataclasses.replace(toy)
     assert NonlinearModel(*(values[n] for n in params[:17])) == toy

@@ -46,7 +46,7 @@ from typing import Callable
 import numpy as np
 
 from wcopt._package import __version__
-from wcopt.errors import CampaignError, SpecError, StoreError
+from wcopt.errors import CampaignError, SimulationError, SpecError, StoreError
 from wcopt.model.base import Model
 from wcopt.model.contract import Scenario
 from wcopt.model.loader import bundle_sha, load_model, model_bundle, parse_model_ref
@@ -583,10 +583,14 @@ def _final_bounds(rows, setup: CampaignPlan, campaign: Campaign) -> tuple[list, 
     wf, wd = [], []
     for j in range(len(setup.model.residuals)):
         best_f, best_d = None, None
+        seen = {Side.FALSE: [0, 0], Side.DETECT: [0, 0]}         # rows of the side, and of them diverged
         for rec in records:
             fam = families[fam_of[rec.family_id]]
             side = Side.of_entry(fam.entry(S, j))
             row: Evaluation = bound_view(rec.values, campaign.on_divergence)
+            if side is not None:
+                seen[side][0] += 1
+                seen[side][1] += bool(rec.values.diverged)
             if side is Side.FALSE:
                 v = row.sup[j]
                 if best_f is None or v > best_f[0]:
@@ -595,9 +599,21 @@ def _final_bounds(rows, setup: CampaignPlan, campaign: Campaign) -> tuple[list, 
                 v = row.window_min[j]
                 if math.isfinite(v) and (best_d is None or v < best_d[0]):
                     best_d = (v, fam, rec.x, row.window_min_time_s[j], rec.seed)
+        _check_not_all_diverged(seen, setup.model.residuals[j], campaign.on_divergence)
         wf.append(_witness(best_f, campaign))
         wd.append(_witness(best_d, campaign) if best_d else None)
     return wf, wd
+
+
+def _check_not_all_diverged(seen: dict, residual: str, policy: str) -> None:
+    """One line when every simulated scenario of a bound diverged and ``exclude`` leaves none to bound it."""
+    if policy == "worst":
+        return          # an unbounded theta: J^f = inf, said in the residual's note
+    for side, (n, n_div) in seen.items():
+        if n and n_div == n:
+            raise SimulationError(f"{residual} {side.symbol}: every one of its {n} simulated scenarios diverged "
+                                  f"(on_divergence: {policy}), so none is left to bound it: the campaign's box lies "
+                                  "outside the model's valid domain there (narrow it, or use on_divergence: worst)")
 
 
 def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
