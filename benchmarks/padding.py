@@ -7,8 +7,9 @@ padded) or as one padded block of the wide kernel. Both give the same bits
 scenarios of the paper's elevator model (20 s, 2,001 frames, noise on), this
 times both ways side by side in one process (interleaved, best of ``--reps``),
 alone and after one full block, and prints the ratio, the rest from which the
-padded block is faster, and the machine. :data:`wcopt.kernel.occupancy.PAD_FROM`
-is the threshold the simulator uses.
+padded block is faster, and the machine. :func:`wcopt.kernel.occupancy.lane_split`
+decides by a cost model (:data:`~wcopt.kernel.occupancy.WIDE_BLOCK_COST`); the last column says what
+it chooses.
 
 Usage: ``python benchmarks/padding.py [--reps 3]``
 """
@@ -54,28 +55,35 @@ def main(argv=None) -> int:
     P_all = np.repeat(base, 127, axis=0)
     seeds_all = rng.integers(1, 2 ** 31, 127)
     sim.run(P_all[:70], seeds_all[:70], 20.0)          # compile (or load) both kernels first
+    import numba
+    threads = numba.get_num_threads()
     print(f"rest of a batch: 8-lane kernel against one padded 64-lane block, elevator model, 20 s; "
           f"best of {args.reps}; {cpu_name()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
-    print(f"{'batch':>6} {'rest':>5} {'8-lane [ms]':>12} {'padded [ms]':>12} {'padded/8-lane':>14}")
+    print(f"{'batch':>6} {'rest':>5} {'8-lane [ms]':>12} {'padded [ms]':>12} {'padded/8-lane':>14}  "
+          f"chosen ({threads} threads)")
     first_faster = {}
-    saved = occupancy.PAD_FROM
+    saved = occupancy.PAD
     try:
         for full in (0, 64):
             for rest in (8, 16, 24, 32, 33, 40, 48, 56, 63):
                 n = full + rest
                 P, seeds = P_all[:n], seeds_all[:n]
-                occupancy.PAD_FROM = 65
+                occupancy.PAD = "never"
                 narrow = timed(sim, P, seeds, args.reps)
-                occupancy.PAD_FROM = 0
+                occupancy.PAD = "always"
                 padded = timed(sim, P, seeds, args.reps)
+                occupancy.PAD = None
+                chosen = "padded" if occupancy.lane_split(n, 64, 8, threads) == n else "8-lane"
                 if padded < narrow and full not in first_faster:
                     first_faster[full] = rest
-                print(f"{n:>6} {rest:>5} {1e3 * narrow:>12.1f} {1e3 * padded:>12.1f} {padded / narrow:>14.2f}")
+                right = (chosen == "padded") == (padded < narrow)
+                print(f"{n:>6} {rest:>5} {1e3 * narrow:>12.1f} {1e3 * padded:>12.1f} {padded / narrow:>14.2f}  "
+                      f"{chosen}{'' if right else ' (the other was faster)'}")
     finally:
-        occupancy.PAD_FROM = saved
+        occupancy.PAD = saved
     for full, rest in first_faster.items():
         print(f"after {full} scenarios in full blocks, the padded block is faster from a rest of {rest}")
-    print(f"wcopt.kernel.occupancy.PAD_FROM = {saved}")
+    print(f"wcopt.kernel.occupancy.WIDE_BLOCK_COST = {occupancy.WIDE_BLOCK_COST}")
     return 0
 
 

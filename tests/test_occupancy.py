@@ -21,7 +21,7 @@ DATA = Path(__file__).resolve().parent / "data"
 @pytest.mark.parametrize("n, full, small, blocks, padding", [
     (130, 2, 2, 1, 6),        # 130 = 2 x 64 + 2; the 2 padded to one 8-lane block
     (64, 1, 0, 0, 0),         # exactly one full block, nothing for the narrow kernel
-    (32, 0, 32, 4, 0),        # a rest of 32 (under PAD_FROM): four 8-lane blocks
+    (32, 0, 32, 4, 0),        # a rest of 32 alone: four 8-lane blocks (on one thread, cheaper than one wide)
     (1, 0, 1, 1, 7),          # one point: one 8-lane block, seven lanes of padding
     (200, 3, 8, 1, 0),        # 200 = 3 x 64 + 8
 ])
@@ -33,14 +33,24 @@ def test_a_batch_is_counted_as_full_blocks_and_padded_8_lane_blocks(n, full, sma
     assert c.full_blocks * 64 + c.small_scenarios == n and c.partial_blocks == 0
 
 
-@pytest.mark.parametrize("n, full, rest", [(63, 0, 63), (33, 0, 33), (100, 1, 36), (191, 2, 63)])
-def test_a_rest_of_pad_from_or_more_is_one_padded_wide_block(n, full, rest):
-    from wcopt.kernel.occupancy import PAD_FROM, lane_split
-    assert rest >= PAD_FROM
-    c = lane_calls(n, 64, 8)
-    assert (c.full_blocks, c.partial_blocks, c.partial_scenarios, c.small_scenarios) == (full, 1, rest, 0)
-    assert lane_split(n, 64, 8) == n and f"{rest} in 1 padded block" in c.text()
-    assert lane_split(n - rest + PAD_FROM - 1, 64, 8) == full * 64    # one fewer: the narrow kernel
+@pytest.mark.parametrize("n, threads, padded", [
+    (100, 2, True),      # one full block: the padded one runs beside it on the idle thread, for free
+    (72, 2, True),
+    (63, 2, False),      # no full block: eight 8-lane blocks on two threads beat one wide block on one
+    (136, 2, False),     # two full blocks on two threads: a padded third block is a round of its own
+    (40, 1, True),       # one thread: a wide block (4.9 narrow ones) beats five 8-lane blocks
+    (32, 1, False),
+])
+def test_the_rest_is_padded_into_a_wide_block_where_that_is_faster(n, threads, padded):
+    from wcopt.kernel.occupancy import lane_split
+    full, rest = divmod(n, 64)
+    c = lane_calls(n, 64, 8, threads)
+    assert (lane_split(n, 64, 8, threads) == n) == padded
+    if padded:
+        assert (c.full_blocks, c.partial_blocks, c.partial_scenarios, c.small_scenarios) == (full, 1, rest, 0)
+        assert f"{rest} in 1 padded block" in c.text()
+    else:
+        assert (c.full_blocks, c.partial_blocks, c.small_scenarios) == (full, 0, rest)
 
 
 def test_counts_add_subtract_and_round_trip():
@@ -107,7 +117,7 @@ def test_the_lane_kernel_counts_the_blocks_it_runs(toy, monkeypatch):
 
 
 def test_a_padded_wide_block_gives_the_narrow_kernels_bits(toy, monkeypatch):
-    """A rest run as one padded 64-lane block (PAD_FROM) or on the 8-lane kernel: the same bits."""
+    """A rest run as one padded 64-lane block or on the 8-lane kernel: the same bits."""
     import dataclasses
     import wcopt.kernel.occupancy as occupancy
     m, sim = toy
@@ -115,8 +125,9 @@ def test_a_padded_wide_block_gives_the_narrow_kernels_bits(toy, monkeypatch):
     rng = np.random.default_rng(3)
     P = m.parameters([{"k": rng.uniform(2, 20), "w": rng.uniform(0.5, 6)} for _ in range(100)])
     window = np.tile([0.1, 0.4], (100, 1))
+    monkeypatch.setattr(occupancy, "PAD", "always")
     padded = sim.run(P, np.arange(100) + 3, 0.5, window_s=window)
-    monkeypatch.setattr(occupancy, "PAD_FROM", 65)                  # never pad
+    monkeypatch.setattr(occupancy, "PAD", "never")
     narrow = sim.run(P, np.arange(100) + 3, 0.5, window_s=window)
     assert seen == [("_kernel", 100), ("_kernel", 64), ("_small", 36)]
     for f in dataclasses.fields(padded):
@@ -131,7 +142,8 @@ def test_counting_leaves_the_results_bit_for_bit(toy):
     fresh = BatchSimulator(m, "lanes")       # a simulator that has counted nothing yet
     b = fresh.run(P, np.arange(70), 0.5)
     assert np.array_equal(a.sup, b.sup) and np.array_equal(a.window_min, b.window_min, equal_nan=True)
-    assert fresh.kernel_calls == lane_calls(70, 64, 8)
+    from wcopt.kernel.nonlinear import _threads
+    assert fresh.kernel_calls == lane_calls(70, 64, 8, _threads())
 
 
 def test_the_numpy_engine_and_linear_models_count_calls_without_lanes(toy, paper_adapter):

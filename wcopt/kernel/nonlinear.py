@@ -479,6 +479,15 @@ def _engine(engine: str | None) -> str:
     return engine
 
 
+def _threads() -> int:
+    """Threads numba runs the lane kernels' blocks on (1 without numba)."""
+    try:
+        import numba
+        return int(numba.get_num_threads())
+    except ImportError:
+        return 1
+
+
 class BatchSimulator:
     """Runs many scenarios of a :class:`NonlinearModel` in lock-step.
 
@@ -578,7 +587,7 @@ class BatchSimulator:
     def _count(self, n: int) -> None:
         """Count a call of n scenarios: the blocks :meth:`_blocks` gave the lane kernels (else one call)."""
         from wcopt.kernel.lanes import LANES
-        calls = lane_calls(n, LANES, SMALL_LANES) if self._small is not None else KernelCalls(1, n)
+        calls = lane_calls(n, LANES, SMALL_LANES, _threads()) if self._small is not None else KernelCalls(1, n)
         self.kernel_calls = self.kernel_calls + calls
         note_calls(calls)
 
@@ -587,7 +596,7 @@ class BatchSimulator:
         from wcopt.kernel.lanes import LANES
         if self._small is None:
             return [(self._kernel, slice(0, n))]
-        wide = lane_split(n, LANES, SMALL_LANES)
+        wide = lane_split(n, LANES, SMALL_LANES, _threads())
         return [(k, r) for k, r in ((self._kernel, slice(0, wide)), (self._small, slice(wide, n)))
                 if r.stop > r.start]
 

@@ -19,15 +19,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
-__all__ = ["KernelCalls", "KernelOccupancy", "PAD_FROM", "lane_split", "lane_calls", "calls_of", "note_calls",
+__all__ = ["KernelCalls", "KernelOccupancy", "WIDE_BLOCK_COST", "PAD", "lane_split", "lane_calls", "calls_of", "note_calls",
            "process_calls"]
 
-#: A batch's rest (after its full blocks) of at least this many scenarios runs as one padded block
-#: of the wide kernel rather than on the narrow one: one 64-lane block costs about as much as 5
-#: blocks of 8 (two of them side by side on two threads), so a rest of 33 or more is cheaper padded
-#: (``python benchmarks/padding.py`` measures both ways). Either kernel gives the same
-#: bits for a scenario, so this changes the time, never a result.
-PAD_FROM = 33
+#: Wall time of one block of the wide (64-lane) kernel, in blocks of the narrow (8-lane) one, each on
+#: one thread: 44 ms against 9 ms for the elevator on znver5 (``python benchmarks/padding.py``).
+WIDE_BLOCK_COST = 4.9
+
+#: ``"always"`` or ``"never"`` pads a batch's rest into a wide block whatever it costs (benchmarks and
+#: tests); None: :func:`lane_split`'s cost model decides.
+PAD: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,8 +55,8 @@ class KernelCalls:
         Lanes of those blocks that held padding (copies of the batch's last
         scenario), ``small_blocks * small_lanes - small_scenarios`` [-].
     partial_blocks : int
-        Wide blocks run partly filled: a batch's rest of :data:`PAD_FROM`
-        scenarios or more, padded to ``lanes`` [-].
+        Wide blocks run partly filled: a batch's rest padded to ``lanes``
+        where that is faster (:func:`lane_split`) [-].
     partial_scenarios : int
         Scenarios of those blocks [-].
     lanes : int
@@ -135,24 +136,49 @@ def _n(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
-def lane_split(n: int, lanes: int, small_lanes: int) -> int:
+def lane_split(n: int, lanes: int, small_lanes: int, threads: int = 1) -> int:
     """The rows of a batch of ``n`` that run on the wide kernel (the rest runs on the narrow one).
 
-    Whole blocks of ``lanes``; the rest too, padded, when it is at least
-    :data:`PAD_FROM` scenarios or there is no narrow kernel
-    (``small_lanes = 0``).
+    Whole blocks of ``lanes``, and the rest too, as one padded block, when
+    that is faster: blocks run ``threads`` at a time, so a padded block is
+    free where the last round of wide blocks leaves a thread idle, and costs
+    :data:`WIDE_BLOCK_COST` narrow blocks where it does not. Either way every
+    scenario's results are the same bits (the kernels compute each lane alike).
+
+    Parameters
+    ----------
+    n : int
+        Scenarios of the batch [-].
+    lanes, small_lanes : int
+        Lanes of the wide and the narrow kernel's blocks [-] (``small_lanes``
+        0: no narrow kernel, everything runs wide).
+    threads : int
+        Threads the kernels run their blocks on [-].
+
+    Returns
+    -------
+    int
+        Rows ``0 .. k - 1`` run wide.
 
     Examples
     --------
-    >>> lane_split(130, 64, 8), lane_split(100, 64, 8), lane_split(20, 64, 0)
-    (128, 100, 20)
+    >>> lane_split(130, 64, 8, threads=2), lane_split(100, 64, 8, threads=2), lane_split(63, 64, 8, threads=2)
+    (128, 100, 0)
+    >>> lane_split(40, 64, 8, threads=1), lane_split(32, 64, 8, threads=1), lane_split(20, 64, 0)
+    (40, 0, 20)
     """
-    full = (int(n) // int(lanes)) * int(lanes)
-    rest = int(n) - full
-    return int(n) if not small_lanes or rest >= PAD_FROM else full
+    full, rest = divmod(int(n), int(lanes))
+    if not small_lanes or not rest or PAD == "always":
+        return int(n)
+    if PAD == "never":
+        return full * int(lanes)
+    t = max(1, int(threads))
+    narrow = -(-full // t) * WIDE_BLOCK_COST + -(-(-(-rest // int(small_lanes))) // t)
+    padded = -(-(full + 1) // t) * WIDE_BLOCK_COST
+    return int(n) if padded < narrow else full * int(lanes)
 
 
-def lane_calls(n: int, lanes: int, small_lanes: int) -> KernelCalls:
+def lane_calls(n: int, lanes: int, small_lanes: int, threads: int = 1) -> KernelCalls:
     """The counts of one call of ``n`` scenarios on the lane kernels.
 
     ``n // lanes`` full blocks on the wide kernel; the rest on the narrow
@@ -169,6 +195,8 @@ def lane_calls(n: int, lanes: int, small_lanes: int) -> KernelCalls:
     small_lanes : int
         Lanes of the narrow kernel's block [-] (0: the rest runs in one
         padded wide block).
+    threads : int
+        Threads of the kernels [-] (:func:`lane_split`).
 
     Returns
     -------
@@ -180,12 +208,12 @@ def lane_calls(n: int, lanes: int, small_lanes: int) -> KernelCalls:
     >>> c = lane_calls(130, 64, 8)
     >>> c.full_blocks, c.small_scenarios, c.small_blocks, c.padding_lanes, c.partial_blocks
     (2, 2, 1, 6, 0)
-    >>> c = lane_calls(100, 64, 8)
+    >>> c = lane_calls(100, 64, 8, threads=2)
     >>> c.full_blocks, c.small_scenarios, c.partial_blocks, c.partial_scenarios
     (1, 0, 1, 36)
     """
     full, rest = divmod(int(n), int(lanes))
-    if lane_split(n, lanes, small_lanes) == int(n) and rest:
+    if lane_split(n, lanes, small_lanes, threads) == int(n) and rest:
         return KernelCalls(1, int(n), full, 0, 0, 0, 1, rest, int(lanes), int(small_lanes))
     blocks = -(-rest // int(small_lanes)) if rest else 0
     return KernelCalls(1, int(n), full, rest, blocks, blocks * int(small_lanes) - rest, 0, 0, int(lanes),
