@@ -35,9 +35,13 @@ class AdaptiveTrace:
     value, replayed : float
         The stored bound of theta_j - c theta_rho and the replay's.
     t, theta, threshold : ndarray
-        Time [s], theta_j(t) and J_th(t) [residual unit].
+        Time [s], theta_j(t) and J_th(t) [residual unit] (where the
+        adaptive threshold is not feasible, J^f(c) + c theta_rho(t): the
+        lowest that no must-not-fire scenario crosses).
     window_s : tuple of float
         Detection window (nan, nan when none).
+    feasible : bool
+        The adaptive threshold separates the scenarios.
     """
 
     residual: str
@@ -50,10 +54,11 @@ class AdaptiveTrace:
     theta: np.ndarray
     threshold: np.ndarray
     window_s: tuple
+    feasible: bool = True
 
 
 def adaptive_traces(ts: ThresholdSet, model) -> list[AdaptiveTrace]:
-    """Replay the witnesses of every adaptive threshold of ``ts`` on ``model`` (not adapted).
+    """Replay the witnesses of each residual's best adaptive threshold of ``ts`` on ``model`` (not adapted).
 
     Two kernels serve every threshold, both compiled by the run: the adapted
     model of all the gains (its columns give the replayed bounds, bit for
@@ -69,7 +74,15 @@ def adaptive_traces(ts: ThresholdSet, model) -> list[AdaptiveTrace]:
     columns = adapted(model, [Adaptation(a.residual, a.signal, a.c) for a in ts.adaptive])
     col_sim = columns.simulator()
     out = []
+    best: dict[str, int] = {}
+    for n, a in enumerate(ts.adaptive):          # per residual its best try: the feasible one, else the closest
+        if a.residual not in best or a.bounds.margin > ts.adaptive[best[a.residual]].bounds.margin:
+            best[a.residual] = n
     for n, a in enumerate(ts.adaptive):
+        if best[a.residual] != n:
+            continue
+        # the threshold drawn: J_0 + c theta_rho, or (no J_0) the lowest one that no must-not-fire scenario crosses
+        level = a.bounds.threshold if math.isfinite(a.bounds.threshold) else a.bounds.j_false
         for side, w in (("false", a.bounds.witness_false), ("detect", a.bounds.witness_detect)):
             if w is None:
                 continue
@@ -80,8 +93,8 @@ def adaptive_traces(ts: ThresholdSet, model) -> list[AdaptiveTrace]:
             theta = th[0, names.index(a.residual)]
             got = float(res.sup[0, n] if side == "false" else res.window_min[0, n])
             out.append(AdaptiveTrace(a.residual, a.signal, side, w.description, float(w.value), got,
-                                     np.asarray(traced.t), theta,
-                                     a.bounds.threshold + a.c * rho[0, signals.index(a.signal)], tuple(sc.window_s)))
+                                     np.asarray(traced.t), theta, level + a.c * rho[0, signals.index(a.signal)],
+                                     tuple(sc.window_s), math.isfinite(a.bounds.threshold)))
     return out
 
 
@@ -117,7 +130,8 @@ def adaptive_figure(traces: list[AdaptiveTrace]):
     for k, tr in enumerate(traces):
         ax = axes[k // ncol, k % ncol]
         ax.plot(tr.t, tr.theta, lw=1.0, label=f"theta_{tr.residual}")
-        ax.plot(tr.t, tr.threshold, "--", lw=1.0, label=f"J_th(t) on {tr.signal}")
+        ax.plot(tr.t, tr.threshold, "--", lw=1.0, label=(f"J_th(t) on {tr.signal}" if tr.feasible else
+                                                         f"J^f(c) + c theta_{tr.signal}(t): no J_0 fits"))
         if all(math.isfinite(v) for v in tr.window_s):
             ax.axvspan(*tr.window_s, color="0.9")
         ax.set_title(f"{tr.residual} {'J^f' if tr.side == 'false' else 'J^d'} witness: {tr.description}"[:90],
@@ -126,9 +140,9 @@ def adaptive_figure(traces: list[AdaptiveTrace]):
         ax.tick_params(labelsize=7)
     for k in range(len(traces), nrow * ncol):
         axes[k // ncol, k % ncol].set_visible(False)
-    fig.suptitle("adaptive thresholds: theta_j(t) against J_th(t) = J_0 + c theta_rho(t) at their witnesses "
-                 "(grey: detection window)", fontsize=9)
-    fig.tight_layout()
+    fig.suptitle("each residual's best adaptive threshold: theta_j(t) against J_th(t) = J_0 + c theta_rho(t) at "
+                 "its witnesses (grey: detection window)", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     return fig
 
 
