@@ -351,3 +351,13 @@ def test_a_stored_adapted_column_may_be_negative_a_residual_may_not():
                           seed=1, x=(0.0,))
     assert _row_problem(row, 1, signed=True) == ""
     assert "not a finite number >= 0" in _row_problem(row, 1)
+
+
+@pytest.mark.slow
+def test_validate_checks_the_adaptive_thresholds_and_names_those_without_one(adaptive_run):
+    from wcopt.checks.validate import validate
+    _, out = adaptive_run
+    v = validate(out / "adaptive", epsilon=0.05, beta=0.05)
+    by = {r.residual: r for r in v.residuals}
+    assert v.crossings == 0 and by["r~s_mm"].false_alarms == 0 and by["r~s_mm"].missed == 0
+    assert "r~u_mm has no threshold, so no draw can cross it: not validated" in v.statement

@@ -393,13 +393,21 @@ def _validate(out_dir: Path, n: int, epsilon: float, beta: float, seed: int, pro
     statement = (f"with confidence 1 - {beta:g}, a scenario drawn from this campaign (families in equal shares, "
                  f"variables {_laws(setup.families)}, fresh noise) crosses J_th with probability at most {p_u:.3g}"
                  + (f" ({crossings} crossings in {n} draws)" if crossings else f" (0 crossings in {n} draws)")
-                 + _diverged_words(len(diverged), job.campaign.on_divergence))
+                 + _diverged_words(len(diverged), job.campaign.on_divergence)
+                 + _unthresholded_words(ts))
     v = Validation(float(epsilon), float(beta), n, seed, crossings, p_u, statement,
                    tuple(t.result() for t in tallies), committed, len(diverged), tuple(diverged[:3]))
     tied = {"store_hash": setup.store_hash, **v.to_dict()}     # tied to its run folder (wcopt.runrecord)
     write_text_atomic(out_dir / VALIDATION_FILE, json.dumps(strict_json(tied), indent=1, allow_nan=False))
     _record_in_thresholds(out_dir / "thresholds.yaml", ts, v)
     return v
+
+
+def _unthresholded_words(ts) -> str:
+    """What the statement says of residuals without a threshold (empty: none): they cannot cross one."""
+    none = [r.residual for r in ts.residuals if not math.isfinite(r.threshold)]
+    return (f"; {', '.join(none)} ha{'ve' if len(none) > 1 else 's'} no threshold, so no draw can cross it: "
+            "not validated" if none else "")
 
 
 def _diverged_words(n: int, policy: str) -> str:
