@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.occupancy import cpu_name  # noqa: E402
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py)
 
 
 def timed(sim, P, seeds, reps: int) -> float:

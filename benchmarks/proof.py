@@ -36,19 +36,13 @@ sys.path.insert(0, str(ROOT))
 import wcopt  # noqa: E402
 from wcopt.linear.l1bound import prove_bracket  # noqa: E402
 from wcopt.scenarios import expand  # noqa: E402
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py)
 
 DURATION_S = 30.0
 
 
 def machine() -> str:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     load = " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
     return (f"{platform.platform()}, Python {platform.python_version()}, CPU {cpu}, {os.cpu_count()} cores, "
             f"load average {load}")

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "campaigns" / "paper.yaml"
@@ -93,7 +94,7 @@ def main(argv=None) -> int:
     q = ("--quick",) if args.quick else ()
     from wcopt.export import read_thresholds
 
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+    print(f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}; campaign {campaign.name}{' --quick' if args.quick else ''}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

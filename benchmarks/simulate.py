@@ -174,15 +174,7 @@ def lanes_hoisted(sim):
     return int(m.group(2)) + sim.model.n_substeps * int(m.group(4)) if m else 0
 
 
-def cpu_name():
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py)
 
 
 def main(argv=None):

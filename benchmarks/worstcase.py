@@ -110,6 +110,7 @@ from wcopt.methods.direct import batched_direct
 from wcopt.evaluate import narendra
 from wcopt.model import load_linear_model
 from wcopt.simulate import Command, Scenario, Simulator, simulate
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION_S = 20.0
@@ -361,14 +362,7 @@ def fmt_n(v, bound=None):
 
 
 def machine() -> str:
-    cpu = platform.processor() or "?"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
     return (f"{platform.node()} {platform.system()} {platform.release()} {platform.machine()}, {cpu}, "
             f"{os.cpu_count()} logical cores, load {load[0]:.2f}; Python {platform.python_version()}, "

@@ -566,6 +566,12 @@ class ThresholdSet:
                 f"{w.description})")
 
     @property
+    def treated(self) -> tuple:
+        """Names of the residuals with a scheduled or an adaptive threshold, in bank order (each once)."""
+        names = {a.residual for a in self.adaptive} | {t.residual for t in self.scheduled}
+        return tuple(r.residual for r in self.residuals if r.residual in names)
+
+    @property
     def all_covered(self) -> bool:
         """True when every residual has a threshold: constant, or a feasible scheduled or adaptive one."""
         covered = {a.residual for a in self.adaptive if a.feasible} | {t.residual for t in self.scheduled

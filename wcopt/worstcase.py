@@ -181,37 +181,52 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     """
     runner = open_runner(workers, backend, scheduler)   # a bad address fails here, before anything is written
     try:
-        ts = _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
-                            max_simulations=max_simulations, proof=proof)
+        done = _run_parts(campaign, campaign_path, out_dir, quick, progress, runner,
+                          max_simulations=max_simulations, proof=proof)
+        ts = done.thresholds
         if campaign.schedule is not None:
-            ts = _scheduled(ts, campaign, Path(campaign_path), Path(out_dir), quick)
+            ts = _scheduled(ts, campaign, done)
         if campaign.adaptive is not None and not campaign.adaptive.gains:
             def run_adapted(adapted: Campaign) -> ThresholdSet:
                 from wcopt.files.export import write_thresholds
-                from wcopt.spec import load_campaign
-                path = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive", quick,
-                                              progress)
-                ts_adapted = _run_worstcase(load_campaign(path), path, path.parent, quick, progress, runner,
-                                            max_simulations=max_simulations, proof=proof)
+                path, read = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive",
+                                                    quick, progress)
+                ts_adapted = _run_parts(read.campaign, path, path.parent, quick, progress, runner,
+                                        max_simulations=max_simulations, proof=proof, setup=read.plan).thresholds
                 write_thresholds(ts_adapted, path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
                 return ts_adapted
-            ts = _adaptive(ts, campaign, Path(campaign_path), Path(out_dir), quick, progress, run_adapted)
+            ts = _adaptive(ts, campaign, Path(campaign_path), done, progress, run_adapted)
         return ts
     finally:
         runner.close()
 
 
-def _scheduled(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_dir: Path, quick: bool) -> ThresholdSet:
+@dataclasses.dataclass(frozen=True, slots=True)
+class _Finished:
+    """A finished campaign's thresholds, with the plan and the store's rows they came from (read once)."""
+
+    thresholds: ThresholdSet
+    plan: "CampaignPlan"
+    rows: list
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class _AdaptedFile:
+    """The adapted run's campaign, as load_campaign reads the file written for it, and its plan."""
+
+    campaign: Campaign
+    plan: "CampaignPlan"
+
+
+def _scheduled(ts: ThresholdSet, campaign: Campaign, done: _Finished) -> ThresholdSet:
     """``ts`` with its thresholds scheduled over ``campaign.schedule`` (:mod:`wcopt.adaptive.schedule`)."""
     from wcopt.adaptive.schedule import scheduled
-    plan = plan_campaign(campaign, campaign_path, quick)
-    with EvaluationStore.open(out_dir / "store.sqlite", None, read_only=True) as st:
-        rows = decoded(st.evaluations())
+    plan = done.plan
 
     def synthesize(wf, wd) -> ThresholdSet:
         return synthesize_thresholds(plan.model.residuals, plan.model.residual_units, wf, wd, plan.model.faults,
                                      plan.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor)
-    return dataclasses.replace(ts, scheduled=scheduled(ts, campaign, plan, rows, _final_bounds, synthesize))
+    return dataclasses.replace(ts, scheduled=scheduled(ts, campaign, plan, done.rows, _final_bounds, synthesize))
 
 
 def _set_aside_other_choice(folder: Path, expected_hash: str, progress) -> None:
@@ -229,7 +244,8 @@ def _set_aside_other_choice(folder: Path, expected_hash: str, progress) -> None:
     progress(f"adaptive: {folder} held the run of other gains; moved to {target} (kept, not resumed)")
 
 
-def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path, quick: bool, progress) -> Path:
+def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path, quick: bool,
+                           progress) -> tuple[Path, _AdaptedFile]:
     """Write the adapted run's campaign as ``folder/campaign.yaml``: the user's file, its gains added.
 
     The model is named by absolute path; ``wcopt run`` or ``wcopt validate``
@@ -244,26 +260,23 @@ def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path,
     gains = adapted.adaptive.gains if adapted.adaptive is not None else ()
     data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in gains]}
     path = folder / "campaign.yaml"
-    expected = plan_campaign(Campaign.model_validate(data), path, quick).store_hash
-    _set_aside_other_choice(folder, expected, progress)
+    read_back = Campaign.model_validate(data)        # what load_campaign(path) gives, without reading it again
+    plan = plan_campaign(read_back, path, quick)
+    _set_aside_other_choice(folder, plan.store_hash, progress)
     folder.mkdir(parents=True, exist_ok=True)
     text = (f"# written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose\n"
             + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
     if not path.exists() or path.read_text(encoding="utf-8") != text:
         write_text_atomic(path, text)
-    return path
+    return path, _AdaptedFile(read_back, plan)
 
 
-def _adaptive(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, out_dir: Path, quick: bool, progress,
+def _adaptive(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, done: _Finished, progress,
               run_adapted) -> ThresholdSet:
     """``ts`` with the adaptive thresholds the campaign asks for (:mod:`wcopt.adaptive.synthesis`)."""
     from wcopt.adaptive.synthesis import synthesize
-    from wcopt.store import EvaluationStore
-    plan = plan_campaign(campaign, campaign_path, quick)
-    with EvaluationStore.open(out_dir / "store.sqlite", None, read_only=True) as st:
-        records = st.evaluations()
     try:
-        adaptive = synthesize(ts, campaign, plan, records, run_adapted, progress)
+        adaptive = synthesize(ts, campaign, done.plan, done.rows, run_adapted, progress)
     except SpecError as exc:
         raise CampaignError(locate_error(campaign_path, str(exc))) from None
     return dataclasses.replace(ts, adaptive=adaptive)
@@ -620,9 +633,16 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
                    finished_only: bool = False, max_simulations: float | None = None,
                    proof: bool = True) -> ThresholdSet:
     """:func:`run_worstcase` once the runner is up; ``finished_only``: refuse to search (a rebuild)."""
+    return _run_parts(campaign, campaign_path, out_dir, quick, progress, runner, finished_only, max_simulations,
+                      proof).thresholds
+
+
+def _run_parts(campaign, campaign_path, out_dir, quick, progress, runner, finished_only: bool = False,
+               max_simulations: float | None = None, proof: bool = True, setup=None) -> _Finished:
+    """:func:`_run_worstcase`, with the plan (``setup``: one made already) and the rows it read."""
     t_start = time.perf_counter()
     campaign_path, out_dir = Path(campaign_path), Path(out_dir)
-    setup = plan_campaign(campaign, campaign_path, quick)
+    setup = setup if setup is not None else plan_campaign(campaign, campaign_path, quick)
     cfg = settings(campaign, quick)
     proof_cost = _proof_cost(setup, campaign) if proof and not quick else None
     if not finished_only:     # refused before anything is written
@@ -683,7 +703,7 @@ def _run_worstcase(campaign, campaign_path, out_dir, quick, progress, runner,
     ts = synthesize_thresholds(setup.model.residuals, setup.model.residual_units, wf, wd, setup.model.faults,
                                setup.S, campaign.threshold_policy.kind, campaign.threshold_policy.factor,
                                provenance, evidence)
-    return _unbounded_notes(ts, setup, div)
+    return _Finished(_unbounded_notes(ts, setup, div), setup, rows)
 
 
 def _report_divergence(div: Divergence, progress) -> None:

@@ -113,7 +113,8 @@ def gain_curves(probe: Probe, plan, records, pairs, c_refs, duration_s: float, p
     plan : wcopt.worstcase.CampaignPlan
         The constant campaign's plan (families, S-bar).
     records : sequence of EvaluationRecord
-        The constant search's evaluated points (diverged ones are left out).
+        The constant search's evaluated points, typed (:func:`wcopt.search.decoded`; diverged
+        ones are left out).
     pairs : sequence of (str, str)
         ``(residual, signal)``.
     c_refs : sequence of float
@@ -171,9 +172,10 @@ def _fold(probe: Probe, plan, rows, offset: int, pairs, grids, duration_s: float
     frames = np.arange(n_frames)
     in_window = (frames[None, :] >= k0[:, None]) & (frames[None, :] <= k1[:, None])
     ok = ~np.asarray(res.diverged, dtype=bool)
+    residuals = list(plan.model.residuals)
+    side_of = {r: np.array([_side(plan.S, fam, residuals.index(r)) for fam, _, _ in rows]) for r in probe.residuals}
     for n, (r, s) in enumerate(pairs):
-        j, i = probe.residuals.index(r), probe.signals.index(s)
-        sides = np.array([_side(plan.S, fam, model_index(plan.model, r)) for fam, _, _ in rows])
+        j, i, sides = probe.residuals.index(r), probe.signals.index(s), side_of[r]
         col = th[:, j, None, :] - grids[n][None, :, None] * rho[:, i, None, :]      # (n, gains, frames)
         sup = np.where((ok & (sides == 0))[:, None], np.max(col, axis=2), -np.inf)            # (n, gains)
         low = np.where((ok & (sides == 1))[:, None],
@@ -195,15 +197,9 @@ def _traced(probe: Probe, rows, duration_s: float):
     return probe.model.evaluate(scenarios, traces=True, simulator=probe.sim), params
 
 
-def model_index(model, residual: str) -> int:
-    """Index of a residual in a model's residuals."""
-    return list(model.residuals).index(residual)
-
-
 def _diverged(rec) -> bool:
-    """A stored row of a diverged simulation (on_divergence): not a point of either bound."""
-    values = rec.values if isinstance(rec.values, dict) else {}
-    return bool(values.get("diverged", 0))
+    """A stored row (typed values, :func:`wcopt.search.decoded`) of a diverged simulation: in neither bound."""
+    return bool(rec.values.diverged)
 
 
 def _side(S, fam, j: int) -> int:

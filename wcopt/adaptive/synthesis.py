@@ -40,7 +40,7 @@ def synthesize(ts, campaign, plan, records, run_adapted: Callable, progress=lamb
     plan : wcopt.worstcase.CampaignPlan
         Its plan (the model, families, S-bar).
     records : sequence of EvaluationRecord
-        Its store's evaluated points.
+        Its store's evaluated points, typed (:func:`wcopt.search.decoded`).
     run_adapted : callable
         ``run_adapted(campaign) -> ThresholdSet``: runs a campaign on the adapted model.
     progress : callable

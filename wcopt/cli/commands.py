@@ -96,8 +96,7 @@ def _cmd_run(args) -> int:
                 "j_false": a.bounds.to_dict()["j_false"], "j_detect": a.bounds.to_dict()["j_detect"],
                 "margin": a.bounds.to_dict()["margin"]} for a in ts.adaptive],
             "scheduled": [t.to_dict() for t in ts.scheduled],
-            "verdicts": {name: ts.verdict(name) for name in {a.residual: 0 for a in ts.adaptive}
-                         | {t.residual: 0 for t in ts.scheduled}},
+            "verdicts": {name: ts.verdict(name) for name in ts.treated},
         }))
     else:
         print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")
@@ -105,8 +104,8 @@ def _cmd_run(args) -> int:
             print(f"{r.residual:8} {r.unit:5} {r.j_false:10.4g} {r.j_detect:10.4g} {r.threshold:10.4g} "
                   f"{r.margin:10.4g}  {'yes' if r.feasible else 'NO: ' + r.note}")
         _print_evidence(ts)
-        for name in {a.residual: 0 for a in ts.adaptive} | {t.residual: 0 for t in ts.scheduled}:
-            print(ts.verdict(name))          # residuals scheduled or adapted, once each, in order
+        for name in ts.treated:
+            print(ts.verdict(name))
         print("wrote " + ", ".join(str(p) for p in written))
     return 1 if (args.strict and not ts.all_covered) else 0
 

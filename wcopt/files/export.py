@@ -141,9 +141,9 @@ def _scheduled_lines(ts: ThresholdSet) -> list[str]:
 
 
 def _adaptive_lines(ts: ThresholdSet) -> list[str]:
-    """The report's section on adaptive thresholds, and the verdicts (none: no lines)."""
+    """The report's section on adaptive thresholds (none: no lines)."""
     if not ts.adaptive:
-        return [""] + [f"- {ts.verdict(t.residual)}" for t in ts.scheduled] if ts.scheduled else []
+        return []
     lines = ["", "## Adaptive thresholds", "",
              "J_th,j(t) = J_0 + c theta_rho(t): theta_rho is the signal's evaluation (eq. 16, the same alpha, beta, "
              "gamma); J^f(c) and J^d(c) are the worst cases of theta_j - c theta_rho, searched and confirmed as the "
@@ -153,10 +153,12 @@ def _adaptive_lines(ts: ThresholdSet) -> list[str]:
         b = a.bounds
         lines.append(f"| {a.residual} | {a.signal} | {a.c:.4g} {a.c_unit} | {_g(b.threshold)} | {_g(b.j_false)} | "
                      f"{_g(b.j_detect)} | {_g(b.margin)} {b.unit} | {'yes' if a.feasible else 'no'} |")
-    lines.append("")
-    names = {a.residual: 0 for a in ts.adaptive} | {t.residual: 0 for t in ts.scheduled}
-    lines += [f"- {ts.verdict(name)}" for name in names]
     return lines
+
+
+def _verdict_lines(ts: ThresholdSet) -> list[str]:
+    """One line per residual with a scheduled or adaptive threshold: what restores it (none: no lines)."""
+    return [""] + [f"- {ts.verdict(name)}" for name in ts.treated] if ts.treated else []
 
 
 def format_report(ts: ThresholdSet) -> str:
@@ -173,8 +175,7 @@ def format_report(ts: ThresholdSet) -> str:
                      f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
     lines += _evidence_lines(ts)
     lines += divergence_lines(ts)
-    lines += _scheduled_lines(ts)
-    lines += _adaptive_lines(ts)
+    lines += _scheduled_lines(ts) + _adaptive_lines(ts) + _verdict_lines(ts)
     lines += ["", "## Witnesses", ""]
     for r in ts.residuals:
         lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s: "

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -169,9 +168,3 @@ def isolation_figure(ts: ThresholdSet, cases: list[tuple]):
                  "(above 1: fired, *)", fontsize=9)
     fig.tight_layout()
     return fig
-
-
-def save(fig, path) -> Path:
-    """Write a figure as PNG (:func:`wcopt.files.export.save_figure`)."""
-    from wcopt.files.export import save_figure
-    return save_figure(fig, Path(path))

@@ -226,8 +226,7 @@ def _adaptive_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]
     if not ts.adaptive and not ts.scheduled:
         return []
     parts = ["<h2>Where no constant threshold exists</h2>", "<ul>" + "".join(
-        f"<li>{_e(ts.verdict(n))}</li>" for n in {a.residual: 0 for a in ts.adaptive}
-        | {t.residual: 0 for t in ts.scheduled}) + "</ul>"]
+        f"<li>{_e(ts.verdict(n))}</li>" for n in ts.treated) + "</ul>"]
     if ts.scheduled:
         parts.append(f"<h3>Scheduled over {_e(', '.join(ts.scheduled[0].over))}</h3>")
         parts.append(_table(["residual", "entry", "cells", "J^f", "J^d", "J_th", "margin", "feasible"], [
@@ -246,18 +245,18 @@ def _adaptive_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]
         if isinstance(model, Exception):
             raise model
         from wcopt.model.loader import load_model
-        from wcopt.report.adaptive import (adaptive_figure, adaptive_traces, flight_isolation, isolation_figure,
-                                           save)
+        from wcopt.files.export import save_figure
+        from wcopt.report.adaptive import adaptive_figure, adaptive_traces, flight_isolation, isolation_figure
         built = load_model(model)
         traces = adaptive_traces(ts, built)
-        parts.append(_img(save(adaptive_figure(traces), out / "adaptive_theta.png"),
+        parts.append(_img(save_figure(adaptive_figure(traces), out / "adaptive_theta.png"),
                           "theta_j(t) against J_th(t) at the adaptive witnesses"))
         bad = [tr for tr in traces if tr.replayed != tr.value]
         if bad:
             notes.append(f"{len(bad)} adaptive witness replays differ from the stored values")
         cases = flight_isolation(ts, built)
         if cases:
-            parts.append(_img(save(isolation_figure(ts, cases), out / "adaptive_isolation.png"),
+            parts.append(_img(save_figure(isolation_figure(ts, cases), out / "adaptive_isolation.png"),
                               "isolation at the flight thresholds"))
     except Exception as exc:  # a missing or changed model must not lose the rest of the report
         msg = f"adaptive witness replay skipped: {type(exc).__name__}: {exc}"
