@@ -26,7 +26,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 
 from wcopt.errors import CampaignError
 
-__all__ = ["Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Coverage", "Distribution", "Noise",
+__all__ = ["DetectionSearch", "Tuning", "TUNING_OBJECTIVES", "Value", "Evaluation", "Maneuver", "FaultFamily", "OperatingPointCell", "DetectionWindow", "Coverage", "Distribution", "Noise",
            "ThresholdPolicy", "Optimizer", "Campaign", "load_campaign", "campaign_hash", "locate_error"]
 
 
@@ -344,6 +344,82 @@ class Schedule(_Strict):
                                   "(each must take at least two values over the cells).")
 
 
+class DetectionSearch(_Strict):
+    """The search of the worst-case detection times (issue 23), after the bounds, at the thresholds placed.
+
+    Per fault family and residual that must detect its fault (S-bar = 1),
+    and for the fault's isolation (eq. 19): the sup over the family's box
+    of the time from the onset to the first theta_j >= J_th,j, searched as
+    any bound (the campaign's method, seeded restarts) under the search's
+    noise realizations. Not part of the store's identity: it changes no
+    row of the bounds.
+    """
+
+    budget: int = Field(40, ge=1, le=100000, description="Points per search and restart.")
+    restarts: int = Field(2, ge=1, le=20, description="Independent runs per search, at least.")
+    max_restarts: int = Field(3, ge=1, le=50, description="More runs while the best two disagree, up to this many.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.max_restarts < self.restarts:
+            raise ValueError(f"max_restarts ({self.max_restarts}) must be >= restarts ({self.restarts})")
+        return self
+
+
+#: What ``wcopt tune`` can optimize: the normalized margin (maximized) and a worst-case time (minimized).
+TUNING_OBJECTIVES = ("normalized_margin", "detection_time", "isolation_time")
+
+
+class Tuning(_Strict):
+    """Co-tuning of the evaluation weights (eq. 16) and the detection delay (``wcopt tune``, issue 23).
+
+    Each of ``alpha``, ``beta``, ``gamma`` and ``delay_s`` is a range
+    ``{min, max}`` searched, a number held fixed, or absent (the campaign's
+    own value). The weights are the bank's (one alpha, beta, gamma for every
+    residual, as the kernel evaluates them). The two objectives are the
+    smallest normalized margin (J^d - J^f) / J^d over the residuals, to
+    maximize, and the worst-case detection (or isolation) time, to minimize.
+    """
+
+    alpha: Optional[Value] = Field(None, description="Range of alpha [-] (absent: the campaign's).")
+    beta: Optional[Value] = Field(None, description="Range of beta [1/s] (absent: the campaign's).")
+    gamma: Optional[Value] = Field(None, description="Range of gamma [1/s], > 0 (absent: the campaign's).")
+    delay_s: Optional[Value] = Field(None, description="Range of the detection delay [s] (absent: the campaign's).")
+    objectives: tuple[Literal["normalized_margin", "detection_time", "isolation_time"], ...] = Field(
+        ("normalized_margin", "detection_time"), description="normalized_margin and one worst-case time.")
+    points: int = Field(20, ge=2, le=500, description="Points of the front verified by a worst-case campaign each.")
+    population: int = Field(48, ge=4, le=2000, description="Screening: NSGA-II population.")
+    generations: int = Field(40, ge=1, le=2000, description="Screening: NSGA-II generations.")
+    pool: int = Field(8, ge=1, le=1000, description="Screening: best points per subproblem replayed [-].")
+    seed: int = Field(1, ge=0, lt=2**31, description="Seed of the screening.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        for name, low, strict in (("alpha", 0.0, False), ("beta", 0.0, False), ("gamma", 0.0, True),
+                                  ("delay_s", 0.0, False)):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if v.values:
+                raise ValueError(f"{name}: a range {{min, max}} or a number, not a list")
+            if v.min < low or (strict and v.min <= low):
+                raise ValueError(f"{name}: min {v.min:g} must be {'>' if strict else '>='} {low:g}"
+                                 + (" (gamma is a forgetting rate [1/s])" if name == "gamma" else ""))
+        obj = self.objectives
+        if len(obj) != 2 or len(set(obj)) != 2 or "normalized_margin" not in obj:
+            raise ValueError(f"objectives: normalized_margin and one of detection_time, isolation_time "
+                             f"(got {list(obj)})")
+        if all(getattr(self, n) is None or getattr(self, n).is_fixed for n in ("alpha", "beta", "gamma", "delay_s")):
+            raise ValueError("nothing to tune: give a range {min, max} for at least one of alpha, beta, gamma, "
+                             "delay_s")
+        return self
+
+    @property
+    def time_objective(self) -> str:
+        """The time objective: ``detection_time`` or ``isolation_time``."""
+        return next(o for o in self.objectives if o != "normalized_margin")
+
+
 class Campaign(_Strict):
     """A worst-case threshold campaign on any model (schema version 2).
 
@@ -379,6 +455,10 @@ class Campaign(_Strict):
         "family, a detection for every residual that must fire."))
     adaptive: Optional[Adaptive] = Field(None, description="Adaptive thresholds where no constant one exists.")
     schedule: Optional[Schedule] = Field(None, description="Thresholds scheduled over operating-point fields.")
+    detection_time: Optional[DetectionSearch] = Field(None, description="Worst-case detection and isolation "
+                                                      "times at the thresholds (not part of the store's identity).")
+    tuning: Optional[Tuning] = Field(None, description="Ranges and objectives of `wcopt tune` (not part of the "
+                                     "store's identity).")
 
     @model_validator(mode="after")
     def _check(self):
@@ -501,10 +581,13 @@ def load_campaign(path) -> Campaign:
 #: Campaign fields added after stores existed (issue 22): not hashed while None.
 _LATER_FIELDS = ("adaptive", "schedule")
 
+#: Campaign fields that change no row of the store (what comes after the bounds): never hashed.
+_AFTER_THE_BOUNDS = ("detection_time", "tuning")
+
 
 def campaign_hash(campaign: Campaign) -> str:
     """SHA-256 of the canonical JSON of a campaign (key order and format free)."""
-    unset = {name for name in _LATER_FIELDS if getattr(campaign, name) is None}
+    unset = {name for name in _LATER_FIELDS if getattr(campaign, name) is None} | set(_AFTER_THE_BOUNDS)
     tree = campaign.model_dump(mode="json", exclude=unset)     # fields added later, unset: the hash of before
     if tree.get("on_divergence") == ON_DIVERGENCE_DEFAULT:     # the hash of a campaign written before it existed
         del tree["on_divergence"]

@@ -26,7 +26,7 @@ from wcopt.errors import SpecError
 from wcopt.model.contract import Scenario
 from wcopt.evidence import BoundEvidence, optional_float
 
-__all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "GainCurve", "AdaptiveThreshold", "ScheduleEntry", "ScheduledThreshold", "ThresholdSet", "place_threshold",
+__all__ = ["SCHEMA_VERSION", "Provenance", "Witness", "ResidualThreshold", "GainCurve", "AdaptiveThreshold", "ScheduleEntry", "ScheduledThreshold", "ISOLATION", "DetectionTime", "ThresholdSet", "place_threshold",
            "synthesize_thresholds"]
 
 #: Version of the ``thresholds.yaml`` schema that :meth:`ThresholdSet.to_dict` writes (2: with the
@@ -443,6 +443,89 @@ class ScheduledThreshold:
                    tuple(ScheduleEntry.from_dict(d["residual"], e) for e in d["entries"]))
 
 
+#: The ``residual`` of an isolation time (eq. 19 names the fault).
+ISOLATION = "isolation"
+
+
+@dataclass(frozen=True, slots=True)
+class DetectionTime:
+    """The worst-case detection (or isolation) time of one fault, at the thresholds.
+
+    Attributes
+    ----------
+    fault : str
+        The fault (S-bar column).
+    residual : str
+        The residual that must detect it, or :data:`ISOLATION`.
+    time_s : float
+        Sup over the fault's searched scenarios of the time from the onset to
+        the first ``theta_j >= J_th,j`` (to eq. 19 naming the fault) [s];
+        ``inf``: a scenario does not detect (isolate) within the horizon.
+    threshold : float
+        J_th,j used, in the residual's unit (nan for an isolation time).
+    witness : Witness
+        The scenario attaining it (``value``: the time from the onset [s];
+        ``time_s``: the first crossing's time in the run [s], nan if none).
+    families : int
+        Families of the fault searched.
+    evaluations : int
+        Points evaluated over all families and restarts (each under every
+        search noise realization).
+    converged : bool
+        The best two restarts of every family agreed within the tolerance.
+    spread : float
+        Largest relative gap between the best two restarts of a family [-].
+    early : int
+        Searched scenarios that fired before the onset (false alarms at J_th).
+    method : str
+        How it was found.
+    """
+
+    fault: str
+    residual: str
+    time_s: float
+    threshold: float
+    witness: Witness
+    families: int
+    evaluations: int
+    converged: bool
+    spread: float
+    early: int
+    method: str
+
+    @property
+    def detected(self) -> bool:
+        """Every searched scenario detects (isolates) the fault within the horizon."""
+        return math.isfinite(self.time_s)
+
+    def words(self) -> str:
+        """One line: ``fs1 by r1: at most 0.42 s after the onset (...)``, or ``not detected``."""
+        what = "isolated" if self.residual == ISOLATION else f"by {self.residual}"
+        head = (f"{self.fault} {what}: at most {self.time_s:.4g} s after the onset" if self.detected
+                else f"{self.fault} {what}: NOT within the horizon")
+        conv = "restarts agree" if self.converged else f"not converged (spread {self.spread:.2g})"
+        early = f"; {self.early} searched scenarios fired before the onset" if self.early else ""
+        return f"{head} ({self.evaluations} points, {conv}{early}); witness: {self.witness.words()}"
+
+    def to_dict(self) -> dict:
+        """YAML/JSON-safe form (``time_s`` ``inf`` when not detected)."""
+        return {"fault": self.fault, "residual": self.residual, "time_s": float(self.time_s),
+                "detected": self.detected, "threshold": float(self.threshold),
+                "covers": "the searched points of the fault's families under the search's noise realizations",
+                "evidence": {"method": self.method, "families": self.families, "evaluations": self.evaluations,
+                             "converged": self.converged, "spread": float(self.spread),
+                             "fired_before_onset": self.early},
+                "witness": self.witness.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DetectionTime":
+        """Inverse of :meth:`to_dict`."""
+        ev = d["evidence"]
+        return cls(str(d["fault"]), str(d["residual"]), float(d["time_s"]), float(d["threshold"]),
+                   Witness.from_dict(d["witness"]), int(ev["families"]), int(ev["evaluations"]),
+                   bool(ev["converged"]), float(ev["spread"]), int(ev["fired_before_onset"]), str(ev["method"]))
+
+
 @dataclass(frozen=True, slots=True)
 class ThresholdSet:
     """Thresholds of a whole filter bank with their provenance.
@@ -471,6 +554,7 @@ class ThresholdSet:
     provenance: Provenance = field(default_factory=Provenance)
     adaptive: tuple = ()
     scheduled: tuple = ()
+    detection: tuple = ()
 
     @property
     def thresholds(self) -> tuple:
@@ -627,6 +711,7 @@ class ThresholdSet:
             "residuals": {r.residual: r.to_dict() for r in self.residuals},
             **({"adaptive": [a.to_dict() for a in self.adaptive]} if self.adaptive else {}),
             **({"scheduled": [t.to_dict() for t in self.scheduled]} if self.scheduled else {}),
+            **({"detection_time": [t.to_dict() for t in self.detection]} if self.detection else {}),
         }
 
     @classmethod
@@ -662,8 +747,9 @@ class ThresholdSet:
             res = tuple(ResidualThreshold.from_dict(k, v) for k, v in d["residuals"].items())
             adaptive = tuple(AdaptiveThreshold.from_dict(a) for a in d.get("adaptive") or ())
             sched = tuple(ScheduledThreshold.from_dict(t) for t in d.get("scheduled") or ())
+            times = tuple(DetectionTime.from_dict(t) for t in d.get("detection_time") or ())
             return cls(res, tuple(d["faults"]), tuple(tuple(r) for r in d["designed_matrix"]),
-                       Provenance.from_dict(d.get("provenance") or {}), adaptive, sched)
+                       Provenance.from_dict(d.get("provenance") or {}), adaptive, sched, times)
         except (KeyError, TypeError, ValueError) as exc:
             raise SpecError(f"{source}: malformed thresholds file: {type(exc).__name__}: {exc}") from None
 

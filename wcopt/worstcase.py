@@ -196,6 +196,8 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
                 write_thresholds(ts_adapted, path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
                 return ts_adapted
             ts = _adaptive(ts, campaign, Path(campaign_path), done, progress, run_adapted)
+        if campaign.detection_time is not None:
+            ts = _with_detection_times(ts, campaign, done, progress)
         return ts
     finally:
         runner.close()
@@ -216,6 +218,15 @@ class _AdaptedFile:
 
     campaign: Campaign
     plan: "CampaignPlan"
+
+
+def _with_detection_times(ts: ThresholdSet, campaign: Campaign, done: _Finished, progress) -> ThresholdSet:
+    """``ts`` with the worst-case detection and isolation times at its constant thresholds (:mod:`wcopt.tuning.detection`)."""
+    from wcopt.tuning.detection import detection_times
+    times = detection_times(ts.thresholds, campaign, done.plan, progress)
+    for t in times:
+        progress(f"detection time: {t.words()}")
+    return dataclasses.replace(ts, detection=times)
 
 
 def _scheduled(ts: ThresholdSet, campaign: Campaign, done: _Finished) -> ThresholdSet:

@@ -172,6 +172,30 @@ class ScheduledDoc(_Doc):
     entries: list[ScheduleEntryDoc] = Field(max_length=10000)
 
 
+class DetectionEvidenceDoc(_Doc):
+    """How a worst-case detection time was found."""
+
+    method: Text
+    families: int = Field(ge=0)
+    evaluations: int = Field(ge=0)
+    converged: StrictBool
+    spread: float
+    fired_before_onset: int = Field(ge=0)
+
+
+class DetectionTimeDoc(_Doc):
+    """:class:`wcopt.thresholds.DetectionTime`: a worst-case detection or isolation time."""
+
+    fault: Name
+    residual: Name
+    time_s: float = Field(ge=0)
+    detected: StrictBool
+    threshold: float
+    covers: Text
+    evidence: DetectionEvidenceDoc
+    witness: WitnessDoc
+
+
 class ThresholdsDoc(_Doc):
     """A ``thresholds.yaml`` (schema 1, 2, or 3: 2 with adaptive thresholds)."""
 
@@ -184,6 +208,7 @@ class ThresholdsDoc(_Doc):
     residuals: dict[Name, ResidualDoc] = Field(max_length=10000)
     adaptive: list[AdaptiveDoc] = Field(default_factory=list, max_length=10000)
     scheduled: list[ScheduledDoc] = Field(default_factory=list, max_length=10000)
+    detection_time: list[DetectionTimeDoc] = Field(default_factory=list, max_length=100000)
 
 
 def check_thresholds_doc(data, source: str) -> None:

@@ -1,0 +1,1 @@
+"""Tuning the evaluation: worst-case detection times, the margin-time front, minimum detectable amplitudes."""
