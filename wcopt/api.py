@@ -16,7 +16,7 @@ from typing import Callable
 from wcopt.spec import Campaign, load_campaign
 from wcopt.thresholds import ThresholdSet
 
-__all__ = ["run", "run_into", "RunOutputs", "write_outputs"]
+__all__ = ["run", "run_into", "RunOutputs", "write_outputs", "tune"]
 
 
 def write_outputs(ts: ThresholdSet, out, report: bool = True, campaign=None) -> list[Path]:
@@ -200,3 +200,44 @@ def _close(progress) -> None:
     close = getattr(progress, "close", None)
     if callable(close):
         close()
+
+
+def tune(campaign, out, *, campaign_path=None, quick: bool = False, workers: int = 1, backend: str | None = None,
+         scheduler: str | None = None, progress: Callable[[str], None] = lambda message: None):
+    """Tune alpha, beta, gamma and the detection delay of a campaign (``wcopt tune``), and write its outputs.
+
+    Parameters
+    ----------
+    campaign : path or wcopt.spec.Campaign
+        A campaign with a ``tuning`` section (ranges, objectives, points).
+    out : path
+        The tuning folder: ``points/pNN`` (one worst-case run per point,
+        each resumable), ``tuning.json``, ``tuned.yaml``, ``tuning.png``,
+        ``tuning_residuals.png``, ``report.html``.
+    campaign_path : path, optional
+        The file a :class:`~wcopt.spec.Campaign`'s model path is relative to.
+    quick : bool
+        Each point's campaign as ``wcopt run --quick``.
+    workers, backend, scheduler
+        As :func:`run_into`.
+    progress : callable
+        One-line progress messages.
+
+    Returns
+    -------
+    result : wcopt.tuning.front.TuningResult
+        Every verified point, the front, the baseline and the chosen point.
+    files : list of Path
+        The files written.
+    """
+    from wcopt.files.outdir import writer
+    from wcopt.tuning.tune import tune as _tune, write_tuning
+    campaign, path, options = _prepared(campaign, campaign_path, quick, workers, backend, scheduler, progress, None)
+    with writer(out):
+        try:
+            result = _tune(campaign, path, out, quick=quick, workers=workers, backend=backend, scheduler=scheduler,
+                           progress=progress)
+        finally:
+            _close(progress)
+        files = write_tuning(result, out)
+    return result, files

@@ -110,6 +110,31 @@ def _cmd_run(args) -> int:
     return 1 if (args.strict and not ts.all_covered) else 0
 
 
+# ------------------------------------------------------------------ tune
+def _cmd_tune(args) -> int:
+    from wcopt.api import tune
+    from wcopt.progress import Progress
+    from wcopt.spec import load_campaign
+
+    campaign = load_campaign(args.campaign)
+    shown = Path(args.out) if args.out else Path("out") / (campaign.name + "-tune")
+    out = Path(os.path.abspath(shown))
+    prog = Progress(quiet=args.quiet or args.json, log_path=out / "tune.log")
+    result, files = tune(campaign, out, campaign_path=args.campaign, quick=args.quick, workers=args.workers,
+                         backend=args.backend, scheduler=args.scheduler, progress=prog)
+    written = [shown / p.relative_to(out) if p.is_relative_to(out) else p for p in files]
+    if args.json:
+        from wcopt.files.export import strict_json
+        tree = result.to_dict()
+        _emit_json(strict_json({"out": str(shown), "files": [str(p) for p in written], "chosen": tree["chosen"],
+                                "front": tree["front"], "points": tree["points"], "wall_s": tree["wall_s"],
+                                "simulations": tree["simulations"]}))
+    else:
+        print(result.words())
+        print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
 # ------------------------------------------------------------------ signatures
 def _cmd_signatures(args) -> int:
     from wcopt.model.loader import load_linear_model

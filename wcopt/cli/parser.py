@@ -61,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_gate(sub)
     _add_detectability(sub)
+    _add_tune(sub)
     _add_validate(sub)
     _add_migrate(sub)
     _add_report(sub)
@@ -86,6 +87,21 @@ def _add_run(sub) -> None:
     r.add_argument("--no-proof", action="store_true",
                    help="skip the proven bracket of a linear model (recorded as \"not attempted\"; any model)")
     r.set_defaults(func=commands._cmd_run)
+
+
+def _add_tune(sub) -> None:
+    """``wcopt tune``."""
+    t = sub.add_parser("tune", help="tune alpha, beta, gamma and the delay: margin against detection time",
+                       description="The Pareto front of the smallest normalized margin against the worst-case "
+                                   "detection time over the campaign's tuning ranges; each point verified by a "
+                                   "worst-case campaign of its own.")
+    t.add_argument("campaign", help="campaign YAML file with a tuning section")
+    t.add_argument("--out", help="output folder (default: out/<campaign name>-tune)")
+    t.add_argument("--json", action="store_true", help="print tuning.json's summary on stdout")
+    t.add_argument("--quiet", action="store_true", help="no progress messages")
+    t.add_argument("--quick", action="store_true", help="each point's campaign as wcopt run --quick")
+    _add_worker_options(t, "each point's families")
+    t.set_defaults(func=commands._cmd_tune)
 
 
 def _add_signatures(sub) -> None:
