@@ -45,3 +45,16 @@ threshold_policy: {kind: midpoint}
 # each subproblem: DIRECT-L, then seeded CRS2 restarts (the third on with twice the budget, then four
 # times) until the best two agree within 2 %, at most 4 runs
 optimizer: {method: direct-l, budget: 60, restarts: 2, max_restarts: 4, tolerance: 0.02, polish: true}
+# after the bounds, at the thresholds: the worst-case time from each fault's onset to the first crossing of every
+# residual that must detect it, and until eq. (19) isolates it (searched as the bounds are; not part of the store's
+# identity, so adding it reruns nothing)
+detection_time: {budget: 40, restarts: 2, max_restarts: 3}
+# `wcopt tune campaigns/paper.yaml`: the front of the smallest normalized margin (J^d - J^f)/J^d against the
+# worst-case detection time. alpha stays fixed: scaling alpha and beta together scales theta, J^f, J^d and J_th
+# alike, so neither objective moves; beta/alpha, gamma and the delay are what trade margin against time.
+tuning:
+  beta: {min: 0.02, max: 2.0}      # 1/s
+  gamma: {min: 0.02, max: 2.0}     # 1/s
+  delay_s: {min: 0.5, max: 1.5}    # s
+  objectives: [normalized_margin, detection_time]
+  points: 20

@@ -1,0 +1,104 @@
+"""``wcopt tune`` (wcopt.tuning.tune): bad input in one line, and a front whose chosen point reruns exactly."""
+
+import json
+import math
+
+import pytest
+import yaml
+
+from tests.conftest import DATA
+from wcopt.cli import main
+
+
+def _campaign(tmp_path, tuning: str, name="t.yaml"):
+    text = (DATA / "tune_tiny.yaml").read_text().replace("../../models", str(DATA.parents[1] / "models"))
+    text = text[:text.index("tuning:")] + tuning + "\n"
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("tuning, words", [
+    ("tuning: {beta: {min: 1.0, max: 0.5}}", "tuning.beta: empty range: min 1.0 > max 0.5"),
+    ("tuning: {gamma: {min: 0.0, max: 1.0}}", "gamma: min 0 must be > 0"),
+    ("tuning: {gamma: {min: -1.0, max: 1.0}}", "gamma: min -1 must be > 0"),
+    ("tuning: {beta: {min: 0.1, max: 1.0}, objectives: [normalized_margin, speed]}", "tuning.objectives.1"),
+    ("tuning: {beta: {min: 0.1, max: 1.0}, objectives: [detection_time]}", "normalized_margin and one of"),
+    ("tuning: {beta: 0.3}", "nothing to tune"),
+    ("tuning: {beta: [0.1, 0.2]}", "a range {min, max} or a number, not a list"),
+    ("tuning: {bogus: 1}", "tuning.bogus: unknown field"),
+])
+def test_bad_tuning_input_is_one_line_exit_2(tmp_path, capsys, tuning, words):
+    path = _campaign(tmp_path, tuning)
+    code = main(["tune", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and words in err, err
+    assert f"{path}:" in err                    # the file and its line
+    assert not (tmp_path / "out").exists()      # refused before anything is written
+
+
+def test_a_campaign_without_tuning_section_is_one_line_exit_2(tmp_path, capsys):
+    path = _campaign(tmp_path, "")
+    code = main(["tune", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "no tuning section" in err, err
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune") / "out"
+    code = main(["tune", str(DATA / "tune_tiny.yaml"), "--out", str(out), "--quiet"])
+    assert code == 0
+    return out, json.loads((out / "tuning.json").read_text())
+
+
+def _bounds(path):
+    d = yaml.safe_load(path.read_text())
+    return {k: (r["j_false"], r["j_detect"], r["threshold"]) for k, r in d["residuals"].items()}
+
+
+@pytest.mark.slow
+def test_tuning_writes_a_verified_front_and_the_chosen_point_improves_on_the_baseline(tuned):
+    out, doc = tuned
+    pts = doc["points"]
+    assert len(pts) == 5 and pts[0]["alpha"] == 0.2 and pts[0]["gamma"] == 0.2 and pts[0]["delay_s"] == 1.0
+    for p in pts:                                   # each point's objectives are those of its own run
+        d = yaml.safe_load((out / p["folder"] / "thresholds.yaml").read_text())
+        margins = [(r["j_detect"] - r["j_false"]) / r["j_detect"] for r in d["residuals"].values()
+                   if math.isfinite(r["j_detect"])]
+        assert p["smallest_margin"] == pytest.approx(min(margins), rel=1e-12)
+        times = [t["time_s"] for t in d["detection_time"] if t["residual"] != "isolation"]
+        assert p["worst_time_s"] == max(times)
+        assert d["provenance"]["evaluation"]["gamma"] == p["gamma"]
+    c = pts[doc["chosen"]]
+    assert c["smallest_margin"] > pts[0]["smallest_margin"] and c["worst_time_s"] <= pts[0]["worst_time_s"]
+    front = set(doc["front"])
+    for i, p in enumerate(pts):                     # nothing on the front is dominated by a verified point
+        if i in front:
+            assert not any(q["smallest_margin"] >= p["smallest_margin"] and q["worst_time_s"] <= p["worst_time_s"]
+                           and (q["smallest_margin"] > p["smallest_margin"] or q["worst_time_s"] < p["worst_time_s"])
+                           for q in pts)
+    for f in ("tuning.png", "tuning_residuals.png", "report.html", "tuned.yaml"):
+        assert (out / f).stat().st_size > 0
+    assert "baseline p00" in (out / "report.html").read_text()
+
+
+@pytest.mark.slow
+def test_the_chosen_points_campaign_reruns_to_the_same_bounds(tuned, tmp_path):
+    out, doc = tuned
+    code = main(["run", str(out / "tuned.yaml"), "--out", str(tmp_path / "again"), "--quiet", "--no-report"])
+    assert code == 0
+    assert _bounds(tmp_path / "again" / "thresholds.yaml") == _bounds(out / doc["points"][doc["chosen"]]["folder"]
+                                                                       / "thresholds.yaml")
+
+
+@pytest.mark.slow
+def test_a_second_tune_resumes_every_point_and_simulates_nothing_new(tuned, capsys):
+    out, doc = tuned
+    assert main(["tune", str(DATA / "tune_tiny.yaml"), "--out", str(out), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert [p["smallest_margin"] for p in again["points"]] == [p["smallest_margin"] for p in doc["points"]]
+    for p in again["points"]:
+        d = yaml.safe_load((out / p["folder"] / "thresholds.yaml").read_text())
+        assert d["provenance"]["search"]["simulated_this_run"] == 0
