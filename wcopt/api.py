@@ -218,8 +218,12 @@ def tune(campaign, out, *, campaign_path=None, quick: bool = False, workers: int
         The file a :class:`~wcopt.spec.Campaign`'s model path is relative to.
     quick : bool
         Each point's campaign as ``wcopt run --quick``.
-    workers, backend, scheduler
-        As :func:`run_into`.
+    workers : int
+        Worker processes of each point's campaign.
+    backend : {None, "serial", "joblib", "dask"}
+        Where its families run; results do not depend on it.
+    scheduler : str, optional
+        A dask scheduler address (implies dask).
     progress : callable
         One-line progress messages.
 

@@ -25,6 +25,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from wcopt.spec import Campaign
 
 __all__ = ["Evaluation", "NewRow", "Worst", "Run", "SubproblemResult", "Settings", "spread", "restart_plan", "run_points",
            "worst_of", "bound_view", "diverged_text", "decoded", "stored_lookup", "Evaluator", "solve", "solve_family", "solve_families", "family_groups",
-           "lock_step", "one_at_a_time",
+           "BatchEvaluator", "lock_step", "one_at_a_time",
            "settings",
            "objective_value", "FamilyTask", "FamilyResult", "SearchJob", "simulate_draws"]
 
@@ -601,13 +602,21 @@ class _LockStep:
             self.cv.notify_all()
 
 
-def lock_step(ev: Evaluator, searches, on_done=lambda i, result: None) -> list:
+class BatchEvaluator(Protocol):
+    """What :func:`lock_step` evaluates batches with: :class:`Evaluator`, or another ``many``."""
+
+    def many(self, requests) -> list:
+        """Per ``(subproblem, points)`` request, one value per point, in order."""
+
+
+def lock_step(ev: BatchEvaluator, searches, on_done=lambda i, result: None) -> list:
     """Run searches side by side, their points evaluated in one batch per round.
 
     Parameters
     ----------
-    ev : Evaluator
-        Evaluates the batches (in this thread only).
+    ev : BatchEvaluator
+        Evaluates the batches (in this thread only): an :class:`Evaluator`,
+        or any object with its ``many``.
     searches : sequence of callable
         ``search(evaluator) -> result``; each calls ``evaluator(sub, X)`` for
         the values of points, as :func:`solve` does.

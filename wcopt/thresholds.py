@@ -499,7 +499,13 @@ class DetectionTime:
         return math.isfinite(self.time_s)
 
     def words(self) -> str:
-        """One line: ``fs1 by r1: at most 0.42 s after the onset (...)``, or ``not detected``."""
+        """Say the time in one line, with its evidence and witness.
+
+        Returns
+        -------
+        str
+            ``fs1 by r1: at most 0.42 s after the onset (...)``, or ``... NOT within the horizon``.
+        """
         what = "isolated" if self.residual == ISOLATION else f"by {self.residual}"
         head = (f"{self.fault} {what}: at most {self.time_s:.4g} s after the onset" if self.detected
                 else f"{self.fault} {what}: NOT within the horizon")
@@ -508,7 +514,14 @@ class DetectionTime:
         return f"{head} ({self.evaluations} points, {conv}{early}); witness: {self.witness.words()}"
 
     def to_dict(self) -> dict:
-        """YAML/JSON-safe form (``time_s`` ``inf`` when not detected)."""
+        """Give the YAML/JSON-safe form.
+
+        Returns
+        -------
+        dict
+            ``fault``, ``residual``, ``time_s`` (inf when not detected), ``detected``,
+            ``threshold``, ``covers``, ``evidence`` and ``witness``.
+        """
         return {"fault": self.fault, "residual": self.residual, "time_s": float(self.time_s),
                 "detected": self.detected, "threshold": float(self.threshold),
                 "covers": "the searched points of the fault's families under the search's noise realizations",
@@ -519,7 +532,17 @@ class DetectionTime:
 
     @classmethod
     def from_dict(cls, d: dict) -> "DetectionTime":
-        """Inverse of :meth:`to_dict`."""
+        """Rebuild a time from :meth:`to_dict`'s form.
+
+        Parameters
+        ----------
+        d : dict
+            As :meth:`to_dict` writes it.
+
+        Returns
+        -------
+        DetectionTime
+        """
         ev = d["evidence"]
         return cls(str(d["fault"]), str(d["residual"]), float(d["time_s"]), float(d["threshold"]),
                    Witness.from_dict(d["witness"]), int(ev["families"]), int(ev["evaluations"]),
@@ -546,6 +569,9 @@ class ThresholdSet:
     scheduled : tuple of ScheduledThreshold
         Thresholds scheduled over operating-point fields, per residual
         (:mod:`wcopt.adaptive.schedule`), where the campaign asked for them.
+    detection : tuple of DetectionTime
+        Worst-case detection and isolation times at the constant thresholds
+        (:mod:`wcopt.tuning.detection`), where the campaign asked for them.
     """
 
     residuals: tuple

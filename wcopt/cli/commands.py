@@ -97,6 +97,8 @@ def _cmd_run(args) -> int:
                 "margin": a.bounds.to_dict()["margin"]} for a in ts.adaptive],
             "scheduled": [t.to_dict() for t in ts.scheduled],
             "verdicts": {name: ts.verdict(name) for name in ts.treated},
+            "detection_time": [{k: v for k, v in t.to_dict().items() if k != "witness"}
+                               | {"witness": t.witness.words()} for t in ts.detection],
         }))
     else:
         print(f"{'residual':8} {'unit':5} {'J^f':>10} {'J^d':>10} {'J_th':>10} {'margin':>10}  feasible")
@@ -106,6 +108,8 @@ def _cmd_run(args) -> int:
         _print_evidence(ts)
         for name in ts.treated:
             print(ts.verdict(name))
+        for t in ts.detection:
+            print(f"detection time: {t.words()}")
         print("wrote " + ", ".join(str(p) for p in written))
     return 1 if (args.strict and not ts.all_covered) else 0
 

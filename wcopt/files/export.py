@@ -42,7 +42,7 @@ from wcopt.thresholds import SCHEMA_VERSION, ThresholdSet
 # a glyph the font lacks (a name from a file) is drawn as a box, not warned about on stderr
 warnings.filterwarnings("ignore", message="Glyph .* missing from font")
 
-__all__ = ["write_text_atomic", "write_bytes_atomic", "save_figure", "SCHEMA_VERSION", "json_number", "strict_json",
+__all__ = ["detection_lines", "write_text_atomic", "write_bytes_atomic", "save_figure", "SCHEMA_VERSION", "json_number", "strict_json",
            "write_thresholds", "read_thresholds", "format_report", "divergence_lines", "margins_figure", "plot_margins"]
 
 
@@ -175,7 +175,7 @@ def format_report(ts: ThresholdSet) -> str:
                      f"{_g(r.margin)} | {'yes' if r.feasible else '**NO**'} |")
     lines += _evidence_lines(ts)
     lines += divergence_lines(ts)
-    lines += _scheduled_lines(ts) + _adaptive_lines(ts) + _verdict_lines(ts)
+    lines += _scheduled_lines(ts) + _adaptive_lines(ts) + _verdict_lines(ts) + detection_lines(ts)
     lines += ["", "## Witnesses", ""]
     for r in ts.residuals:
         lines.append(f"- **{r.residual}** J^f = {_g(r.j_false)} at t = {r.witness_false.time_s:.2f} s: "
@@ -199,6 +199,18 @@ def format_report(ts: ThresholdSet) -> str:
                  "a scenario that must not fire it reaches a higher theta than a fault it must detect "
                  "(see the witnesses above).")
     return "\n".join(lines) + "\n"
+
+
+def detection_lines(ts: ThresholdSet) -> list[str]:
+    """The "Worst-case detection times" section: one line per fault and residual, and per fault isolated (none: no lines)."""
+    if not ts.detection:
+        return []
+    delay = (ts.provenance.get("detection_window") or {}).get("delay_s")
+    head = ["", "## Worst-case detection times", "",
+            "Sup over each fault's searched scenarios of the time from the onset to the first theta_j >= J_th,j "
+            "(and until eq. 19 names the fault), under the search's noise realizations"
+            + (f"; the detection delay is {delay:g} s" if delay is not None else "") + ".", ""]
+    return head + [f"- {t.words()}" for t in ts.detection]
 
 
 def _evidence_lines(ts: ThresholdSet) -> list[str]:

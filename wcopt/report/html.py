@@ -265,6 +265,26 @@ def _adaptive_html(ts: ThresholdSet, out: Path, notes: list, model) -> list[str]
     return parts
 
 
+def _detection_html(ts: ThresholdSet) -> list[str]:
+    """Worst-case detection and isolation times per fault, with their evidence and witnesses (none: nothing)."""
+    if not ts.detection:
+        return []
+    delay = (ts.provenance.get("detection_window") or {}).get("delay_s")
+    rows = []
+    for t in ts.detection:
+        time_cell = (_g(t.time_s), "ok") if t.detected else ("not within the horizon", "bad")
+        rows.append([_e(t.fault), _e(t.residual), time_cell, _g(t.threshold), str(t.evaluations),
+                     "yes" if t.converged else f"no (spread {t.spread:.2g})", str(t.early), _e(t.witness.words())])
+    return ["<h2>Worst-case detection times</h2>",
+            "<p>Per fault, the sup over its searched scenarios of the time from the onset to the first "
+            "theta_j &ge; J_th,j of each residual that must detect it, and until the isolation logic (eq. 19) "
+            "names it; searched as the bounds are, under the search's noise realizations"
+            + (f". The detection delay is {_g(float(delay))} s: at a threshold at most J^d every detecting "
+               "residual has fired by then" if delay is not None else "") + ".</p>",
+            _table(["fault", "residual", "time [s]", "J_th", "points", "restarts agree", "fired before onset",
+                    "witness"], rows, left=(0, 1, 7))]
+
+
 def _signature_html(ts: ThresholdSet, subproblems, notes: list, model) -> list[str]:
     rows = [[_e(name)] + [(_e(v), {1: "s1", 0: "s0"}.get(v, "sm")) for v in row]
             for name, row in zip([r.residual for r in ts.residuals], ts.designed)]
@@ -437,7 +457,7 @@ def write_report_html(out_dir, campaign=None) -> Path:
     except SpecError as exc:
         model = exc
     parts += _summary_html(ts, out) + _evidence_html(ts) + _divergence_html(ts) + _witness_html(ts, out, notes, model)
-    parts += _adaptive_html(ts, out, notes, model)
+    parts += _adaptive_html(ts, out, notes, model) + _detection_html(ts)
     parts += _signature_html(ts, subproblems, notes, model)
     parts += _validation_html(out, notes)
     parts += _convergence_html(ts, out, subproblems, sp_error, notes) + _store_html(out, notes)
