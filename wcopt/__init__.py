@@ -80,6 +80,8 @@ adaptive.synthesis         adaptive thresholds: choice, then worst-case bounds a
 adaptive.schedule          scheduled thresholds: a constant one per value of the scheduled fields
 adaptive.decide            the thresholds to fly, and the decision (17) / isolation (19) with them
 worstcase                  the campaign: expand, search, store, resume, confirm, synthesize
+tuning.amplitude           :mod:`wcopt.tuning`: minimum detectable fault amplitudes on any model (bisection
+                           of the campaign's worst-case J^d searches; ``wcopt detectability CAMPAIGN``)
 **files written**          :mod:`wcopt.files`
 files.export               thresholds.yaml, figures, atomic writes
 files.schemas              JSON schemas of the files wcopt writes
@@ -92,6 +94,7 @@ report.replay              witness replay: theta_j(t) of the witnesses, isolatio
 report.figures             witness theta_j(t) and convergence figures (PNG)
 report.adaptive            adaptive witnesses: theta_j(t) against J_th(t); isolation at the flight thresholds
 report.html                report.html: the sections, the figures embedded
+report.detectability       report.html's minimum detectable amplitudes: table and figure
 **front ends**
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``)
 cli.parser                 :mod:`wcopt.cli`: the command line's argparse parser (``build_parser``)
@@ -134,7 +137,8 @@ _EXPORTS = {"run": "api", "run_into": "api", "write_outputs": "api", "Declaratio
             "compare_thresholds": "checks.gate", "detectability": "linear.detectability",
             "migrate_campaign": "files.migrate", "migrate_thresholds": "files.migrate",
             "AdaptiveThreshold": "thresholds", "ScheduledThreshold": "thresholds",
-            "flight_thresholds": "adaptive.decide", "decide": "adaptive.decide"}
+            "flight_thresholds": "adaptive.decide", "decide": "adaptive.decide",
+            "minimum_amplitudes": "tuning.amplitude"}
 
 
 def __getattr__(name: str):
@@ -171,4 +175,5 @@ sys.modules[__name__].__class__ = _Package
 __all__ = ["__version__", "run", "run_into", "write_outputs", "load_campaign", "load_model", "read_thresholds",
            "ThresholdSet", "Campaign", "LinearModel", "Model", "Declaration", "Parameter", "Kind", "FaultInput",
            "OperatingPoint", "Scenario", "validate", "write_report_html", "rebuild_from_store", "compare_thresholds",
-           "detectability", "migrate_campaign", "migrate_thresholds", "AdaptiveThreshold", "ScheduledThreshold", "flight_thresholds", "decide"]
+           "detectability", "migrate_campaign", "migrate_thresholds", "AdaptiveThreshold", "ScheduledThreshold", "flight_thresholds", "decide",
+           "minimum_amplitudes"]

@@ -479,6 +479,13 @@ def _cmd_detectability(args) -> int:
     from wcopt.linear.detectability import detectability
     from wcopt.model.loader import load_linear_model
 
+    if Path(args.model).suffix.lower() in (".yaml", ".yml"):
+        return _campaign_detectability(args)
+    for flag, value in (("--out", args.out), ("--faults", args.faults), ("--quick", args.quick or None),
+                        ("--scan", args.scan or None), ("--rtol", None if args.rtol == 0.005 else args.rtol)):
+        if value is not None:
+            raise SpecError(f"{flag}: only for a campaign file (CAMPAIGN.yaml), not a model file")
+    args.duration = 40.0 if args.duration is None else args.duration
     model = load_linear_model(args.model, command="wcopt detectability")
     thresholds = _thresholds_arg(args.thresholds, len(model.thresholds), model.thresholds,
                                  model.filter_bank().residuals, model.residual_units,
@@ -500,6 +507,46 @@ def _cmd_detectability(args) -> int:
         _emit_json(strict_json(d.to_dict()))
     else:
         print(d.format(), end="")
+    return 0
+
+
+def _campaign_detectability(args) -> int:
+    """``wcopt detectability CAMPAIGN.yaml``: minimum detectable amplitudes on any model."""
+    import json
+
+    from wcopt.files.export import strict_json
+    from wcopt.files.outdir import write_text_atomic, writer
+    from wcopt.report.detectability import plot_amplitudes
+    from wcopt.tuning.amplitude import format_table, minimum_amplitudes
+
+    for flag, value in (("--scale", args.scale), ("--duration", args.duration)):
+        if value is not None:
+            raise SpecError(f"{flag}: only for a linear model file, not a campaign (the campaign sets the horizon)")
+    if args.thresholds is None:
+        if args.out is None or not (Path(args.out) / "thresholds.yaml").is_file():
+            raise SpecError("--thresholds: give the thresholds.yaml of a finished `wcopt run` (or --out DIR "
+                            "holding one)")
+        args.thresholds = str(Path(args.out) / "thresholds.yaml")
+    if not Path(args.thresholds).is_file():
+        raise SpecError(f"--thresholds {args.thresholds}: no such file (give the thresholds.yaml of a finished "
+                        "`wcopt run`)")
+    if not Path(args.model).is_file():
+        raise SpecError(f"{args.model}: no such campaign file")
+    faults = [f.strip() for f in args.faults.split(",") if f.strip()] if args.faults else None
+    say = (lambda m: None) if args.json else (lambda m: print(f"wcopt: {m}", file=sys.stderr))  # noqa: E731
+    table = minimum_amplitudes(args.model, None, args.thresholds, faults=faults, rtol=args.rtol, progress=say,
+                               quick=args.quick, scan=args.scan)
+    out = Path(args.out) if args.out else Path(args.thresholds).parent
+    with writer(out, create=True):
+        tree = strict_json(table.to_dict())
+        write_text_atomic(out / "detectability.json", json.dumps(tree, indent=1, allow_nan=False) + "\n")
+        plot_amplitudes(table, out / "detectability.png")
+    if args.json:
+        _emit_json(tree)
+    else:
+        print(format_table(table), end="")
+        print(f"wrote {out / 'detectability.json'} and {out / 'detectability.png'}"
+              + (f" (`wcopt report {out}` adds them to report.html)" if (out / "thresholds.yaml").is_file() else ""))
     return 0
 
 

@@ -143,16 +143,30 @@ def _add_gate(sub) -> None:
 
 def _add_detectability(sub) -> None:
     """``wcopt detectability``."""
-    d = sub.add_parser("detectability", help="minimum detectable and isolable constant-fault amplitudes",
-                       description="For a linear model: the smallest constant-fault amplitude that fires each "
-                                   "residual (J_th / sup theta of the unit fault, transients included), and the "
-                                   "amplitude range in which each fault is isolated as itself.")
-    d.add_argument("model", help="linear model file, path.py[:function]")
-    d.add_argument("--thresholds", help="thresholds.yaml or comma-separated J_th (default: the model's)")
+    d = sub.add_parser("detectability", help="minimum detectable fault amplitudes (a campaign, or a linear model)",
+                       description="For a campaign (CAMPAIGN.yaml, any model): per fault and residual that must "
+                                   "detect it, the smallest fault amplitude whose worst-case J^d over the "
+                                   "campaign's scenarios reaches J_th (bisection of worst-case searches; writes "
+                                   "DIR/detectability.json and .png). For a linear model file (MODEL.py): the "
+                                   "smallest constant-fault amplitude that fires each residual (J_th / sup theta "
+                                   "of the unit fault, transients included), and the amplitude range in which "
+                                   "each fault is isolated as itself.")
+    d.add_argument("model", metavar="CAMPAIGN.yaml|MODEL.py",
+                   help="a campaign file (.yaml, .yml), or a linear model file, path.py[:function]")
+    d.add_argument("--thresholds", help="thresholds.yaml (a campaign: of a finished run; default DIR/thresholds.yaml)"
+                                        " or, for a model file, comma-separated J_th (default: the model's)")
+    d.add_argument("--out", metavar="DIR", help="a campaign: where detectability.json and .png go (default: the "
+                                                "thresholds file's folder)")
+    d.add_argument("--faults", metavar="NAME[,NAME]", help="a campaign: only these faults (default: all)")
+    d.add_argument("--rtol", type=float, default=0.005,
+                   help="a campaign: relative width of the amplitude bracket (default 0.005)")
+    d.add_argument("--scan", type=int, default=0, metavar="N",
+                   help="a campaign: also try N amplitudes below the campaign's (a monotonicity check)")
+    d.add_argument("--quick", action="store_true", help="a campaign: quick search settings (a smoke test)")
     d.add_argument("--scale", action="append", metavar="NAME=FACTOR[,NAME=FACTOR]",
-                   help="a set of plant-parameter scale factors to cover; repeat for several (the worst is "
-                        "kept; default: the nominal plant)")
-    d.add_argument("--duration", type=float, default=40.0, help="horizon [s] (default 40)")
+                   help="a model file: a set of plant-parameter scale factors to cover; repeat for several (the "
+                        "worst is kept; default: the nominal plant)")
+    d.add_argument("--duration", type=float, default=None, help="a model file: horizon [s] (default 40)")
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.set_defaults(func=commands._cmd_detectability)
 

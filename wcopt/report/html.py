@@ -440,6 +440,8 @@ def write_report_html(out_dir, campaign=None) -> Path:
     parts += _adaptive_html(ts, out, notes, model)
     parts += _signature_html(ts, subproblems, notes, model)
     parts += _validation_html(out, notes)
+    from wcopt.report.detectability import detectability_html
+    parts += detectability_html(out, notes)
     parts += _convergence_html(ts, out, subproblems, sp_error, notes) + _store_html(out, notes)
     parts += _provenance_html(prov)
     if notes:

@@ -387,7 +387,7 @@ def amplitude_targets(campaign, model, families) -> list[AmplitudeTarget]:
         smallest = max(0.0, min(direction * x for x in vals))
         a0 = smallest if smallest > 0 else max(abs(x) for x in vals)
         bound = p.upper if direction > 0 else -p.lower
-        unit = p.unit if p.unit and "," not in p.unit and " or " not in p.unit else fault.unit
+        unit = p.unit if p.unit and not any(w in p.unit for w in (",", " or ", "fault unit")) else fault.unit
         note = "" if a0 > 0 else f"the campaign's {p.name} is 0: no amplitude to start from"
         out.append(AmplitudeTarget(jf, flt.fault, flt.kind, column, p.name, p.target, unit, p.factor * direction,
                                    p.signed, a0, min(a0 * 2 ** DOUBLINGS, bound) if a0 > 0 else math.nan, fams,
