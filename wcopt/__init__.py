@@ -84,6 +84,8 @@ tuning.detection           :mod:`wcopt.tuning`: worst-case detection and isolati
 tuning.pool                the screening pool: scenarios replayed once, bounds estimated for any weights and delay
 tuning.front               tuning points, the Pareto front, NSGA-II screening (pymoo), the points to verify
 tuning.tune                ``wcopt tune``: baseline, screening, one worst-case campaign per point, tuning.json
+tuning.amplitude           minimum detectable fault amplitudes on any model (bisection
+                           of the campaign's worst-case J^d searches; ``wcopt detectability CAMPAIGN``)
 **files written**          :mod:`wcopt.files`
 files.export               thresholds.yaml, figures, atomic writes
 files.schemas              JSON schemas of the files wcopt writes
@@ -97,6 +99,7 @@ report.figures             witness theta_j(t) and convergence figures (PNG)
 report.adaptive            adaptive witnesses: theta_j(t) against J_th(t); isolation at the flight thresholds
 report.html                report.html: the sections, the figures embedded
 report.tuning              ``wcopt tune``'s figures (the front, each residual's) and its report.html
+report.detectability       report.html's minimum detectable amplitudes: table and figure
 **front ends**
 api                        the Python API (``wcopt.run``, ``wcopt.write_outputs``, ``wcopt.tune``)
 cli.parser                 :mod:`wcopt.cli`: the command line's argparse parser (``build_parser``)
@@ -140,7 +143,8 @@ _EXPORTS = {"run": "api", "run_into": "api", "write_outputs": "api", "Declaratio
             "migrate_campaign": "files.migrate", "migrate_thresholds": "files.migrate",
             "AdaptiveThreshold": "thresholds", "ScheduledThreshold": "thresholds",
             "flight_thresholds": "adaptive.decide", "decide": "adaptive.decide",
-            "tune": "api", "detection_times": "tuning.detection", "DetectionTime": "thresholds"}
+            "tune": "api", "detection_times": "tuning.detection", "DetectionTime": "thresholds",
+            "minimum_amplitudes": "tuning.amplitude"}
 
 
 def __getattr__(name: str):
@@ -178,4 +182,4 @@ __all__ = ["__version__", "run", "run_into", "write_outputs", "load_campaign", "
            "ThresholdSet", "Campaign", "LinearModel", "Model", "Declaration", "Parameter", "Kind", "FaultInput",
            "OperatingPoint", "Scenario", "validate", "write_report_html", "rebuild_from_store", "compare_thresholds",
            "detectability", "migrate_campaign", "migrate_thresholds", "AdaptiveThreshold", "ScheduledThreshold", "flight_thresholds", "decide",
-           "tune", "detection_times", "DetectionTime"]
+           "tune", "detection_times", "DetectionTime", "minimum_amplitudes"]
