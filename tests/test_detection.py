@@ -132,3 +132,34 @@ def test_an_undetected_fault_is_inf_and_said_so():
     tree = ThresholdSet((), ("fs1",), ((1,),), detection=(d,)).to_dict()
     assert tree["detection_time"][0]["detected"] is False and math.isinf(tree["detection_time"][0]["time_s"])
     assert DetectionTime.from_dict(tree["detection_time"][0]) == d
+
+
+def test_detection_time_and_tuning_sections_leave_the_store_identity_unchanged():
+    from wcopt.spec import campaign_hash, load_campaign
+    c = load_campaign(DATA / "tune_tiny.yaml")
+    bare = c.model_copy(update={"detection_time": None, "tuning": None})
+    assert c.tuning is not None and campaign_hash(c) == campaign_hash(bare)
+    assert campaign_hash(c) != campaign_hash(c.model_copy(update={"duration_s": 11.0}))
+
+
+@pytest.mark.slow
+def test_a_rerun_reads_the_times_back_and_a_damaged_file_is_searched_again(tmp_path, capsys):
+    from wcopt.cli import main
+    out = tmp_path / "o"
+    argv = ["run", str(DATA / "tune_tiny.yaml"), "--out", str(out), "--no-report", "--json"]
+    assert main(argv) == 0
+    first = capsys.readouterr()
+    assert main(argv) == 0
+    second = capsys.readouterr()
+    assert "read back from detection_time.json" in (out / "run.log").read_text()
+    assert json_times(first.out) == json_times(second.out)
+    (out / "detection_time.json").write_text('{"kind": "wcopt-detection-times", "key": "x", "times": [1]}')
+    assert main(argv) == 0
+    third = capsys.readouterr()
+    assert (out / "run.log").read_text().count("read back") == 1          # searched again this time
+    assert json_times(third.out) == json_times(first.out)
+
+
+def json_times(text):
+    import json
+    return json.loads(text)["detection_time"]

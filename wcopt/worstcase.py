@@ -197,7 +197,7 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
                 return ts_adapted
             ts = _adaptive(ts, campaign, Path(campaign_path), done, progress, run_adapted)
         if campaign.detection_time is not None:
-            ts = _with_detection_times(ts, campaign, done, progress)
+            ts = _with_detection_times(ts, campaign, done, Path(out_dir), progress)
         return ts
     finally:
         runner.close()
@@ -220,13 +220,37 @@ class _AdaptedFile:
     plan: "CampaignPlan"
 
 
-def _with_detection_times(ts: ThresholdSet, campaign: Campaign, done: _Finished, progress) -> ThresholdSet:
-    """``ts`` with the worst-case detection and isolation times at its constant thresholds (:mod:`wcopt.tuning.detection`)."""
-    from wcopt.tuning.detection import detection_times
-    times = detection_times(ts.thresholds, campaign, done.plan, progress)
+def _with_detection_times(ts: ThresholdSet, campaign: Campaign, done: _Finished, out_dir: Path,
+                          progress) -> ThresholdSet:
+    """``ts`` with the worst-case detection and isolation times at its constant thresholds (:mod:`wcopt.tuning.detection`).
+
+    They are kept in ``out_dir/detection_time.json``, keyed by what they
+    depend on (the store, the thresholds, the search settings): a rerun of a
+    finished campaign reads them back instead of searching again.
+    """
+    from wcopt.tuning.detection import detection_times, read_times, write_times
+    key = _detection_key(ts, campaign, done.plan)
+    path = out_dir / "detection_time.json"
+    times = read_times(path, key)
+    if times is None:
+        times = detection_times(ts.thresholds, campaign, done.plan, progress)
+        with _store_kept(out_dir):
+            write_times(path, key, times)
+    else:
+        progress(f"detection times: read back from {path.name} (the same store, thresholds and search)")
     for t in times:
         progress(f"detection time: {t.words()}")
     return dataclasses.replace(ts, detection=times)
+
+
+def _detection_key(ts: ThresholdSet, campaign: Campaign, plan: "CampaignPlan") -> str:
+    """SHA-256 of what the detection times depend on: the store, the thresholds (exact), the search settings."""
+    import hashlib
+    import json
+    tree = {"store": plan.store_hash, "thresholds": [repr(float(x)) for x in ts.thresholds],
+            "search": campaign.detection_time.model_dump(mode="json") if campaign.detection_time else None,
+            "optimizer": campaign.optimizer.model_dump(mode="json")}
+    return hashlib.sha256(json.dumps(tree, sort_keys=True).encode()).hexdigest()
 
 
 def _scheduled(ts: ThresholdSet, campaign: Campaign, done: _Finished) -> ThresholdSet:

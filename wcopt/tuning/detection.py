@@ -35,7 +35,7 @@ from wcopt.scenarios import Side, Subproblem
 from wcopt.search import Evaluation, lock_step, run_points, settings, solve, worst_of
 from wcopt.thresholds import ISOLATION, DetectionTime, Witness
 
-__all__ = ["ISOLATION", "DetectionTime", "detection_times", "scenario_times", "isolation_time"]
+__all__ = ["ISOLATION", "DetectionTime", "detection_times", "scenario_times", "isolation_time", "read_times", "write_times"]
 
 def isolation_time(first_fire_s, column: int, S, faults) -> float:
     """When eq. (19), on the residuals fired so far (latched), first names fault ``column`` [s in the run].
@@ -240,3 +240,67 @@ def _witness(fam, x, seed: int, value: float, campaign, ev: _TimeEvaluator) -> W
                   tuple(float(w) for w in fam.window(params)))
     at = params[fam.onset] + value if math.isfinite(value) else math.nan
     return Witness(fam.id, sc, float(value), float(at), f"{fam.describe(x)}; noise seed {int(seed)}")
+
+
+def write_times(path, key: str, times) -> None:
+    """Keep detection times in ``path`` (JSON, atomically) under ``key`` (what they depend on).
+
+    Parameters
+    ----------
+    path : path-like
+        The file (``OUT/detection_time.json``).
+    key : str
+        A digest of the store, thresholds and search settings they come from.
+    times : sequence of DetectionTime
+        The times.
+    """
+    import json
+    from wcopt.files.export import strict_json
+    from wcopt.files.outdir import write_text_atomic
+    doc = {"kind": "wcopt-detection-times", "key": key, "times": [t.to_dict() for t in times]}
+    write_text_atomic(path, json.dumps(strict_json(doc), allow_nan=False) + "\n")
+
+
+def read_times(path, key: str):
+    """The detection times kept in ``path`` under ``key``; None when absent, of another key, or malformed.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    key : str
+        The digest they must have been kept under.
+
+    Returns
+    -------
+    tuple of DetectionTime or None
+    """
+    from pathlib import Path
+    from wcopt.errors import SpecError
+    from wcopt.files.schemas import DetectionTimeDoc
+    from wcopt.files.untrusted import load_yaml
+    if not Path(path).is_file():
+        return None
+    try:
+        doc, _ = load_yaml(path, "detection times")
+        if not isinstance(doc, dict) or doc.get("key") != key or doc.get("kind") != "wcopt-detection-times":
+            return None
+        items = [_unjson(t) for t in doc["times"]]
+        for t in items:
+            DetectionTimeDoc.model_validate(t)
+        return tuple(DetectionTime.from_dict(t) for t in items)
+    except (SpecError, KeyError, TypeError, ValueError):
+        return None            # searched again, and the file rewritten
+
+
+def _unjson(tree):
+    """Strict JSON's ``"inf"``, ``"-inf"`` and null floats back as floats (:func:`wcopt.files.export.json_number`)."""
+    if isinstance(tree, dict):
+        return {k: _unjson(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_unjson(v) for v in tree]
+    if tree == "inf":
+        return math.inf
+    if tree == "-inf":
+        return -math.inf
+    return math.nan if tree is None else tree
