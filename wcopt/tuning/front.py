@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wcopt.tuning.pool import Pool, estimate
+from wcopt.tuning.pool import Pool, estimates
 
 __all__ = ["VARIABLES", "TuningPoint", "TuningResult", "pareto_mask", "screen", "select"]
 
@@ -202,15 +202,16 @@ def pareto_mask(margin, time_s) -> np.ndarray:
     return ~(geq & strict).any(axis=1)
 
 
-def _objectives(pool: Pool, x, fixed, spec, campaign) -> tuple[float, float]:
-    """The screening's (-smallest margin, worst time) of one point."""
-    v = dict(fixed)
-    v.update(zip(spec["names"], x))
-    est = estimate(pool, v["alpha"], v["beta"], v["gamma"], v["delay_s"], campaign.detection_window.length_s,
-                   campaign.threshold_policy.kind, campaign.threshold_policy.factor)
-    t = est.worst_time(spec["time"])
-    m = est.smallest_margin
-    return -(max(m, -1e3) if not math.isnan(m) else -1e3), (t if math.isfinite(t) else _LATE_S)
+def _objectives(pool: Pool, X, fixed, spec, campaign) -> np.ndarray:
+    """The screening's (-smallest margin, worst time) of each row of ``X`` (one pass over the pool for all)."""
+    pts = np.array([[dict(fixed, **dict(zip(spec["names"], row)))[n] for n, _ in VARIABLES] for row in X])
+    ests = estimates(pool, pts, campaign.detection_window.length_s, campaign.threshold_policy.kind,
+                     campaign.threshold_policy.factor)
+    F = np.empty((len(pts), 2))
+    for q, est in enumerate(ests):
+        t, m = est.worst_time(spec["time"]), est.smallest_margin
+        F[q] = (-(max(m, -1e3) if not math.isnan(m) else -1e3), t if math.isfinite(t) else _LATE_S)
+    return F
 
 
 def screen(pool: Pool, tuning, campaign, ranges: dict, progress=lambda m: None):
@@ -252,7 +253,7 @@ def screen(pool: Pool, tuning, campaign, ranges: dict, progress=lambda m: None):
                              xu=np.array([ranges[n][1] for n in names]))
 
         def _evaluate(self, x, out, *args, **kwargs) -> None:
-            out["F"] = np.array([_objectives(pool, row, fixed, spec, campaign) for row in x])
+            out["F"] = _objectives(pool, x, fixed, spec, campaign)
 
     res = minimize(_Problem(), NSGA2(pop_size=tuning.population), ("n_gen", tuning.generations),
                    seed=int(tuning.seed), verbose=False)

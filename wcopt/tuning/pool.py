@@ -30,7 +30,7 @@ from wcopt.model.contract import Scenario, window_frames
 from wcopt.model.evaluate import narendra_weights
 from wcopt.thresholds import place_threshold
 
-__all__ = ["Pool", "Estimate", "normalized_margin", "pool_rows", "build_pool", "estimate", "isolation_times"]
+__all__ = ["Pool", "Estimate", "normalized_margin", "pool_rows", "build_pool", "estimate", "estimates", "isolation_times"]
 
 
 @dataclass(frozen=True)
@@ -206,45 +206,76 @@ def build_pool(plan, campaign, draws, batch: int = 256) -> Pool:
 
 @numba.njit(cache=True, parallel=True)
 def _summaries(abs_r, alpha, beta, w, c, k0, k1):  # pragma: no cover - numba
-    """sup over the run and min over frames k0..k1 of theta (eq. 16), per scenario and residual."""
+    """sup over the run and min over frames k0..k1 of theta (eq. 16), per weight vector, scenario and residual.
+
+    ``alpha, beta, w, c``: shape (P,), one weight vector per row; ``k0, k1``:
+    shape (P, n). Each |r| row is read once for all P (it stays in cache).
+    """
     n, nr, nf = abs_r.shape
-    sup = np.full((n, nr), -np.inf)
-    wmin = np.full((n, nr), np.inf)
+    P = alpha.size
+    sup = np.full((P, n, nr), -np.inf)
+    wmin = np.full((P, n, nr), np.inf)
     for i in numba.prange(n):
+        z = np.zeros(P)
+        s_loc = np.empty(P)
+        w_loc = np.empty(P)
+        lo = k0[:, i].copy()
+        hi = k1[:, i].copy()
         for j in range(nr):
-            z = 0.0
+            z[:] = 0.0
+            s_loc[:] = -np.inf
+            w_loc[:] = np.inf
             for k in range(nf):
                 a = abs_r[i, j, k]
-                th = alpha * a + beta * z
-                z = w * z + c * a
-                if th > sup[i, j]:
-                    sup[i, j] = th
-                if k0[i] <= k <= k1[i] and th < wmin[i, j]:
-                    wmin[i, j] = th
+                for q in range(P):
+                    th = alpha[q] * a + beta[q] * z[q]
+                    z[q] = w[q] * z[q] + c[q] * a
+                    s_loc[q] = max(s_loc[q], th)
+                    w_loc[q] = min(w_loc[q], th if lo[q] <= k <= hi[q] else np.inf)
+            for q in range(P):
+                sup[q, i, j] = s_loc[q]
+                wmin[q, i, j] = w_loc[q]
     return sup, wmin
 
 
 @numba.njit(cache=True, parallel=True)
 def _crossings(abs_r, alpha, beta, w, c, thr, k_on):  # pragma: no cover - numba
-    """First frame with theta_j >= thr_j: from the start, and from frame k_on (-1: none)."""
+    """First frame with theta_j >= thr[q, j], per weight vector q: from the start, and from frame k_on (-1: none)."""
     n, nr, nf = abs_r.shape
-    first = np.full((n, nr), -1, dtype=np.int64)
-    after = np.full((n, nr), -1, dtype=np.int64)
+    P = alpha.size
+    first = np.full((P, n, nr), -1, dtype=np.int64)
+    after = np.full((P, n, nr), -1, dtype=np.int64)
     for i in numba.prange(n):
+        z = np.zeros(P)
+        f_loc = np.empty(P, dtype=np.int64)
+        a_loc = np.empty(P, dtype=np.int64)
+        on = k_on[i]
         for j in range(nr):
-            if not thr[j] == thr[j]:          # nan: no threshold, never fires
-                continue
-            z = 0.0
+            z[:] = 0.0
+            f_loc[:] = -1
+            a_loc[:] = -1
+            left = 0
+            for q in range(P):
+                if thr[q, j] == thr[q, j]:       # nan: no threshold, never fires
+                    left += 1
+                else:
+                    a_loc[q] = -2                # never looked for
             for k in range(nf):
+                if left == 0:
+                    break
                 a = abs_r[i, j, k]
-                th = alpha * a + beta * z
-                z = w * z + c * a
-                if th >= thr[j]:
-                    if first[i, j] < 0:
-                        first[i, j] = k
-                    if k >= k_on[i]:
-                        after[i, j] = k
-                        break
+                for q in range(P):
+                    th = alpha[q] * a + beta[q] * z[q]
+                    z[q] = w[q] * z[q] + c[q] * a
+                    if a_loc[q] == -1 and th >= thr[q, j]:
+                        if f_loc[q] < 0:
+                            f_loc[q] = k
+                        if k >= on:
+                            a_loc[q] = k
+                            left -= 1
+            for q in range(P):
+                first[q, i, j] = f_loc[q]
+                after[q, i, j] = max(a_loc[q], -1)
     return first, after
 
 
@@ -298,20 +329,52 @@ def estimate(pool: Pool, alpha: float, beta: float, gamma: float, delay_s: float
     -------
     Estimate
     """
+    return estimates(pool, np.array([[alpha, beta, gamma, delay_s]]), length_s, policy, factor)[0]
+
+
+def estimates(pool: Pool, points, length_s: float, policy: str = "midpoint", factor: float = 1.2) -> list:
+    """:func:`estimate` of many points at once: each |r| row is read once for all of them.
+
+    Parameters
+    ----------
+    pool : Pool
+        Replayed scenarios.
+    points : array_like, shape (P, 4)
+        alpha [-], beta [1/s], gamma [1/s], delay_s [s] per row.
+    length_s : float
+        Detection window length [s].
+    policy, factor
+        Threshold placement.
+
+    Returns
+    -------
+    list of Estimate
+        One per row.
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
     dt, nf = pool.frame_s, pool.abs_r.shape[2]
-    w, c = narendra_weights(gamma, dt, math)
-    win = np.stack([pool.onset_s + delay_s, pool.onset_s + delay_s + length_s], axis=1)
-    k0, k1 = window_frames(win, dt, nf, pool.duration_s)
-    sup, wmin = _summaries(pool.abs_r, float(alpha), float(beta), float(w), float(c), k0, k1)
+    wc = [narendra_weights(g, dt, math) for g in pts[:, 2]]
+    w, c = np.array([x[0] for x in wc], dtype=float), np.array([x[1] for x in wc], dtype=float)
+    k0 = np.empty((len(pts), pool.size), dtype=np.int64)
+    k1 = np.empty_like(k0)
+    for q, d in enumerate(pts[:, 3]):
+        win = np.stack([pool.onset_s + d, pool.onset_s + d + length_s], axis=1)
+        k0[q], k1[q] = window_frames(win, dt, nf, pool.duration_s)
+    a, b = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    sup, wmin = _summaries(pool.abs_r, a, b, w, c, k0, k1)
     nr, nfault = pool.S.shape
-    jf = np.array([np.max(sup[pool.entry[:, j] == 0, j], initial=-np.inf) for j in range(nr)])
-    jd = np.array([np.min(wmin[pool.entry[:, j] == 1, j], initial=np.inf) for j in range(nr)])
-    thr = np.array([place_threshold(f, d, policy, factor)[0] for f, d in zip(jf, jd)])
-    margin = np.array([normalized_margin(f, d) for f, d in zip(jf, jd)])
+    jf = np.stack([np.max(np.where(pool.entry[None, :, j] == 0, sup[:, :, j], -np.inf), axis=1) for j in range(nr)], 1)
+    jd = np.stack([np.min(np.where(pool.entry[None, :, j] == 1, wmin[:, :, j], np.inf), axis=1) for j in range(nr)], 1)
+    thr = np.array([[place_threshold(f, d, policy, factor)[0] for f, d in zip(rf, rd)] for rf, rd in zip(jf, jd)])
     k_on = np.where(np.isfinite(pool.onset_s), np.ceil(np.nan_to_num(pool.onset_s) / dt - 1e-9), nf + 1)
-    first, after = _crossings(pool.abs_r, float(alpha), float(beta), float(w), float(c), thr, k_on.astype(np.int64))
-    return Estimate(jf, jd, thr, margin, _detection(pool, after, thr, k_on, dt, nr, nfault),
-                    _isolation(pool, first, dt, nfault))
+    k_on = k_on.astype(np.int64)
+    first, after = _crossings(pool.abs_r, a, b, w, c, np.ascontiguousarray(thr), k_on)
+    out = []
+    for q in range(len(pts)):
+        margin = np.array([normalized_margin(f, d) for f, d in zip(jf[q], jd[q])])
+        out.append(Estimate(jf[q], jd[q], thr[q], margin, _detection(pool, after[q], thr[q], k_on, dt, nr, nfault),
+                            _isolation(pool, first[q], dt, nfault)))
+    return out
 
 
 def _detection(pool: Pool, after, thr, k_on, dt: float, nr: int, nfault: int) -> np.ndarray:
