@@ -61,12 +61,18 @@ def _cpu(path) -> str:
 OTHER_CPU_REL = 1e-9
 
 
-@pytest.mark.slow     # CI runs it in its second, bounded step (.ci/run)
-def test_paper_campaign_equals_golden_to_the_last_bit(tmp_path):
-    out = tmp_path / "paper"
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("golden") / "paper"
     res = subprocess.run([sys.executable, "-m", "wcopt.cli", "run", str(ROOT / "campaigns" / "paper.yaml"),
                           "--out", str(out), "--quiet", "--no-report", "--workers", "2"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
+    return out
+
+
+@pytest.mark.slow     # CI runs it in its second, bounded step (.ci/run)
+def test_paper_campaign_equals_golden_to_the_last_bit(paper_run):
+    out = paper_run
     got, want = _bounds(out / "thresholds.yaml"), _bounds(GOLDEN)
     assert list(got) == list(want)
     same_cpu = _cpu(out / "thresholds.yaml") == _cpu(GOLDEN)     # bit for bit only where it was baselined
@@ -78,3 +84,33 @@ def test_paper_campaign_equals_golden_to_the_last_bit(tmp_path):
     gate = subprocess.run([sys.executable, "-m", "wcopt.cli", "gate", str(out / "thresholds.yaml"),
                            "--baseline", str(GOLDEN), *tolerance], capture_output=True, text=True, cwd=ROOT)
     assert gate.returncode == 0, gate.stdout + gate.stderr
+
+
+@pytest.mark.slow
+def test_paper_detection_times_are_at_least_a_dense_scan_of_one_family(paper_run):
+    """fs1 (+) at approach under doublets: 4**4 points x the 2 search seeds, crossings found from theta traces."""
+    import itertools
+    import numpy as np
+    from wcopt.model.contract import Scenario
+    from wcopt.spec import load_campaign
+    from wcopt.worstcase import plan_campaign
+    d = yaml.safe_load((paper_run / "thresholds.yaml").read_text())
+    times = {(t["fault"], t["residual"]): t for t in d["detection_time"]}
+    assert {f for f, _ in times} == {"fs1", "fs2", "fs3", "fa"}
+    assert all(t["detected"] and 0 <= t["time_s"] <= 1.0 for t in times.values())     # by the delay, at J_th <= J^d
+    path = ROOT / "campaigns" / "paper.yaml"
+    plan = plan_campaign(load_campaign(path), path, False)
+    fam = next(f for f in plan.families if f.id.startswith("approach/") and "doublet" in f.id and "fs1:bias:+" in f.id)
+    thr = np.array([r["threshold"] for r in d["residuals"].values()])
+    scen = []
+    for x in itertools.product(*[np.linspace(lo, hi, 4) for _, lo, hi, _ in fam.variables]):
+        p = fam.parameters(np.array(x))
+        scen += [Scenario(tuple(sorted(p.items())), seed, 20.0, tuple(fam.window(p))) for seed in (1, 2)]
+    out = plan.model.evaluate(scen, thresholds=thr, traces=True)
+    onset = dict(scen[0].parameters)[fam.onset]
+    fired = np.where(out.theta >= thr[None, :, None], out.t[None, None, :], np.inf)
+    after = np.min(np.where(out.t[None, None, :] >= onset - 1e-9, fired, np.inf), axis=2) - onset
+    for j, name in enumerate(plan.model.residuals):
+        if plan.S[j][fam.column] == 1:
+            scan = float(np.max(after[:, j]))
+            assert math.isfinite(scan) and times[("fs1", name)]["time_s"] >= scan - 1e-9, (name, scan)
