@@ -284,19 +284,16 @@ def select(X: np.ndarray, F: np.ndarray, n: int) -> list[int]:
     seen: set = set()
     chosen: list[int] = []
     for front in NonDominatedSorting().do(F):
-        rows = [int(i) for i in front if tuple(X[i]) not in seen]
-        rows = list(dict.fromkeys(rows))
         uniq = []
-        for i in sorted(rows, key=lambda i: (F[i, 1], F[i, 0])):
+        for i in sorted((int(i) for i in front), key=lambda i: (F[i, 1], F[i, 0])):   # by time along the front
             if tuple(X[i]) not in seen:
                 seen.add(tuple(X[i]))
                 uniq.append(i)
         room = n - len(chosen)
         if len(uniq) <= room:
             chosen.extend(uniq)
-        else:
-            picks = np.unique(np.round(np.linspace(0, len(uniq) - 1, room)).astype(int))
-            chosen.extend(uniq[k] for k in picks)
+        else:                                   # evenly along the front, both ends kept
+            chosen.extend(uniq[k] for k in np.unique(np.round(np.linspace(0, len(uniq) - 1, room)).astype(int)))
         if len(chosen) >= n:
             break
     return chosen[:n]

@@ -146,7 +146,8 @@ def verify_point(index: int, values, est, campaign_path: Path, out: Path, detect
     folder = out / "points" / f"p{index:02d}"
     path = point_campaign_file(campaign_path, values, folder, detection)
     t0 = time.perf_counter()
-    ts = run_worstcase(load_campaign(path), path, folder, progress=lambda m: None, **run_options)
+    ts = run_worstcase(load_campaign(path), path, folder, progress=lambda m: progress(f"p{index:02d}: {m}"),
+                       **run_options)
     write_thresholds(ts, folder / "thresholds.yaml")
     smallest, worst, margins, per_res, iso = _objectives(ts, time_objective)
     sims = int(ts.provenance["search"]["simulations"])
