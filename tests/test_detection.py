@@ -151,9 +151,11 @@ def test_a_rerun_reads_the_times_back_and_a_damaged_file_is_searched_again(tmp_p
     first = capsys.readouterr()
     assert main(argv) == 0
     second = capsys.readouterr()
-    assert "read back from detection_time.json" in (out / "run.log").read_text()
+    assert "read back from detection_time.yaml" in (out / "run.log").read_text()
     assert json_times(first.out) == json_times(second.out)
-    (out / "detection_time.json").write_text('{"kind": "wcopt-detection-times", "key": "x", "times": [1]}')
+    kept = (out / "detection_time.yaml").read_text()
+    key = next(line for line in kept.splitlines() if line.startswith("key:"))
+    (out / "detection_time.yaml").write_text(f"kind: wcopt-detection-times\n{key}\ntimes: [1, {{time_s: x}}]\n")
     assert main(argv) == 0
     third = capsys.readouterr()
     assert (out / "run.log").read_text().count("read back") == 1          # searched again this time

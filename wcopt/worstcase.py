@@ -224,13 +224,13 @@ def _with_detection_times(ts: ThresholdSet, campaign: Campaign, done: _Finished,
                           progress) -> ThresholdSet:
     """``ts`` with the worst-case detection and isolation times at its constant thresholds (:mod:`wcopt.tuning.detection`).
 
-    They are kept in ``out_dir/detection_time.json``, keyed by what they
+    They are kept in ``out_dir/detection_time.yaml``, keyed by what they
     depend on (the store, the thresholds, the search settings): a rerun of a
     finished campaign reads them back instead of searching again.
     """
     from wcopt.tuning.detection import detection_times, read_times, write_times
     key = _detection_key(ts, campaign, done.plan)
-    path = out_dir / "detection_time.json"
+    path = out_dir / "detection_time.yaml"
     times = read_times(path, key)
     if times is None:
         times = detection_times(ts.thresholds, campaign, done.plan, progress)

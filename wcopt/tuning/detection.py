@@ -243,22 +243,21 @@ def _witness(fam, x, seed: int, value: float, campaign, ev: _TimeEvaluator) -> W
 
 
 def write_times(path, key: str, times) -> None:
-    """Keep detection times in ``path`` (JSON, atomically) under ``key`` (what they depend on).
+    """Keep detection times in ``path`` (YAML, atomically) under ``key`` (what they depend on).
 
     Parameters
     ----------
     path : path-like
-        The file (``OUT/detection_time.json``).
+        The file (``OUT/detection_time.yaml``).
     key : str
         A digest of the store, thresholds and search settings they come from.
     times : sequence of DetectionTime
         The times.
     """
-    import json
-    from wcopt.files.export import strict_json
+    import yaml
     from wcopt.files.outdir import write_text_atomic
     doc = {"kind": "wcopt-detection-times", "key": key, "times": [t.to_dict() for t in times]}
-    write_text_atomic(path, json.dumps(strict_json(doc), allow_nan=False) + "\n")
+    write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False))
 
 
 def read_times(path, key: str):
@@ -285,22 +284,8 @@ def read_times(path, key: str):
         doc, _ = load_yaml(path, "detection times")
         if not isinstance(doc, dict) or doc.get("key") != key or doc.get("kind") != "wcopt-detection-times":
             return None
-        items = [_unjson(t) for t in doc["times"]]
-        for t in items:
+        for t in doc["times"]:
             DetectionTimeDoc.model_validate(t)
-        return tuple(DetectionTime.from_dict(t) for t in items)
+        return tuple(DetectionTime.from_dict(t) for t in doc["times"])
     except (SpecError, KeyError, TypeError, ValueError):
         return None            # searched again, and the file rewritten
-
-
-def _unjson(tree):
-    """Strict JSON's ``"inf"``, ``"-inf"`` and null floats back as floats (:func:`wcopt.files.export.json_number`)."""
-    if isinstance(tree, dict):
-        return {k: _unjson(v) for k, v in tree.items()}
-    if isinstance(tree, list):
-        return [_unjson(v) for v in tree]
-    if tree == "inf":
-        return math.inf
-    if tree == "-inf":
-        return -math.inf
-    return math.nan if tree is None else tree
