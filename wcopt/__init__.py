@@ -94,6 +94,7 @@ files.migrate              ``wcopt migrate`` (older campaign and thresholds file
 **after a run**            :mod:`wcopt.checks`, :mod:`wcopt.report`
 checks.validate            validation with fresh noise (``wcopt validate``)
 checks.gate                margin regressions, JUnit (``wcopt gate``)
+checks.times               the gate on worst-case detection and isolation times
 report.replay              witness replay: theta_j(t) of the witnesses, isolation per family
 report.figures             witness theta_j(t) and convergence figures (PNG)
 report.adaptive            adaptive witnesses: theta_j(t) against J_th(t); isolation at the flight thresholds

@@ -42,6 +42,7 @@ from typing import Optional
 
 from wcopt.errors import SpecError
 from wcopt.files.export import json_number, read_thresholds
+from wcopt.checks.times import check_time_tolerance, compare_times
 from wcopt.thresholds import ThresholdSet
 
 __all__ = ["STATUSES", "CHANGES", "GateEntry", "GateReport", "compared_bounds", "compare_thresholds", "format_gate",
@@ -131,6 +132,9 @@ class GateReport:
     failures : tuple of (str, str)
         ``(kind, text)`` of each difference between the files that fails the
         gate (kind: one of :data:`CHANGES`).
+    times : tuple of TimeEntry
+        The worst-case detection and isolation times compared
+        (:mod:`wcopt.checks.times`; none when NEW has none).
     """
 
     entries: tuple
@@ -138,16 +142,17 @@ class GateReport:
     relative: bool
     warnings: tuple = ()
     failures: tuple = ()
+    times: tuple = ()
 
     @property
     def regressions(self) -> int:
-        """Number of failures: residuals that fail the gate, and differences between the files."""
-        return sum(e.regressed for e in self.entries) + len(self.failures)
+        """Number of failures: residuals and times that fail the gate, and differences between the files."""
+        return sum(e.regressed for e in self.entries) + len(self.failures) + sum(t.regressed for t in self.times)
 
     @property
     def regressed(self) -> tuple:
-        """Names of the residuals that fail the gate."""
-        return tuple(e.name for e in self.entries if e.regressed)
+        """Names of the residuals and times that fail the gate."""
+        return tuple(e.name for e in self.entries if e.regressed) + tuple(t.name for t in self.times if t.regressed)
 
     @property
     def passed(self) -> bool:
@@ -166,7 +171,8 @@ class GateReport:
         return {"passed": self.passed, "regressions": self.regressions, "regressed": list(self.regressed),
                 "tolerance": self.tolerance, "relative": self.relative, "warnings": list(self.warnings),
                 "failures": [{"kind": k, "reason": t} for k, t in self.failures],
-                "residuals": [e.to_dict() for e in self.entries]}
+                "residuals": [e.to_dict() for e in self.entries],
+                "detection_times": [t.to_dict() for t in self.times]}
 
 
 def check_tolerance(tolerance) -> float:
@@ -315,7 +321,8 @@ def compared_bounds(ts: ThresholdSet) -> dict:
 
 
 def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 0.0,
-                       relative: bool = False, require_converged: bool = False, allow=()) -> GateReport:
+                       relative: bool = False, require_converged: bool = False, allow=(),
+                       time_tolerance: float = 0.0) -> GateReport:
     """Compare the margins of NEW against the baseline OLD, per residual name.
 
     Parameters
@@ -331,6 +338,9 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
         Fail a residual of NEW whose J^f or J^d search did not converge.
     allow : iterable of str
         Kinds of difference between the files (:data:`CHANGES`) that only warn.
+    time_tolerance : float
+        Growth allowed of a worst-case detection or isolation time [s]
+        (:func:`wcopt.checks.times.compare_times`).
 
     Returns
     -------
@@ -358,7 +368,8 @@ def compare_thresholds(new: ThresholdSet, old: ThresholdSet, tolerance: float = 
     if "residuals" in allowed:      # an allowed new residual is reported, not failed
         entries = [dataclasses.replace(e, reason=e.reason + " (allowed)") if e.status == "new" else e
                    for e in entries]
-    return GateReport(tuple(entries), tol, bool(relative), warnings, failures)
+    times = compare_times(new, old, check_time_tolerance(time_tolerance))
+    return GateReport(tuple(entries), tol, bool(relative), warnings, failures, times)
 
 
 def _verdict(report: GateReport) -> str:
@@ -383,8 +394,20 @@ def format_gate(report: GateReport) -> str:
         if e.reason:
             line += f"  ({e.reason})"
         lines.append(line)
+    lines += _time_lines(report)
     lines.append(_verdict(report))
     return "\n".join(lines) + "\n"
+
+
+def _time_lines(report: GateReport) -> list[str]:
+    """The table of worst-case times (none: nothing)."""
+    if not report.times:
+        return []
+    lines = [f"worst-case detection times [s], new vs baseline, tolerance {report.times[0].allowed_s:g} s",
+             f"{'time':22} {'old':>8} {'new':>8}  status"]
+    for t in report.times:
+        lines.append(f"{t.name:22} {_g(t.old_s):>8} {_g(t.new_s):>8}  {t.status}" + (f"  ({t.reason})" if t.reason else ""))
+    return lines
 
 
 _XML_BAD = re.compile("[^\u0009\u000a\u000d\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
@@ -410,7 +433,7 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
     time_s : float
         Wall time to record [s] (the gate's own; testcases get 0).
     """
-    n, f = len(report.entries) + len(report.failures), report.regressions
+    n, f = len(report.entries) + len(report.failures) + len(report.times), report.regressions
     t = f"{max(float(time_s), 0.0):.3f}"
     root = ET.Element("testsuites", {"name": "wcopt", "tests": str(n), "failures": str(f), "errors": "0",
                                      "time": t})
@@ -445,6 +468,12 @@ def junit_xml(report: GateReport, time_s: float = 0.0) -> str:
                            f"allowed shrink: {e.allowed!r}\nstatus: {e.status}\n")
         elif e.reason:
             ET.SubElement(case, "system-out").text = _x(f"{e.status}: {e.reason}")
+    for tm in report.times:
+        case = ET.SubElement(suite, "testcase", {"classname": "wcopt.gate", "name": _x(f"time.{tm.name}"),
+                                                 "time": "0.000"})
+        if tm.regressed:
+            ET.SubElement(case, "failure", {"message": _x(f"{tm.name}: {_g(tm.old_s)} -> {_g(tm.new_s)} s "
+                                                          f"({tm.reason})"), "type": "wcopt.TimeRegression"})
     for kind, text in report.failures:     # differences between the files, one testcase each
         case = ET.SubElement(suite, "testcase", {"classname": "wcopt.gate", "name": f"files.{kind}",
                                                  "time": "0.000"})

@@ -455,7 +455,8 @@ def _cmd_gate(args) -> int:
         raise SpecError(f"--junit {args.junit}: is one of the thresholds files compared; give another file")
     old = load_thresholds(args.baseline)
     new = load_thresholds(args.new)
-    report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged, args.allow)
+    report = compare_thresholds(new, old, tolerance, args.relative, args.require_converged, args.allow,
+                                args.time_tolerance)
     if args.junit:
         from wcopt.files.outdir import write_text_atomic
         write_text_atomic(Path(args.junit), junit_xml(report, time.perf_counter() - t0))

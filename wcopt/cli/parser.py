@@ -154,6 +154,9 @@ def _add_gate(sub) -> None:
                    help="also fail a residual whose J^f or J^d search did not converge (thresholds.yaml evidence)")
     q.add_argument("--junit", metavar="FILE", help="write JUnit XML to FILE")
     q.add_argument("--json", action="store_true", help="print one JSON object")
+    q.add_argument("--time-tolerance", default=0.0, metavar="S",
+                   help="allowed growth of a worst-case detection or isolation time [s] (default 0; compared "
+                        "when NEW has detection times)")
     q.set_defaults(func=commands._cmd_gate)
 
 
