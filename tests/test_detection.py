@@ -165,3 +165,12 @@ def test_a_rerun_reads_the_times_back_and_a_damaged_file_is_searched_again(tmp_p
 def json_times(text):
     import json
     return json.loads(text)["detection_time"]
+
+
+def test_isolation_note_names_the_residuals_without_a_threshold():
+    from types import SimpleNamespace
+    from wcopt.tuning.detection import _isolation_note
+    plan = SimpleNamespace(S=S, model=SimpleNamespace(residuals=("r1", "r2", "r3"), faults=FAULTS))
+    assert _isolation_note(0, [0.1, math.nan, 0.3], plan) == "r2 has no threshold: eq. (19) cannot name a"
+    assert _isolation_note(0, [0.1, 0.2, math.nan], plan) == ""          # r3 is not in a's signature
+    assert "r1, r2 have" in _isolation_note(0, [math.nan, math.nan, 0.3], plan)

@@ -476,9 +476,13 @@ class DetectionTime:
     spread : float
         Largest relative gap between the best two restarts of a family [-].
     early : int
-        Searched scenarios that fired before the onset (false alarms at J_th).
+        Crossings before the onset (false alarms at J_th), over the searched
+        scenarios and the residuals that must detect the fault.
     method : str
         How it was found.
+    note : str
+        Why a time is what it is, where that is not plain (e.g. a residual
+        the signature needs has no threshold, so eq. 19 never names the fault).
     """
 
     fault: str
@@ -492,6 +496,7 @@ class DetectionTime:
     spread: float
     early: int
     method: str
+    note: str = ""
 
     @property
     def detected(self) -> bool:
@@ -510,8 +515,9 @@ class DetectionTime:
         head = (f"{self.fault} {what}: at most {self.time_s:.4g} s after the onset" if self.detected
                 else f"{self.fault} {what}: NOT within the horizon")
         conv = "restarts agree" if self.converged else f"not converged (spread {self.spread:.2g})"
-        early = f"; {self.early} searched scenarios fired before the onset" if self.early else ""
-        return f"{head} ({self.evaluations} points, {conv}{early}); witness: {self.witness.words()}"
+        early = f"; {self.early} crossings before the onset in the searched scenarios" if self.early else ""
+        note = f"; {self.note}" if self.note else ""
+        return f"{head} ({self.evaluations} points, {conv}{early}{note}); witness: {self.witness.words()}"
 
     def to_dict(self) -> dict:
         """Give the YAML/JSON-safe form.
@@ -528,7 +534,7 @@ class DetectionTime:
                 "evidence": {"method": self.method, "families": self.families, "evaluations": self.evaluations,
                              "converged": self.converged, "spread": float(self.spread),
                              "fired_before_onset": self.early},
-                "witness": self.witness.to_dict()}
+                "witness": self.witness.to_dict(), **({"note": self.note} if self.note else {})}
 
     @classmethod
     def from_dict(cls, d: dict) -> "DetectionTime":
@@ -546,7 +552,8 @@ class DetectionTime:
         ev = d["evidence"]
         return cls(str(d["fault"]), str(d["residual"]), float(d["time_s"]), float(d["threshold"]),
                    Witness.from_dict(d["witness"]), int(ev["families"]), int(ev["evaluations"]),
-                   bool(ev["converged"]), float(ev["spread"]), int(ev["fired_before_onset"]), str(ev["method"]))
+                   bool(ev["converged"]), float(ev["spread"]), int(ev["fired_before_onset"]), str(ev["method"]),
+                   str(d.get("note", "")))
 
 
 @dataclass(frozen=True, slots=True)

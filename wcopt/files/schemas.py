@@ -194,6 +194,7 @@ class DetectionTimeDoc(_Doc):
     covers: Text
     evidence: DetectionEvidenceDoc
     witness: WitnessDoc
+    note: Text = ""
 
 
 class ThresholdsDoc(_Doc):

@@ -208,7 +208,14 @@ def detection_times(thresholds, campaign, plan, progress=lambda m: None) -> tupl
                 for sub in subs]
     results = lock_step(ev, searches)
     progress(f"detection times: {ev.n_sim} simulations")
-    return _gathered(subs, results, ev, thr, campaign, plan, cfg)
+    times = _gathered(subs, results, ev, thr, campaign, plan, cfg)
+    kept = {(t.fault, t.residual) for t in times}
+    names = tuple(model.residuals) + (ISOLATION,)
+    lost = sorted({(model.faults[plan.families[s.family].column], names[s.residual]) for s in subs} - kept)
+    if lost:
+        progress("detection times: none for " + ", ".join(f"{f} by {r}" for f, r in lost)
+                 + ": every searched scenario of those faults diverged")
+    return times
 
 
 def _gathered(subs, results, ev: _TimeEvaluator, thr, campaign, plan, cfg) -> tuple:
@@ -218,7 +225,10 @@ def _gathered(subs, results, ev: _TimeEvaluator, thr, campaign, plan, cfg) -> tu
     for sub, res in zip(subs, results):
         groups.setdefault((plan.families[sub.family].column, sub.residual), []).append((sub, res))
     out = []
-    for (col, k), items in sorted(groups.items()):
+    for (col, k), found in sorted(groups.items()):
+        items = [(sub, res) for sub, res in found if res.fun <= 0]      # +inf: every scenario diverged
+        if not items:
+            continue
         sub, best = max(items, key=lambda it: it[1].value)
         fam = plan.families[sub.family]
         seed = max(cfg.seeds, key=lambda s: ev.memo[(sub.family, best.x, s)].sup[k])
@@ -226,11 +236,20 @@ def _gathered(subs, results, ev: _TimeEvaluator, thr, campaign, plan, cfg) -> tu
         early = sum(v for (f, _, _), v in ev.early.items() if plan.families[f].column == col)
         out.append(DetectionTime(
             plan.model.faults[col], names[k], value, float(thr[k]) if k < thr.size else math.nan,
-            _witness(fam, best.x, seed, value, campaign, ev), len(items),
+            _witness(fam, best.x, seed, value, campaign, ev), len(found),
             sum(r.evaluations for _, r in items), all(r.converged for _, r in items),
             max((r.spread for _, r in items if math.isfinite(r.spread)), default=0.0),
-            early if k < thr.size else 0, f"{campaign.optimizer.method} with seeded restarts (wcopt.search.solve)"))
+            early if k < thr.size else 0, f"{campaign.optimizer.method} with seeded restarts (wcopt.search.solve)",
+            _isolation_note(col, thr, plan) if k == thr.size else ""))
     return tuple(out)
+
+
+def _isolation_note(col: int, thr, plan) -> str:
+    """Why eq. (19) cannot name fault ``col``: the residuals of its signature without a threshold (else empty)."""
+    S = np.asarray(plan.S)
+    missing = [plan.model.residuals[j] for j in range(S.shape[0]) if S[j, col] == 1 and not math.isfinite(thr[j])]
+    return (f"{', '.join(missing)} {'has' if len(missing) == 1 else 'have'} no threshold: eq. (19) cannot name "
+            f"{plan.model.faults[col]}") if missing else ""
 
 
 def _witness(fam, x, seed: int, value: float, campaign, ev: _TimeEvaluator) -> Witness:
