@@ -328,7 +328,7 @@ def test_wcopt_migrate_writes_a_schema_2_file_in_schema_3(tmp_path, capsys):
 @pytest.mark.slow
 def test_an_adapted_run_of_other_gains_is_moved_aside_not_resumed(adaptive_run, tmp_path):
     import shutil
-    from wcopt.worstcase import _set_aside_other_choice
+    from wcopt.worstcase import set_aside_other_run
     _, out = adaptive_run
     folder = tmp_path / "adaptive"
     shutil.copytree(out / "adaptive", folder)
@@ -336,9 +336,9 @@ def test_an_adapted_run_of_other_gains_is_moved_aside_not_resumed(adaptive_run, 
     from wcopt.store import EvaluationStore
     with EvaluationStore.open(folder / "store.sqlite", None, read_only=True) as st:
         mine = st.header.campaign_hash
-    _set_aside_other_choice(folder, mine, said.append)          # its own run: left to resume
+    set_aside_other_run(folder, mine, said.append)          # its own run: left to resume
     assert folder.is_dir() and not said
-    _set_aside_other_choice(folder, "0" * 64, said.append)      # another choice of gains
+    set_aside_other_run(folder, "0" * 64, said.append)      # another choice of gains
     assert not folder.exists() and (tmp_path / f"adaptive.{mine[:12]}" / "store.sqlite").is_file()
     assert len(said) == 1 and "moved to" in said[0]
 

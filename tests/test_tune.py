@@ -102,3 +102,22 @@ def test_a_second_tune_resumes_every_point_and_simulates_nothing_new(tuned, caps
     for p in again["points"]:
         d = yaml.safe_load((out / p["folder"] / "thresholds.yaml").read_text())
         assert d["provenance"]["search"]["simulated_this_run"] == 0
+
+
+@pytest.mark.slow
+def test_a_point_folder_of_other_settings_is_moved_aside_not_resumed(tuned, tmp_path):
+    import shutil
+    from wcopt.spec import DetectionSearch
+    from wcopt.tuning.tune import point_campaign_file
+    out, doc = tuned
+    folder = tmp_path / "p01"
+    shutil.copytree(out / "points" / "p01", folder)
+    said = []
+    p = doc["points"][1]
+    same = (p["alpha"], p["beta"], p["gamma"], p["delay_s"])
+    point_campaign_file(DATA / "tune_tiny.yaml", same, folder, DetectionSearch(budget=30), False, said.append)
+    assert (folder / "store.sqlite").is_file() and not said            # its own point: resumed
+    other = (p["alpha"], p["beta"] * 1.5, p["gamma"], p["delay_s"])
+    point_campaign_file(DATA / "tune_tiny.yaml", other, folder, DetectionSearch(budget=30), False, said.append)
+    assert len(said) == 1 and "moved to" in said[0] and not (folder / "store.sqlite").exists()
+    assert len(list(tmp_path.glob("p01.*"))) == 1

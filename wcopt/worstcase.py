@@ -69,7 +69,8 @@ from wcopt.files.runrecord import (RUN_FILE, campaign_of, record_provenance, rec
 from wcopt.store import EvaluationStore
 from wcopt.thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
-__all__ = ["CampaignPlan", "plan_campaign", "kernel_identity", "rebuild_from_store", "run_worstcase", "RUN_FILE"]
+__all__ = ["CampaignPlan", "plan_campaign", "kernel_identity", "rebuild_from_store", "run_worstcase", "set_aside_other_run",
+           "RUN_FILE"]
 
 def _report(progress, done: int, total: int, text: str, running: dict, residuals) -> None:
     """Progress after a step, with the current best bounds per residual."""
@@ -264,19 +265,34 @@ def _scheduled(ts: ThresholdSet, campaign: Campaign, done: _Finished) -> Thresho
     return dataclasses.replace(ts, scheduled=scheduled(ts, campaign, plan, done.rows, _final_bounds, synthesize))
 
 
-def _set_aside_other_choice(folder: Path, expected_hash: str, progress) -> None:
-    """Move ``folder`` to ``folder.<hash>`` when its store is not the adapted run's (other gains): kept, not resumed."""
+def set_aside_other_run(folder: Path, expected_hash: str, progress, what: str = "the adapted run of other gains",
+                        tag: str = "adaptive") -> None:
+    """Move ``folder`` to ``folder.<hash>`` when its store is another campaign's: kept, not resumed.
+
+    Parameters
+    ----------
+    folder : Path
+        A run folder made by wcopt for a derived campaign (``OUT/adaptive``, ``points/pNN`` of a tuning).
+    expected_hash : str
+        The store hash of the run about to be made there.
+    progress : callable
+        One-line messages.
+    what : str
+        What the other store holds, in words.
+    tag : str
+        The message's prefix.
+    """
     if not (folder / "store.sqlite").is_file():
         return
     with EvaluationStore.open(folder / "store.sqlite", None, read_only=True) as st:
         found = st.header.campaign_hash
     if found == expected_hash:
-        return                                            # the same adapted run: resume it
+        return                                            # the same run: resume it
     target = folder.with_name(f"{folder.name}.{found[:12]}")
     if target.exists():
-        raise StoreError(f"{folder}: holds the adapted run of other gains, and {target} exists: remove one of them")
+        raise StoreError(f"{folder}: holds {what}, and {target} exists: remove one of them")
     folder.rename(target)
-    progress(f"adaptive: {folder} held the run of other gains; moved to {target} (kept, not resumed)")
+    progress(f"{tag}: {folder} held {what}; moved to {target} (kept, not resumed)")
 
 
 def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path, quick: bool,
@@ -285,7 +301,7 @@ def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path,
 
     The model is named by absolute path; ``wcopt run`` or ``wcopt validate``
     on that folder then work as on any run. A folder holding the run of
-    other gains is moved aside first (:func:`_set_aside_other_choice`).
+    other gains is moved aside first (:func:`set_aside_other_run`).
     """
     import yaml
     from wcopt.files.untrusted import load_yaml
@@ -297,7 +313,7 @@ def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path,
     path = folder / "campaign.yaml"
     read_back = Campaign.model_validate(data)        # what load_campaign(path) gives, without reading it again
     plan = plan_campaign(read_back, path, quick)
-    _set_aside_other_choice(folder, plan.store_hash, progress)
+    set_aside_other_run(folder, plan.store_hash, progress)
     folder.mkdir(parents=True, exist_ok=True)
     text = (f"# written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose\n"
             + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))

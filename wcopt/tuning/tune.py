@@ -58,12 +58,15 @@ def tuning_ranges(campaign: Campaign) -> dict:
     return out
 
 
-def point_campaign_file(campaign_path: Path, values, folder: Path, detection) -> Path:
+def point_campaign_file(campaign_path: Path, values, folder: Path, detection, quick: bool = False,
+                        progress=lambda m: None) -> tuple[Path, Campaign]:
     """Write ``folder/campaign.yaml``: the user's campaign with one point's weights and delay.
 
     The model is named by absolute path and the ``tuning`` section dropped;
     the detection-time search is the campaign's (or the default). The file is
-    rewritten only when it differs, so a resumed tuning finds its run.
+    rewritten only when it differs, so a resumed tuning finds its run; a
+    folder holding the run of another point (the tuning ranges changed) is
+    moved aside first (:func:`wcopt.worstcase.set_aside_other_run`).
 
     Parameters
     ----------
@@ -75,15 +78,23 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection) ->
         The point's run folder.
     detection : wcopt.spec.DetectionSearch
         The detection-time search.
+    quick : bool
+        The point runs as ``--quick`` (part of its store's identity).
+    progress : callable
+        One-line messages.
 
     Returns
     -------
-    Path
+    path : Path
+        The file.
+    campaign : Campaign
+        What it holds, validated.
     """
     import yaml
     from wcopt.files.export import write_text_atomic
     from wcopt.files.untrusted import load_yaml
     from wcopt.model.loader import parse_model_ref
+    from wcopt.worstcase import plan_campaign, set_aside_other_run
     data, _ = load_yaml(campaign_path, "campaign")
     model_path, model_func = parse_model_ref(data["model"], campaign_path.parent)
     a, b, g, d = (float(v) for v in values)
@@ -93,12 +104,15 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection) ->
     data["detection_time"] = detection.model_dump(mode="json")
     data.pop("tuning", None)
     path = folder / "campaign.yaml"
+    campaign = Campaign.model_validate(data)         # what load_campaign(path) gives
+    set_aside_other_run(folder, plan_campaign(campaign, path, quick).store_hash, progress,
+                        "the run of another tuning point", "tune")
     text = (f"# written by wcopt tune from {campaign_path.name}: alpha {a!r}, beta {b!r}, gamma {g!r}, "
             f"delay_s {d!r}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
     folder.mkdir(parents=True, exist_ok=True)
     if not path.exists() or path.read_text(encoding="utf-8") != text:
         write_text_atomic(path, text)
-    return path
+    return path, campaign
 
 
 def _objectives(ts, time_objective: str) -> tuple:
@@ -144,10 +158,9 @@ def verify_point(index: int, values, est, campaign_path: Path, out: Path, detect
     from wcopt.files.export import write_thresholds
     from wcopt.worstcase import run_worstcase
     folder = out / "points" / f"p{index:02d}"
-    path = point_campaign_file(campaign_path, values, folder, detection)
+    path, campaign = point_campaign_file(campaign_path, values, folder, detection, run_options["quick"], progress)
     t0 = time.perf_counter()
-    ts = run_worstcase(load_campaign(path), path, folder, progress=lambda m: progress(f"p{index:02d}: {m}"),
-                       **run_options)
+    ts = run_worstcase(campaign, path, folder, progress=lambda m: progress(f"p{index:02d}: {m}"), **run_options)
     write_thresholds(ts, folder / "thresholds.yaml")
     smallest, worst, margins, per_res, iso = _objectives(ts, time_objective)
     sims = int(ts.provenance["search"]["simulations"])
