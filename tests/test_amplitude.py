@@ -42,6 +42,7 @@ def _witness_scan(campaign_path, entry, amplitudes):
     return res.window_min[:, j]
 
 
+@pytest.mark.slow      # compiles the toy's kernel (~20 s on a fresh machine): CI's second step
 def test_toy_minimum_amplitude_matches_the_closed_form_and_a_scan_at_the_witness(toy):
     """J^d(a) = 0.5 (a + a^3) (kappa = 0.5 the worst): a_min solves it = J_th; the witness scanned finely
     crosses J_th at the same amplitude (within 1 %)."""
@@ -57,12 +58,14 @@ def test_toy_minimum_amplitude_matches_the_closed_form_and_a_scan_at_the_witness
     assert np.all(np.diff(wmin) >= 0)          # the witness's theta grows with a: a monotone case
 
 
+@pytest.mark.slow      # compiles the toy's kernel (~20 s on a fresh machine): CI's second step
 def test_the_table_reads_back_from_its_json(toy):
     from wcopt.files.export import strict_json
     back = AmplitudeTable.from_dict(json.loads(json.dumps(strict_json(toy.to_dict()))))
     assert back == toy
 
 
+@pytest.mark.slow      # compiles the toy's kernel (~20 s on a fresh machine): CI's second step
 def test_a_dip_in_the_response_is_said_to_be_non_monotone():
     """phi = a ((|a| - 1)^2 + 0.05): 0.5 phi >= 0.05 at a = 0.5 but not at a = 1 (0.025): a scan below the
     campaign amplitude sees it; the amplitude is the crossing above the dip, a + closed form."""
@@ -117,6 +120,7 @@ def test_no_thresholds_file_exits_2_with_one_line(tmp_path):
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "no such file" in res.stderr
 
 
+@pytest.mark.slow      # compiles the toy's kernel (~20 s on a fresh machine): CI's second step
 def test_the_cli_writes_the_json_and_the_figure_and_the_report_shows_them(tmp_path):
     """``--out`` holding a run's thresholds.yaml (the toy's run: J^f = 0, J^d = 1, J_th = 0.5) is where J_th comes
     from; the amplitude solves 0.5 (a + a^3) = 0.5; the report's section shows the table and the figure."""

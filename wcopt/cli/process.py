@@ -62,8 +62,37 @@ def main(argv=None) -> int:
         _one_line_hooks()
     code = _main(argv)
     if argv is None:
+        if code in _SIGNAL_CODES:
+            _end_after_signal(code)
         _end_despite_threads(code)
     return code
+
+
+#: The exit codes of a run stopped by SIGINT, SIGTERM or SIGHUP (128 + the signal).
+_SIGNAL_CODES = frozenset(128 + int(getattr(signal, n)) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+def _end_after_signal(code: int) -> None:
+    """End a process a signal stopped now: exit handlers, flushed output, then ``os._exit``.
+
+    Everything it committed is on disk by then (the store commits each
+    batch; files are written whole or not at all). Python's own teardown is
+    skipped: a daemon thread of a C library (nlopt's callback, a compiled
+    kernel's pool) interrupted mid-call can crash it ("Fatal Python error:
+    PyThreadState_Get ... finalizing"), a second stderr line after the one
+    that says the run stopped.
+    """
+    guard = sys.modules.get("wcopt.model.guard")
+    if guard is not None and (guard.lingering_threads() or guard.model_exit_handlers()):
+        return                     # a model's threads or handlers: _end_despite_threads ends it its way
+    _flush_std()
+    with contextlib.suppress(BaseException):
+        threading._shutdown()      # type: ignore[attr-defined]  # Python's first step at exit: executors' hooks
+    with contextlib.suppress(BaseException):
+        import atexit
+        atexit._run_exitfuncs()
+    _flush_std()
+    os._exit(code)
 
 
 #: Longest that the exit handlers may take once a model's code registered some [s].
