@@ -165,3 +165,34 @@ def test_a_rerun_reads_the_times_back_and_a_damaged_file_is_searched_again(tmp_p
 def json_times(text):
     import json
     return json.loads(text)["detection_time"]
+
+
+def _kept_times():
+    from wcopt.thresholds import Witness
+    sc = Scenario((("fault_amplitude", 3.0),), 1, 12.0, (6.0, 11.0))
+    return (DetectionTime("fs2", "r1", 0.25, 0.5, Witness("f", sc, 0.25, 5.25, "a scenario"), 1, 10, True, 0.0, 0, "m"),
+            DetectionTime("fs2", ISOLATION, math.inf, math.nan, Witness("f", sc, math.inf, math.nan, "a scenario"),
+                          1, 10, True, 0.0, 0, "m"))
+
+
+@pytest.mark.parametrize("tamper", [
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "fault": "zz"}),                  # another fault
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "residual": "../../etc/passwd"}),  # a path
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "threshold": math.nan}),          # not this J_th
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "time_s": 0.0}),                  # not its witness's
+    lambda d: d.__setitem__("times", []),                                                   # none
+    lambda d: d.__setitem__("times", d["times"] * 2),                                       # twice
+    lambda d: d.__setitem__("times", d["times"][::-1]),                                     # out of order
+])
+def test_times_kept_under_the_right_key_but_not_those_expected_are_searched_again(tmp_path, tamper):
+    import yaml
+    from wcopt.tuning.detection import read_times, write_times
+    path = tmp_path / "detection_time.yaml"
+    times = _kept_times()
+    expected = tuple((t.fault, t.residual, t.threshold) for t in times)
+    write_times(path, "k", times)
+    assert repr(read_times(path, "k", expected)) == repr(times)     # as written: read back
+    doc = yaml.safe_load(path.read_text())
+    tamper(doc)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    assert read_times(path, "k", expected) is None

@@ -395,9 +395,9 @@ class Tuning(_Strict):
 
     @model_validator(mode="after")
     def _check(self):
-        for name, low, strict in (("alpha", 0.0, False), ("beta", 0.0, False), ("gamma", 0.0, True),
-                                  ("delay_s", 0.0, False)):
-            v = getattr(self, name)
+        for name, low, strict, high in (("alpha", 0.0, False, 1e6), ("beta", 0.0, False, 1e6),
+                                        ("gamma", 0.0, True, 1e6), ("delay_s", 0.0, False, 3600.0)):
+            v = getattr(self, name)           # high: as evaluation.* and detection_window.delay_s allow
             if v is None:
                 continue
             if v.values:
@@ -405,6 +405,9 @@ class Tuning(_Strict):
             if v.min < low or (strict and v.min <= low):
                 raise ValueError(f"{name}: min {v.min:g} must be {'>' if strict else '>='} {low:g}"
                                  + (" (gamma is a forgetting rate [1/s])" if name == "gamma" else ""))
+            if v.max > high:
+                raise ValueError(f"{name}: max {v.max:g} must be <= {high:g} (as "
+                                 f"{'detection_window' if name == 'delay_s' else 'evaluation'}.{name})")
         obj = self.objectives
         if len(obj) != 2 or len(set(obj)) != 2 or "normalized_margin" not in obj:
             raise ValueError(f"objectives: normalized_margin and one of detection_time, isolation_time "

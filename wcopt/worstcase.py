@@ -228,10 +228,10 @@ def _with_detection_times(ts: ThresholdSet, campaign: Campaign, done: _Finished,
     depend on (the store, the thresholds, the search settings): a rerun of a
     finished campaign reads them back instead of searching again.
     """
-    from wcopt.tuning.detection import detection_times, read_times, write_times
+    from wcopt.tuning.detection import detection_times, expected_times, read_times, write_times
     key = _detection_key(ts, campaign, done.plan)
     path = out_dir / "detection_time.yaml"
-    times = read_times(path, key)
+    times = read_times(path, key, expected_times(done.plan, ts.thresholds))
     if times is None:
         times = detection_times(ts.thresholds, campaign, done.plan, progress)
         with _store_kept(out_dir):

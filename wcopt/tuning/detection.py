@@ -35,7 +35,8 @@ from wcopt.scenarios import Side, Subproblem
 from wcopt.search import Evaluation, lock_step, run_points, settings, solve, worst_of
 from wcopt.thresholds import ISOLATION, DetectionTime, Witness
 
-__all__ = ["ISOLATION", "DetectionTime", "detection_times", "scenario_times", "isolation_time", "read_times", "write_times"]
+__all__ = ["ISOLATION", "DetectionTime", "detection_times", "scenario_times", "isolation_time", "expected_times",
+           "read_times", "write_times"]
 
 def isolation_time(first_fire_s, column: int, S, faults) -> float:
     """When eq. (19), on the residuals fired so far (latched), first names fault ``column`` [s in the run].
@@ -260,7 +261,36 @@ def write_times(path, key: str, times) -> None:
     write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False))
 
 
-def read_times(path, key: str):
+def expected_times(plan, thresholds) -> tuple:
+    """``(fault, residual, threshold)`` of each time :func:`detection_times` gives, in its order.
+
+    Parameters
+    ----------
+    plan : CampaignPlan
+        The campaign's expansion.
+    thresholds : sequence of float
+        J_th per residual (nan: none).
+
+    Returns
+    -------
+    tuple of tuple
+        Per fault (S-bar column order), the residuals that must detect it
+        and have a threshold, then ``isolation`` (threshold nan).
+    """
+    thr = np.asarray(thresholds, dtype=float)
+    names = tuple(plan.model.residuals) + (ISOLATION,)
+    pairs = sorted({(plan.families[sub.family].column, sub.residual) for sub in _searches(plan, thr)})
+    return tuple((plan.model.faults[c], names[k], float(thr[k]) if k < thr.size else math.nan) for c, k in pairs)
+
+
+def _same(t: DetectionTime, want: tuple) -> bool:
+    """A time read back is the one expected (fault, residual, threshold exact) and agrees with its witness."""
+    fault, residual, threshold = want
+    thr_ok = (math.isnan(t.threshold) and math.isnan(threshold)) or t.threshold == threshold
+    return (t.fault, t.residual) == (fault, residual) and thr_ok and t.witness.value == t.time_s
+
+
+def read_times(path, key: str, expected=None):
     """The detection times kept in ``path`` under ``key``; None when absent, of another key, or malformed.
 
     Parameters
@@ -269,6 +299,9 @@ def read_times(path, key: str):
         The file.
     key : str
         The digest they must have been kept under.
+    expected : sequence of tuple, optional
+        :func:`expected_times`: the file must hold exactly these times, in
+        this order (else None: searched again).
 
     Returns
     -------
@@ -286,6 +319,10 @@ def read_times(path, key: str):
             return None
         for t in doc["times"]:
             DetectionTimeDoc.model_validate(t)
-        return tuple(DetectionTime.from_dict(t) for t in doc["times"])
+        times = tuple(DetectionTime.from_dict(t) for t in doc["times"])
+        if expected is not None and (len(times) != len(expected)
+                                     or not all(_same(t, w) for t, w in zip(times, expected))):
+            return None
+        return times
     except (SpecError, KeyError, TypeError, ValueError):
         return None            # searched again, and the file rewritten

@@ -206,6 +206,7 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
         raise CampaignError(locate_error(campaign_path, str(exc))) from None
     spec = campaign.tuning
     assert spec is not None                      # tuning_ranges refused a campaign without one
+    _check_longest_delay(campaign, campaign_path, ranges["delay_s"][1])
     detection = campaign.detection_time or DetectionSearch()
     opts = {"quick": quick, "workers": workers, "backend": backend, "scheduler": scheduler}
     own = (campaign.evaluation.alpha, campaign.evaluation.beta, campaign.evaluation.gamma,
@@ -232,6 +233,24 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
                           spec.time_objective, tuple(points), _chosen(points), screening,
                           sum(p.simulations for p in points) + pool.size, time.perf_counter() - t_start)
     return result
+
+
+def _check_longest_delay(campaign: Campaign, campaign_path: Path, delay_s: float) -> None:
+    """Refuse, before the baseline runs, a delay range whose longest delay leaves a fault no detection window."""
+    from wcopt.adaptive.model import adapt_for
+    from wcopt.model.loader import load_model, parse_model_ref
+    from wcopt.scenarios import expand
+    if delay_s <= campaign.detection_window.delay_s:
+        return                                   # the campaign's own delay: its run says what is wrong
+    window = campaign.detection_window.model_copy(update={"delay_s": delay_s})
+    wide = campaign.model_copy(update={"detection_window": window})
+    model_path, model_func = parse_model_ref(campaign.model, campaign_path.parent)
+    model = adapt_for(wide, load_model(f"{model_path}:{model_func}"))
+    try:
+        expand(wide, model)
+    except SpecError as exc:
+        raise CampaignError(locate_error(campaign_path, f"tuning.delay_s: max {delay_s:g} s leaves no detection "
+                                                        f"window ({exc})")) from None
 
 
 def _with_front(p: TuningPoint, front: bool) -> TuningPoint:
