@@ -27,6 +27,12 @@ def _campaign(tmp_path, tuning: str, name="t.yaml"):
     ("tuning: {beta: 0.3}", "nothing to tune"),
     ("tuning: {beta: [0.1, 0.2]}", "a range {min, max} or a number, not a list"),
     ("tuning: {bogus: 1}", "tuning.bogus: unknown field"),
+    ("tuning: {alpha: {min: 0.0, max: 1.0e+300}}", "alpha: max 1e+300 must be <= 1e+06 (as evaluation.alpha)"),
+    ("tuning: {gamma: {min: 1.0e-9, max: .inf}}", "tuning.gamma: values must be finite"),
+    ("tuning: {beta: {min: .nan, max: 1.0}}", "tuning.beta: values must be finite"),
+    ("tuning: {delay_s: {min: 0.3, max: 4000.0}}", "delay_s: max 4000 must be <= 3600"),
+    ("tuning: {beta: {min: 0.1, max: 1.0}, points: 100000}", "tuning.points: Input should be less than or equal"),
+    ("tuning: {beta: {min: 0.1, max: 1.0}, population: 1000000000}", "tuning.population: Input should be less"),
 ])
 def test_bad_tuning_input_is_one_line_exit_2(tmp_path, capsys, tuning, words):
     path = _campaign(tmp_path, tuning)
@@ -36,6 +42,20 @@ def test_bad_tuning_input_is_one_line_exit_2(tmp_path, capsys, tuning, words):
     assert len(err.splitlines()) == 1 and words in err, err
     assert f"{path}:" in err                    # the file and its line
     assert not (tmp_path / "out").exists()      # refused before anything is written
+
+
+@pytest.mark.parametrize("tuning, words", [
+    # onset 5 s + delay 7 s >= the 12 s horizon: refused before the baseline runs, not at the first such point
+    ("tuning: {delay_s: {min: 0.3, max: 7.0}}", "tuning.delay_s: max 7 s leaves no detection window (faults.0.onset_s"),
+    ("designed_matrix: " + str([[0] * 4] * 7) + "\ntuning: {beta: {min: 0.1, max: 1.0}}",
+     "tuning: no residual must detect a fault of the campaign"),
+])
+def test_a_tuning_no_point_could_run_or_score_is_refused_before_the_baseline(tmp_path, capsys, tuning, words):
+    path = _campaign(tmp_path, tuning)
+    code = main(["tune", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and words in err, err
+    assert f"{path}:" in err and not (tmp_path / "out").exists()
 
 
 def test_a_campaign_without_tuning_section_is_one_line_exit_2(tmp_path, capsys):

@@ -105,8 +105,9 @@ class TuningResult:
     points : tuple of TuningPoint
         Baseline first.
     chosen : int or None
-        Index of the point that best improves the smallest margin without a
-        longer worst-case time than the baseline's (None: no such point).
+        Index of the point that best improves the smallest margin, to a
+        positive one, without a longer worst-case time than the baseline's
+        (None: no such point).
     screening : dict
         Pool size, NSGA-II population, generations and estimates made, wall time [s].
     simulations : int
@@ -150,7 +151,15 @@ class TuningResult:
         lines = [f"baseline {_settings_text(b)}: smallest normalized margin {b.smallest_margin:.4g}, "
                  f"worst-case {tname} {b.worst_time_s:.4g} s",
                  f"{len(self.points)} points verified by a worst-case campaign each; {len(self.front)} on the front"]
-        if self.chosen is None:
+        better = [p for p in self.points[1:] if p.smallest_margin > b.smallest_margin
+                  and p.worst_time_s <= b.worst_time_s]
+        if self.chosen is None and better:      # improved, but a residual still has J^f above J^d
+            c = max(better, key=lambda p: (p.smallest_margin, -p.worst_time_s))
+            lines.append(f"none chosen: no verified point reaches a positive smallest normalized margin (J^f below "
+                         f"J^d for every residual) without a longer worst-case {tname} than the baseline's; the "
+                         f"best, p{c.index:02d} {_settings_text(c)}, raises it from {b.smallest_margin:.4g} to "
+                         f"{c.smallest_margin:.4g}")
+        elif self.chosen is None:
             lines.append("no verified point improves the smallest margin without a longer worst-case "
                          f"{tname} than the baseline's")
         else:

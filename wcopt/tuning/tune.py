@@ -206,7 +206,7 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
         raise CampaignError(locate_error(campaign_path, str(exc))) from None
     spec = campaign.tuning
     assert spec is not None                      # tuning_ranges refused a campaign without one
-    _check_longest_delay(campaign, campaign_path, ranges["delay_s"][1])
+    _check_tunable(campaign, campaign_path, ranges["delay_s"][1])
     detection = campaign.detection_time or DetectionSearch()
     opts = {"quick": quick, "workers": workers, "backend": backend, "scheduler": scheduler}
     own = (campaign.evaluation.alpha, campaign.evaluation.beta, campaign.evaluation.gamma,
@@ -223,10 +223,10 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
     screening = {"pool_scenarios": pool.size, "population": spec.population, "generations": spec.generations,
                  "estimates": n_est, "wall_s": time.perf_counter() - t0, "seed": spec.seed}
     points = [base]
-    for k, i in enumerate(picks, start=1):
+    est = _estimated(pool, X[picks], campaign, spec.time_objective)
+    for k, (i, e) in enumerate(zip(picks, est), start=1):
         progress(f"tune: point {k} of {len(picks)}")
-        points.append(verify_point(k, X[i], (-F[i, 0], F[i, 1]), campaign_path, out, detection,
-                                   spec.time_objective, opts, progress))
+        points.append(verify_point(k, X[i], e, campaign_path, out, detection, spec.time_objective, opts, progress))
     mask = pareto_mask([p.smallest_margin for p in points], [p.worst_time_s for p in points])
     points = [_with_front(p, bool(m)) for p, m in zip(points, mask)]
     result = TuningResult(campaign.name, tuple(plan.model.residuals), tuple(plan.model.faults), ranges,
@@ -235,22 +235,38 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
     return result
 
 
-def _check_longest_delay(campaign: Campaign, campaign_path: Path, delay_s: float) -> None:
-    """Refuse, before the baseline runs, a delay range whose longest delay leaves a fault no detection window."""
+def _estimated(pool, X, campaign: Campaign, time_objective: str) -> list:
+    """The screening's (smallest margin, worst time) of each row of ``X`` as estimated: nan, inf, not the ranks."""
+    from wcopt.tuning.pool import estimates
+    ests = estimates(pool, X, campaign.detection_window.length_s, campaign.threshold_policy.kind,
+                     campaign.threshold_policy.factor)
+    return [(e.smallest_margin, e.worst_time(time_objective)) for e in ests]
+
+
+def _check_tunable(campaign: Campaign, campaign_path: Path, delay_s: float) -> None:
+    """Refuse, before the baseline runs, what no tuning point could run or score.
+
+    A delay range whose longest delay leaves a fault no detection window, and
+    a campaign in which no residual must detect a fault (no margin, no
+    detection time to tune).
+    """
     from wcopt.adaptive.model import adapt_for
     from wcopt.model.loader import load_model, parse_model_ref
     from wcopt.scenarios import expand
-    if delay_s <= campaign.detection_window.delay_s:
-        return                                   # the campaign's own delay: its run says what is wrong
-    window = campaign.detection_window.model_copy(update={"delay_s": delay_s})
+    window = campaign.detection_window.model_copy(update={"delay_s": max(delay_s, campaign.detection_window.delay_s)})
     wide = campaign.model_copy(update={"detection_window": window})
     model_path, model_func = parse_model_ref(campaign.model, campaign_path.parent)
-    model = adapt_for(wide, load_model(f"{model_path}:{model_func}"))
     try:
-        expand(wide, model)
+        families, _, S = expand(wide, adapt_for(wide, load_model(f"{model_path}:{model_func}")))
     except SpecError as exc:
+        if delay_s <= campaign.detection_window.delay_s:
+            raise CampaignError(locate_error(campaign_path, str(exc))) from None
         raise CampaignError(locate_error(campaign_path, f"tuning.delay_s: max {delay_s:g} s leaves no detection "
                                                         f"window ({exc})")) from None
+    if not any((np.asarray(S)[:, f.column] == 1).any() for f in families if f.column >= 0):
+        raise CampaignError(locate_error(campaign_path, "tuning: no residual must detect a fault of the campaign "
+                                         "(no 1 in the designed S-bar's columns of its faults): no normalized "
+                                         "margin nor detection time to tune"))
 
 
 def _with_front(p: TuningPoint, front: bool) -> TuningPoint:
