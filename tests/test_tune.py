@@ -122,3 +122,49 @@ def test_a_second_tune_resumes_every_point_and_simulates_nothing_new(tuned, caps
     for p in again["points"]:
         d = yaml.safe_load((out / p["folder"] / "thresholds.yaml").read_text())
         assert d["provenance"]["search"]["simulated_this_run"] == 0
+
+
+def _fifo(folder):
+    import os
+    folder.mkdir(parents=True)
+    os.mkfifo(folder / "campaign.yaml")
+
+
+def _file_as_folder(folder):
+    folder.parent.mkdir(parents=True)
+    folder.write_text("hi\n")
+
+
+def _linked_points(folder):
+    (folder.parents[2] / "elsewhere").mkdir()
+    folder.parents[1].mkdir()
+    folder.parent.symlink_to(folder.parents[2] / "elsewhere")
+
+
+@pytest.mark.parametrize("tamper, words", [
+    (_fifo, "is a FIFO, not a regular file"),                  # was read: `wcopt tune` hung on it
+    (_file_as_folder, "is not a folder; wcopt tune keeps each point's run there"),   # was "File exists"
+    (_linked_points, "points: a tuning folder is a symbolic link"),  # was written through, into another folder
+])
+def test_a_tampered_point_folder_is_one_line_not_a_hang_or_a_write_elsewhere(tmp_path, tamper, words):
+    from wcopt.errors import SpecError
+    from wcopt.spec import DetectionSearch
+    from wcopt.tuning.tune import point_campaign_file
+    folder = tmp_path / "out" / "points" / "p03"
+    tamper(folder)
+    with pytest.raises(SpecError, match=words):
+        point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    assert not (tmp_path / "elsewhere" / "p03").exists()
+
+
+def test_an_edited_point_campaign_is_rewritten_and_an_unchanged_one_left_alone(tmp_path):
+    from wcopt.spec import DetectionSearch, load_campaign
+    from wcopt.tuning.tune import point_campaign_file
+    folder = tmp_path / "points" / "p03"
+    path = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    first, stamp = path.read_text(), path.stat().st_mtime_ns
+    assert point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch()) == path
+    assert path.stat().st_mtime_ns == stamp                       # unchanged: not rewritten
+    path.write_text(first.replace("gamma: 0.4", "gamma: 5.0"))     # edited by hand
+    point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    assert path.read_text() == first and load_campaign(path).evaluation.gamma == 0.4

@@ -82,6 +82,7 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection) ->
     """
     import yaml
     from wcopt.files.export import write_text_atomic
+    from wcopt.files.outdir import check_output
     from wcopt.files.untrusted import load_yaml
     from wcopt.model.loader import parse_model_ref
     data, _ = load_yaml(campaign_path, "campaign")
@@ -95,10 +96,27 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection) ->
     path = folder / "campaign.yaml"
     text = (f"# written by wcopt tune from {campaign_path.name}: alpha {a!r}, beta {b!r}, gamma {g!r}, "
             f"delay_s {d!r}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
-    folder.mkdir(parents=True, exist_ok=True)
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
+    _own_folder(folder)
+    check_output(path)                      # a link, FIFO or device there is refused before it is read
+    if not path.exists() or not _same_text(path, text):
         write_text_atomic(path, text)
     return path
+
+
+def _own_folder(folder: Path) -> None:
+    """Make ``points/pNN`` (and ``points``): wcopt's own folders, never a link to elsewhere or a file (one line)."""
+    from wcopt.files.outdir import refuse_link
+    for p in (folder.parent, folder):
+        refuse_link(p, "a tuning folder")
+        if p.exists() and not p.is_dir():
+            raise SpecError(f"{p}: is not a folder; wcopt tune keeps each point's run there (remove it)")
+    folder.mkdir(parents=True, exist_ok=True)
+
+
+def _same_text(path: Path, text: str) -> bool:
+    """``path`` holds exactly ``text`` (a file of another size is not read)."""
+    data = text.encode("utf-8")
+    return path.stat().st_size == len(data) and path.read_bytes() == data
 
 
 def _objectives(ts, time_objective: str) -> tuple:
