@@ -168,3 +168,36 @@ def test_an_edited_point_campaign_is_rewritten_and_an_unchanged_one_left_alone(t
     path.write_text(first.replace("gamma: 0.4", "gamma: 5.0"))     # edited by hand
     point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
     assert path.read_text() == first and load_campaign(path).evaluation.gamma == 0.4
+
+
+@pytest.mark.parametrize("held, words", [
+    ({"thresholds.yaml": "x: 1\n", "store.sqlite": ""}, "holds a `wcopt run` (thresholds.yaml, store.sqlite)"),
+    ({"tuning.json": '{"kind": "wcopt-tuning", "campaign": "paper"}'}, "holds the tuning of campaign 'paper', not"),
+])
+def test_out_holding_a_run_or_another_campaigns_tuning_is_refused_and_left_as_it_was(tmp_path, capsys, held, words):
+    out = tmp_path / "out"
+    out.mkdir()
+    for name, text in held.items():
+        (out / name).write_text(text)
+    (out / "report.html").write_text("the run's own report")
+    code = main(["tune", str(DATA / "tune_tiny.yaml"), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and words in err, err
+    assert (out / "report.html").read_text() == "the run's own report" and not (out / "points").exists()
+
+
+def test_a_point_folder_of_other_settings_is_moved_aside_not_an_error(tmp_path):
+    from wcopt.spec import DetectionSearch, load_campaign
+    from wcopt.store import EvaluationStore
+    from wcopt.tuning.tune import _set_aside_stale, point_campaign_file
+    from wcopt.worstcase import plan_campaign
+    folder = tmp_path / "points" / "p01"
+    path = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    own = plan_campaign(load_campaign(path), path, False).store_hash
+    EvaluationStore.open(folder / "store.sqlite", own, "tune_tiny").close()
+    said = []
+    assert not _set_aside_stale(folder, path, False, said.append)          # its own store: resumed
+    path = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.5, 1.0), folder, DetectionSearch())   # other ranges
+    assert _set_aside_stale(folder, path, False, said.append)
+    assert not folder.exists() and (tmp_path / "points" / f"p01.{own[:12]}" / "store.sqlite").is_file()
+    assert "moved to p01." in said[-1]

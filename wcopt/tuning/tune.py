@@ -163,6 +163,8 @@ def verify_point(index: int, values, est, campaign_path: Path, out: Path, detect
     from wcopt.worstcase import run_worstcase
     folder = out / "points" / f"p{index:02d}"
     path = point_campaign_file(campaign_path, values, folder, detection)
+    if _set_aside_stale(folder, path, bool(run_options.get("quick")), progress):
+        path = point_campaign_file(campaign_path, values, folder, detection)
     t0 = time.perf_counter()
     ts = run_worstcase(load_campaign(path), path, folder, progress=lambda m: progress(f"p{index:02d}: {m}"),
                        **run_options)
@@ -175,6 +177,32 @@ def verify_point(index: int, values, est, campaign_path: Path, out: Path, detect
              f"{values[3]:.4g} s: smallest normalized margin {smallest:.4g} (estimate {est[0]:.4g}), worst "
              f"{time_objective.replace('_', ' ')} {worst:.4g} s (estimate {est[1]:.4g} s)")
     return point
+
+
+def _set_aside_stale(folder: Path, path: Path, quick: bool, progress) -> bool:
+    """Move ``folder`` to ``folder.<hash>`` when its store is of other settings (an edited campaign or ranges).
+
+    Returns
+    -------
+    bool
+        Moved (kept, not resumed): the point is run afresh.
+    """
+    from wcopt.errors import StoreError
+    from wcopt.store import EvaluationStore
+    from wcopt.worstcase import plan_campaign
+    if not (folder / "store.sqlite").is_file():
+        return False
+    with EvaluationStore.open(folder / "store.sqlite", None, read_only=True) as st:
+        found = st.header.campaign_hash
+    if found == plan_campaign(load_campaign(path), path, quick).store_hash:
+        return False                                   # the same point: resumed
+    target = folder.with_name(f"{folder.name}.{found[:12]}")
+    if target.exists():
+        raise StoreError(f"{folder}: holds the run of other settings, and {target} exists: remove one of them")
+    folder.rename(target)
+    progress(f"tune: {folder.name} held the run of other settings (the campaign or its tuning section changed); "
+             f"moved to {target.name} (kept, not resumed)")
+    return True
 
 
 def _chosen(points) -> int | None:
@@ -225,6 +253,7 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
     spec = campaign.tuning
     assert spec is not None                      # tuning_ranges refused a campaign without one
     _check_tunable(campaign, campaign_path, ranges["delay_s"][1])
+    _check_out(out, campaign.name)
     detection = campaign.detection_time or DetectionSearch()
     opts = {"quick": quick, "workers": workers, "backend": backend, "scheduler": scheduler}
     own = (campaign.evaluation.alpha, campaign.evaluation.beta, campaign.evaluation.gamma,
@@ -259,6 +288,23 @@ def _estimated(pool, X, campaign: Campaign, time_objective: str) -> list:
     ests = estimates(pool, X, campaign.detection_window.length_s, campaign.threshold_policy.kind,
                      campaign.threshold_policy.factor)
     return [(e.smallest_margin, e.worst_time(time_objective)) for e in ests]
+
+
+def _check_out(out: Path, name: str) -> None:
+    """Refuse a folder that holds a ``wcopt run`` (its report.html would be replaced) or another campaign's tuning."""
+    from wcopt.files.untrusted import load_json
+    run = [f for f in ("thresholds.yaml", "store.sqlite", "run.json") if (out / f).exists()]
+    if run:
+        raise SpecError(f"--out {out}: holds a `wcopt run` ({', '.join(run)}); wcopt tune writes a folder of its own "
+                        "(points/, tuning.json, report.html): give another --out")
+    if (out / "tuning.json").is_file():
+        try:
+            other = load_json(out / "tuning.json", "tuning.json").get("campaign")
+        except (SpecError, AttributeError):
+            return                                # damaged: rewritten at the end
+        if isinstance(other, str) and other != name:
+            raise SpecError(f"--out {out}: holds the tuning of campaign {other!r}, not {name!r} (tuning.json): "
+                            "give another --out")
 
 
 def _check_tunable(campaign: Campaign, campaign_path: Path, delay_s: float) -> None:
