@@ -199,3 +199,16 @@ def test_an_atomic_write_never_replaces_nor_writes_through_a_link(tmp_path, kind
     assert sorted(p.name for p in tmp_path.iterdir()) == ["thresholds.yaml", "victim"]     # no temporary left
     write_text_atomic(tmp_path / "fresh.yaml", "new\n")                                       # a new file: written
     assert (tmp_path / "fresh.yaml").read_text() == "new\n"
+
+
+def test_margins_figure_of_bounds_all_unbounded_draws_on_a_linear_axis(tmp_path):
+    """on_divergence: worst over a box that diverges everywhere: J^f = J^d = inf, no threshold (was a ValueError)."""
+    import math
+    from wcopt.model.contract import Scenario
+    from wcopt.thresholds import Witness, synthesize_thresholds
+    sc = Scenario((), 1, 2.0, (1.1, 1.6))
+    ts = synthesize_thresholds(["r1", "r2"], ["mm", "mm"], [Witness("a", sc, math.inf, 1.0)] * 2,
+                               [None, Witness("b", sc, math.inf, 1.0)], ["f"], [[0], [1]])
+    assert not any(math.isfinite(r.threshold) for r in ts.residuals)
+    assert margins_figure(ts).axes[0].get_yscale() == "linear"
+    assert plot_margins(ts, tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"

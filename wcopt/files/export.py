@@ -288,7 +288,9 @@ def margins_figure(ts: ThresholdSet):
             ax.annotate("infeasible", (i, max(jf[i], 1e-6) if math.isfinite(jf[i]) else 1e-6), ha="center",
                         va="bottom", color="red")
     ax.set_xticks(x, [f"{n}\n[{r.unit}]" for n, r in zip(names, ts.residuals)])
-    ax.set_yscale("log")
+    drawn = [v for v in jf + jd + [r.threshold for r in ts.residuals] if math.isfinite(v) and v > 0]
+    if drawn:                        # nothing positive and finite (every bound inf or 0): a log axis has no scale
+        ax.set_yscale("log")
     ax.set_ylabel("theta")
     ax.legend(fontsize=8)
     ax.set_title("Bounds and thresholds per residual")
