@@ -132,3 +132,20 @@ def test_the_cli_writes_the_json_and_the_figure_and_the_report_shows_them(tmp_pa
     assert math.isclose(e.amplitude, brentq(lambda a: 0.5 * phi(a, 0) - 0.5, 0.0, 1.0), rel_tol=0.01)
     html = "".join(detectability_html(th, []))
     assert "Minimum detectable amplitudes" in html and "data:image/png" in html
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("evaluation: {alpha: 1.0, beta: 0.0, gamma: 1.0}", "evaluation: {alpha: 0.2, beta: 0.2, gamma: 0.2}"),
+     "placed at alpha, beta, gamma = 0.2, 0.2, 0.2, but the campaign evaluates theta (eq. 16) at 1, 0, 1"),
+    (("unit: mm", "unit: deg"), "residual r is in deg, the model's in mm: the thresholds of another model"),
+])
+def test_thresholds_of_another_theta_or_model_exit_2_naming_the_file(tmp_path, capsys, edit, words):
+    """Were used as they were: amplitudes against J_th of another evaluation (eq. 16) or of other units."""
+    text = (DATA / "amp_toy_thresholds.yaml").read_text()
+    assert edit[0] in text
+    th = tmp_path / "thresholds.yaml"
+    th.write_text(text.replace(edit[0], edit[1]))
+    rc = main(["detectability", str(TOY), "--thresholds", str(th), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and words in err and f"{th}:" in err, err
+    assert not (tmp_path / "o" / "detectability.json").exists()

@@ -660,18 +660,29 @@ class _Driver:
 
 # ------------------------------------------------------------------ the API
 
-def _thresholds(thresholds, residuals) -> tuple[dict, str]:
-    """J_th by residual name from a ThresholdSet, a thresholds.yaml path or a mapping; and where they came from."""
+def _thresholds(thresholds, residuals, units=None, evaluation=None) -> tuple[dict, str]:
+    """J_th by residual name from a ThresholdSet, a thresholds.yaml path or a mapping; and where they came from.
+
+    A set (or file) must be of the model's residuals and units and, where its
+    provenance records them, of the campaign's weights (eq. 16): J_th of
+    another theta is no threshold of this one.
+    """
     from wcopt.thresholds import ThresholdSet
     if isinstance(thresholds, (str, Path)):
         from wcopt.files.export import read_thresholds
         path = Path(thresholds)
         if not path.is_file():
             raise SpecError(f"{path}: no such thresholds file (give the thresholds.yaml of a finished `wcopt run`)")
-        return _thresholds(read_thresholds(path), residuals)[0], str(path)
+        try:
+            return _thresholds(read_thresholds(path), residuals, units, evaluation)[0], str(path)
+        except SpecError as exc:
+            text = str(exc)
+            raise SpecError(text if str(path) in text else f"{path}: {text}") from None
     if isinstance(thresholds, ThresholdSet):
         given = {r.residual: float(r.threshold) for r in thresholds.residuals}
         source = "thresholds set"
+        if not set(given) - set(residuals):
+            _check_set(thresholds, units, evaluation)
     elif isinstance(thresholds, Mapping):
         given, source = {str(k): float(v) for k, v in thresholds.items()}, "given"
     else:
@@ -682,6 +693,24 @@ def _thresholds(thresholds, residuals) -> tuple[dict, str]:
         raise SpecError(f"thresholds: residual(s) {', '.join(unknown)} not in the model (it has "
                         f"{', '.join(residuals)})")
     return given, source
+
+
+def _check_set(ts, units, evaluation) -> None:
+    """Refuse a set of other residual units, or placed at other weights alpha, beta, gamma than ``evaluation``."""
+    for r in ts.residuals:
+        want = (units or {}).get(r.residual)
+        if want is not None and r.unit and want and r.unit != want:
+            raise SpecError(f"thresholds: residual {r.residual} is in {r.unit}, the model's in {want}: the "
+                            "thresholds of another model")
+    placed = (getattr(ts.provenance, "evaluation", None) or {}) if evaluation is not None else {}
+    names = ("alpha", "beta", "gamma")
+    if all(isinstance(placed.get(n), (int, float)) for n in names):
+        theirs = tuple(float(placed[n]) for n in names)
+        ours = tuple(float(getattr(evaluation, n)) for n in names)
+        if theirs != ours:
+            raise SpecError(f"thresholds: placed at alpha, beta, gamma = {', '.join(f'{v:g}' for v in theirs)}, "
+                            f"but the campaign evaluates theta (eq. 16) at {', '.join(f'{v:g}' for v in ours)}: "
+                            "J_th of another theta; give the thresholds.yaml of a run with the campaign's weights")
 
 
 def _check_args(campaign, faults, rtol: float, scan: int) -> None:
@@ -745,8 +774,8 @@ def minimum_amplitudes(campaign, campaign_path, thresholds, *, faults=None, rtol
     say = progress or (lambda message: None)
     plan = plan_campaign(campaign, Path(campaign_path), quick)
     residuals = tuple(plan.model.residuals)
-    th, source = _thresholds(thresholds, residuals)
     units = dict(zip(residuals, getattr(plan.model, "residual_units", ("",) * len(residuals))))
+    th, source = _thresholds(thresholds, residuals, units, campaign.evaluation)
     pairs, skipped = [], []
     for t in amplitude_targets(campaign, plan.model, plan.families):
         if faults and t.fault not in faults:
