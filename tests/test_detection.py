@@ -196,3 +196,26 @@ def test_times_kept_under_the_right_key_but_not_those_expected_are_searched_agai
     tamper(doc)
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     assert read_times(path, "k", expected) is None
+
+
+@pytest.mark.parametrize("value, diverged", [(math.inf, True), (-math.inf, True), (math.inf, False)])
+def test_a_time_whose_every_searched_scenario_diverged_says_so(value, diverged):
+    """Every row diverged: the search's best is |fun| = inf, and was said "NOT within the horizon" with a diverged
+    witness and nothing more; a value outside [0, horizon] is never written (time_s >= 0 in the schema)."""
+    from types import SimpleNamespace as NS
+    from wcopt.files.schemas import DetectionTimeDoc
+    from wcopt.scenarios import Side, Subproblem
+    from wcopt.search import Evaluation
+    from wcopt.tuning.detection import _gathered
+    fam = NS(column=0, id="m0/f0", onset="fault_onset_s", parameters=lambda x: {"fault_onset_s": 1.0, "p": x[0]},
+             window=lambda p: (1.1, 1.6), describe=lambda x: f"p {x[0]:g}")
+    plan = NS(families=[fam], model=NS(residuals=("r1",), faults=("fy",)))
+    campaign = NS(duration_s=2.0, optimizer=NS(method="grid"))
+    row = Evaluation((3.0, 3.0), (math.nan,) * 2, (math.nan,) * 2, (math.nan,) * 2, 0, diverged)
+    ev = NS(memo={(0, (1.5,), 1): row}, early={(0, (1.5,), 1): 0})
+    res = NS(value=value, x=(1.5,), evaluations=9, converged=True, spread=math.nan)
+    subs = [Subproblem("m0/f0/r1:time", 0, 0, Side.FALSE), Subproblem("m0/f0/isolation:time", 0, 1, Side.FALSE)]
+    for t in _gathered(subs, [res, res], ev, np.array([0.5]), campaign, plan, NS(seeds=(1,))):
+        assert t.time_s == math.inf and not t.detected and "NOT within the horizon" in t.words()
+        assert ("every scenario searched diverged" in t.words()) == diverged
+        DetectionTimeDoc.model_validate(t.to_dict())              # reads back

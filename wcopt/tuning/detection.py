@@ -223,24 +223,27 @@ def _gathered(subs, results, ev: _TimeEvaluator, thr, campaign, plan, cfg) -> tu
         sub, best = max(items, key=lambda it: it[1].value)
         fam = plan.families[sub.family]
         seed = max(cfg.seeds, key=lambda s: ev.memo[(sub.family, best.x, s)].sup[k])
-        value = best.value if best.value <= campaign.duration_s else math.inf
+        # the best point diverged: every point searched did (a diverged one ranks after any time, |fun| = inf)
+        diverged = all(ev.memo[(sub.family, best.x, s)].diverged for s in cfg.seeds)
+        value = best.value if 0.0 <= best.value <= campaign.duration_s else math.inf
         early = sum(v for (f, _, _), v in ev.early.items() if plan.families[f].column == col)
         out.append(DetectionTime(
             plan.model.faults[col], names[k], value, float(thr[k]) if k < thr.size else math.nan,
-            _witness(fam, best.x, seed, value, campaign, ev), len(items),
+            _witness(fam, best.x, seed, value, campaign, diverged), len(items),
             sum(r.evaluations for _, r in items), all(r.converged for _, r in items),
             max((r.spread for _, r in items if math.isfinite(r.spread)), default=0.0),
             early if k < thr.size else 0, f"{campaign.optimizer.method} with seeded restarts (wcopt.search.solve)"))
     return tuple(out)
 
 
-def _witness(fam, x, seed: int, value: float, campaign, ev: _TimeEvaluator) -> Witness:
+def _witness(fam, x, seed: int, value: float, campaign, diverged: bool = False) -> Witness:
     """The scenario of a time: its parameters and seed (replays exactly), the crossing's time in the run."""
     params = fam.parameters(x)
     sc = Scenario(tuple(sorted(params.items())), int(seed), campaign.duration_s,
                   tuple(float(w) for w in fam.window(params)))
     at = params[fam.onset] + value if math.isfinite(value) else math.nan
-    return Witness(fam.id, sc, float(value), float(at), f"{fam.describe(x)}; noise seed {int(seed)}")
+    why = "; every scenario searched diverged: no crossing time to take" if diverged else ""
+    return Witness(fam.id, sc, float(value), float(at), f"{fam.describe(x)}; noise seed {int(seed)}{why}")
 
 
 def write_times(path, key: str, times) -> None:
