@@ -201,3 +201,12 @@ def test_a_point_folder_of_other_settings_is_moved_aside_not_an_error(tmp_path):
     assert _set_aside_stale(folder, path, False, said.append)
     assert not folder.exists() and (tmp_path / "points" / f"p01.{own[:12]}" / "store.sqlite").is_file()
     assert "moved to p01." in said[-1]
+
+
+def test_tune_help_says_what_it_writes_and_that_it_resumes(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert exc.value.code == 0
+    for words in ("isolation: tuning.objectives", "OUT/points/pNN", "OUT/tuned.yaml", "resumes a stopped tuning"):
+        assert words in out

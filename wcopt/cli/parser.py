@@ -93,8 +93,11 @@ def _add_tune(sub) -> None:
     """``wcopt tune``."""
     t = sub.add_parser("tune", help="tune alpha, beta, gamma and the delay: margin against detection time",
                        description="The Pareto front of the smallest normalized margin against the worst-case "
-                                   "detection time over the campaign's tuning ranges; each point verified by a "
-                                   "worst-case campaign of its own.")
+                                   "detection (or isolation: tuning.objectives) time over the campaign's tuning "
+                                   "ranges; each point verified by a worst-case campaign of its own, in "
+                                   "OUT/points/pNN. Writes OUT/tuning.json, OUT/report.html and, when a point "
+                                   "improves on the campaign's own settings, OUT/tuned.yaml (`wcopt run` "
+                                   "reproduces it). The same command resumes a stopped tuning.")
     t.add_argument("campaign", help="campaign YAML file with a tuning section")
     t.add_argument("--out", help="output folder (default: out/<campaign name>-tune)")
     t.add_argument("--json", action="store_true", help="print tuning.json's summary on stdout")
