@@ -174,3 +174,57 @@ def test_isolation_note_names_the_residuals_without_a_threshold():
     assert _isolation_note(0, [0.1, math.nan, 0.3], plan) == "r2 has no threshold: eq. (19) cannot name a"
     assert _isolation_note(0, [0.1, 0.2, math.nan], plan) == ""          # r3 is not in a's signature
     assert "r1, r2 have" in _isolation_note(0, [math.nan, math.nan, 0.3], plan)
+
+
+def _kept_times():
+    from wcopt.thresholds import Witness
+    sc = Scenario((("fault_amplitude", 3.0),), 1, 12.0, (6.0, 11.0))
+    return (DetectionTime("fs2", "r1", 0.25, 0.5, Witness("f", sc, 0.25, 5.25, "a scenario"), 1, 10, True, 0.0, 0, "m"),
+            DetectionTime("fs2", ISOLATION, math.inf, math.nan, Witness("f", sc, math.inf, math.nan, "a scenario"),
+                          1, 10, True, 0.0, 0, "m"))
+
+
+@pytest.mark.parametrize("tamper", [
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "fault": "zz"}),                  # another fault
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "residual": "../../etc/passwd"}),  # a path
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "threshold": math.nan}),          # not this J_th
+    lambda d: d["times"].__setitem__(0, {**d["times"][0], "time_s": 0.0}),                  # not its witness's
+    lambda d: d.__setitem__("times", []),                                                   # none
+    lambda d: d.__setitem__("times", d["times"] * 2),                                       # twice
+    lambda d: d.__setitem__("times", d["times"][::-1]),                                     # out of order
+])
+def test_times_kept_under_the_right_key_but_not_those_expected_are_searched_again(tmp_path, tamper):
+    import yaml
+    from wcopt.tuning.detection import read_times, write_times
+    path = tmp_path / "detection_time.yaml"
+    times = _kept_times()
+    expected = tuple((t.fault, t.residual, t.threshold) for t in times)
+    write_times(path, "k", times)
+    assert repr(read_times(path, "k", expected)) == repr(times)     # as written: read back
+    doc = yaml.safe_load(path.read_text())
+    tamper(doc)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    assert read_times(path, "k", expected) is None
+
+
+@pytest.mark.parametrize("value, diverged", [(math.inf, True), (-math.inf, True), (math.inf, False)])
+def test_a_time_whose_every_searched_scenario_diverged_says_so(value, diverged):
+    """Every row diverged: the search's best is |fun| = inf, and was said "NOT within the horizon" with a diverged
+    witness and nothing more; a value outside [0, horizon] is never written (time_s >= 0 in the schema)."""
+    from types import SimpleNamespace as NS
+    from wcopt.files.schemas import DetectionTimeDoc
+    from wcopt.scenarios import Side, Subproblem
+    from wcopt.search import Evaluation
+    from wcopt.tuning.detection import _gathered
+    fam = NS(column=0, id="m0/f0", onset="fault_onset_s", parameters=lambda x: {"fault_onset_s": 1.0, "p": x[0]},
+             window=lambda p: (1.1, 1.6), describe=lambda x: f"p {x[0]:g}")
+    plan = NS(families=[fam], model=NS(residuals=("r1",), faults=("fy",)), S=[[1]])
+    campaign = NS(duration_s=2.0, optimizer=NS(method="grid"))
+    row = Evaluation((3.0, 3.0), (math.nan,) * 2, (math.nan,) * 2, (math.nan,) * 2, 0, diverged)
+    ev = NS(memo={(0, (1.5,), 1): row}, early={(0, (1.5,), 1): 0})
+    res = NS(value=value, x=(1.5,), evaluations=9, converged=True, spread=math.nan)
+    subs = [Subproblem("m0/f0/r1:time", 0, 0, Side.FALSE), Subproblem("m0/f0/isolation:time", 0, 1, Side.FALSE)]
+    for t in _gathered(subs, [res, res], ev, np.array([0.5]), campaign, plan, NS(seeds=(1,))):
+        assert t.time_s == math.inf and not t.detected and "NOT within the horizon" in t.words()
+        assert ("every scenario searched diverged" in t.words()) == diverged
+        DetectionTimeDoc.model_validate(t.to_dict())              # reads back

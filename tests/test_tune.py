@@ -27,6 +27,12 @@ def _campaign(tmp_path, tuning: str, name="t.yaml"):
     ("tuning: {beta: 0.3}", "nothing to tune"),
     ("tuning: {beta: [0.1, 0.2]}", "a range {min, max} or a number, not a list"),
     ("tuning: {bogus: 1}", "tuning.bogus: unknown field"),
+    ("tuning: {alpha: {min: 0.0, max: 1.0e+300}}", "alpha: max 1e+300 must be <= 1e+06 (as evaluation.alpha)"),
+    ("tuning: {gamma: {min: 1.0e-9, max: .inf}}", "tuning.gamma: values must be finite"),
+    ("tuning: {beta: {min: .nan, max: 1.0}}", "tuning.beta: values must be finite"),
+    ("tuning: {delay_s: {min: 0.3, max: 4000.0}}", "delay_s: max 4000 must be <= 3600"),
+    ("tuning: {beta: {min: 0.1, max: 1.0}, points: 100000}", "tuning.points: Input should be less than or equal"),
+    ("tuning: {beta: {min: 0.1, max: 1.0}, population: 1000000000}", "tuning.population: Input should be less"),
 ])
 def test_bad_tuning_input_is_one_line_exit_2(tmp_path, capsys, tuning, words):
     path = _campaign(tmp_path, tuning)
@@ -36,6 +42,20 @@ def test_bad_tuning_input_is_one_line_exit_2(tmp_path, capsys, tuning, words):
     assert len(err.splitlines()) == 1 and words in err, err
     assert f"{path}:" in err                    # the file and its line
     assert not (tmp_path / "out").exists()      # refused before anything is written
+
+
+@pytest.mark.parametrize("tuning, words", [
+    # onset 5 s + delay 7 s >= the 12 s horizon: refused before the baseline runs, not at the first such point
+    ("tuning: {delay_s: {min: 0.3, max: 7.0}}", "tuning.delay_s: max 7 s leaves no detection window (faults.0.onset_s"),
+    ("designed_matrix: " + str([[0] * 4] * 7) + "\ntuning: {beta: {min: 0.1, max: 1.0}}",
+     "tuning: no residual must detect a fault of the campaign"),
+])
+def test_a_tuning_no_point_could_run_or_score_is_refused_before_the_baseline(tmp_path, capsys, tuning, words):
+    path = _campaign(tmp_path, tuning)
+    code = main(["tune", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and words in err, err
+    assert f"{path}:" in err and not (tmp_path / "out").exists()
 
 
 def test_a_campaign_without_tuning_section_is_one_line_exit_2(tmp_path, capsys):
@@ -104,20 +124,91 @@ def test_a_second_tune_resumes_every_point_and_simulates_nothing_new(tuned, caps
         assert d["provenance"]["search"]["simulated_this_run"] == 0
 
 
-@pytest.mark.slow
-def test_a_point_folder_of_other_settings_is_moved_aside_not_resumed(tuned, tmp_path):
-    import shutil
+def _fifo(folder):
+    import os
+    folder.mkdir(parents=True)
+    os.mkfifo(folder / "campaign.yaml")
+
+
+def _file_as_folder(folder):
+    folder.parent.mkdir(parents=True)
+    folder.write_text("hi\n")
+
+
+def _linked_points(folder):
+    (folder.parents[2] / "elsewhere").mkdir()
+    folder.parents[1].mkdir()
+    folder.parent.symlink_to(folder.parents[2] / "elsewhere")
+
+
+@pytest.mark.parametrize("tamper, words", [
+    (_fifo, "is a FIFO, not a regular file"),                  # was read: `wcopt tune` hung on it
+    (_file_as_folder, "is not a folder; wcopt tune keeps each point's run there"),   # was "File exists"
+    (_linked_points, "points: a tuning folder is a symbolic link"),  # was written through, into another folder
+])
+def test_a_tampered_point_folder_is_one_line_not_a_hang_or_a_write_elsewhere(tmp_path, tamper, words):
+    from wcopt.errors import SpecError
     from wcopt.spec import DetectionSearch
     from wcopt.tuning.tune import point_campaign_file
-    out, doc = tuned
-    folder = tmp_path / "p01"
-    shutil.copytree(out / "points" / "p01", folder)
+    folder = tmp_path / "out" / "points" / "p03"
+    tamper(folder)
+    with pytest.raises(SpecError, match=words):
+        point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    assert not (tmp_path / "elsewhere" / "p03").exists()
+
+
+def test_an_edited_point_campaign_is_rewritten_and_an_unchanged_one_left_alone(tmp_path):
+    from wcopt.spec import DetectionSearch, load_campaign
+    from wcopt.tuning.tune import point_campaign_file
+    folder = tmp_path / "points" / "p03"
+    path, _ = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    first, stamp = path.read_text(), path.stat().st_mtime_ns
+    assert point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())[0] == path
+    assert path.stat().st_mtime_ns == stamp                       # unchanged: not rewritten
+    path.write_text(first.replace("gamma: 0.4", "gamma: 5.0"))     # edited by hand
+    point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    assert path.read_text() == first and load_campaign(path).evaluation.gamma == 0.4
+
+
+@pytest.mark.parametrize("held, words", [
+    ({"thresholds.yaml": "x: 1\n", "store.sqlite": ""}, "holds a `wcopt run` (thresholds.yaml, store.sqlite)"),
+    ({"tuning.json": '{"kind": "wcopt-tuning", "campaign": "paper"}'}, "holds the tuning of campaign 'paper', not"),
+])
+def test_out_holding_a_run_or_another_campaigns_tuning_is_refused_and_left_as_it_was(tmp_path, capsys, held, words):
+    out = tmp_path / "out"
+    out.mkdir()
+    for name, text in held.items():
+        (out / name).write_text(text)
+    (out / "report.html").write_text("the run's own report")
+    code = main(["tune", str(DATA / "tune_tiny.yaml"), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and words in err, err
+    assert (out / "report.html").read_text() == "the run's own report" and not (out / "points").exists()
+
+
+def test_a_point_folder_of_other_settings_is_moved_aside_not_an_error(tmp_path):
+    from wcopt.spec import DetectionSearch
+    from wcopt.store import EvaluationStore
+    from wcopt.tuning.tune import point_campaign_file
+    from wcopt.worstcase import plan_campaign
+    folder = tmp_path / "points" / "p01"
+    path, campaign = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    own = plan_campaign(campaign, path, False).store_hash
+    EvaluationStore.open(folder / "store.sqlite", own, "tune_tiny").close()
     said = []
-    p = doc["points"][1]
-    same = (p["alpha"], p["beta"], p["gamma"], p["delay_s"])
-    point_campaign_file(DATA / "tune_tiny.yaml", same, folder, DetectionSearch(budget=30), False, said.append)
-    assert (folder / "store.sqlite").is_file() and not said            # its own point: resumed
-    other = (p["alpha"], p["beta"] * 1.5, p["gamma"], p["delay_s"])
-    point_campaign_file(DATA / "tune_tiny.yaml", other, folder, DetectionSearch(budget=30), False, said.append)
-    assert len(said) == 1 and "moved to" in said[0] and not (folder / "store.sqlite").exists()
-    assert len(list(tmp_path.glob("p01.*"))) == 1
+    point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch(), False, said.append)
+    assert (folder / "store.sqlite").is_file() and not said                 # its own store: resumed
+    point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.5, 1.0), folder, DetectionSearch(), False,
+                        said.append)                                        # other ranges
+    assert not (folder / "store.sqlite").exists() and (folder / "campaign.yaml").is_file()
+    assert (tmp_path / "points" / f"p01.{own[:12]}" / "store.sqlite").is_file()
+    assert len(said) == 1 and "moved to" in said[-1]
+
+
+def test_tune_help_says_what_it_writes_and_that_it_resumes(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert exc.value.code == 0
+    for words in ("isolation: tuning.objectives", "OUT/points/pNN", "OUT/tuned.yaml", "resumes a stopped tuning"):
+        assert words in out

@@ -35,7 +35,8 @@ from wcopt.scenarios import Side, Subproblem
 from wcopt.search import Evaluation, lock_step, run_points, settings, solve, worst_of
 from wcopt.thresholds import ISOLATION, DetectionTime, Witness
 
-__all__ = ["ISOLATION", "DetectionTime", "detection_times", "scenario_times", "isolation_time", "read_times", "write_times"]
+__all__ = ["ISOLATION", "DetectionTime", "detection_times", "scenario_times", "isolation_time", "expected_times",
+           "read_times", "write_times"]
 
 def isolation_time(first_fire_s, column: int, S, faults) -> float:
     """When eq. (19), on the residuals fired so far (latched), first names fault ``column`` [s in the run].
@@ -208,14 +209,7 @@ def detection_times(thresholds, campaign, plan, progress=lambda m: None) -> tupl
                 for sub in subs]
     results = lock_step(ev, searches)
     progress(f"detection times: {ev.n_sim} simulations")
-    times = _gathered(subs, results, ev, thr, campaign, plan, cfg)
-    kept = {(t.fault, t.residual) for t in times}
-    names = tuple(model.residuals) + (ISOLATION,)
-    lost = sorted({(model.faults[plan.families[s.family].column], names[s.residual]) for s in subs} - kept)
-    if lost:
-        progress("detection times: none for " + ", ".join(f"{f} by {r}" for f, r in lost)
-                 + ": every searched scenario of those faults diverged")
-    return times
+    return _gathered(subs, results, ev, thr, campaign, plan, cfg)
 
 
 def _gathered(subs, results, ev: _TimeEvaluator, thr, campaign, plan, cfg) -> tuple:
@@ -225,18 +219,17 @@ def _gathered(subs, results, ev: _TimeEvaluator, thr, campaign, plan, cfg) -> tu
     for sub, res in zip(subs, results):
         groups.setdefault((plan.families[sub.family].column, sub.residual), []).append((sub, res))
     out = []
-    for (col, k), found in sorted(groups.items()):
-        items = [(sub, res) for sub, res in found if res.fun <= 0]      # +inf: every scenario diverged
-        if not items:
-            continue
+    for (col, k), items in sorted(groups.items()):
         sub, best = max(items, key=lambda it: it[1].value)
         fam = plan.families[sub.family]
         seed = max(cfg.seeds, key=lambda s: ev.memo[(sub.family, best.x, s)].sup[k])
-        value = best.value if best.value <= campaign.duration_s else math.inf
+        # the best point diverged: every point searched did (a diverged one ranks after any time, |fun| = inf)
+        diverged = all(ev.memo[(sub.family, best.x, s)].diverged for s in cfg.seeds)
+        value = best.value if 0.0 <= best.value <= campaign.duration_s else math.inf
         early = sum(v for (f, _, _), v in ev.early.items() if plan.families[f].column == col)
         out.append(DetectionTime(
             plan.model.faults[col], names[k], value, float(thr[k]) if k < thr.size else math.nan,
-            _witness(fam, best.x, seed, value, campaign, ev), len(found),
+            _witness(fam, best.x, seed, value, campaign, diverged), len(items),
             sum(r.evaluations for _, r in items), all(r.converged for _, r in items),
             max((r.spread for _, r in items if math.isfinite(r.spread)), default=0.0),
             early if k < thr.size else 0, f"{campaign.optimizer.method} with seeded restarts (wcopt.search.solve)",
@@ -252,13 +245,14 @@ def _isolation_note(col: int, thr, plan) -> str:
             f"{plan.model.faults[col]}") if missing else ""
 
 
-def _witness(fam, x, seed: int, value: float, campaign, ev: _TimeEvaluator) -> Witness:
+def _witness(fam, x, seed: int, value: float, campaign, diverged: bool = False) -> Witness:
     """The scenario of a time: its parameters and seed (replays exactly), the crossing's time in the run."""
     params = fam.parameters(x)
     sc = Scenario(tuple(sorted(params.items())), int(seed), campaign.duration_s,
                   tuple(float(w) for w in fam.window(params)))
     at = params[fam.onset] + value if math.isfinite(value) else math.nan
-    return Witness(fam.id, sc, float(value), float(at), f"{fam.describe(x)}; noise seed {int(seed)}")
+    why = "; every scenario searched diverged: no crossing time to take" if diverged else ""
+    return Witness(fam.id, sc, float(value), float(at), f"{fam.describe(x)}; noise seed {int(seed)}{why}")
 
 
 def write_times(path, key: str, times) -> None:
@@ -279,7 +273,36 @@ def write_times(path, key: str, times) -> None:
     write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False))
 
 
-def read_times(path, key: str):
+def expected_times(plan, thresholds) -> tuple:
+    """``(fault, residual, threshold)`` of each time :func:`detection_times` gives, in its order.
+
+    Parameters
+    ----------
+    plan : CampaignPlan
+        The campaign's expansion.
+    thresholds : sequence of float
+        J_th per residual (nan: none).
+
+    Returns
+    -------
+    tuple of tuple
+        Per fault (S-bar column order), the residuals that must detect it
+        and have a threshold, then ``isolation`` (threshold nan).
+    """
+    thr = np.asarray(thresholds, dtype=float)
+    names = tuple(plan.model.residuals) + (ISOLATION,)
+    pairs = sorted({(plan.families[sub.family].column, sub.residual) for sub in _searches(plan, thr)})
+    return tuple((plan.model.faults[c], names[k], float(thr[k]) if k < thr.size else math.nan) for c, k in pairs)
+
+
+def _same(t: DetectionTime, want: tuple) -> bool:
+    """A time read back is the one expected (fault, residual, threshold exact) and agrees with its witness."""
+    fault, residual, threshold = want
+    thr_ok = (math.isnan(t.threshold) and math.isnan(threshold)) or t.threshold == threshold
+    return (t.fault, t.residual) == (fault, residual) and thr_ok and t.witness.value == t.time_s
+
+
+def read_times(path, key: str, expected=None):
     """The detection times kept in ``path`` under ``key``; None when absent, of another key, or malformed.
 
     Parameters
@@ -288,6 +311,9 @@ def read_times(path, key: str):
         The file.
     key : str
         The digest they must have been kept under.
+    expected : sequence of tuple, optional
+        :func:`expected_times`: the file must hold exactly these times, in
+        this order (else None: searched again).
 
     Returns
     -------
@@ -305,6 +331,10 @@ def read_times(path, key: str):
             return None
         for t in doc["times"]:
             DetectionTimeDoc.model_validate(t)
-        return tuple(DetectionTime.from_dict(t) for t in doc["times"])
+        times = tuple(DetectionTime.from_dict(t) for t in doc["times"])
+        if expected is not None and (len(times) != len(expected)
+                                     or not all(_same(t, w) for t, w in zip(times, expected))):
+            return None
+        return times
     except (SpecError, KeyError, TypeError, ValueError):
         return None            # searched again, and the file rewritten

@@ -92,6 +92,7 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection, qu
     """
     import yaml
     from wcopt.files.export import write_text_atomic
+    from wcopt.files.outdir import check_output
     from wcopt.files.untrusted import load_yaml
     from wcopt.model.loader import parse_model_ref
     from wcopt.worstcase import plan_campaign, set_aside_other_run
@@ -105,14 +106,32 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection, qu
     data.pop("tuning", None)
     path = folder / "campaign.yaml"
     campaign = Campaign.model_validate(data)         # what load_campaign(path) gives
+    _own_folder(folder)
     set_aside_other_run(folder, plan_campaign(campaign, path, quick).store_hash, progress,
-                        "the run of another tuning point", "tune")
+                        "the run of other settings (the campaign or its tuning section changed)", "tune")
+    folder.mkdir(parents=True, exist_ok=True)        # again, if it was moved aside
     text = (f"# written by wcopt tune from {campaign_path.name}: alpha {a!r}, beta {b!r}, gamma {g!r}, "
             f"delay_s {d!r}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
-    folder.mkdir(parents=True, exist_ok=True)
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
+    check_output(path)                      # a link, FIFO or device there is refused before it is read
+    if not path.exists() or not _same_text(path, text):
         write_text_atomic(path, text)
     return path, campaign
+
+
+def _own_folder(folder: Path) -> None:
+    """Make ``points/pNN`` (and ``points``): wcopt's own folders, never a link to elsewhere or a file (one line)."""
+    from wcopt.files.outdir import refuse_link
+    for p in (folder.parent, folder):
+        refuse_link(p, "a tuning folder")
+        if p.exists() and not p.is_dir():
+            raise SpecError(f"{p}: is not a folder; wcopt tune keeps each point's run there (remove it)")
+    folder.mkdir(parents=True, exist_ok=True)
+
+
+def _same_text(path: Path, text: str) -> bool:
+    """``path`` holds exactly ``text`` (a file of another size is not read)."""
+    data = text.encode("utf-8")
+    return path.stat().st_size == len(data) and path.read_bytes() == data
 
 
 def _objectives(ts, time_objective: str) -> tuple:
@@ -219,6 +238,8 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
         raise CampaignError(locate_error(campaign_path, str(exc))) from None
     spec = campaign.tuning
     assert spec is not None                      # tuning_ranges refused a campaign without one
+    _check_tunable(campaign, campaign_path, ranges["delay_s"][1])
+    _check_out(out, campaign.name)
     detection = campaign.detection_time or DetectionSearch()
     opts = {"quick": quick, "workers": workers, "backend": backend, "scheduler": scheduler}
     own = (campaign.evaluation.alpha, campaign.evaluation.beta, campaign.evaluation.gamma,
@@ -235,16 +256,67 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
     screening = {"pool_scenarios": pool.size, "population": spec.population, "generations": spec.generations,
                  "estimates": n_est, "wall_s": time.perf_counter() - t0, "seed": spec.seed}
     points = [base]
-    for k, i in enumerate(picks, start=1):
+    est = _estimated(pool, X[picks], campaign, spec.time_objective)
+    for k, (i, e) in enumerate(zip(picks, est), start=1):
         progress(f"tune: point {k} of {len(picks)}")
-        points.append(verify_point(k, X[i], (-F[i, 0], F[i, 1]), campaign_path, out, detection,
-                                   spec.time_objective, opts, progress))
+        points.append(verify_point(k, X[i], e, campaign_path, out, detection, spec.time_objective, opts, progress))
     mask = pareto_mask([p.smallest_margin for p in points], [p.worst_time_s for p in points])
     points = [_with_front(p, bool(m)) for p, m in zip(points, mask)]
     result = TuningResult(campaign.name, tuple(plan.model.residuals), tuple(plan.model.faults), ranges,
                           spec.time_objective, tuple(points), _chosen(points), screening,
                           sum(p.simulations for p in points) + pool.size, time.perf_counter() - t_start)
     return result
+
+
+def _estimated(pool, X, campaign: Campaign, time_objective: str) -> list:
+    """The screening's (smallest margin, worst time) of each row of ``X`` as estimated: nan, inf, not the ranks."""
+    from wcopt.tuning.pool import estimates
+    ests = estimates(pool, X, campaign.detection_window.length_s, campaign.threshold_policy.kind,
+                     campaign.threshold_policy.factor)
+    return [(e.smallest_margin, e.worst_time(time_objective)) for e in ests]
+
+
+def _check_out(out: Path, name: str) -> None:
+    """Refuse a folder that holds a ``wcopt run`` (its report.html would be replaced) or another campaign's tuning."""
+    from wcopt.files.untrusted import load_json
+    run = [f for f in ("thresholds.yaml", "store.sqlite", "run.json") if (out / f).exists()]
+    if run:
+        raise SpecError(f"--out {out}: holds a `wcopt run` ({', '.join(run)}); wcopt tune writes a folder of its own "
+                        "(points/, tuning.json, report.html): give another --out")
+    if (out / "tuning.json").is_file():
+        try:
+            other = load_json(out / "tuning.json", "tuning.json").get("campaign")
+        except (SpecError, AttributeError):
+            return                                # damaged: rewritten at the end
+        if isinstance(other, str) and other != name:
+            raise SpecError(f"--out {out}: holds the tuning of campaign {other!r}, not {name!r} (tuning.json): "
+                            "give another --out")
+
+
+def _check_tunable(campaign: Campaign, campaign_path: Path, delay_s: float) -> None:
+    """Refuse, before the baseline runs, what no tuning point could run or score.
+
+    A delay range whose longest delay leaves a fault no detection window, and
+    a campaign in which no residual must detect a fault (no margin, no
+    detection time to tune).
+    """
+    from wcopt.adaptive.model import adapt_for
+    from wcopt.model.loader import load_model, parse_model_ref
+    from wcopt.scenarios import expand
+    window = campaign.detection_window.model_copy(update={"delay_s": max(delay_s, campaign.detection_window.delay_s)})
+    wide = campaign.model_copy(update={"detection_window": window})
+    model_path, model_func = parse_model_ref(campaign.model, campaign_path.parent)
+    try:
+        families, _, S = expand(wide, adapt_for(wide, load_model(f"{model_path}:{model_func}")))
+    except SpecError as exc:
+        if delay_s <= campaign.detection_window.delay_s:
+            raise CampaignError(locate_error(campaign_path, str(exc))) from None
+        raise CampaignError(locate_error(campaign_path, f"tuning.delay_s: max {delay_s:g} s leaves no detection "
+                                                        f"window ({exc})")) from None
+    if not any((np.asarray(S)[:, f.column] == 1).any() for f in families if f.column >= 0):
+        raise CampaignError(locate_error(campaign_path, "tuning: no residual must detect a fault of the campaign "
+                                         "(no 1 in the designed S-bar's columns of its faults): no normalized "
+                                         "margin nor detection time to tune"))
 
 
 def _with_front(p: TuningPoint, front: bool) -> TuningPoint:
