@@ -143,7 +143,7 @@ def _linked_points(folder):
 
 @pytest.mark.parametrize("tamper, words", [
     (_fifo, "is a FIFO, not a regular file"),                  # was read: `wcopt tune` hung on it
-    (_file_as_folder, "is not a folder; wcopt tune keeps each point's run there"),   # was "File exists"
+    (_file_as_folder, "p03: is not a folder; wcopt keeps a run there"),   # was "File exists"
     (_linked_points, "points: a tuning folder is a symbolic link"),  # was written through, into another folder
 ])
 def test_a_tampered_point_folder_is_one_line_not_a_hang_or_a_write_elsewhere(tmp_path, tamper, words):
@@ -161,9 +161,9 @@ def test_an_edited_point_campaign_is_rewritten_and_an_unchanged_one_left_alone(t
     from wcopt.spec import DetectionSearch, load_campaign
     from wcopt.tuning.tune import point_campaign_file
     folder = tmp_path / "points" / "p03"
-    path, _ = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    path = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch()).path
     first, stamp = path.read_text(), path.stat().st_mtime_ns
-    assert point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())[0] == path
+    assert point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch()).path == path
     assert path.stat().st_mtime_ns == stamp                       # unchanged: not rewritten
     path.write_text(first.replace("gamma: 0.4", "gamma: 5.0"))     # edited by hand
     point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
@@ -192,8 +192,9 @@ def test_a_point_folder_of_other_settings_is_moved_aside_not_an_error(tmp_path):
     from wcopt.tuning.tune import point_campaign_file
     from wcopt.worstcase import plan_campaign
     folder = tmp_path / "points" / "p01"
-    path, campaign = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
-    own = plan_campaign(campaign, path, False).store_hash
+    d = point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch())
+    own = plan_campaign(d.campaign, d.path, False).store_hash
+    assert d.plan.store_hash == own
     EvaluationStore.open(folder / "store.sqlite", own, "tune_tiny").close()
     said = []
     point_campaign_file(DATA / "tune_tiny.yaml", (0.2, 0.3, 0.4, 1.0), folder, DetectionSearch(), False, said.append)

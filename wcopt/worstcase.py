@@ -70,7 +70,7 @@ from wcopt.store import EvaluationStore
 from wcopt.thresholds import Provenance, ThresholdSet, Witness, synthesize_thresholds
 
 __all__ = ["CampaignPlan", "plan_campaign", "kernel_identity", "rebuild_from_store", "run_worstcase", "set_aside_other_run",
-           "RUN_FILE"]
+           "DerivedCampaign", "derived_campaign_file", "RUN_FILE"]
 
 def _report(progress, done: int, total: int, text: str, running: dict, residuals) -> None:
     """Progress after a step, with the current best bounds per residual."""
@@ -142,7 +142,7 @@ def rebuild_from_store(out_dir, campaign_path=None) -> ThresholdSet:
 def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = False,
                   progress: Callable[[str], None] = lambda m: None, workers: int = 1,
                   backend: str | None = None, scheduler: str | None = None,
-                  max_simulations: float | None = None, proof: bool = True) -> ThresholdSet:
+                  max_simulations: float | None = None, proof: bool = True, setup=None) -> ThresholdSet:
     """Run (or resume) a worst-case campaign on any model.
 
     Parameters
@@ -175,6 +175,9 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
         Prove the bracket of a linear model's bounds (:mod:`wcopt.linear.l1bound`);
         False (``--no-proof``): skip it, and the provenance and every bound's
         evidence record the proof as "not attempted" (any model).
+    setup : CampaignPlan, optional
+        The campaign's plan, when it was made already (:func:`plan_campaign`
+        of this campaign, file and ``quick``; it loads the model).
 
     Returns
     -------
@@ -183,18 +186,17 @@ def run_worstcase(campaign: Campaign, campaign_path, out_dir, quick: bool = Fals
     runner = open_runner(workers, backend, scheduler)   # a bad address fails here, before anything is written
     try:
         done = _run_parts(campaign, campaign_path, out_dir, quick, progress, runner,
-                          max_simulations=max_simulations, proof=proof)
+                          max_simulations=max_simulations, proof=proof, setup=setup)
         ts = done.thresholds
         if campaign.schedule is not None:
             ts = _scheduled(ts, campaign, done)
         if campaign.adaptive is not None and not campaign.adaptive.gains:
             def run_adapted(adapted: Campaign) -> ThresholdSet:
                 from wcopt.files.export import write_thresholds
-                path, read = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive",
-                                                    quick, progress)
-                ts_adapted = _run_parts(read.campaign, path, path.parent, quick, progress, runner,
-                                        max_simulations=max_simulations, proof=proof, setup=read.plan).thresholds
-                write_thresholds(ts_adapted, path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
+                d = _adapted_campaign_file(adapted, Path(campaign_path), Path(out_dir) / "adaptive", quick, progress)
+                ts_adapted = _run_parts(d.campaign, d.path, d.path.parent, quick, progress, runner,
+                                        max_simulations=max_simulations, proof=proof, setup=d.plan).thresholds
+                write_thresholds(ts_adapted, d.path.parent / "thresholds.yaml")     # wcopt validate OUT/adaptive
                 return ts_adapted
             ts = _adaptive(ts, campaign, Path(campaign_path), done, progress, run_adapted)
         if campaign.detection_time is not None:
@@ -214,9 +216,20 @@ class _Finished:
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
-class _AdaptedFile:
-    """The adapted run's campaign, as load_campaign reads the file written for it, and its plan."""
+class DerivedCampaign:
+    """A campaign wcopt derived from the user's and wrote into a run folder of its own, and its plan.
 
+    Attributes
+    ----------
+    path : Path
+        Its file, ``<folder>/campaign.yaml``.
+    campaign : Campaign
+        What the file holds, validated (what ``load_campaign(path)`` gives).
+    plan : CampaignPlan
+        Its expansion (:func:`plan_campaign`).
+    """
+
+    path: Path
     campaign: Campaign
     plan: "CampaignPlan"
 
@@ -295,31 +308,70 @@ def set_aside_other_run(folder: Path, expected_hash: str, progress, what: str = 
     progress(f"{tag}: {folder} held {what}; moved to {target} (kept, not resumed)")
 
 
-def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path, quick: bool,
-                           progress) -> tuple[Path, _AdaptedFile]:
-    """Write the adapted run's campaign as ``folder/campaign.yaml``: the user's file, its gains added.
+def derived_campaign_file(campaign_path: Path, folder: Path, edit, header: str, quick: bool, progress,
+                          what: str, tag: str) -> DerivedCampaign:
+    """Write ``folder/campaign.yaml``: the user's campaign file, edited, its model named by absolute path.
 
-    The model is named by absolute path; ``wcopt run`` or ``wcopt validate``
-    on that folder then work as on any run. A folder holding the run of
-    other gains is moved aside first (:func:`set_aside_other_run`).
+    ``wcopt run`` or ``wcopt validate`` on that folder then work as on any
+    run. A folder holding another campaign's store is moved aside first
+    (:func:`set_aside_other_run`); a folder that is a link or a file, or a
+    campaign file that is a link, FIFO or device, is refused in one line.
+    The file is rewritten only when its text differs, so a rerun resumes.
+
+    Parameters
+    ----------
+    campaign_path : Path
+        The user's campaign file.
+    folder : Path
+        The run folder.
+    edit : callable
+        ``edit(data)``: changes the parsed YAML mapping in place.
+    header : str
+        The comment line the file starts with (without ``#``).
+    quick : bool
+        The run is ``--quick`` (part of its store's identity).
+    progress : callable
+        One-line messages.
+    what, tag : str
+        What another store there holds, and the message's prefix (:func:`set_aside_other_run`).
+
+    Returns
+    -------
+    DerivedCampaign
     """
     import yaml
+    from wcopt.files.outdir import check_output, refuse_link
     from wcopt.files.untrusted import load_yaml
     data, _ = load_yaml(campaign_path, "campaign")
-    model_path, model_func = parse_model_ref(adapted.model, campaign_path.parent)
+    model_path, model_func = parse_model_ref(data["model"], campaign_path.parent)
     data["model"] = f"{Path(model_path).resolve()}:{model_func}"
-    gains = adapted.adaptive.gains if adapted.adaptive is not None else ()
-    data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in gains]}
+    edit(data)
     path = folder / "campaign.yaml"
-    read_back = Campaign.model_validate(data)        # what load_campaign(path) gives, without reading it again
-    plan = plan_campaign(read_back, path, quick)
-    set_aside_other_run(folder, plan.store_hash, progress)
+    campaign = Campaign.model_validate(data)         # what load_campaign(path) gives, without reading it again
+    plan = plan_campaign(campaign, path, quick)
+    refuse_link(folder, "a run folder")
+    if folder.exists() and not folder.is_dir():
+        raise SpecError(f"{folder}: is not a folder; wcopt keeps a run there (remove it)")
+    set_aside_other_run(folder, plan.store_hash, progress, what, tag)
     folder.mkdir(parents=True, exist_ok=True)
-    text = (f"# written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose\n"
-            + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
+    text = f"# {header}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
+    check_output(path)                      # a link, FIFO or device there is refused before it is read
+    raw = text.encode("utf-8")
+    if not path.exists() or path.stat().st_size != len(raw) or path.read_bytes() != raw:
         write_text_atomic(path, text)
-    return path, _AdaptedFile(read_back, plan)
+    return DerivedCampaign(path, campaign, plan)
+
+
+def _adapted_campaign_file(adapted: Campaign, campaign_path: Path, folder: Path, quick: bool,
+                           progress) -> DerivedCampaign:
+    """Write the adapted run's campaign as ``folder/campaign.yaml``: the user's file, its gains added."""
+    gains = adapted.adaptive.gains if adapted.adaptive is not None else ()
+
+    def edit(data: dict) -> None:
+        data["adaptive"] = {**data["adaptive"], "gains": [g.model_dump(mode="json") for g in gains]}
+    return derived_campaign_file(campaign_path, folder, edit,
+                                 f"written by wcopt: the adapted run of {campaign_path.name}, with the gains it chose",
+                                 quick, progress, "the adapted run of other gains", "adaptive")
 
 
 def _adaptive(ts: ThresholdSet, campaign: Campaign, campaign_path: Path, done: _Finished, progress,

@@ -54,8 +54,6 @@ class Pool:
         Horizon [s].
     S : ndarray of int, shape (n_residuals, n_faults)
         The designed S-bar.
-    faults : tuple of str
-        Fault names.
     """
 
     abs_r: np.ndarray
@@ -65,7 +63,6 @@ class Pool:
     frame_s: float
     duration_s: float
     S: np.ndarray
-    faults: tuple
 
     @property
     def size(self) -> int:
@@ -201,7 +198,7 @@ def build_pool(plan, campaign, draws, batch: int = 256) -> Pool:
         parts.append(np.abs(np.asarray(out.r, dtype=np.float64)))
         frame_s = float(out.t[1] - out.t[0]) if out.t.size > 1 else float(campaign.duration_s)
     return Pool(np.concatenate(parts), np.asarray(entry, dtype=np.int64), np.asarray(column, dtype=np.int64),
-                np.asarray(onset, dtype=float), frame_s, float(campaign.duration_s), S, tuple(model.faults))
+                np.asarray(onset, dtype=float), frame_s, float(campaign.duration_s), S)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -22,6 +22,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -59,14 +60,14 @@ def tuning_ranges(campaign: Campaign) -> dict:
 
 
 def point_campaign_file(campaign_path: Path, values, folder: Path, detection, quick: bool = False,
-                        progress=lambda m: None) -> tuple[Path, Campaign]:
+                        progress=lambda m: None):
     """Write ``folder/campaign.yaml``: the user's campaign with one point's weights and delay.
 
-    The model is named by absolute path and the ``tuning`` section dropped;
-    the detection-time search is the campaign's (or the default). The file is
-    rewritten only when it differs, so a resumed tuning finds its run; a
-    folder holding the run of another point (the tuning ranges changed) is
-    moved aside first (:func:`wcopt.worstcase.set_aside_other_run`).
+    The ``tuning`` section is dropped and the detection-time search is the
+    campaign's (or the default); the rest is
+    :func:`wcopt.worstcase.derived_campaign_file` (absolute model path, a
+    folder of other settings moved aside, rewritten only when it differs, so
+    a resumed tuning finds its run).
 
     Parameters
     ----------
@@ -75,7 +76,7 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection, qu
     values : sequence of float
         alpha [-], beta [1/s], gamma [1/s], delay_s [s].
     folder : Path
-        The point's run folder.
+        The point's run folder (``points/pNN``).
     detection : wcopt.spec.DetectionSearch
         The detection-time search.
     quick : bool
@@ -85,53 +86,25 @@ def point_campaign_file(campaign_path: Path, values, folder: Path, detection, qu
 
     Returns
     -------
-    path : Path
-        The file.
-    campaign : Campaign
-        What it holds, validated.
+    wcopt.worstcase.DerivedCampaign
+        The file, the campaign it holds and its plan.
     """
-    import yaml
-    from wcopt.files.export import write_text_atomic
-    from wcopt.files.outdir import check_output
-    from wcopt.files.untrusted import load_yaml
-    from wcopt.model.loader import parse_model_ref
-    from wcopt.worstcase import plan_campaign, set_aside_other_run
-    data, _ = load_yaml(campaign_path, "campaign")
-    model_path, model_func = parse_model_ref(data["model"], campaign_path.parent)
-    a, b, g, d = (float(v) for v in values)
-    data["model"] = f"{Path(model_path).resolve()}:{model_func}"
-    data["evaluation"] = {"alpha": a, "beta": b, "gamma": g}
-    data["detection_window"] = {**(data.get("detection_window") or {}), "delay_s": d}
-    data["detection_time"] = detection.model_dump(mode="json")
-    data.pop("tuning", None)
-    path = folder / "campaign.yaml"
-    campaign = Campaign.model_validate(data)         # what load_campaign(path) gives
-    _own_folder(folder)
-    set_aside_other_run(folder, plan_campaign(campaign, path, quick).store_hash, progress,
-                        "the run of other settings (the campaign or its tuning section changed)", "tune")
-    folder.mkdir(parents=True, exist_ok=True)        # again, if it was moved aside
-    text = (f"# written by wcopt tune from {campaign_path.name}: alpha {a!r}, beta {b!r}, gamma {g!r}, "
-            f"delay_s {d!r}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110))
-    check_output(path)                      # a link, FIFO or device there is refused before it is read
-    if not path.exists() or not _same_text(path, text):
-        write_text_atomic(path, text)
-    return path, campaign
-
-
-def _own_folder(folder: Path) -> None:
-    """Make ``points/pNN`` (and ``points``): wcopt's own folders, never a link to elsewhere or a file (one line)."""
     from wcopt.files.outdir import refuse_link
-    for p in (folder.parent, folder):
-        refuse_link(p, "a tuning folder")
-        if p.exists() and not p.is_dir():
-            raise SpecError(f"{p}: is not a folder; wcopt tune keeps each point's run there (remove it)")
-    folder.mkdir(parents=True, exist_ok=True)
+    from wcopt.worstcase import derived_campaign_file
+    a, b, g, d = (float(v) for v in values)
 
-
-def _same_text(path: Path, text: str) -> bool:
-    """``path`` holds exactly ``text`` (a file of another size is not read)."""
-    data = text.encode("utf-8")
-    return path.stat().st_size == len(data) and path.read_bytes() == data
+    def edit(data: dict) -> None:
+        data["evaluation"] = {"alpha": a, "beta": b, "gamma": g}
+        data["detection_window"] = {**(data.get("detection_window") or {}), "delay_s": d}
+        data["detection_time"] = detection.model_dump(mode="json")
+        data.pop("tuning", None)
+    refuse_link(folder.parent, "a tuning folder")           # points/: wcopt's own, never a link to elsewhere
+    if folder.parent.exists() and not folder.parent.is_dir():
+        raise SpecError(f"{folder.parent}: is not a folder; wcopt tune keeps each point's run there (remove it)")
+    return derived_campaign_file(campaign_path, folder, edit,
+                                 f"written by wcopt tune from {campaign_path.name}: alpha {a!r}, beta {b!r}, "
+                                 f"gamma {g!r}, delay_s {d!r}", quick, progress,
+                                 "the run of other settings (the campaign or its tuning section changed)", "tune")
 
 
 def _objectives(ts, time_objective: str) -> tuple:
@@ -148,7 +121,7 @@ def _objectives(ts, time_objective: str) -> tuple:
 
 
 def verify_point(index: int, values, est, campaign_path: Path, out: Path, detection, time_objective: str,
-                 run_options: dict, progress) -> TuningPoint:
+                 run_options: dict, progress) -> tuple:
     """Run one point's worst-case campaign (or resume it) and read its objectives.
 
     Parameters
@@ -172,14 +145,18 @@ def verify_point(index: int, values, est, campaign_path: Path, out: Path, detect
 
     Returns
     -------
-    TuningPoint
+    point : TuningPoint
+        Its settings, estimate and verified objectives.
+    plan : CampaignPlan
+        Its campaign's plan (the model loaded once).
     """
     from wcopt.files.export import write_thresholds
     from wcopt.worstcase import run_worstcase
     folder = out / "points" / f"p{index:02d}"
-    path, campaign = point_campaign_file(campaign_path, values, folder, detection, run_options["quick"], progress)
+    d = point_campaign_file(campaign_path, values, folder, detection, run_options["quick"], progress)
     t0 = time.perf_counter()
-    ts = run_worstcase(campaign, path, folder, progress=lambda m: progress(f"p{index:02d}: {m}"), **run_options)
+    ts = run_worstcase(d.campaign, d.path, folder, progress=lambda m: progress(f"p{index:02d}: {m}"),
+                       setup=d.plan, **run_options)
     write_thresholds(ts, folder / "thresholds.yaml")
     smallest, worst, margins, per_res, iso = _objectives(ts, time_objective)
     sims = int(ts.provenance["search"]["simulations"])
@@ -188,7 +165,7 @@ def verify_point(index: int, values, est, campaign_path: Path, out: Path, detect
     progress(f"p{index:02d} alpha {values[0]:.4g} beta {values[1]:.4g} gamma {values[2]:.4g} delay "
              f"{values[3]:.4g} s: smallest normalized margin {smallest:.4g} (estimate {est[0]:.4g}), worst "
              f"{time_objective.replace('_', ' ')} {worst:.4g} s (estimate {est[1]:.4g} s)")
-    return point
+    return point, d.plan
 
 
 def _chosen(points) -> int | None:
@@ -245,11 +222,10 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
     own = (campaign.evaluation.alpha, campaign.evaluation.beta, campaign.evaluation.gamma,
            campaign.detection_window.delay_s)
     progress("tune: the baseline (the campaign's own weights and delay)")
-    base = verify_point(0, own, (math.nan, math.nan), campaign_path, out, detection, spec.time_objective, opts,
-                        progress)
-    plan, rows = _baseline_rows(out / base.folder)
+    base, plan = verify_point(0, own, (math.nan, math.nan), campaign_path, out, detection, spec.time_objective,
+                              opts, progress)
     t0 = time.perf_counter()
-    draws = pool_rows(rows, plan, spec.pool, spec.seed)
+    draws = pool_rows(_stored_rows(out / base.folder), plan, spec.pool, spec.seed)
     pool = build_pool(plan, load_campaign(out / base.folder / "campaign.yaml"), draws)
     X, F, n_est = screen(pool, spec, campaign, ranges, progress)
     picks = select(X, F, spec.points)
@@ -259,9 +235,10 @@ def tune(campaign: Campaign, campaign_path, out, *, quick: bool = False, workers
     est = _estimated(pool, X[picks], campaign, spec.time_objective)
     for k, (i, e) in enumerate(zip(picks, est), start=1):
         progress(f"tune: point {k} of {len(picks)}")
-        points.append(verify_point(k, X[i], e, campaign_path, out, detection, spec.time_objective, opts, progress))
+        points.append(verify_point(k, X[i], e, campaign_path, out, detection, spec.time_objective, opts,
+                                   progress)[0])
     mask = pareto_mask([p.smallest_margin for p in points], [p.worst_time_s for p in points])
-    points = [_with_front(p, bool(m)) for p, m in zip(points, mask)]
+    points = [dataclasses.replace(p, front=bool(m)) for p, m in zip(points, mask)]
     result = TuningResult(campaign.name, tuple(plan.model.residuals), tuple(plan.model.faults), ranges,
                           spec.time_objective, tuple(points), _chosen(points), screening,
                           sum(p.simulations for p in points) + pool.size, time.perf_counter() - t_start)
@@ -319,21 +296,12 @@ def _check_tunable(campaign: Campaign, campaign_path: Path, delay_s: float) -> N
                                          "margin nor detection time to tune"))
 
 
-def _with_front(p: TuningPoint, front: bool) -> TuningPoint:
-    import dataclasses
-    return dataclasses.replace(p, front=front)
-
-
-def _baseline_rows(folder: Path):
-    """The baseline run's plan and decoded rows (read from its store)."""
+def _stored_rows(folder: Path) -> list:
+    """The decoded rows of a run folder's store."""
     from wcopt.search import decoded
     from wcopt.store import EvaluationStore
-    from wcopt.worstcase import plan_campaign
-    path = folder / "campaign.yaml"
-    plan = plan_campaign(load_campaign(path), path, False)
     with EvaluationStore.open(folder / "store.sqlite", None, read_only=True) as st:
-        rows = decoded(st.evaluations())
-    return plan, rows
+        return decoded(st.evaluations())
 
 
 def write_tuning(result: TuningResult, out) -> list[Path]:
